@@ -1,0 +1,33 @@
+# The two commands of the README: `make demo` (the main job on an embedded default) and `make test`.
+# Both create .venv when it is missing and install what they need.  Users with a GPU pick their own torch:
+#   make test TORCH_SPEC="torch --index-url https://download.pytorch.org/whl/cu124"
+# or TORCH_SPEC= (empty) to keep whatever torch the environment already has.
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+TORCH_SPEC ?= torch==2.13.0
+STAMP := $(VENV)/.lanebench-installed
+
+.PHONY: demo test lint bench clean
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --disable-pip-version-check --upgrade pip
+	$(if $(strip $(TORCH_SPEC)),$(PY) -m pip install --quiet --disable-pip-version-check $(TORCH_SPEC))
+	$(PY) -m pip install --quiet --disable-pip-version-check -e ".[dev,plot]"
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/lanebench demo $(DEMO_ARGS)
+
+test: $(STAMP)
+	$(PY) -m pytest $(PYTEST_ARGS)
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+
+bench: $(STAMP)
+	for b in benchmarks/bench_*.py; do $(PY) $$b || exit 1; done
+
+clean:
+	rm -rf $(VENV) build *.egg-info .pytest_cache

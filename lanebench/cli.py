@@ -1,0 +1,52 @@
+"""The ``lanebench`` command line: one subcommand per verb of the library.
+
+Each subcommand lives in :mod:`lanebench.commands` as a module with ``add_parser(subparsers)``, which registers
+its options and sets ``func(args) -> int``.  Command modules import only the standard library at import time, so
+``lanebench --help`` and ``lanebench evaluate`` start fast and never import torch.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from lanebench.errors import LaneFormatError
+
+#: Subcommands in the order ``--help`` lists them (module names in :mod:`lanebench.commands`).
+COMMANDS: tuple[str, ...] = ("convert", "info")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The full argument parser with every subcommand registered."""
+    from lanebench import __version__
+
+    parser = argparse.ArgumentParser(
+        prog="lanebench",
+        description="Lane-detection benchmarks: convert labels, build LaneAF caches, score detectors exactly as "
+        "the official TuSimple / CULane / LLAMAS tools do, and train the LaneAF baseline.",
+    )
+    parser.add_argument("--version", action="version", version=f"lanebench {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for name in COMMANDS:
+        importlib.import_module(f"lanebench.commands.{name}").add_parser(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI and return the exit code (0 on success, 1 on bad input, 2 on bad usage)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except LaneFormatError as exc:
+        print(f"lanebench {args.command}: error: {exc}", file=sys.stderr)
+        return 1
+    except (FileNotFoundError, NotADirectoryError, IsADirectoryError) as exc:
+        print(f"lanebench {args.command}: error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"lanebench {args.command}: interrupted", file=sys.stderr)
+        return 130

@@ -1,0 +1,1 @@
+"""Subcommands of the ``lanebench`` CLI, one module each (see :mod:`lanebench.cli`)."""

@@ -1,0 +1,91 @@
+"""Errors raised on bad input, and the bookkeeping of skipped input.
+
+Every parser in lanebench raises :class:`LaneFormatError` for malformed input: one exception type that carries the
+file, the line number (1-based, ``None`` when the problem is not tied to a line) and the reason.  With
+``on_error="skip"`` the readers record the problem in a :class:`SkipLog` instead and go on with the next frame, so
+that nothing is dropped silently: the CLI prints the log's summary at the end.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Literal
+
+OnError = Literal["raise", "skip"]
+
+
+class LaneFormatError(ValueError):
+    """Malformed benchmark input.
+
+    Parameters
+    ----------
+    path:
+        The file that holds the bad input.
+    line:
+        1-based line number, or ``None`` when the problem concerns the whole file.
+    reason:
+        What is wrong, in words a user can act on.
+
+    Examples
+    --------
+    >>> str(LaneFormatError("labels.json", 3, "lane 2 has 47 x values but h_samples has 48"))
+    'labels.json:3: lane 2 has 47 x values but h_samples has 48'
+    """
+
+    def __init__(self, path: str, line: int | None, reason: str) -> None:
+        self.path = str(path)
+        self.line = line
+        self.reason = reason
+        where = f"{self.path}:{line}" if line is not None else self.path
+        super().__init__(f"{where}: {reason}")
+
+    def __reduce__(self):  # keep the fields when the error crosses a process boundary (joblib)
+        return (type(self), (self.path, self.line, self.reason))
+
+
+@dataclass
+class SkipLog:
+    """What a reader skipped under ``on_error="skip"``, and why.
+
+    >>> log = SkipLog()
+    >>> log.add(LaneFormatError("a.json", 2, "truncated JSON"))
+    >>> log.count, log.summary()
+    (1, 'skipped 1 frame(s): 1 x truncated JSON')
+    """
+
+    errors: list[LaneFormatError] = field(default_factory=list)
+
+    def add(self, error: LaneFormatError) -> None:
+        """Record one skipped frame."""
+        self.errors.append(error)
+
+    @property
+    def count(self) -> int:
+        """Number of skipped frames."""
+        return len(self.errors)
+
+    def summary(self) -> str:
+        """One line: how many frames were skipped, grouped by reason."""
+        if not self.errors:
+            return "skipped 0 frames"
+        reasons = Counter(e.reason for e in self.errors)
+        parts = ", ".join(f"{n} x {r}" for r, n in reasons.most_common())
+        return f"skipped {self.count} frame(s): {parts}"
+
+
+def handle(error: LaneFormatError, on_error: OnError, log: SkipLog | None) -> None:
+    """Raise ``error`` or record it, as ``on_error`` says.
+
+    >>> handle(LaneFormatError("x", 1, "bad"), "skip", None)
+    Traceback (most recent call last):
+    ...
+    ValueError: on_error='skip' needs a SkipLog to record what was skipped
+    """
+    if on_error == "raise":
+        raise error
+    if on_error != "skip":
+        raise ValueError(f"on_error must be 'raise' or 'skip', not {on_error!r}")
+    if log is None:
+        raise ValueError("on_error='skip' needs a SkipLog to record what was skipped")
+    log.add(error)

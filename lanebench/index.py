@@ -1,0 +1,142 @@
+"""The annotation index: a versioned JSON Lines file of :class:`~lanebench.frame.Frame` records.
+
+Line 1 is a header record, every further line one frame (see ``docs/index-format.md``)::
+
+    {"lanebench_index": 1, "dataset": "culane", "split": "test", "converter_version": "1", "source_root": "..."}
+    {"image": "driver_37_30frame/05181432_0203.MP4/00000.jpg", "size": [590, 1640],
+     "lanes": [{"points": [[x, y], ...], "attrs": {"slot": 0}}], "attrs": {"category": "normal"}}
+
+Floats are written with Python's shortest round-trip repr, so a write followed by a read gives back the same
+numbers exactly.  Reading streams: a million-frame index is never held in memory by :func:`iter_index`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Iterable, Iterator
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+from lanebench.errors import LaneFormatError
+from lanebench.frame import Frame
+
+__all__ = ["SCHEMA_VERSION", "IndexHeader", "frame_from_record", "frame_to_record", "iter_index", "read_header",
+           "read_index", "write_index"]
+
+SCHEMA_VERSION = 1
+
+
+@dataclass(frozen=True)
+class IndexHeader:
+    """The first record of an index file.
+
+    >>> IndexHeader("culane", "test", "1", "/data/CULane").to_record()["lanebench_index"]
+    1
+    """
+
+    dataset: str
+    split: str | None
+    converter_version: str
+    source_root: str | None
+    schema_version: int = SCHEMA_VERSION
+
+    def to_record(self) -> dict[str, Any]:
+        """The header as the JSON object written on line 1."""
+        rec = asdict(self)
+        return {"lanebench_index": rec.pop("schema_version"), **rec}
+
+
+def frame_to_record(frame: Frame) -> dict[str, Any]:
+    """A frame as the JSON-serialisable record of one index line."""
+    lanes = []
+    for pts, attrs in zip(frame.lanes, frame.lane_attrs, strict=True):
+        lane: dict[str, Any] = {"points": pts.tolist()}
+        if attrs:
+            lane["attrs"] = dict(attrs)
+        lanes.append(lane)
+    rec: dict[str, Any] = {"image": frame.image_path, "size": list(frame.image_size), "lanes": lanes}
+    if frame.attrs:
+        rec["attrs"] = dict(frame.attrs)
+    return rec
+
+
+def frame_from_record(rec: Any, *, path: str = "<record>", line: int | None = None) -> Frame:
+    """Build a frame from an index record; a bad record raises :class:`LaneFormatError` at ``path:line``."""
+    if not isinstance(rec, dict):
+        raise LaneFormatError(path, line, f"expected a JSON object, got {type(rec).__name__}")
+    for key in ("image", "size", "lanes"):
+        if key not in rec:
+            raise LaneFormatError(path, line, f"missing key {key!r}")
+    try:
+        lanes = [lane["points"] for lane in rec["lanes"]]
+        lane_attrs = [lane.get("attrs", {}) for lane in rec["lanes"]]
+        return Frame(rec["image"], tuple(rec["size"]), lanes, lane_attrs, rec.get("attrs", {}))
+    except (TypeError, KeyError, ValueError, AttributeError) as exc:
+        raise LaneFormatError(path, line, f"bad frame record: {exc}") from exc
+
+
+def write_index(path: str | os.PathLike[str], header: IndexHeader, frames: Iterable[Frame]) -> int:
+    """Write an index file atomically (temp file, then rename) and return the number of frames written."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    count = 0
+    with open(tmp, "w", encoding="utf-8") as fh:
+        fh.write(json.dumps(header.to_record(), separators=(",", ":")) + "\n")
+        for frame in frames:
+            fh.write(json.dumps(frame_to_record(frame), separators=(",", ":"), allow_nan=False) + "\n")
+            count += 1
+    os.replace(tmp, path)
+    return count
+
+
+def _parse_header(text: str, path: str) -> IndexHeader:
+    try:
+        rec = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise LaneFormatError(path, 1, f"header is not valid JSON: {exc.msg}") from exc
+    if not isinstance(rec, dict) or "lanebench_index" not in rec:
+        raise LaneFormatError(path, 1, "not a lanebench index (line 1 lacks the 'lanebench_index' header)")
+    version = rec["lanebench_index"]
+    if version != SCHEMA_VERSION:
+        raise LaneFormatError(path, 1, f"index schema version {version!r} is not supported "
+                                       f"(this lanebench reads version {SCHEMA_VERSION})")
+    try:
+        return IndexHeader(rec["dataset"], rec.get("split"), str(rec["converter_version"]),
+                           rec.get("source_root"), version)
+    except KeyError as exc:
+        raise LaneFormatError(path, 1, f"header lacks key {exc.args[0]!r}") from exc
+
+
+def read_header(path: str | os.PathLike[str]) -> IndexHeader:
+    """Read only the header of an index file."""
+    with open(path, encoding="utf-8") as fh:
+        first = fh.readline()
+    if not first.strip():
+        raise LaneFormatError(str(path), 1, "empty file: an index starts with a header line")
+    return _parse_header(first, str(path))
+
+
+def iter_index(path: str | os.PathLike[str]) -> Iterator[Frame]:
+    """Stream the frames of an index file (the header is checked, then skipped)."""
+    spath = str(path)
+    with open(path, encoding="utf-8") as fh:
+        first = fh.readline()
+        if not first.strip():
+            raise LaneFormatError(spath, 1, "empty file: an index starts with a header line")
+        _parse_header(first, spath)
+        for lineno, text in enumerate(fh, start=2):
+            if not text.strip():
+                continue
+            try:
+                rec = json.loads(text)
+            except json.JSONDecodeError as exc:
+                raise LaneFormatError(spath, lineno, f"invalid JSON: {exc.msg} at column {exc.colno}") from exc
+            yield frame_from_record(rec, path=spath, line=lineno)
+
+
+def read_index(path: str | os.PathLike[str]) -> tuple[IndexHeader, list[Frame]]:
+    """Read a whole index file: its header and all frames."""
+    return read_header(path), list(iter_index(path))

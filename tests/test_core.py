@@ -1,0 +1,109 @@
+"""Frame validation, the annotation index and the error type."""
+
+from __future__ import annotations
+
+import json
+import pickle
+
+import numpy as np
+import pytest
+
+from lanebench.errors import LaneFormatError, SkipLog, handle
+from lanebench.frame import Frame
+from lanebench.index import IndexHeader, iter_index, read_header, read_index, write_index
+from lanebench.stats import summarize
+
+
+def _frame() -> Frame:
+    return Frame("a/b.jpg", (590, 1640), [[(0.1, 590), (-14.426, 580)], []],
+                 lane_attrs=[{"slot": 1}, {"slot": 2}], attrs={"split": "test", "category": "normal"})
+
+
+def test_frame_is_frozen_and_read_only():
+    f = _frame()
+    with pytest.raises(AttributeError):
+        f.image_path = "x"  # type: ignore[misc]
+    with pytest.raises(ValueError, match="read-only"):
+        f.lanes[0][0, 0] = 3.0
+    with pytest.raises(TypeError):
+        f.attrs["split"] = "train"  # type: ignore[index]
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"lanes": [[(1, 2, 3)]]}, r"lane 0: expected an array of shape \(N, 2\)"),
+        ({"lanes": [[(np.nan, 2)]]}, "finite"),
+        ({"lanes": [[(np.inf, 2)]]}, "finite"),
+        ({"image_size": (590,)}, "image_size"),
+        ({"image_size": (590.0, 1640)}, "image_size"),
+        ({"image_path": "/abs.jpg"}, "relative"),
+        ({"lanes": [[(1, 2)]], "lane_attrs": [{}, {}]}, "lane_attrs has 2 entries but there are 1 lanes"),
+    ],
+)
+def test_frame_rejects_bad_input(kwargs, match):
+    args = {"image_path": "a.jpg", "image_size": (2, 2), "lanes": [], "lane_attrs": None, "attrs": {}}
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=match):
+        Frame(**args)
+
+
+def test_index_round_trip_is_exact(tmp_path):
+    frames = [_frame(), Frame.empty("c.jpg", (720, 1280)),
+              Frame("d.jpg", (720, 1280), [[(0.1 + 0.2, 1 / 3)]], attrs={"h_samples": [240, 250]})]
+    path = tmp_path / "idx.jsonl"
+    header = IndexHeader("culane", "test", "1", "/data")
+    assert write_index(path, header, frames) == 3
+    got_header, got = read_index(path)
+    assert got_header == header
+    assert got == frames
+    assert got[2].lanes[0][0, 0] == 0.1 + 0.2  # shortest repr round-trips the bits
+
+
+def test_index_errors_name_file_and_line(tmp_path):
+    path = tmp_path / "bad.jsonl"
+    write_index(path, IndexHeader("tusimple", None, "1", None), [_frame()])
+    with open(path, "a") as fh:
+        fh.write('{"image": "x.jpg", "size": [1, 1], "lanes": [{"points": [[1, 2, 3]]}]}\n')
+        fh.write('{"image": \n')
+    with pytest.raises(LaneFormatError, match=r"bad\.jsonl:3: bad frame record") as info:
+        list(iter_index(path))
+    assert info.value.line == 3
+    lines = path.read_text().splitlines()
+    path.write_text("\n".join(lines[:2] + lines[3:]) + "\n")
+    with pytest.raises(LaneFormatError, match=r"bad\.jsonl:3: invalid JSON"):
+        list(iter_index(path))
+
+
+def test_index_rejects_other_files_and_versions(tmp_path):
+    path = tmp_path / "x.jsonl"
+    path.write_text('{"image": "a.jpg"}\n')
+    with pytest.raises(LaneFormatError, match="not a lanebench index"):
+        read_header(path)
+    path.write_text(json.dumps({"lanebench_index": 99, "dataset": "culane", "converter_version": "1"}) + "\n")
+    with pytest.raises(LaneFormatError, match="schema version 99"):
+        read_header(path)
+
+
+def test_error_pickles_with_fields():
+    err = pickle.loads(pickle.dumps(LaneFormatError("f.txt", 7, "odd coordinate count")))
+    assert (err.path, err.line, err.reason, str(err)) == ("f.txt", 7, "odd coordinate count",
+                                                          "f.txt:7: odd coordinate count")
+
+
+def test_skip_log_and_handle():
+    log = SkipLog()
+    handle(LaneFormatError("a", 1, "r1"), "skip", log)
+    handle(LaneFormatError("a", 2, "r1"), "skip", log)
+    assert log.summary() == "skipped 2 frame(s): 2 x r1"
+    with pytest.raises(LaneFormatError):
+        handle(LaneFormatError("a", 3, "r2"), "raise", log)
+
+
+def test_summary_counts():
+    s = summarize([_frame(), Frame.empty("c.jpg", (720, 1280), split="test")])
+    assert s.frames == 2
+    assert dict(s.lanes_per_frame) == {2: 1, 0: 1}
+    assert s.empty_lanes == 1
+    assert dict(s.splits) == {"test": 2}
+    assert "frames:            2" in s.format()
