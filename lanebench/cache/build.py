@@ -1,0 +1,475 @@
+"""Build a training cache from an annotation index: one task per shard, run in parallel through joblib.
+
+The build is generic over a *sample function* ``sample_fn(frame, image) -> {name: ndarray}`` (for LaneAF:
+:func:`lanebench.cache.laneaf.laneaf_sample_fn`), which must return the same names, dtypes and shapes for every
+frame.  A shard is a slice of ``shard_size`` consecutive frames; its task reads the images, calls the sample
+function, stacks the results and writes one ``.npy`` file per name (see :mod:`lanebench.cache.shards`).
+
+Parallelism is a joblib backend switch: ``loky`` (processes, the default), ``threading``, ``dask`` (a
+``distributed`` cluster) or ``ray``.  With ``dask`` and ``ray`` the workers write the shard files themselves, so
+``out_dir`` must be on a file system that every worker sees.
+
+Resume: the build writes ``manifest.json`` first (``complete: false``), every shard atomically, and the final
+manifest last.  A build started on a directory that holds an unfinished cache of the same config keeps every
+finished shard whose files still match their record and builds the rest; the directory then ends byte-identical
+to one built without interruption.  A directory built with another config is refused.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import re
+import sys
+import time
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lanebench.cache.manifest import (
+    MANIFEST_NAME,
+    ArraySpec,
+    CacheError,
+    Manifest,
+    ShardRecord,
+    canonical_json,
+    read_manifest,
+    shard_dirname,
+    shard_ranges,
+)
+from lanebench.cache.shards import (
+    TMP_SUFFIX,
+    atomic_write_bytes,
+    hash_file,
+    read_shard_record,
+    remove_stale_temps,
+    shard_record_ok,
+    write_shard,
+)
+from lanebench.errors import LaneFormatError
+from lanebench.frame import Frame
+from lanebench.index import frame_from_record, frame_to_record, iter_index, read_header
+
+__all__ = ["BACKENDS", "BackendError", "BuildReport", "SampleFn", "build_cache", "load_image"]
+
+#: A per-frame sample function: ``(frame, image) -> {name: array}`` with fixed names, dtypes and shapes.
+SampleFn = Callable[[Frame, np.ndarray], Mapping[str, np.ndarray]]
+
+#: joblib backends a build can run on.
+BACKENDS: tuple[str, ...] = ("loky", "threading", "dask", "ray")
+
+_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+_LOCK_NAME = ".lock"
+
+
+class BackendError(RuntimeError):
+    """A parallel backend that cannot be used: its package is not installed or its cluster cannot be reached."""
+
+
+@dataclass(frozen=True)
+class BuildReport:
+    """What a build did: shards built now and shards kept from an earlier, interrupted build."""
+
+    out_dir: str
+    num_frames: int
+    num_shards: int
+    shards_built: int
+    shards_reused: int
+    frames_built: int
+    seconds: float
+
+    @property
+    def frames_per_second(self) -> float:
+        """Frames built per second of wall time (reused shards not counted)."""
+        return self.frames_built / self.seconds if self.seconds > 0 else float("nan")
+
+    def format(self) -> str:
+        """One line for the CLI."""
+        kept = f", kept {self.shards_reused} finished shard(s)" if self.shards_reused else ""
+        return (f"cache {self.out_dir}: {self.num_frames} frames in {self.num_shards} shard(s); built "
+                f"{self.shards_built} shard(s) ({self.frames_built} frames) in {self.seconds:.1f} s "
+                f"({self.frames_per_second:.1f} frames/s){kept}")
+
+
+# --------------------------------------------------------------------------------------------------------------
+# per-shard work (runs in the workers)
+
+
+def load_image(root: str | os.PathLike[str], frame: Frame, *, where: str = "") -> np.ndarray:
+    """Read ``root / frame.image_path`` with ``cv2.imread`` (uint8 H x W x 3, BGR) and check its size.
+
+    A missing or undecodable image, or one whose size differs from ``frame.image_size``, raises
+    :class:`LaneFormatError` naming the image file (``where`` says which index entry needs it).
+    """
+    import cv2
+
+    path = Path(root) / frame.image_path
+    suffix = f" (needed by {where})" if where else ""
+    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if img is None:
+        reason = "image file not found" if not path.is_file() else "cv2 cannot decode this image"
+        raise LaneFormatError(str(path), None, reason + suffix)
+    if img.shape[:2] != tuple(frame.image_size):
+        raise LaneFormatError(str(path), None, f"image is {img.shape[0]}x{img.shape[1]} (HxW) but the index says "
+                                               f"{frame.image_size[0]}x{frame.image_size[1]}{suffix}")
+    return img
+
+
+def _check_sample(sample: Any, frame: Frame, float16: bool) -> dict[str, np.ndarray]:
+    if not isinstance(sample, Mapping) or not sample:
+        raise ValueError(f"sample function returned {type(sample).__name__} for {frame.image_path!r}; "
+                         "expected a non-empty dict of numpy arrays")
+    out = {}
+    for name, arr in sample.items():
+        if not isinstance(name, str) or not _NAME.match(name):
+            raise ValueError(f"sample array name {name!r} for {frame.image_path!r} is not an identifier")
+        if not isinstance(arr, np.ndarray) or arr.dtype.kind not in "biuf":
+            raise ValueError(f"sample array {name!r} for {frame.image_path!r} must be a numeric numpy array, got "
+                             f"{getattr(arr, 'dtype', type(arr).__name__)}")
+        if float16 and arr.dtype.kind == "f" and arr.dtype != np.float16:
+            with np.errstate(over="ignore"):
+                half = arr.astype(np.float16)
+            if not np.isfinite(half).all() and np.isfinite(arr).all():
+                raise ValueError(f"sample array {name!r} for {frame.image_path!r} overflows float16")
+            arr = half
+        out[name] = arr
+    return out
+
+
+@dataclass(frozen=True)
+class _ShardTask:
+    index: int
+    start: int
+    records: tuple[dict[str, Any], ...]  # index records (Frame objects do not pickle: mappingproxy attrs)
+    index_path: str
+    root: str
+    out_dir: str
+    sample_fn: SampleFn
+    float16: bool
+    config_sha256: str
+    fsync: bool
+
+
+def _build_shard(task: _ShardTask) -> ShardRecord:
+    arrays: dict[str, np.ndarray] = {}
+    first = ""
+    for j, rec in enumerate(task.records):
+        frame = frame_from_record(rec, path=task.index_path)
+        where = f"frame {task.start + j} of {task.index_path}"
+        sample = _check_sample(task.sample_fn(frame, load_image(task.root, frame, where=where)), frame,
+                               task.float16)
+        if j == 0:
+            first = frame.image_path
+            arrays = {k: np.empty((len(task.records), *a.shape), a.dtype) for k, a in sample.items()}
+        else:
+            got = {k: ArraySpec.of(a) for k, a in sample.items()}
+            want = {k: ArraySpec.of(a, per_frame=True) for k, a in arrays.items()}
+            if got != want:
+                raise ValueError(f"sample function returned {_specs(got)} for {frame.image_path!r} but "
+                                 f"{_specs(want)} for {first!r}: every frame must give the same names, dtypes "
+                                 "and shapes")
+        for k, a in sample.items():
+            arrays[k][j] = a
+    return write_shard(Path(task.out_dir), task.index, task.start, arrays, config_sha256=task.config_sha256,
+                       fsync=task.fsync)
+
+
+def _specs(specs: Mapping[str, ArraySpec]) -> str:
+    return "{" + ", ".join(f"{k}: {s.dtype}{list(s.shape)}" for k, s in sorted(specs.items())) + "}"
+
+
+# --------------------------------------------------------------------------------------------------------------
+# backends
+
+
+@contextlib.contextmanager
+def _backend(backend: str, workers: int | None, scheduler: str | None) -> Iterator[int]:
+    """Enter a joblib backend; yield the ``n_jobs`` to use."""
+    import joblib
+
+    if backend in ("loky", "threading"):
+        n = workers or 1
+        with joblib.parallel_config(backend=backend, n_jobs=n):
+            yield n
+    elif backend == "dask":
+        with _dask_client(workers, scheduler), joblib.parallel_config(backend="dask", n_jobs=-1):
+            yield -1
+    elif backend == "ray":
+        with _ray_cluster(workers, scheduler), joblib.parallel_config(backend="ray", n_jobs=-1):
+            yield -1
+    else:
+        raise ValueError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
+
+
+@contextlib.contextmanager
+def _dask_client(workers: int | None, scheduler: str | None) -> Iterator[None]:
+    try:
+        import distributed
+    except ImportError as exc:
+        raise BackendError("backend 'dask' needs the 'dask' and 'distributed' packages "
+                           "(pip install 'dask[distributed]')") from exc
+    address = scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS")
+    if address is None:
+        try:  # a client the caller already made in this process
+            distributed.get_client()
+        except ValueError:
+            pass
+        else:
+            yield
+            return
+    try:
+        if address is None:
+            client = distributed.Client(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                                        processes=True, dashboard_address=None)
+        else:
+            client = distributed.Client(address, timeout="10s")
+    except (OSError, TimeoutError) as exc:
+        raise BackendError(f"cannot reach the Dask scheduler at {address}: {exc}") from exc
+    try:
+        yield
+    finally:
+        client.close()
+
+
+@contextlib.contextmanager
+def _ray_cluster(workers: int | None, scheduler: str | None) -> Iterator[None]:
+    try:
+        import ray
+        from ray.util.joblib import register_ray
+    except ImportError as exc:
+        raise BackendError("backend 'ray' needs the 'ray' package (pip install 'ray[default]')") from exc
+    register_ray()
+    if ray.is_initialized():
+        yield
+        return
+    address = scheduler or os.environ.get("RAY_ADDRESS")
+    try:
+        if address is None:
+            ray.init(num_cpus=workers or None, include_dashboard=False)
+        else:
+            ray.init(address=address)
+    except (ConnectionError, RuntimeError, ValueError) as exc:
+        raise BackendError(f"cannot connect to the Ray cluster at {address or 'a new local cluster'}: "
+                           f"{exc}") from exc
+    try:
+        yield
+    finally:
+        ray.shutdown()
+
+
+# --------------------------------------------------------------------------------------------------------------
+# the build
+
+
+def _flatten(d: Any, prefix: str = "") -> dict[str, Any]:
+    if isinstance(d, Mapping):
+        out: dict[str, Any] = {}
+        for k, v in d.items():
+            out.update(_flatten(v, f"{prefix}{k}."))
+        return out or {prefix[:-1]: {}}
+    return {prefix[:-1]: d}
+
+
+def _config_difference(old: Mapping[str, Any], new: Mapping[str, Any]) -> str:
+    a, b = _flatten(old), _flatten(new)
+    diffs = [f"{k}: cache has {a.get(k, '<absent>')!r}, this build has {b.get(k, '<absent>')!r}"
+             for k in sorted(set(a) | set(b)) if a.get(k, "<absent>") != b.get(k, "<absent>")]
+    shown = "; ".join(diffs[:5]) + (f"; and {len(diffs) - 5} more" if len(diffs) > 5 else "")
+    return shown
+
+
+@contextlib.contextmanager
+def _locked(out: Path) -> Iterator[None]:
+    path = out / _LOCK_NAME
+    with open(path, "a+b") as fh:
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - Windows: no advisory lock
+            fcntl = None
+        if fcntl is not None:
+            try:
+                fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError as exc:
+                raise CacheError(str(out), None, "another build is writing this cache right now "
+                                                 f"(it holds {_LOCK_NAME})") from exc
+        try:
+            yield
+        finally:
+            path.unlink(missing_ok=True)
+
+
+def _open_dir(out: Path, fresh: Manifest) -> Manifest | None:
+    """Check ``out`` can take this build; return the manifest already there (None for a new cache)."""
+    man_path = out / MANIFEST_NAME
+    if man_path.exists():
+        old = read_manifest(out)
+        if old.config != fresh.config:
+            raise CacheError(str(man_path), None, "this cache was built with another config and cannot be resumed "
+                             f"with this one ({_config_difference(old.config, fresh.config)}); use another --out "
+                             "or delete the directory")
+        if old.frames != fresh.frames or old.shard_size != fresh.shard_size:
+            raise CacheError(str(man_path), None, "this cache holds another frame list; use another --out or "
+                             "delete the directory")
+        return old
+    others = [p.name for p in out.iterdir() if p.name != _LOCK_NAME and not p.name.endswith(TMP_SUFFIX)]
+    if others:
+        raise CacheError(str(out), None, f"directory is not empty and holds no {MANIFEST_NAME} (found "
+                         f"{', '.join(sorted(others)[:3])}{', ...' if len(others) > 3 else ''}); refusing to "
+                         "write a cache into it")
+    return None
+
+
+def build_cache(
+    index_path: str | os.PathLike[str],
+    out_dir: str | os.PathLike[str],
+    sample_fn: SampleFn,
+    *,
+    sample_config: Mapping[str, Any],
+    root: str | os.PathLike[str] | None = None,
+    shard_size: int = 256,
+    float16: bool = False,
+    workers: int | None = None,
+    backend: str = "loky",
+    scheduler: str | None = None,
+    progress: bool = True,
+    fsync: bool = True,
+) -> BuildReport:
+    """Build (or resume building) a sharded, memory-mappable cache of ``sample_fn`` over an index.
+
+    Parameters
+    ----------
+    index_path:
+        Annotation index (``.jsonl``) whose frames are cached, in index order.
+    out_dir:
+        Cache directory: new, empty, or holding an unfinished build of the same config (which is resumed).
+    sample_fn:
+        ``(frame, image) -> {name: ndarray}``; ``image`` is ``cv2.imread``'s uint8 H x W x 3 BGR array.  The
+        same names, dtypes and shapes for every frame.  Must be picklable for process backends.
+    sample_config:
+        JSON-serialisable description of ``sample_fn`` and its settings (e.g. the geometry); part of the
+        cache's config, so that a cache made with other settings is never resumed.
+    root:
+        Dataset root the images are read from (default: the index header's ``source_root``).
+    shard_size:
+        Frames per shard.
+    float16:
+        Store floating-point arrays as float16 (integer arrays are kept as they are).
+    workers:
+        Parallel tasks: processes for ``loky``, threads for ``threading`` (default 1); for ``dask``/``ray`` the
+        size of the local cluster started when no cluster address is given (default: all cores).
+    backend:
+        One of :data:`BACKENDS`.
+    scheduler:
+        Address of a Dask scheduler or Ray cluster (default: ``$DASK_SCHEDULER_ADDRESS`` / ``$RAY_ADDRESS``;
+        without one a local cluster is started).
+    progress:
+        Show a tqdm progress bar on stderr.
+    fsync:
+        ``fsync`` every file before renaming it into place (durable across power loss).
+
+    Returns
+    -------
+    BuildReport
+
+    Raises
+    ------
+    CacheError
+        ``out_dir`` holds a cache of another config, or is a non-empty directory that is not a cache.
+    LaneFormatError
+        A malformed index, a missing or unreadable image (the message names the file).
+    BackendError
+        The backend's package is not installed or its cluster cannot be reached.
+    """
+    from tqdm import tqdm
+
+    from lanebench import __version__
+
+    t0 = time.perf_counter()
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
+    if workers is not None and workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    index_path = str(index_path)
+    header = read_header(index_path)
+    if root is None:
+        if not header.source_root:
+            raise LaneFormatError(index_path, 1, "the index header has no source_root; give the dataset root")
+        root = header.source_root
+    frames = tuple(f.image_path for f in iter_index(index_path))  # pass 1: validates every record up front
+    if not frames:
+        raise LaneFormatError(index_path, None, "the index holds no frames: nothing to cache")
+    config = {
+        "lanebench_version": __version__,
+        "sample": dict(sample_config),
+        "float16": bool(float16),
+        "shard_size": int(shard_size),
+        "index": {"sha256": hash_file(Path(index_path))[1], "frames": len(frames), "dataset": header.dataset,
+                  "split": header.split, "converter_version": header.converter_version},
+    }
+    try:  # the JSON form (sorted keys, lists for tuples) is what a resumed build compares against
+        config = json.loads(canonical_json(config))
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"sample_config must be JSON-serialisable: {exc}") from exc
+    fresh = Manifest(config, frames, int(shard_size))
+    cfg_sha = fresh.config_sha256
+    ranges = shard_ranges(len(frames), int(shard_size))
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+
+    with _locked(out):
+        old = _open_dir(out, fresh)
+        if old is not None and old.complete:
+            return BuildReport(str(out), len(frames), len(ranges), 0, len(ranges), 0,
+                               time.perf_counter() - t0)
+        remove_stale_temps(out)
+        if old is None:
+            atomic_write_bytes(out / MANIFEST_NAME, fresh.to_bytes(), fsync=fsync)
+        records: dict[int, ShardRecord] = {}
+        for k, (start, stop) in enumerate(ranges):
+            rec = read_shard_record(out, k)
+            if (rec is not None and rec.config_sha256 == cfg_sha and (rec.start, rec.stop) == (start, stop)
+                    and not shard_record_ok(out, rec)):
+                records[k] = rec
+        reused = len(records)
+        todo_frames = sum(stop - start for k, (start, stop) in enumerate(ranges) if k not in records)
+
+        def tasks() -> Iterator[Any]:  # pass 2: stream the index, one task per unfinished shard
+            from joblib import delayed
+
+            buf: list[dict[str, Any]] = []
+            k = 0
+            for frame in iter_index(index_path):
+                buf.append(frame_to_record(frame))
+                if len(buf) == ranges[k][1] - ranges[k][0]:
+                    if k not in records:
+                        yield delayed(_build_shard)(_ShardTask(k, ranges[k][0], tuple(buf), index_path, str(root),
+                                                               str(out), sample_fn, bool(float16), cfg_sha,
+                                                               fsync))
+                    buf = []
+                    k += 1
+
+        if todo_frames:
+            from joblib import Parallel
+
+            with _backend(backend, workers, scheduler) as n_jobs, \
+                    tqdm(total=len(frames), initial=len(frames) - todo_frames, unit="frame", desc="cache build",
+                         disable=not progress, file=sys.stderr) as bar:
+                for rec in Parallel(n_jobs=n_jobs, return_as="generator_unordered")(tasks()):
+                    records[rec.index] = rec
+                    bar.update(rec.num_frames)
+
+        ordered = tuple(records[k] for k in range(len(ranges)))
+        arrays = dict(ordered[0].arrays)
+        for rec in ordered[1:]:
+            if dict(rec.arrays) != arrays:
+                raise CacheError(str(out / shard_dirname(rec.index)), None,
+                                 f"shard holds {_specs(rec.arrays)} but shard 0 holds {_specs(arrays)}: the sample "
+                                 "function must give the same names, dtypes and shapes for every frame")
+        final = Manifest(config, frames, int(shard_size), True, ordered, arrays)
+        atomic_write_bytes(out / MANIFEST_NAME, final.to_bytes(), fsync=fsync)
+    built = len(ranges) - reused
+    return BuildReport(str(out), len(frames), len(ranges), built, reused, todo_frames, time.perf_counter() - t0)

@@ -1,0 +1,192 @@
+"""Shard files on disk: atomic writes, hashing, and memory-mapped reading.
+
+Every file of a cache is written to a temporary name in its final folder and renamed into place with
+:func:`os.replace`, so a reader (or a build that resumes after a crash) only ever sees complete files.  A shard is
+finished when its record (``shard.json``) exists: it is written after all of the shard's arrays.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import uuid
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+from lanebench.cache.manifest import SHARD_RECORD_NAME, ArraySpec, CacheError, FileRecord, ShardRecord, shard_dirname
+
+__all__ = ["TMP_SUFFIX", "atomic_write", "atomic_write_bytes", "hash_file", "open_shard_arrays", "read_shard_record",
+           "remove_stale_temps", "shard_record_ok", "write_shard"]
+
+#: Temporary files end with this; a build removes leftovers of an interrupted run before it starts.
+TMP_SUFFIX = ".tmp"
+_CHUNK = 1 << 22
+
+
+class _HashingWriter:
+    """File-like object that hashes and counts what passes through it."""
+
+    def __init__(self, fh: IO[bytes]) -> None:
+        self._fh = fh
+        self.hash = hashlib.sha256()
+        self.nbytes = 0
+
+    def write(self, data: bytes | memoryview) -> int:
+        self.hash.update(data)
+        self.nbytes += len(data)
+        return self._fh.write(data)
+
+    def flush(self) -> None:
+        self._fh.flush()
+
+
+def atomic_write(path: Path, write: Callable[[IO[bytes]], None], *, fsync: bool = True) -> tuple[int, str]:
+    """Write ``path`` through a temporary file in the same folder, then rename it into place.
+
+    ``write(fh)`` receives a binary file object.  Returns ``(nbytes, sha256 hex)`` of what was written.  On any
+    exception the temporary file is removed and ``path`` is left as it was.
+    """
+    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:12]}{TMP_SUFFIX}")
+    try:
+        with open(tmp, "wb") as fh:
+            hw = _HashingWriter(fh)
+            write(hw)  # type: ignore[arg-type]
+            fh.flush()
+            if fsync:
+                os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return hw.nbytes, hw.hash.hexdigest()
+
+
+def atomic_write_bytes(path: Path, data: bytes, *, fsync: bool = True) -> tuple[int, str]:
+    """:func:`atomic_write` of a bytes object."""
+    return atomic_write(path, lambda fh: fh.write(data), fsync=fsync)
+
+
+def remove_stale_temps(cache_dir: Path) -> int:
+    """Remove temporary files left by an interrupted build (in ``DIR`` and ``DIR/shards/*``); return how many."""
+    n = 0
+    folders = [cache_dir]
+    shards = cache_dir / "shards"
+    if shards.is_dir():
+        folders += [p for p in shards.iterdir() if p.is_dir()]
+    for folder in folders:
+        for p in folder.glob(f".*{TMP_SUFFIX}"):
+            p.unlink(missing_ok=True)
+            n += 1
+    return n
+
+
+def hash_file(path: Path) -> tuple[int, str]:
+    """``(nbytes, sha256 hex)`` of a file, read in 4 MiB chunks."""
+    h = hashlib.sha256()
+    n = 0
+    with open(path, "rb") as fh:
+        while chunk := fh.read(_CHUNK):
+            h.update(chunk)
+            n += len(chunk)
+    return n, h.hexdigest()
+
+
+def _kill_hook_armed(shard_index: int) -> bool:
+    # Test hook for the resume test: LANEBENCH_CACHE_TEST_KILL_SHARD=k makes the process that writes shard k
+    # SIGKILL itself halfway through (one array renamed into place, the next one only in its temporary file).
+    value = os.environ.get("LANEBENCH_CACHE_TEST_KILL_SHARD")
+    return value is not None and value.strip() == str(shard_index)
+
+
+def _die_hard() -> None:
+    import signal
+
+    os.kill(os.getpid(), signal.SIGKILL)
+
+
+def write_shard(cache_dir: Path, index: int, start: int, arrays: Mapping[str, np.ndarray], *,
+                config_sha256: str, fsync: bool = True) -> ShardRecord:
+    """Write the arrays of shard ``index`` (frames ``start ...``), then its record; return the record.
+
+    Each array is written as ``DIR/shards/NNNNN/<name>.npy`` (``np.save``, no pickles) through a temporary file;
+    the record ``shard.json`` is written last, so a shard without a record is unfinished.
+    """
+    folder = cache_dir / shard_dirname(index)
+    folder.mkdir(parents=True, exist_ok=True)
+    lengths = {len(a) for a in arrays.values()}
+    if len(lengths) != 1:
+        raise ValueError(f"shard {index}: arrays have different frame counts {sorted(lengths)}")
+    (count,) = lengths
+    files: dict[str, FileRecord] = {}
+    kill = _kill_hook_armed(index)
+    for j, name in enumerate(sorted(arrays)):
+        arr = np.ascontiguousarray(arrays[name])
+        target = folder / f"{name}.npy"
+        if kill and j == 1:
+            tmp = target.with_name(f".{target.name}.killed{TMP_SUFFIX}")
+            with open(tmp, "wb") as fh:
+                np.save(fh, arr[: max(1, count // 2)], allow_pickle=False)
+            _die_hard()
+        nbytes, digest = atomic_write(target, lambda fh, a=arr: np.save(fh, a, allow_pickle=False), fsync=fsync)
+        files[name] = FileRecord(target.name, nbytes, digest)
+    record = ShardRecord(index, start, start + count, config_sha256, files,
+                         {k: ArraySpec.of(v, per_frame=True) for k, v in arrays.items()})
+    atomic_write_bytes(folder / SHARD_RECORD_NAME, _record_bytes(record), fsync=fsync)
+    return record
+
+
+def _record_bytes(record: ShardRecord) -> bytes:
+    return (json.dumps(record.to_dict(), indent=1) + "\n").encode("utf-8")
+
+
+def read_shard_record(cache_dir: Path, index: int) -> ShardRecord | None:
+    """The record of shard ``index`` if the shard was finished, else ``None`` (no record, or an unreadable one)."""
+    path = cache_dir / shard_dirname(index) / SHARD_RECORD_NAME
+    try:
+        data: Any = json.loads(path.read_text(encoding="utf-8"))
+        return ShardRecord.from_dict(data, path=str(path))
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError, CacheError):
+        return None
+
+
+def shard_record_ok(cache_dir: Path, record: ShardRecord) -> list[str]:
+    """Re-hash the files of a shard; return the problems found (empty when every file matches its record)."""
+    problems = []
+    folder = cache_dir / record.dirname
+    for name in sorted(record.files):
+        frec = record.files[name]
+        path = folder / frec.file
+        if not path.is_file():
+            problems.append(f"{frec.file}: missing")
+            continue
+        nbytes, digest = hash_file(path)
+        if nbytes != frec.nbytes:
+            problems.append(f"{frec.file}: {nbytes} bytes, the record says {frec.nbytes}")
+        elif digest != frec.sha256:
+            problems.append(f"{frec.file}: sha256 mismatch (file {digest[:12]}..., record {frec.sha256[:12]}...)")
+    return problems
+
+
+def open_shard_arrays(cache_dir: Path, record: ShardRecord) -> dict[str, np.ndarray]:
+    """Memory-map the arrays of one shard read-only (``np.load(mmap_mode="r")``) and check their specs."""
+    out = {}
+    folder = cache_dir / record.dirname
+    for name in sorted(record.files):
+        path = folder / record.files[name].file
+        try:
+            arr = np.load(path, mmap_mode="r", allow_pickle=False)
+        except FileNotFoundError as exc:
+            raise CacheError(str(path), None, "shard file is missing (run 'lanebench cache verify')") from exc
+        except (ValueError, OSError) as exc:
+            raise CacheError(str(path), None, f"cannot read shard file: {exc}") from exc
+        spec = record.arrays[name]
+        got = ArraySpec.of(arr, per_frame=True)
+        if got != spec or len(arr) != record.num_frames:
+            raise CacheError(str(path), None, f"holds {arr.dtype.str} {arr.shape}, the manifest says {spec.dtype} "
+                                              f"({record.num_frames}, {', '.join(map(str, spec.shape))})")
+        out[name] = arr
+    return out
