@@ -167,11 +167,6 @@ def parse_lines_txt(text: str, *, path: str = "<text>") -> list[np.ndarray]:
     return [_parse_lane_line(row, path=path, line=i) for i, row in enumerate(rows, start=1)]
 
 
-def _format_number(value: float) -> str:
-    s = repr(value)  # shortest text that parses back to the same double
-    return s[:-2] if s.endswith(".0") else s
-
-
 def format_lane(lane: np.ndarray) -> str:
     """One ``.lines.txt`` line for a lane, without the newline: ``x y x y ... `` with the trailing space.
 
@@ -186,7 +181,9 @@ def format_lane(lane: np.ndarray) -> str:
     values = np.asarray(lane, dtype=np.float64).reshape(-1).tolist()
     if not values:
         return ""
-    return " ".join(map(_format_number, values)) + " "
+    # every token is followed by a space, and repr writes an integral float as '590.0' (large ones as '1e+16'),
+    # so ".0 " only ever ends an integral token
+    return (" ".join(map(repr, values)) + " ").replace(".0 ", " ")
 
 
 def format_lines_txt(lanes: Iterable[np.ndarray]) -> str:

@@ -283,18 +283,21 @@ def test_real_labels_round_trip_native_frame_index_native(shared_fixtures, tmp_p
     lst = _write(tmp_path / "all.txt", "".join(f"/{r}\n" for r in rows))
     frames = list(culane.read_dataset(root, list_path=lst))
     assert [f.image_path for f in frames] == rows and all(f.image_size == (590, 1640) for f in frames)
+    # the pytorch-auto-drive label is not named .lines.txt: convert it through the pure record converter
+    keypoints = root / "pytorch-auto-drive_test_images/culane_test_keypoint.txt"
+    files.append(keypoints)
+    frames.append(culane.record_to_frame(culane.ListEntry("pytorch-auto-drive_test_images/culane_test.jpg"),
+                                         keypoints.read_text(), label_path=str(keypoints)))
     index = tmp_path / "culane.jsonl"
     write_index(index, IndexHeader(culane.DATASET, None, culane.VERSION, str(root)), frames)
     again = list(iter_index(index))
     assert again == frames
     out = tmp_path / "out"
-    assert culane.write_dataset(again, out) == len(files)
-    for src, row in zip(files, rows, strict=True):
-        written = (out / culane.label_path_for(row)).read_text()
+    assert culane.write_dataset(again, out) == 56
+    for src, frame in zip(files, again, strict=True):
+        written = (out / culane.label_path_for(frame.image_path)).read_text()
         assert _lanes_equal(culane.parse_lines_txt(written), culane.parse_lines_txt(src.read_text()))
         assert written == src.read_text()  # the real files even come back byte for byte
-    keypoints = (root / "pytorch-auto-drive_test_images/culane_test_keypoint.txt").read_text()
-    assert culane.format_lines_txt(culane.parse_lines_txt(keypoints)) == keypoints
 
 
 def test_real_train_rows_give_slots_and_exist_sums_match(shared_fixtures):
