@@ -1,0 +1,352 @@
+"""LaneAF label geometry: how an original image becomes the network input and the 1/8 output grid.
+
+The original LaneAF pipeline (sel118/LaneAF ``datasets/{culane,tusimple,llamas}.py``) does, for every dataset:
+
+1. crop ``crop_top`` rows at the top of the original image;
+2. optionally resize the cropped image to ``resize_to`` (CULane 1640 -> 1664 wide, LLAMAS 1276 -> 1280);
+3. scale by ``input_scale`` = 0.5: this is the **network input**;
+4. the network has output stride 4, so its outputs (and the training targets) are at 1/8 of step 2.
+
+Labels take the same path with ``INTER_NEAREST`` and are then resized by 1/4 (``INTER_NEAREST``) to the output
+grid.  Nearest-neighbour resizing only *selects* pixels, so the whole label path is an index selection: output
+pixel ``(i, j)`` holds original pixel ``(rows[i], cols[j])`` (:meth:`Geometry.label_index`).
+
+Coordinate convention of the maps below: the one of the original code and of ``cv2.INTER_NEAREST`` (an output
+pixel index times the scale factor gives the original pixel it came from; no half-pixel shift).  Spaces:
+``"original"`` (image pixels, the :class:`~lanebench.frame.Frame` convention), ``"input"`` (network input pixels)
+and ``"output"`` (network output / target pixels).
+
+>>> g = get_geometry("laneaf-culane")
+>>> g.input_size, g.output_size, g.samp_factor
+((288, 832), (72, 208), 8.0)
+>>> g.map_points([[820.0, 302.0]], "original", "output").round(4).tolist()
+[[104.0, 36.0]]
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from collections.abc import Mapping
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Any, Literal
+
+import cv2
+import numpy as np
+
+__all__ = ["GEOMETRIES", "Geometry", "LabelStyle", "Space", "get_geometry"]
+
+Space = Literal["original", "input", "output"]
+LabelStyle = Literal["culane", "tusimple", "llamas", "order"]
+_SPACES = ("original", "input", "output")
+_LABEL_STYLES = ("culane", "tusimple", "llamas", "order")
+_X_TRUNCATION = ("before_scale", "after_scale")
+
+
+def _cv_round(v: float) -> int:
+    # cv2.resize with fx/fy computes dsize with saturate_cast<int>, i.e. round half to even (cvRound).
+    return int(np.rint(v))
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """A declared LaneAF label geometry (see the module docstring for the pipeline).
+
+    Parameters
+    ----------
+    name:
+        Registry name (``laneaf-culane``, ...) or any name for a custom geometry.
+    image_size:
+        ``(H, W)`` of the original images.
+    crop_top:
+        Rows removed at the top of the original image.
+    resize_to:
+        ``(H, W)`` the cropped image is resized to before ``input_scale``; ``None`` for no resize.
+    input_scale:
+        Scale from the (resized) crop to the network input (0.5 in every LaneAF script).
+    output_stride:
+        Network output stride (4): targets are at ``input_scale / output_stride`` of the resized crop.
+    line_width:
+        Label line thickness in original pixels (CULane 16 from ``laneseg_label_w16``, TuSimple 15 =
+        ``SEG_WIDTH // 2``, LLAMAS 16).
+    label_style:
+        How lanes get their instance ids in :func:`lanebench.masks.instance_mask`: ``"tusimple"`` (slots by
+        slope), ``"culane"`` (slots from exist flags), ``"llamas"`` (``l1, l0, r0, r1``) or ``"order"`` (lanes
+        in frame order get ids 1, 2, ...).
+    x_truncation:
+        Where the original's output-to-image map (``coord_op_to_ip``) truncates x to an integer:
+        ``"before_scale"`` (CULane: ``int(8 x) * 1640 / 1664``) or ``"after_scale"`` (LLAMAS:
+        ``int(8 x * 1276 / 1280)``).  TuSimple has no resize, where both give the same numbers.
+
+    Examples
+    --------
+    >>> custom = Geometry("culane-w32", (590, 1640), 14, (576, 1664), line_width=32, label_style="culane")
+    >>> custom.output_size, custom.line_width
+    ((72, 208), 32)
+    >>> Geometry("bad", (590, 1640), 600, None)
+    Traceback (most recent call last):
+    ...
+    ValueError: Geometry 'bad': crop_top must be in [0, 590), got 600
+    """
+
+    name: str
+    image_size: tuple[int, int]
+    crop_top: int
+    resize_to: tuple[int, int] | None
+    input_scale: float = 0.5
+    output_stride: int = 4
+    line_width: int = 16
+    label_style: LabelStyle = "order"
+    x_truncation: Literal["before_scale", "after_scale"] = "before_scale"
+
+    def __post_init__(self) -> None:
+        who = f"Geometry {self.name!r}"
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError("Geometry: name must be a non-empty string")
+        object.__setattr__(self, "image_size", _size(self.image_size, f"{who}: image_size"))
+        h, _ = self.image_size
+        if not isinstance(self.crop_top, (int, np.integer)) or not 0 <= self.crop_top < h:
+            raise ValueError(f"{who}: crop_top must be in [0, {h}), got {self.crop_top!r}")
+        object.__setattr__(self, "crop_top", int(self.crop_top))
+        if self.resize_to is not None:
+            object.__setattr__(self, "resize_to", _size(self.resize_to, f"{who}: resize_to"))
+        if not (isinstance(self.input_scale, (int, float)) and 0 < self.input_scale <= 1):
+            raise ValueError(f"{who}: input_scale must be in (0, 1], got {self.input_scale!r}")
+        object.__setattr__(self, "input_scale", float(self.input_scale))
+        if not isinstance(self.output_stride, (int, np.integer)) or self.output_stride < 1:
+            raise ValueError(f"{who}: output_stride must be a positive integer, got {self.output_stride!r}")
+        if not isinstance(self.line_width, (int, np.integer)) or not 1 <= self.line_width <= 255:
+            raise ValueError(f"{who}: line_width must be an integer in [1, 255], got {self.line_width!r}")
+        if self.label_style not in _LABEL_STYLES:
+            raise ValueError(f"{who}: label_style must be one of {_LABEL_STYLES}, got {self.label_style!r}")
+        if self.x_truncation not in _X_TRUNCATION:
+            raise ValueError(f"{who}: x_truncation must be one of {_X_TRUNCATION}, got {self.x_truncation!r}")
+        if min(self.output_size) < 1:
+            raise ValueError(f"{who}: the output grid is empty ({self.output_size})")
+
+    # ----------------------------------------------------------------------------------------- sizes
+    @property
+    def cropped_size(self) -> tuple[int, int]:
+        """``(H, W)`` after the crop."""
+        return (self.image_size[0] - self.crop_top, self.image_size[1])
+
+    @property
+    def scaled_size(self) -> tuple[int, int]:
+        """``(H, W)`` after the optional resize (before ``input_scale``)."""
+        return self.resize_to if self.resize_to is not None else self.cropped_size
+
+    @property
+    def input_size(self) -> tuple[int, int]:
+        """``(H, W)`` of the network input (``cv2.resize(fx=fy=input_scale)`` rounding)."""
+        h, w = self.scaled_size
+        return (_cv_round(h * self.input_scale), _cv_round(w * self.input_scale))
+
+    @property
+    def output_size(self) -> tuple[int, int]:
+        """``(H, W)`` of the network output and of the targets."""
+        h, w = self.input_size
+        return (_cv_round(h / self.output_stride), _cv_round(w / self.output_stride))
+
+    @property
+    def samp_factor(self) -> float:
+        """Output pixel size in (resized) crop pixels: ``output_stride / input_scale`` (8.0 for LaneAF)."""
+        return self.output_stride / self.input_scale
+
+    # ------------------------------------------------------------------------------- coordinate maps
+    def _factors(self) -> tuple[float, float]:
+        """Original pixels per output pixel along x and y (continuous maps)."""
+        (hc, wc), (hs, ws) = self.cropped_size, self.scaled_size
+        return self.samp_factor * wc / ws, self.samp_factor * hc / hs
+
+    def map_points(self, points: Any, src: Space, dst: Space) -> np.ndarray:
+        """Map ``(x, y)`` points between the ``"original"``, ``"input"`` and ``"output"`` spaces.
+
+        Parameters
+        ----------
+        points:
+            Array-like of shape ``(N, 2)`` holding ``(x, y)``.
+        src, dst:
+            The spaces to map from and to.
+
+        Returns
+        -------
+        ndarray of shape (N, 2), float64
+
+        Examples
+        --------
+        >>> g = get_geometry("laneaf-tusimple")
+        >>> g.map_points([[640, 360]], "original", "input").tolist()
+        [[320.0, 172.0]]
+        >>> g.map_points([[80, 43]], "output", "original").tolist()
+        [[640.0, 360.0]]
+        """
+        for s in (src, dst):
+            if s not in _SPACES:
+                raise ValueError(f"unknown coordinate space {s!r}; use one of {_SPACES}")
+        pts = np.array(points, dtype=np.float64)
+        if pts.size == 0:
+            pts = pts.reshape(0, 2)
+        if pts.ndim != 2 or pts.shape[1] != 2:
+            raise ValueError(f"points must have shape (N, 2), got {pts.shape}")
+        fx, fy = self._factors()
+        per_space = {"original": 1.0, "input": 1.0 / self.output_stride, "output": 1.0}
+        # to original: output (x*fx, y*fy + crop); input is output * stride
+        x, y = pts[:, 0].copy(), pts[:, 1].copy()
+        if src != "original":
+            k = per_space[src]
+            x, y = x * k * fx, y * k * fy + self.crop_top
+        if dst != "original":
+            k = per_space[dst]
+            x, y = x / (k * fx), (y - self.crop_top) / (k * fy)
+        return np.stack([x, y], axis=1)
+
+    def output_to_original_laneaf(self, x: Any, y: Any) -> tuple[np.ndarray, np.ndarray]:
+        """The original's ``coord_op_to_ip``: output coordinates to original pixels, with its truncations.
+
+        CULane ``x = int(8 x) * 1640 / 1664``, LLAMAS ``x = int(8 x * 1276 / 1280)``, TuSimple ``x = int(8 x)``;
+        ``y = int(8 y + crop_top)`` (``int`` truncates toward zero).  The benchmark writers use this map.
+
+        >>> g = get_geometry("laneaf-culane")
+        >>> xs, ys = g.output_to_original_laneaf([10.5], [3])
+        >>> float(xs[0]), float(ys[0])
+        (82.78846153846153, 38.0)
+        """
+        x = np.asarray(x, dtype=np.float64)
+        y = np.asarray(y, dtype=np.float64)
+        (hc, wc), (hs, ws) = self.cropped_size, self.scaled_size
+        s = self.samp_factor
+        if wc == ws:
+            # TuSimple (`datasets/tusimple.py` coord_op_to_ip): x = int(scale * x)
+            xo = np.trunc(s * x)
+        elif self.x_truncation == "before_scale":
+            # CULane (`datasets/culane.py` coord_op_to_ip): x = int(scale * x); x = x * 1640. / 1664.
+            xo = np.trunc(s * x) * float(wc) / float(ws)
+        else:
+            # LLAMAS (`datasets/llamas.py` coord_op_to_ip): x = scale * x; x = int(x * 1276. / 1280.)
+            xo = np.trunc((s * x) * float(wc) / float(ws))
+        # every preset: y = int(scale * y + crop); a custom vertical resize is applied to the scaled value
+        ys = s * y if hc == hs else s * y * hc / hs
+        yo = np.trunc(ys + self.crop_top)
+        return xo, yo
+
+    # ------------------------------------------------------------------------------- label sampling
+    @functools.cached_property
+    def _index_maps(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        return _nearest_index_maps(self)
+
+    def label_index(self, stage: Literal["input", "output"] = "output") -> tuple[np.ndarray, np.ndarray]:
+        """Original-image ``(rows, cols)`` that the nearest-neighbour label path samples.
+
+        ``label[np.ix_(rows, cols)]`` equals cropping, resizing (``INTER_NEAREST``) and scaling a label image
+        exactly as the original ``__getitem__`` does, up to the network input (``stage="input"``) or the
+        output grid (``"output"``).  The arrays are read-only.
+
+        >>> rows, cols = get_geometry("laneaf-tusimple").label_index()
+        >>> rows[:3].tolist(), cols[:3].tolist()
+        ([16, 24, 32], [0, 8, 16])
+        """
+        if stage not in ("input", "output"):
+            raise ValueError(f"stage must be 'input' or 'output', got {stage!r}")
+        return self._index_maps[stage]
+
+    # ------------------------------------------------------------------------------- serialisation
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-serialisable description (for cache manifests).
+
+        >>> Geometry.from_dict(get_geometry("laneaf-llamas").to_dict()) == get_geometry("laneaf-llamas")
+        True
+        """
+        d = dataclasses.asdict(self)
+        d["image_size"] = list(self.image_size)
+        d["resize_to"] = None if self.resize_to is None else list(self.resize_to)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> Geometry:
+        """Inverse of :meth:`to_dict`."""
+        fields = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(d) - fields
+        if unknown:
+            raise ValueError(f"Geometry.from_dict: unknown keys {sorted(unknown)}")
+        kw = dict(d)
+        kw["image_size"] = tuple(kw["image_size"])
+        if kw.get("resize_to") is not None:
+            kw["resize_to"] = tuple(kw["resize_to"])
+        return cls(**kw)
+
+
+def _size(v: Any, what: str) -> tuple[int, int]:
+    t = tuple(v) if isinstance(v, (tuple, list)) else ()
+    if len(t) != 2 or not all(isinstance(x, (int, np.integer)) and not isinstance(x, bool) and x > 0 for x in t):
+        raise ValueError(f"{what} must be two positive integers (H, W), got {v!r}")
+    return (int(t[0]), int(t[1]))
+
+
+def _nearest_index_maps(g: Geometry) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Row and column indices selected by the original's chain of INTER_NEAREST resizes.
+
+    The chain is run by cv2 itself on index images, so the selection is cv2's (not a re-derived formula):
+    ``datasets/*.py`` ``__getitem__``: crop, ``cv2.resize(dsize, INTER_NEAREST)``, ``GroupRandomScale(0.5)``
+    (``cv2.resize(fx=fy=0.5, INTER_NEAREST)``), then ``cv2.resize(fx=fy=0.25, INTER_NEAREST)``.
+    """
+    (h, w), (hs, ws) = g.cropped_size, g.scaled_size
+    strip = 64  # the other axis of the index images; only its own axis matters for nearest sampling
+
+    def run(img: np.ndarray, axis: int) -> dict[str, np.ndarray]:
+        if g.resize_to is not None:
+            dsize = (ws, img.shape[0]) if axis == 1 else (img.shape[1], hs)
+            img = cv2.resize(img, dsize, interpolation=cv2.INTER_NEAREST)
+        s = g.input_scale
+        inp = cv2.resize(img, None, fx=s, fy=s, interpolation=cv2.INTER_NEAREST)
+        q = 1.0 / g.output_stride
+        out = cv2.resize(inp, None, fx=q, fy=q, interpolation=cv2.INTER_NEAREST)
+        take = (lambda a: a[0, :]) if axis == 1 else (lambda a: a[:, 0])
+        return {"input": take(inp), "output": take(out)}
+
+    cols = run(np.tile(np.arange(w, dtype=np.float32), (strip, 1)), axis=1)
+    rows = run(np.tile(np.arange(h, dtype=np.float32)[:, None], (1, strip)), axis=0)
+    maps = {}
+    for stage in ("input", "output"):
+        r = rows[stage].astype(np.intp) + g.crop_top
+        c = cols[stage].astype(np.intp)
+        r.flags.writeable = False
+        c.flags.writeable = False
+        maps[stage] = (r, c)
+    want = {"input": g.input_size, "output": g.output_size}
+    for stage, (r, c) in maps.items():
+        if (len(r), len(c)) != want[stage]:  # cannot happen with cv2's rounding; guards a custom geometry
+            raise ValueError(f"Geometry {g.name!r}: cv2 gives a {stage} grid of {(len(r), len(c))}, "
+                             f"expected {want[stage]}")
+    return maps
+
+
+GEOMETRIES: Mapping[str, Geometry] = MappingProxyType({
+    # datasets/culane.py: img[14:] -> resize (1664, 576) -> x0.5 -> 832x288 -> /4 -> 208x72; laneseg_label_w16
+    "laneaf-culane": Geometry("laneaf-culane", (590, 1640), 14, (576, 1664), line_width=16,
+                              label_style="culane", x_truncation="before_scale"),
+    # datasets/tusimple.py: img[16:] -> x0.5 -> 640x352 -> /4 -> 160x88; _gen_label_for_json SEG_WIDTH // 2 = 15
+    "laneaf-tusimple": Geometry("laneaf-tusimple", (720, 1280), 16, None, line_width=15,
+                                label_style="tusimple", x_truncation="before_scale"),
+    # datasets/llamas.py: img[13:] -> resize (1280, 704) -> x0.5 -> 640x352 -> /4 -> 160x88; thickness 16
+    "laneaf-llamas": Geometry("laneaf-llamas", (717, 1276), 13, (704, 1280), line_width=16,
+                              label_style="llamas", x_truncation="after_scale"),
+})
+
+
+def get_geometry(geometry: str | Geometry) -> Geometry:
+    """A registered geometry by name, or ``geometry`` itself when it already is a :class:`Geometry`.
+
+    >>> get_geometry("laneaf-llamas").input_size
+    (352, 640)
+    >>> get_geometry("culane")
+    Traceback (most recent call last):
+    ...
+    ValueError: unknown geometry 'culane'; known: laneaf-culane, laneaf-tusimple, laneaf-llamas
+    """
+    if isinstance(geometry, Geometry):
+        return geometry
+    try:
+        return GEOMETRIES[geometry]
+    except (KeyError, TypeError):
+        raise ValueError(f"unknown geometry {geometry!r}; known: {', '.join(GEOMETRIES)}") from None
