@@ -1,0 +1,182 @@
+"""The LaneAF model registry and loading of local checkpoints.
+
+``build_model(name, **cfg)`` is the one entry point the trainer, inference and ``lanebench profile`` use; names are
+the keys of :data:`MODELS`.  Every model maps ``(B, 3, H, W)`` images (ImageNet-normalised RGB, as the original
+datasets feed them) to ``{"hm": (B,1,H/4,W/4), "vaf": (B,2,H/4,W/4), "haf": (B,1,H/4,W/4)}`` -- the original models'
+``output[-1]`` -- and has ``output_stride`` (4), ``input_multiple`` (H and W must be multiples of it) and ``heads``.
+
+Weights are never downloaded.  :func:`load_pretrained` reads a local file (an original LaneAF ``net_XXXX.pth`` or a
+lanebench checkpoint) through the explicit key map :func:`map_checkpoint_keys`.
+"""
+
+from __future__ import annotations
+
+import inspect
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from os import PathLike
+from types import MappingProxyType
+from typing import Any
+
+import torch
+from torch import Tensor, nn
+
+from .dla import laneaf_dla34
+from .enet import laneaf_enet
+from .erfnet import laneaf_erfnet
+
+__all__ = ["MODELS", "CheckpointKeyMap", "ModelSpec", "build_model", "load_pretrained", "map_checkpoint_keys",
+           "unwrap_checkpoint"]
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """A registered model: its builder, the defaults ``build_model`` applies and the paper's input sizes."""
+
+    name: str
+    builder: Callable[..., nn.Module]
+    description: str
+    defaults: Mapping[str, Any] = field(default_factory=dict)
+    #: (H, W) network inputs the model is used at: CULane 288x832, TuSimple / LLAMAS 352x640.
+    input_sizes: tuple[tuple[int, int], ...] = ((288, 832), (352, 640))
+
+    def options(self) -> tuple[str, ...]:
+        """Names of the keyword options ``build_model`` accepts for this model."""
+        return tuple(inspect.signature(self.builder).parameters)
+
+
+MODELS: Mapping[str, ModelSpec] = MappingProxyType({
+    "dla34": ModelSpec("dla34", laneaf_dla34,
+                       "DLA-34 + DLA-up/IDA-up with DCNv2 (the paper's model), 19,655,332 parameters"),
+    "erfnet": ModelSpec("erfnet", laneaf_erfnet, "ERFNet encoder + one decoder per head, 2,708,544 parameters"),
+    "enet": ModelSpec("enet", laneaf_enet, "ENet to stage 4 + two bottlenecks per head, 374,764 parameters"),
+    "enet-small": ModelSpec("enet-small", laneaf_enet,
+                            "ENet at half width for CPU training (not an original model, no checkpoints)",
+                            defaults={"width": 0.5}, input_sizes=((144, 416), (176, 320))),
+})
+
+
+def build_model(name: str, **cfg: Any) -> nn.Module:
+    """Build a registered LaneAF model with freshly initialised weights.
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`MODELS`: ``"dla34"``, ``"erfnet"``, ``"enet"``, ``"enet-small"``.
+    **cfg
+        Options of that model's builder (``heads``, ``hm_bias`` for all; ``head_conv``, ``with_base_fc``,
+        ``dcn_impl`` for ``dla34``; ``width`` for the ENets), overriding the registry defaults.
+
+    Raises
+    ------
+    ValueError
+        For an unknown name, an option the model does not take, or a bad option value.
+    """
+    spec = MODELS.get(name)
+    if spec is None:
+        raise ValueError(f"unknown model {name!r}; choose one of {sorted(MODELS)}")
+    unknown = sorted(set(cfg) - set(spec.options()))
+    if unknown:
+        raise ValueError(f"model {name!r} has no option(s) {unknown}; it takes {list(spec.options())}")
+    return spec.builder(**{**spec.defaults, **cfg})
+
+
+# ------------------------------------------------------------------------------------------------ checkpoints
+#: Keys under which a checkpoint file may wrap the state dict, tried in this order.
+WRAPPER_KEYS: tuple[str, ...] = ("model_state_dict", "state_dict", "model")
+#: Prefixes that training wrappers add to every key: DataParallel / DDP (``module.``) and torch.compile
+#: (``_orig_mod.``).  Each is stripped once, in this order.
+STRIPPED_PREFIXES: tuple[str, ...] = ("module.", "_orig_mod.")
+#: Keys dropped when the model does not have them: the unused ImageNet classifier that the original's
+#: ``DLA.load_pretrained_model`` attaches to the backbone, present in checkpoints saved from ``get_pose_net``.
+DROPPABLE_KEYS: tuple[str, ...] = ("base.fc.weight", "base.fc.bias")
+
+
+@dataclass(frozen=True)
+class CheckpointKeyMap:
+    """How checkpoint keys were mapped onto the model's: ``{model_key: checkpoint_key}`` plus what was dropped."""
+
+    mapping: Mapping[str, str]
+    dropped: tuple[str, ...]
+
+    @property
+    def renamed(self) -> tuple[tuple[str, str], ...]:
+        """``(checkpoint_key, model_key)`` for every key whose name changed."""
+        return tuple((src, dst) for dst, src in self.mapping.items() if src != dst)
+
+
+def unwrap_checkpoint(obj: Any) -> Mapping[str, Tensor]:
+    """The state dict inside a loaded checkpoint object (see :data:`WRAPPER_KEYS`); ``ValueError`` if none."""
+    if isinstance(obj, nn.Module):
+        return obj.state_dict()
+    if isinstance(obj, Mapping):
+        for key in WRAPPER_KEYS:
+            inner = obj.get(key)
+            if isinstance(inner, Mapping) and inner:
+                return unwrap_checkpoint(inner)
+        if obj and all(isinstance(k, str) for k in obj) and all(isinstance(v, Tensor) for v in obj.values()):
+            return obj
+    raise ValueError(f"no state dict found in checkpoint (looked for a tensor mapping, or one under {WRAPPER_KEYS})")
+
+
+def map_checkpoint_keys(checkpoint_keys: list[str] | tuple[str, ...],
+                        model_keys: list[str] | tuple[str, ...]) -> CheckpointKeyMap:
+    """The explicit key map from an original / wrapped checkpoint to a lanebench model.
+
+    1. strip :data:`STRIPPED_PREFIXES` from each key (``module.base.x`` -> ``base.x``);
+    2. drop :data:`DROPPABLE_KEYS` the model lacks (``base.fc.*`` into a model built without ``with_base_fc``);
+    3. everything else keeps its name (the layouts are the original's), so a missing or extra key is an error for
+       the strict load that follows.
+
+    >>> m = map_checkpoint_keys(["module.hm.0.weight", "module.base.fc.bias"], ["hm.0.weight"])
+    >>> dict(m.mapping), m.dropped
+    ({'hm.0.weight': 'module.hm.0.weight'}, ('module.base.fc.bias',))
+    """
+    model_set = set(model_keys)
+    mapping: dict[str, str] = {}
+    dropped: list[str] = []
+    for src in checkpoint_keys:
+        dst = src
+        for prefix in STRIPPED_PREFIXES:
+            if dst.startswith(prefix):
+                dst = dst[len(prefix):]
+        if dst in DROPPABLE_KEYS and dst not in model_set:
+            dropped.append(src)
+            continue
+        if dst in mapping:
+            raise ValueError(f"checkpoint keys {mapping[dst]!r} and {src!r} both map to {dst!r}")
+        mapping[dst] = src
+    return CheckpointKeyMap(MappingProxyType(mapping), tuple(dropped))
+
+
+def load_pretrained(model: nn.Module, path: str | PathLike[str], *, strict: bool = True,
+                    map_location: str | torch.device = "cpu", weights_only: bool = True) -> CheckpointKeyMap:
+    """Load a local checkpoint file into ``model`` (in place) and return the key map that was applied.
+
+    Parameters
+    ----------
+    model : nn.Module
+        A model from :func:`build_model`.
+    path : path-like
+        A ``torch.save`` file: a bare state dict (the original LaneAF ``net_XXXX.pth``), or a dict wrapping one
+        under ``model_state_dict`` / ``state_dict`` / ``model``; keys may carry ``module.`` prefixes.
+    strict : bool
+        Passed to ``load_state_dict`` after the key map; with ``True`` (default) every model key must be filled.
+    map_location : str or torch.device
+    weights_only : bool
+        ``torch.load``'s safe unpickler (default).  Set ``False`` only for trusted files that pickle other objects.
+
+    Raises
+    ------
+    FileNotFoundError
+        When ``path`` does not exist.
+    ValueError
+        When no state dict is found, or two keys collide after the map.
+    RuntimeError
+        From ``load_state_dict`` on missing / unexpected keys or shape mismatches (``strict=True``).
+    """
+    obj = torch.load(path, map_location=map_location, weights_only=weights_only)
+    state = unwrap_checkpoint(obj)
+    key_map = map_checkpoint_keys(list(state), list(model.state_dict()))
+    model.load_state_dict({dst: state[src] for dst, src in key_map.mapping.items()}, strict=strict)
+    return key_map
