@@ -1,0 +1,238 @@
+"""Draw a :class:`~lanebench.synth.scene.Scene` as a camera image (numpy + OpenCV, no Python loop over pixels).
+
+Layers, back to front: sky and terrain, asphalt, lane paint and road marks (arrows, crosswalk), vehicles; then one
+float pass for light (day gain and tint, tree shadows, night ambient plus headlights, glare) and sensor noise, and a
+light blur.  Polygons are filled with OpenCV's anti-aliased scan converter at 1/16 px precision.  Lane paint is
+drawn from the same geometry the labels come from, so a label lies on the centre of its painted line.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from lanebench.synth.scene import Camera, Scene, lateral, line_visible_intervals
+
+__all__ = ["render"]
+
+_SHIFT = 4  # fractional bits of polygon coordinates given to cv2.fillPoly
+_SCALE = float(1 << _SHIFT)
+_LIMIT = 1e5  # clamp for coordinates of points far outside the image
+
+
+def _to_bgr8(colour: tuple[float, float, float]) -> tuple[float, float, float]:
+    return tuple(float(np.clip(c, 0.0, 1.0) * 255.0) for c in colour)  # type: ignore[return-value]
+
+
+def _poly(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Polygon vertices for ``cv2.fillPoly(..., shift=_SHIFT)``; the last axis of ``u``/``v`` runs along it."""
+    pts = np.stack([np.clip(u, -_LIMIT, _LIMIT), np.clip(v, -_LIMIT, _LIMIT)], axis=-1)
+    return np.round(pts * _SCALE).astype(np.int32)
+
+
+def _ground_quads(scene: Scene, left: np.ndarray, right: np.ndarray, z0: np.ndarray, z1: np.ndarray,
+                  samples: int) -> np.ndarray:
+    """Polygons of ground strips: strip ``k`` spans lateral ``[left[k], right[k]]`` (offsets from the road's centre
+    line, following its bends) and depth ``[z0[k], z1[k]]``; shape ``(K, 2 * samples, 2)``."""
+    cam = scene.camera
+    t = np.linspace(0.0, 1.0, samples)
+    inv = 1.0 / z0[:, None] + t[None, :] * (1.0 / z1[:, None] - 1.0 / z0[:, None])  # uniform in image rows
+    z = 1.0 / inv
+    ul, v = cam.project(lateral(scene, left[:, None], z), z)
+    ur, _ = cam.project(lateral(scene, right[:, None], z), z)
+    u = np.concatenate([ul, ur[:, ::-1]], axis=1)
+    vv = np.concatenate([v, v[:, ::-1]], axis=1)
+    return _poly(u, vv)
+
+
+def _fill(img: np.ndarray, polys: np.ndarray | list[np.ndarray], colour: tuple[float, float, float]) -> None:
+    if len(polys):
+        cv2.fillPoly(img, list(polys), _to_bgr8(colour), cv2.LINE_AA, _SHIFT)
+
+
+def _mix(a: tuple[float, float, float], b: tuple[float, float, float], t: float) -> tuple[float, float, float]:
+    return tuple(x + (y - x) * t for x, y in zip(a, b, strict=True))  # type: ignore[return-value]
+
+
+def _background(scene: Scene) -> np.ndarray:
+    cam, st = scene.camera, scene.style
+    rows = np.arange(cam.height, dtype=np.float32)[:, None]
+    t = np.clip(rows / max(cam.cy, 1.0), 0.0, 1.0)
+    top, low = np.asarray(st.sky[0], np.float32), np.asarray(st.sky[1], np.float32)
+    sky = top + (low - top) * t
+    haze = np.clip(1.0 - (rows - cam.cy) / 25.0, 0.0, 1.0)  # terrain fades into the sky at the horizon
+    terrain = np.asarray(st.terrain, np.float32) + (low - np.asarray(st.terrain, np.float32)) * haze * 0.6
+    column = np.where(rows < cam.cy, sky, terrain)  # (H, 3)
+    column8 = np.round(np.clip(column, 0, 1) * 255).astype(np.uint8)[:, None, :]
+    return cv2.resize(column8, (cam.width, cam.height), interpolation=cv2.INTER_NEAREST)
+
+
+def _z_range(cam: Camera, z_far: float) -> tuple[float, float]:
+    return float(cam.row_to_z(cam.height + 40)), z_far
+
+
+def _draw_road(img: np.ndarray, scene: Scene) -> None:
+    cam, st = scene.camera, scene.style
+    z_near, _ = _z_range(cam, scene.z_far)
+    z_road = float(cam.row_to_z(cam.cy + 1.5))
+    quad = _ground_quads(scene, np.array([scene.road_left]), np.array([scene.road_right]), np.array([z_near]),
+                         np.array([z_road]), 96)
+    _fill(img, quad, st.asphalt)
+    if st.crossing is not None:
+        zc = st.crossing
+        cross = _ground_quads(scene, np.array([-300.0]), np.array([300.0]), np.array([zc + 3.5]),
+                              np.array([zc + 3.5 + 12.0]), 8)
+        _fill(img, cross, st.asphalt)
+
+
+def _draw_lines(img: np.ndarray, scene: Scene) -> None:
+    st = scene.style
+    for line in scene.lines:
+        ivals = line_visible_intervals(scene, line)
+        if not len(ivals) or line.wear <= 0:
+            continue
+        half = line.width / 2
+        n = len(ivals)
+        samples = 48 if not line.dashed else 8
+        polys = _ground_quads(scene, np.full(n, line.offset - half), np.full(n, line.offset + half),
+                              ivals[:, 0], ivals[:, 1], samples)
+        _fill(img, polys, _mix(st.asphalt, line.colour, line.wear))
+
+
+def _ego_centre(scene: Scene) -> float:
+    left = [ln.offset for ln in scene.lines if ln.index < 0]
+    right = [ln.offset for ln in scene.lines if ln.index > 0]
+    return (max(left) + min(right)) / 2 if left and right else 0.0
+
+
+def _draw_marks(img: np.ndarray, scene: Scene) -> None:
+    """Arrows in the ego lane; the stop line and crosswalk of a crossroad."""
+    cam, st = scene.camera, scene.style
+    paint = _mix(st.asphalt, (0.92, 0.93, 0.94), 0.9)
+    centre = _ego_centre(scene)
+    for z0 in st.arrows:
+        # straight-ahead arrow: shaft 4 m, head 2.5 m, in (lateral offset, depth) relative to the lane centre
+        shape = np.array([[-0.15, 0.0], [0.15, 0.0], [0.15, 4.0], [0.6, 4.0], [0.0, 6.5], [-0.6, 4.0], [-0.15, 4.0]])
+        z = z0 + shape[:, 1]
+        u, v = cam.project(lateral(scene, centre + shape[:, 0], z), z)
+        _fill(img, [_poly(u, v)], paint)
+    if st.crossing is not None:
+        zc = st.crossing
+        stripes = np.arange(scene.road_left + 0.3, scene.road_right - 0.5, 1.1)
+        _fill(img, _ground_quads(scene, stripes, stripes + 0.55, np.full(len(stripes), zc),
+                                 np.full(len(stripes), zc + 3.0), 4), paint)
+        stop = _ground_quads(scene, np.array([scene.road_left]), np.array([scene.road_right]),
+                             np.array([zc - 2.0]), np.array([zc - 1.6]), 4)
+        _fill(img, stop, paint)
+
+
+def _vehicle_boxes(scene: Scene) -> list[tuple[int, int, int, int, object]]:
+    cam = scene.camera
+    boxes = []
+    for veh in scene.vehicles:  # far to near: nearer vehicles are drawn over farther ones
+        z = np.array([veh.z])
+        x = lateral(scene, veh.lateral, z)
+        ul, vb = cam.project(x - veh.width / 2, z)
+        ur, _ = cam.project(x + veh.width / 2, z)
+        top = vb - cam.fy * veh.height / z
+        boxes.append((int(round(ul[0])), int(round(top[0])), int(round(ur[0])), int(round(vb[0])), veh))
+    return boxes
+
+
+def _draw_vehicles(img: np.ndarray, scene: Scene) -> list[tuple[int, int, int, int]]:
+    """Draw the vehicles; return their taillight rectangles (lit at night)."""
+    lights = []
+    for x0, y0, x1, y1, veh in _vehicle_boxes(scene):
+        w, h = max(x1 - x0, 2), max(y1 - y0, 2)
+        body = _to_bgr8(veh.colour)  # type: ignore[attr-defined]
+        dark = tuple(c * 0.55 for c in body)
+        cv2.rectangle(img, (x0 - w // 20, y1 - h // 12), (x1 + w // 20, y1 + max(h // 30, 1)), (25, 25, 25), -1)
+        cv2.rectangle(img, (x0, y0), (x1, y1 - h // 10), body, -1)
+        if not veh.truck:  # type: ignore[attr-defined]
+            cv2.rectangle(img, (x0 + w // 8, y0 + h // 12), (x1 - w // 8, y0 + (2 * h) // 5), (45, 40, 40), -1)
+        cv2.rectangle(img, (x0, y1 - h // 4), (x1, y1 - h // 10), dark, -1)
+        for wx in (x0 + w // 20, x1 - w // 20 - w // 6):
+            cv2.rectangle(img, (wx, y1 - h // 8), (wx + w // 6, y1), (20, 20, 20), -1)
+        ly = y0 + (11 * h) // 20
+        lw, lh = max(w // 7, 1), max(h // 10, 1)
+        for lx in (x0 + w // 25, x1 - w // 25 - lw):
+            cv2.rectangle(img, (lx, ly), (lx + lw, ly + lh), (30, 30, 190), -1)
+            lights.append((lx, ly, lx + lw, ly + lh))
+    return lights
+
+
+def _illumination(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+    """Per-pixel gain and additive light (glare), both ``(H, W)`` float32, light in [0, 1] units."""
+    cam, st = scene.camera, scene.style
+    h, w = cam.height, cam.width
+    gain = np.full((h, w), st.gain * (st.ambient if st.night else 1.0), np.float32)
+    if st.shadows:
+        mask = np.zeros((h, w), np.uint8)
+        for z0, depth, slant, dark in st.shadows:
+            xs = np.linspace(-40.0, 40.0, 9)
+            za = np.maximum(z0 + slant * xs, 1.0)
+            zb = np.maximum(za + depth, 1.5)
+            pts_a = cam.project(lateral(scene, xs, za), za)
+            pts_b = cam.project(lateral(scene, xs, zb), zb)
+            u = np.concatenate([pts_a[0], pts_b[0][::-1]])
+            v = np.concatenate([pts_a[1], pts_b[1][::-1]])
+            layer = np.zeros_like(mask)
+            cv2.fillPoly(layer, [_poly(u, v)], int(round(dark * 255)), cv2.LINE_AA, _SHIFT)
+            np.maximum(mask, layer, out=mask)
+        gain *= 1.0 - cv2.blur(mask, (5, 5)).astype(np.float32) / 255.0
+    extra = np.zeros((h, w), np.float32)
+    if st.night:  # headlights: a wide beam on the road ahead, brightest at the bottom centre
+        xs = (np.arange(w, dtype=np.float32) - cam.cx) / (0.5 * w)
+        ys = (np.arange(h, dtype=np.float32) - (h + 0.1 * h)) / (0.6 * (h - cam.cy))
+        beam = np.exp(-(ys[:, None] ** 2)) * np.exp(-(xs[None, :] ** 2))
+        beam[: int(np.ceil(cam.cy))] = 0.0
+        gain += st.headlight * beam.astype(np.float32)
+    if st.glare is not None:  # a low sun or oncoming headlights: additive, saturating
+        gu, gv, radius, strength = st.glare
+        xs = (np.arange(w, dtype=np.float32) - gu) / radius
+        ys = (np.arange(h, dtype=np.float32) - gv) / radius
+        extra += strength * np.exp(-(ys[:, None] ** 2)) * np.exp(-(xs[None, :] ** 2))
+    return gain, extra
+
+
+def _noise(scene: Scene, rng: np.random.Generator) -> np.ndarray:
+    """Road texture (smooth blotches) plus sensor grain, ``(H, W)`` float32 in [0, 1] units."""
+    cam, st = scene.camera, scene.style
+    h, w = cam.height, cam.width
+    coarse = rng.standard_normal((h // 16 + 2, w // 16 + 2), dtype=np.float32)
+    texture = cv2.resize(coarse, (w, h), interpolation=cv2.INTER_LINEAR) * st.texture
+    grain = rng.standard_normal((h // 2 + 1, w // 2 + 1), dtype=np.float32)
+    texture += cv2.resize(grain, (w, h), interpolation=cv2.INTER_NEAREST) * st.grain
+    texture[: int(np.floor(cam.cy))] *= 0.15  # the sky is smooth
+    return texture
+
+
+def render(scene: Scene, rng: np.random.Generator) -> np.ndarray:
+    """The camera image of ``scene``: ``ndarray of shape (H, W, 3)``, uint8, BGR (OpenCV's channel order).
+
+    ``rng`` draws the texture and sensor noise only, so the same scene and generator state give the same image.
+
+    Examples
+    --------
+    >>> from lanebench.synth.scene import PROFILES, sample_scene
+    >>> rng = np.random.default_rng(1)
+    >>> img = render(sample_scene(rng, PROFILES["tusimple"]), rng)
+    >>> img.shape, img.dtype
+    ((720, 1280, 3), dtype('uint8'))
+    """
+    st = scene.style
+    img = _background(scene)
+    _draw_road(img, scene)
+    if scene.label_lanes:
+        _draw_lines(img, scene)
+    _draw_marks(img, scene)
+    lights = _draw_vehicles(img, scene)
+    gain, extra = _illumination(scene)
+    add = (_noise(scene, rng) + extra) * 255.0
+    # out = img * tint * gain + add, saturated to uint8 by OpenCV (cvRound, then clamp to 0..255)
+    scale = cv2.merge([gain * np.float32(t) for t in st.tint])
+    result = cv2.add(cv2.multiply(img, scale, dtype=cv2.CV_32F), cv2.merge([add, add, add]), dtype=cv2.CV_8U)
+    if st.night:
+        for x0, y0, x1, y1 in lights:  # taillights glow in the dark
+            cv2.rectangle(result, (x0, y0), (x1, y1), (90, 90, 255), -1)
+    return cv2.GaussianBlur(result, (3, 3), 0.7)
