@@ -37,37 +37,13 @@ import numpy as np
 __all__ = ["decode", "pairwise_mean"]
 
 
-def _pairwise_sum_columns(m: np.ndarray) -> np.ndarray:
-    """Row sums of ``m`` (G, n) with NumPy's pairwise summation order (``np.add.reduce`` of a 1-D float64 array).
-
-    Mirrors numpy's ``pairwise_sum``: n < 8 sequential; n <= 128 eight interleaved partial sums combined as
-    ((r0+r1)+(r2+r3))+((r4+r5)+(r6+r7)) then the remainder added in order; larger n split in two halves whose
-    first is a multiple of 8.
-    """
-    n = m.shape[1]
-    if n < 8:
-        s = m[:, 0].copy()
-        for j in range(1, n):
-            s += m[:, j]
-        return s
-    if n <= 128:
-        r = m[:, :8].copy()
-        i = 8
-        stop = n - n % 8
-        while i < stop:
-            r += m[:, i:i + 8]
-            i += 8
-        s = ((r[:, 0] + r[:, 1]) + (r[:, 2] + r[:, 3])) + ((r[:, 4] + r[:, 5]) + (r[:, 6] + r[:, 7]))
-        for j in range(i, n):
-            s += m[:, j]
-        return s
-    n2 = n // 2
-    n2 -= n2 % 8
-    return _pairwise_sum_columns(m[:, :n2]) + _pairwise_sum_columns(m[:, n2:])
-
-
 def pairwise_mean(values: np.ndarray, lengths: np.ndarray) -> np.ndarray:
     """Means of consecutive groups of ``values``, bit-identical to ``np.mean`` of each group.
+
+    ``np.mean`` of a 1-D float64 array sums with NumPy's pairwise summation (sequential below 8 values, eight
+    interleaved partial sums above).  ``np.add.reduceat`` runs the same summation on ``values[1:]`` of each
+    segment and adds ``values[0]`` in front, so a 0.0 put before every group makes it sum each group exactly as
+    ``np.mean`` does (``0.0 + s == s``); ``tests/test_decode.py`` checks this for group lengths 1..400.
 
     Parameters
     ----------
@@ -86,28 +62,12 @@ def pairwise_mean(values: np.ndarray, lengths: np.ndarray) -> np.ndarray:
     """
     lengths = np.asarray(lengths, dtype=np.intp)
     g = len(lengths)
-    out = np.empty(g)
     if g == 0:
-        return out
-    starts = np.cumsum(lengths) - lengths
-    small = lengths < 8
-    if small.any():
-        # sequential sums: trailing zero padding leaves them unchanged (x + 0.0 == x for the x >= 0 used here,
-        # and for any x other than -0.0)
-        si = np.flatnonzero(small)
-        ls = lengths[si]
-        k = int(ls.max())
-        pad = np.zeros((len(si), k))
-        grp = np.repeat(np.arange(len(si)), ls)
-        pos = np.arange(int(ls.sum())) - np.repeat(np.cumsum(ls) - ls, ls)
-        pad[grp, pos] = values[np.repeat(starts[si], ls) + pos]
-        out[si] = _pairwise_sum_columns(pad) / ls
-    if not small.all():
-        for n in np.unique(lengths[~small]).tolist():
-            gi = np.flatnonzero(lengths == n)
-            mat = values[starts[gi][:, None] + np.arange(n)]
-            out[gi] = _pairwise_sum_columns(mat) / n
-    return out
+        return np.empty(0)
+    shift = np.arange(g)
+    buf = np.zeros(len(values) + g)
+    buf[np.arange(len(values)) + np.repeat(shift + 1, lengths)] = values
+    return np.add.reduceat(buf, np.cumsum(lengths) - lengths + shift) / lengths
 
 
 def _real_array(a: object, name: str) -> np.ndarray:
@@ -305,8 +265,12 @@ def _decode_pixels(b: np.ndarray, y: np.ndarray, x: np.ndarray, haf3: np.ndarray
         uy = (v[:, 1] / nrm).astype(np.float64)
     costs = _Costs(x.astype(np.float64), y.astype(np.float64), ux, uy, cl_start, cl_len, cl_mx, cl_my)
 
-    # costs from every cluster to the clusters of the next non-empty row above it, in one batch
-    with_next = np.flatnonzero(nxt >= 0)
+    # a NaN unit VAF at any end point makes every cost of that end-point cluster NaN (the "dead" lanes of the
+    # NaN quirk); other costs are finite or +inf
+    dead = np.logical_or.reduceat(np.isnan(ux) | np.isnan(uy), cl_start)
+
+    # costs from every live cluster to the clusters of the next non-empty row above it, in one batch
+    with_next = np.flatnonzero((nxt >= 0) & ~dead)
     cnt = g_n[nxt[with_next]]
     adj_off = np.zeros(len(cl_start), dtype=np.intp)
     adj_off[with_next] = np.cumsum(cnt) - cnt
@@ -315,11 +279,12 @@ def _decode_pixels(b: np.ndarray, y: np.ndarray, x: np.ndarray, haf3: np.ndarray
     with np.errstate(invalid="ignore", over="ignore"):
         adj_cost = costs(pe, pc).tolist()
 
-    labels = np.zeros(len(cl_start), dtype=np.int64)
-    frame_bounds = np.flatnonzero(np.r_[True, g_frame[1:] != g_frame[:-1], True])
+    labels = [0] * len(cl_start)
+    frame_bounds = np.flatnonzero(np.r_[True, g_frame[1:] != g_frame[:-1], True]).tolist()
     g_first_l, g_n_l, nxt_l, adj_off_l = g_first.tolist(), g_n.tolist(), nxt.tolist(), adj_off.tolist()
-    g_key_l, g_of_cl_l = g_key.tolist(), g_of_cl.tolist()
-    for f0, f1 in zip(frame_bounds[:-1].tolist(), frame_bounds[1:].tolist(), strict=True):
+    g_key_l, g_of_cl_l, dead_l = g_key.tolist(), g_of_cl.tolist(), dead.tolist()
+    nan = float("nan")
+    for f0, f1 in zip(frame_bounds[:-1], frame_bounds[1:], strict=True):
         frame_c0 = g_first_l[f0]
         ends: list[int] = []  # end-point cluster of each lane (lane id = index + 1)
         stale: dict[int, list[float]] = {}  # cluster -> costs to every cluster above its row (from frame_c0)
@@ -327,19 +292,21 @@ def _decode_pixels(b: np.ndarray, y: np.ndarray, x: np.ndarray, haf3: np.ndarray
             s, k = g_first_l[g], g_n_l[g]
             assigned = [False] * k
             if ends:
-                need = sorted({e for e in ends if nxt_l[e] != g and e not in stale})
+                need = [e for e in ends if nxt_l[e] != g and not dead_l[e] and e not in stale]
                 if need:
-                    _stale_costs(costs, need, frame_c0, g_first_l, g_of_cl_l, stale)
+                    _stale_costs(costs, sorted(set(need)), frame_c0, g_first_l, g_of_cl_l, stale)
                 flat: list[float] = []
+                nans = [nan] * k
+                o_stale = s - frame_c0
                 for e in ends:
-                    if nxt_l[e] == g:
+                    if dead_l[e]:
+                        flat += nans
+                    elif nxt_l[e] == g:
                         o = adj_off_l[e]
                         flat += adj_cost[o:o + k]
                     else:
-                        o = s - frame_c0
-                        flat += stale[e][o:o + k]
-                _assign(flat, k, s, ends, assigned, labels, thresh, compat,
-                        has_inf=g_key_l[g] in empty_first)
+                        flat += stale[e][o_stale:o_stale + k]
+                _assign(flat, k, s, ends, assigned, labels, thresh, compat, has_inf=g_key_l[g] in empty_first)
             for c in range(k):
                 if not assigned[c]:
                     ends.append(s + c)
@@ -348,7 +315,7 @@ def _decode_pixels(b: np.ndarray, y: np.ndarray, x: np.ndarray, haf3: np.ndarray
             raise ValueError(f"decode: {len(ends)} lanes in frame {g_key_l[f0] // h} do not fit the uint8 "
                              "output (the original fails on this too)")
     pix = (b * h + y) * w + x
-    return np.repeat(labels, cl_len).astype(np.uint8), pix
+    return np.repeat(np.array(labels, dtype=np.uint8), cl_len), pix
 
 
 def _stale_costs(costs: _Costs, need: list[int], frame_c0: int, g_first: list[int], g_of_cl: list[int],
@@ -366,7 +333,7 @@ def _stale_costs(costs: _Costs, need: list[int], frame_c0: int, g_first: list[in
         stale[e] = cost[o:o + n]
 
 
-def _assign(flat: list[float], k: int, s: int, ends: list[int], assigned: list[bool], labels: np.ndarray,
+def _assign(flat: list[float], k: int, s: int, ends: list[int], assigned: list[bool], labels: list[int],
             thresh: float, compat: bool, *, has_inf: bool) -> None:
     """The greedy assignment of one row (row-major cost matrix ``flat`` of len(ends) x k)."""
     # stable ascending order with NaN last, stopping at the first cost >= thresh: the costs below thresh in
