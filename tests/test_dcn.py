@@ -163,6 +163,21 @@ def test_float32_agrees_with_float64():
     assert torch.allclose(got.double(), want, rtol=1e-5, atol=1e-4)
 
 
+def test_reduced_precision_is_sampled_in_float32():
+    """bfloat16 pixel coordinates near x = 200 would be off by ~1 px; the op samples in float32 instead."""
+    gen = torch.Generator().manual_seed(9)
+    x = torch.randn(1, 2, 4, 256, generator=gen, dtype=torch.float64)
+    weight = torch.randn(2, 2, 1, 1, generator=gen, dtype=torch.float64)
+    offset = torch.full((1, 2, 4, 256), 0.3, dtype=torch.float64)
+    offset[:, 0] = 0.0
+    want = reference_dcn(x, offset, weight)
+    got = deform_conv2d(x.bfloat16(), offset.bfloat16(), weight.bfloat16())
+    assert got.dtype == torch.bfloat16
+    exact_inputs = reference_dcn(x.bfloat16().double(), offset.bfloat16().double(), weight.bfloat16().double())
+    assert torch.allclose(got.double(), exact_inputs, rtol=2e-2, atol=2e-2)
+    assert (got.double() - want).abs().max() < 0.1
+
+
 def test_gradcheck_all_inputs():
     case = _case(seed=7, b=1, c=2, h=3, w=4, o=2, scale=1.5)
     inputs = tuple(case[k].clone().requires_grad_(True) for k in ("x", "offset", "weight", "bias", "mask"))

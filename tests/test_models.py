@@ -368,9 +368,11 @@ def test_profile_command(capsys):
     out = capsys.readouterr().out
     assert f"parameters   {count_parameters(build_model('enet')):,}" in out
     assert "input        1x3x64x128" in out and "latency" in out
-    assert _cli(["profile", "--model", "dla34", "--no-latency", "--json", "-"]) == 0
+    assert _cli(["profile", "--model", "dla34", "--input", "64x96", "--no-latency", "--json", "-"]) == 0
     d = json.loads(capsys.readouterr().out)
-    assert d["parameters"] == 19_655_332 and round(d["macs"]["total"] / 1e9, 2) == 29.95
+    want = count_macs(build_model("dla34").to("meta"), torch.empty(1, 3, 64, 96, device="meta"))
+    assert d["parameters"] == 19_655_332 and d["macs"]["total"] == want.total
+    assert d["macs"]["by_kind"] == want.by_kind and d["output_shapes"]["vaf"] == [1, 2, 16, 24]
     assert d["latency_ms"] is None
     assert _cli(["profile", "--list"]) == 0
     assert set(capsys.readouterr().out.split()) >= set(MODELS)

@@ -89,7 +89,7 @@ def deform_conv2d(
 
     Returns
     -------
-    Tensor of shape (B, O, Ho, Wo)
+    Tensor of shape (B, O, Ho, Wo), with ``input``'s dtype (float16 / bfloat16 inputs are computed in float32)
         ``out[b, o, y, x] = bias[o] + sum_{c, k} weight[o, c, k] * mask[b, g(c), k, y, x] *
         bilinear(input[b, c], y*sh - ph + i*dh + dy, x*sw - pw + j*dw + dx)`` with zero outside the image.
 
@@ -125,9 +125,11 @@ def deform_conv2d(
     if bias is not None and bias.shape != (o,):
         raise ValueError(f"bias must have shape ({o},), got {tuple(bias.shape)}")
 
-    # Sampling positions in input pixels, laid out (B, G, K, Ho, Wo).
-    dev, dt = input.device, input.dtype
-    off = offset.view(b, g, k, 2, ho, wo)
+    # Sampling positions in input pixels, laid out (B, G, K, Ho, Wo).  Half-precision coordinates would be off by up
+    # to 1/8 px at x ~ 200, so reduced-precision inputs are sampled in float32 (the result keeps the input's dtype).
+    out_dtype, dev = input.dtype, input.device
+    dt = torch.promote_types(out_dtype, torch.float32)
+    off = offset.to(dt).view(b, g, k, 2, ho, wo)
     base_y = torch.arange(ho, device=dev, dtype=dt) * sh - ph
     base_x = torch.arange(wo, device=dev, dtype=dt) * sw - pw
     tap_y = (torch.arange(kh, device=dev, dtype=dt) * dh).repeat_interleave(kw)
@@ -137,7 +139,7 @@ def deform_conv2d(
 
     # grid_sample with align_corners=True maps -1/+1 to the centres of the first/last pixel, which needs a size of
     # at least 2; a size-1 dimension gets one zero row/column appended, which is what zero padding reads there anyway.
-    x = input.reshape(b * g, c // g, h, w)
+    x = input.to(dt).reshape(b * g, c // g, h, w)
     hp, wp = max(h, 2), max(w, 2)
     if (hp, wp) != (h, w):
         x = F.pad(x, (0, wp - w, 0, hp - h))
@@ -146,12 +148,12 @@ def deform_conv2d(
                          align_corners=True)  # (B*G, C/G, K*Ho, Wo)
     cols = cols.view(b, g, c // g, k, ho, wo)
     if mask is not None:
-        cols = cols * mask.view(b, g, 1, k, ho, wo)
+        cols = cols * mask.to(dt).view(b, g, 1, k, ho, wo)
     # weight (O, C, kh, kw) flattens to index c*K + k, which is the (G, C/G, K) order of ``cols``.
-    out = torch.matmul(weight.reshape(o, c * k), cols.reshape(b, c * k, ho * wo))
+    out = torch.matmul(weight.to(dt).reshape(o, c * k), cols.reshape(b, c * k, ho * wo))
     if bias is not None:
-        out = out + bias.view(1, o, 1)
-    return out.view(b, o, ho, wo)
+        out = out + bias.to(out.dtype).view(1, o, 1)
+    return out.view(b, o, ho, wo).to(out_dtype)
 
 
 class DCN(nn.Module):

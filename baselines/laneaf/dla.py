@@ -13,7 +13,8 @@ with ``strict=True``.  Differences, all deliberate:
   lbin/DCNv2; the parameter layout is lbin/DCNv2's.
 * No ImageNet download (the original's ``pretrained=True`` is hard-coded and its host is dead).  The ``base.fc``
   1x1 conv that ``DLA.load_pretrained_model`` attaches -- unused by the forward -- exists only with
-  ``with_base_fc=True``; :func:`~lanebench.baselines.laneaf.registry.load_pretrained` drops it from checkpoints.
+  ``with_base_fc=True``; :func:`~lanebench.baselines.laneaf.registry.load_pretrained` drops it from a checkpoint
+  loaded into a model without it.
 * The heat-map bias starts at ``-4.595`` (what ``train_*.py`` sets) instead of the constructor's ``-2.19``.
 * ``forward`` returns the heads dict, not a one-element list of it, and does not mutate lists in place.
 
