@@ -185,10 +185,14 @@ def _write(path: Path, data: bytes | str) -> None:
 class Writer:
     """Writes samples into the CULane layout under ``root``; :meth:`close` writes the list files."""
 
-    def __init__(self, root: str | os.PathLike[str], *, jpeg_quality: int = 90) -> None:
+    def __init__(self, root: str | os.PathLike[str], *, jpeg_quality: int = 90, splits: tuple[str, ...] = ()) -> None:
         self.root = Path(root)
         self.jpeg_quality = jpeg_quality
         self.lists: dict[str, list[str]] = defaultdict(list)
+        for split in splits:  # the lists of every split are written, empty ones too
+            self.lists[f"list/{split}.txt"] = []
+            if split != "test":
+                self.lists[f"list/{split}_gt.txt"] = []
         self.files = 0
 
     def add(self, sample: Sample) -> None:

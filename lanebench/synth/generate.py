@@ -149,11 +149,12 @@ def generate(dataset: str, out_dir: str | os.PathLike[str], *, frames: int | Non
     from tqdm import tqdm
 
     fmt = format_module(dataset)
-    specs = plan_frames(dataset, frames=frames, seed=seed, splits=splits)
+    counts = split_counts(frames, splits, fmt.SPLIT_WEIGHTS, fmt.SPLIT_ALIASES)
+    specs = fmt.plan(counts, int(seed))
     out = Path(out_dir)
     _check_out_dir(out, overwrite)
     out.mkdir(parents=True, exist_ok=True)
-    writer = fmt.Writer(out, jpeg_quality=jpeg_quality)
+    writer = fmt.Writer(out, jpeg_quality=jpeg_quality, splits=tuple(counts))
     styles: Counter[str] = Counter()
     test_cats: Counter[str] = Counter()
     lanes = 0
@@ -166,8 +167,5 @@ def generate(dataset: str, out_dir: str | os.PathLike[str], *, frames: int | Non
             test_cats[spec.category] += 1
         lanes += sum(len(lane) > 0 for lane in sample.frame.lanes)
     files = writer.close()
-    counts = Counter(s.split for s in specs)
-    order = list(dict.fromkeys(s.split for s in specs))
     test_categories = {c: test_cats[c] for c in fmt.PROFILE.category_weights} if test_cats else {}
-    return SynthSummary(dataset, str(out), int(seed), {k: counts[k] for k in order}, dict(styles), lanes, files,
-                        test_categories)
+    return SynthSummary(dataset, str(out), int(seed), dict(counts), dict(styles), lanes, files, test_categories)

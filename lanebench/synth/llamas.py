@@ -171,9 +171,12 @@ def label(scene: Scene, spec: FrameSpec, rng: np.random.Generator) -> tuple[Fram
 class Writer:
     """Writes samples into the LLAMAS layout under ``root`` (each frame's files at once)."""
 
-    def __init__(self, root: str | os.PathLike[str], *, jpeg_quality: int = 90) -> None:
+    def __init__(self, root: str | os.PathLike[str], *, jpeg_quality: int = 90, splits: tuple[str, ...] = ()) -> None:
         self.root = Path(root)
         self.files = 0
+        for split in splits:  # every split has its folders, empty ones too
+            for top in ("labels", "color_images"):
+                (self.root / top / split).mkdir(parents=True, exist_ok=True)
 
     def add(self, sample: Sample) -> None:
         """Write one frame's PNG image and label JSON."""

@@ -161,50 +161,62 @@ def _draw_vehicles(img: np.ndarray, scene: Scene) -> list[tuple[int, int, int, i
     return lights
 
 
-def _illumination(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
-    """Per-pixel gain and additive light (glare), both ``(H, W)`` float32, light in [0, 1] units."""
+def _half_grid(cam: Camera) -> tuple[np.ndarray, np.ndarray]:
+    """Full-resolution x and y of the pixel centres of the half-resolution light maps."""
+    h2, w2 = (cam.height + 1) // 2, (cam.width + 1) // 2
+    return np.arange(w2, dtype=np.float32) * 2 + 0.5, np.arange(h2, dtype=np.float32) * 2 + 0.5
+
+
+def _gain(scene: Scene) -> np.ndarray | None:
+    """Spatially varying light at half resolution, ``(ceil(H/2), ceil(W/2))`` float32: tree shadows darken, night
+    headlights light the road ahead.  ``None`` when the light is uniform (a plain day scene)."""
     cam, st = scene.camera, scene.style
-    h, w = cam.height, cam.width
-    gain = np.full((h, w), st.gain * (st.ambient if st.night else 1.0), np.float32)
+    if not st.shadows and not st.night:
+        return None
+    xs, ys = _half_grid(cam)
+    gain = np.full((len(ys), len(xs)), st.ambient if st.night else 1.0, np.float32)
     if st.shadows:
-        mask = np.zeros((h, w), np.uint8)
+        mask = np.zeros(gain.shape, np.uint8)
         for z0, depth, slant, dark in st.shadows:
-            xs = np.linspace(-40.0, 40.0, 9)
-            za = np.maximum(z0 + slant * xs, 1.0)
+            lat = np.linspace(-40.0, 40.0, 9)
+            za = np.maximum(z0 + slant * lat, 1.0)
             zb = np.maximum(za + depth, 1.5)
-            pts_a = cam.project(lateral(scene, xs, za), za)
-            pts_b = cam.project(lateral(scene, xs, zb), zb)
-            u = np.concatenate([pts_a[0], pts_b[0][::-1]])
-            v = np.concatenate([pts_a[1], pts_b[1][::-1]])
+            ua, va = cam.project(lateral(scene, lat, za), za)
+            ub, vb = cam.project(lateral(scene, lat, zb), zb)
+            u = np.concatenate([ua, ub[::-1]]) * 0.5
+            v = np.concatenate([va, vb[::-1]]) * 0.5
             layer = np.zeros_like(mask)
             cv2.fillPoly(layer, [_poly(u, v)], int(round(dark * 255)), cv2.LINE_AA, _SHIFT)
             np.maximum(mask, layer, out=mask)
-        gain *= 1.0 - cv2.blur(mask, (5, 5)).astype(np.float32) / 255.0
-    extra = np.zeros((h, w), np.float32)
+        gain *= 1.0 - cv2.blur(mask, (3, 3)).astype(np.float32) / 255.0
     if st.night:  # headlights: a wide beam on the road ahead, brightest at the bottom centre
-        xs = (np.arange(w, dtype=np.float32) - cam.cx) / (0.5 * w)
-        ys = (np.arange(h, dtype=np.float32) - (h + 0.1 * h)) / (0.6 * (h - cam.cy))
-        beam = np.exp(-(ys[:, None] ** 2)) * np.exp(-(xs[None, :] ** 2))
-        beam[: int(np.ceil(cam.cy))] = 0.0
-        gain += st.headlight * beam.astype(np.float32)
-    if st.glare is not None:  # a low sun or oncoming headlights: additive, saturating
-        gu, gv, radius, strength = st.glare
-        xs = (np.arange(w, dtype=np.float32) - gu) / radius
-        ys = (np.arange(h, dtype=np.float32) - gv) / radius
-        extra += strength * np.exp(-(ys[:, None] ** 2)) * np.exp(-(xs[None, :] ** 2))
-    return gain, extra
+        bx = np.exp(-(((xs - cam.cx) / (0.5 * cam.width)) ** 2))
+        by = np.exp(-(((ys - 1.1 * cam.height) / (0.6 * (cam.height - cam.cy))) ** 2))
+        by[ys < cam.cy] = 0.0
+        gain += st.headlight * by[:, None] * bx[None, :]
+    return gain
 
 
-def _noise(scene: Scene, rng: np.random.Generator) -> np.ndarray:
-    """Road texture (smooth blotches) plus sensor grain, ``(H, W)`` float32 in [0, 1] units."""
+def _light(scene: Scene, rng: np.random.Generator) -> np.ndarray:
+    """Additive light at half resolution, in grey levels (int16): road texture (smooth blotches), sensor grain and
+    glare (a low sun or oncoming headlights, saturating)."""
     cam, st = scene.camera, scene.style
-    h, w = cam.height, cam.width
-    coarse = rng.standard_normal((h // 16 + 2, w // 16 + 2), dtype=np.float32)
-    texture = cv2.resize(coarse, (w, h), interpolation=cv2.INTER_LINEAR) * st.texture
-    grain = rng.standard_normal((h // 2 + 1, w // 2 + 1), dtype=np.float32)
-    texture += cv2.resize(grain, (w, h), interpolation=cv2.INTER_NEAREST) * st.grain
-    texture[: int(np.floor(cam.cy))] *= 0.15  # the sky is smooth
-    return texture
+    xs, ys = _half_grid(cam)
+    coarse = rng.standard_normal((cam.height // 16 + 2, cam.width // 16 + 2), dtype=np.float32)
+    add = cv2.resize(coarse, (len(xs), len(ys)), interpolation=cv2.INTER_LINEAR) * np.float32(st.texture * 255)
+    add += rng.standard_normal((len(ys), len(xs)), dtype=np.float32) * np.float32(st.grain * 255)
+    add[ys < cam.cy] *= 0.15  # the sky is smooth
+    if st.glare is not None:
+        gu, gv, radius, strength = st.glare
+        gx = np.exp(-(((xs - gu) / radius) ** 2))
+        gy = np.exp(-(((ys - gv) / radius) ** 2))
+        add += (strength * 255) * gy[:, None] * gx[None, :]
+    return np.rint(add).astype(np.int16)
+
+
+def _full(field: np.ndarray, cam: Camera, interpolation: int) -> np.ndarray:
+    """A half-resolution single-channel map as a full-resolution 3-channel one."""
+    return cv2.resize(cv2.merge([field, field, field]), (cam.width, cam.height), interpolation=interpolation)
 
 
 def render(scene: Scene, rng: np.random.Generator) -> np.ndarray:
@@ -220,19 +232,25 @@ def render(scene: Scene, rng: np.random.Generator) -> np.ndarray:
     >>> img.shape, img.dtype
     ((720, 1280, 3), dtype('uint8'))
     """
-    st = scene.style
+    cam, st = scene.camera, scene.style
     img = _background(scene)
     _draw_road(img, scene)
     if scene.label_lanes:
         _draw_lines(img, scene)
     _draw_marks(img, scene)
     lights = _draw_vehicles(img, scene)
-    gain, extra = _illumination(scene)
-    add = (_noise(scene, rng) + extra) * 255.0
-    # out = img * tint * gain + add, saturated to uint8 by OpenCV (cvRound, then clamp to 0..255)
-    scale = cv2.merge([gain * np.float32(t) for t in st.tint])
-    result = cv2.add(cv2.multiply(img, scale, dtype=cv2.CV_32F), cv2.merge([add, add, add]), dtype=cv2.CV_8U)
+    # out = img * tint * gain + light; OpenCV saturates each step to 0..255 (cvRound)
+    tint = np.asarray(st.tint, np.float64) * st.gain
+    gain = _gain(scene)
+    if gain is None:
+        lut = np.clip(np.rint(np.arange(256)[:, None] * tint[None, :]), 0, 255).astype(np.uint8)
+        img = cv2.LUT(img, lut.reshape(256, 1, 3))
+    else:
+        scale = cv2.merge([gain * np.float32(t) for t in tint])
+        img = cv2.multiply(img, cv2.resize(scale, (cam.width, cam.height), interpolation=cv2.INTER_LINEAR),
+                           dtype=cv2.CV_8U)
+    img = cv2.add(img, _full(_light(scene, rng), cam, cv2.INTER_NEAREST), dtype=cv2.CV_8U)
     if st.night:
         for x0, y0, x1, y1 in lights:  # taillights glow in the dark
-            cv2.rectangle(result, (x0, y0), (x1, y1), (90, 90, 255), -1)
-    return cv2.GaussianBlur(result, (3, 3), 0.7)
+            cv2.rectangle(img, (x0, y0), (x1, y1), (90, 90, 255), -1)
+    return cv2.GaussianBlur(img, (3, 3), 0.7)

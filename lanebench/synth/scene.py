@@ -358,7 +358,7 @@ def _style(rng: np.random.Generator, cam: Camera, category: str, lines: tuple[La
         texture=float(rng.uniform(0.015, 0.04)), grain=float(rng.uniform(0.01, 0.025)),
     )
     if category == "night":
-        kw.update(night=True, ambient=float(rng.uniform(0.2, 0.35)), headlight=float(rng.uniform(0.7, 1.1)),
+        kw.update(night=True, ambient=float(rng.uniform(0.2, 0.35)), headlight=float(rng.uniform(0.4, 0.75)),
                   gain=1.0, sky=((0.05, 0.04, 0.04), (0.12, 0.1, 0.1)))
     if category == "hlight":
         kw["glare"] = (float(rng.uniform(0.25, 0.75) * cam.width), float(cam.cy + rng.uniform(-40, 60)),

@@ -43,8 +43,14 @@ SPLIT_ALIASES: Mapping[str, str] = {"valid": "val"}
 H_SAMPLES = list(range(160, 711, 10))
 H_SAMPLES_0313 = list(range(240, 711, 10))
 TASKS_FILE = "test_tasks_0627.json"
+#: Label files of each split.
+SPLIT_FILES: Mapping[str, tuple[str, ...]] = {
+    "train": ("label_data_0313.json", "label_data_0601.json"),
+    "val": ("label_data_0531.json",),
+    "test": ("test_label.json", TASKS_FILE),
+}
 NO_POINT = -2
-_TRAIN_FILES = ("label_data_0313.json", "label_data_0601.json")
+_TRAIN_FILES = SPLIT_FILES["train"]
 # test clip folders and their sizes in the real test set
 _TEST_DIRS = (("0530", 1248), ("0531", 715), ("0601", 819))
 _NS_BASE = {"0531": 1492626047222176976, "0601": 1494452381594365247, "0530": 1492626760788443246}
@@ -68,7 +74,7 @@ def plan(counts: Mapping[str, int], seed: int) -> list[FrameSpec]:
         rng = plan_rng(seed, DATASET, split)
         styles = [cats[i] for i in rng.choice(len(cats), size=n, p=weights / weights.sum())]
         if split == "train":
-            files = [_TRAIN_FILES[0] if i % 3 != 2 else _TRAIN_FILES[1] for i in range(n)]
+            files = [_TRAIN_FILES[1] if i % 3 == 1 else _TRAIN_FILES[0] for i in range(n)]
             dirs = ["0313" if f == _TRAIN_FILES[0] else "0601" for f in files]
         elif split == "val":
             files, dirs = ["label_data_0531.json"] * n, ["0531"] * n
@@ -157,10 +163,13 @@ def label(scene: Scene, spec: FrameSpec, rng: np.random.Generator) -> tuple[Fram
 class Writer:
     """Writes samples into the TuSimple layout under ``root``; :meth:`close` writes the label files."""
 
-    def __init__(self, root: str | os.PathLike[str], *, jpeg_quality: int = 90) -> None:
+    def __init__(self, root: str | os.PathLike[str], *, jpeg_quality: int = 90, splits: tuple[str, ...] = ()) -> None:
         self.root = Path(root)
         self.jpeg_quality = jpeg_quality
         self.lines: dict[str, list[str]] = defaultdict(list)
+        for split in splits:  # every label file of a split is written, empty ones too, so the split can be read
+            for name in SPLIT_FILES[split]:
+                self.lines[name] = []
         self.files = 0
 
     def add(self, sample: Sample) -> None:
