@@ -18,6 +18,7 @@ to one built without interruption.  A directory built with another config is ref
 from __future__ import annotations
 
 import contextlib
+import itertools
 import json
 import os
 import re
@@ -89,6 +90,9 @@ class BuildReport:
 
     def format(self) -> str:
         """One line for the CLI."""
+        if not self.shards_built:
+            return (f"cache {self.out_dir}: {self.num_frames} frames in {self.num_shards} shard(s), all already "
+                    "built: nothing to do")
         kept = f", kept {self.shards_reused} finished shard(s)" if self.shards_reused else ""
         return (f"cache {self.out_dir}: {self.num_frames} frames in {self.num_shards} shard(s); built "
                 f"{self.shards_built} shard(s) ({self.frames_built} frames) in {self.seconds:.1f} s "
@@ -265,6 +269,20 @@ def _ray_cluster(workers: int | None, scheduler: str | None) -> Iterator[None]:
 # the build
 
 
+# ray's joblib backend only returns lists: it is fed chunks of tasks so that the progress bar still moves
+_RETURN_AS = {"loky": "generator_unordered", "threading": "generator_unordered", "dask": "generator_unordered",
+              "ray": "list"}
+_LIST_CHUNK = 32
+
+
+def _results(parallel: Any, tasks: Iterator[Any]) -> Iterator[ShardRecord]:
+    if parallel.return_generator:
+        yield from parallel(tasks)
+        return
+    while chunk := list(itertools.islice(tasks, _LIST_CHUNK)):
+        yield from parallel(chunk)
+
+
 def _flatten(d: Any, prefix: str = "") -> dict[str, Any]:
     if isinstance(d, Mapping):
         out: dict[str, Any] = {}
@@ -426,8 +444,6 @@ def build_cache(
             return BuildReport(str(out), len(frames), len(ranges), 0, len(ranges), 0,
                                time.perf_counter() - t0)
         remove_stale_temps(out)
-        if old is None:
-            atomic_write_bytes(out / MANIFEST_NAME, fresh.to_bytes(), fsync=fsync)
         records: dict[int, ShardRecord] = {}
         for k, (start, stop) in enumerate(ranges):
             rec = read_shard_record(out, k)
@@ -455,12 +471,14 @@ def build_cache(
         if todo_frames:
             from joblib import Parallel
 
-            with _backend(backend, workers, scheduler) as n_jobs, \
-                    tqdm(total=len(frames), initial=len(frames) - todo_frames, unit="frame", desc="cache build",
-                         disable=not progress, file=sys.stderr) as bar:
-                for rec in Parallel(n_jobs=n_jobs, return_as="generator_unordered")(tasks()):
-                    records[rec.index] = rec
-                    bar.update(rec.num_frames)
+            with _backend(backend, workers, scheduler) as n_jobs:  # reach the cluster before writing anything
+                if old is None:
+                    atomic_write_bytes(out / MANIFEST_NAME, fresh.to_bytes(), fsync=fsync)
+                with tqdm(total=len(frames), initial=len(frames) - todo_frames, unit="frame", desc="cache build",
+                          disable=not progress, file=sys.stderr) as bar:
+                    for rec in _results(Parallel(n_jobs=n_jobs, return_as=_RETURN_AS[backend]), tasks()):
+                        records[rec.index] = rec
+                        bar.update(rec.num_frames)
 
         ordered = tuple(records[k] for k in range(len(ranges)))
         arrays = dict(ordered[0].arrays)

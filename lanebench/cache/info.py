@@ -17,6 +17,15 @@ def _mib(n: float) -> str:
     return f"{n / 2**20:.1f} MiB"
 
 
+def _value(value: object) -> str:
+    if isinstance(value, str):
+        return value
+    if isinstance(value, dict):  # e.g. the geometry: its name, then its fields
+        rest = ", ".join(f"{k}={json.dumps(v, separators=(',', ':'))}" for k, v in value.items() if k != "name")
+        return f"{value['name']} ({rest})" if "name" in value else rest
+    return json.dumps(value, separators=(",", ":"))
+
+
 def describe(cache_dir: str | os.PathLike[str]) -> str:
     """Status, config, arrays (dtype, per-frame shape, total size) and shards of a cache, as text."""
     root = Path(cache_dir)
@@ -37,12 +46,11 @@ def describe(cache_dir: str | os.PathLike[str]) -> str:
         f"sha256 {str(idx.get('sha256'))[:16]}...",
     ]
     for key, value in cfg.get("sample", {}).items():
-        text = value if isinstance(value, str) else json.dumps(value, separators=(",", ":"))
-        lines.append(f"{'sample.' + key + ':':<11} {text if len(text) <= 100 else text[:97] + '...'}")
+        lines.append(f"{key + ':':<11} {_value(value)}")
     lines.append(f"float16:    {'yes (floating-point arrays stored as float16)' if cfg.get('float16') else 'no'}")
     last = ranges[-1][1] - ranges[-1][0] if ranges else 0
     tail = f" (last one {last})" if ranges and last != man.shard_size else ""
-    lines.append(f"shards:     {len(ranges)} of {man.shard_size} frames{tail}")
+    lines.append(f"shards:     {len(ranges)}, {man.shard_size} frames each{tail}")
     if man.arrays:
         lines.append("arrays:     name       dtype     shape per frame   total")
         for name, spec in man.arrays.items():

@@ -1,0 +1,103 @@
+"""``lanebench cache``: build, verify and describe LaneAF training caches."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+_BACKENDS = ("loky", "threading", "dask", "ray")  # = lanebench.cache.BACKENDS (not imported: start-up stays light)
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    """Register ``cache build``, ``cache verify`` and ``cache info``."""
+    p = sub.add_parser(
+        "cache",
+        help="build, verify and describe LaneAF training caches (sharded, memory-mappable arrays)",
+        description="A training cache holds, for every frame of an annotation index, the network-input image "
+        "(uint8), the instance mask and the HAF/VAF targets at output resolution, in shards of .npy files that "
+        "are memory-mapped when read, with a manifest of the config, the frame list and every file's sha256.",
+    )
+    csub = p.add_subparsers(dest="cache_command", metavar="ACTION")
+    csub.required = True
+
+    b = csub.add_parser("build", help="build a cache from an annotation index (resumes an interrupted build)",
+                        description="Build a cache; run it again with the same options to resume an interrupted "
+                        "build (finished shards are kept, the result is byte-identical to an uninterrupted build). "
+                        "A directory holding a cache of another config is refused.")
+    b.add_argument("index", help="annotation index (.jsonl) written by 'lanebench convert'")
+    b.add_argument("--geometry", required=True,
+                   help="label geometry preset: laneaf-culane, laneaf-tusimple or laneaf-llamas")
+    b.add_argument("--root", help="dataset root the images are read from (default: the index header's source_root)")
+    b.add_argument("--out", required=True, help="cache directory to create (or to resume)")
+    b.add_argument("--workers", type=_positive, default=None,
+                   help="parallel workers: processes (loky) or threads (default 1); with dask/ray the size of "
+                   "the local cluster started when no --scheduler is given (default: all cores)")
+    b.add_argument("--backend", choices=_BACKENDS, default="loky",
+                   help="joblib backend (default loky); dask and ray need their packages and a shared file "
+                   "system for --out")
+    b.add_argument("--scheduler", help="address of a Dask scheduler or Ray cluster (default: "
+                   "$DASK_SCHEDULER_ADDRESS / $RAY_ADDRESS; without one a local cluster is started)")
+    b.add_argument("--shard-size", type=_positive, default=256, help="frames per shard (default 256)")
+    b.add_argument("--float16", action="store_true", help="store the affinity fields (HAF, VAF) as float16")
+    b.add_argument("--no-progress", action="store_true", help="do not show a progress bar")
+    b.set_defaults(func=run)
+
+    v = csub.add_parser("verify", help="re-hash every shard and name the bad ones (exit 1 if any)")
+    v.add_argument("dir", help="cache directory")
+    v.add_argument("--no-progress", action="store_true", help="do not show a progress bar")
+    v.set_defaults(func=run)
+
+    i = csub.add_parser("info", help="describe a cache: config, geometry, arrays, shards, size")
+    i.add_argument("dir", help="cache directory")
+    i.set_defaults(func=run)
+
+
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    return value
+
+
+def run(args: argparse.Namespace) -> int:
+    """Dispatch to the action; backend and usage problems are printed as ``lanebench cache: error: ...``."""
+    from lanebench.cache import BackendError
+
+    action = {"build": _build, "verify": _verify, "info": _info}[args.cache_command]
+    try:
+        return action(args)
+    except (BackendError, ValueError) as exc:
+        from lanebench.errors import LaneFormatError
+
+        if isinstance(exc, LaneFormatError):
+            raise
+        print(f"lanebench cache {args.cache_command}: error: {exc}", file=sys.stderr)
+        return 1
+
+
+def _build(args: argparse.Namespace) -> int:
+    from lanebench.cache.laneaf import build_laneaf_cache
+
+    report = build_laneaf_cache(args.index, args.out, geometry=args.geometry, root=args.root,
+                                shard_size=args.shard_size, float16=args.float16, workers=args.workers,
+                                backend=args.backend, scheduler=args.scheduler, progress=not args.no_progress)
+    print(report.format())
+    return 0
+
+
+def _verify(args: argparse.Namespace) -> int:
+    from lanebench.cache import verify_cache
+
+    report = verify_cache(args.dir, progress=not args.no_progress)
+    print(report.format())
+    return 0 if report.ok else 1
+
+
+def _info(args: argparse.Namespace) -> int:
+    from lanebench.cache.info import describe
+
+    print(describe(args.dir))
+    return 0
