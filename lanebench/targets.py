@@ -1,0 +1,98 @@
+"""One LaneAF training sample from a frame and its image: the function the cache and the dataset call.
+
+:func:`laneaf_sample` gives the network input image and the targets at output resolution, made as the original
+test-time path does them (``datasets/*.py`` ``__getitem__`` with ``random_transforms=False``):
+
+* ``image``: ``cv2.imread(...).astype(float32) / 255``, crop, ``cv2.resize`` (INTER_LINEAR) where the geometry
+  resizes, BGR -> RGB, ``GroupRandomScale(0.5)`` (INTER_LINEAR); stored as uint8 (``rint(255 x)``, so the
+  original's float input is recovered to within 0.5/255; the ImageNet normalisation is left to the dataset);
+* ``instance``: :func:`lanebench.masks.instance_mask` (uint8, 255 = ignore, which only augmentation produces);
+* ``haf``, ``vaf``: :func:`lanebench.affinity.affinity_fields` of the instance mask.
+
+Pure numpy/cv2; no torch.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from lanebench.affinity import affinity_fields
+from lanebench.frame import Frame
+from lanebench.geometry import Geometry, get_geometry
+from lanebench.masks import instance_mask
+
+__all__ = ["SAMPLE_KEYS", "laneaf_sample", "network_input"]
+
+#: Names of the arrays :func:`laneaf_sample` returns.
+SAMPLE_KEYS = ("image", "instance", "haf", "vaf")
+
+
+def network_input(image: np.ndarray, geometry: str | Geometry, *, bgr: bool = True) -> np.ndarray:
+    """The network input image (uint8 RGB, ``geometry.input_size``) of an original image.
+
+    Parameters
+    ----------
+    image:
+        ndarray of shape ``geometry.image_size + (3,)``, uint8, as ``cv2.imread`` returns it (BGR).
+    geometry:
+        A :class:`~lanebench.geometry.Geometry` or a registered name.
+    bgr:
+        ``True`` when ``image`` is BGR (converted to RGB like the original), ``False`` when it is RGB already.
+
+    Returns
+    -------
+    ndarray of shape ``geometry.input_size + (3,)``, uint8, RGB
+
+    Examples
+    --------
+    >>> img = np.zeros((720, 1280, 3), np.uint8); img[..., 0] = 200  # blue in BGR
+    >>> out = network_input(img, "laneaf-tusimple")
+    >>> out.shape, out[0, 0].tolist()
+    ((352, 640, 3), [0, 0, 200])
+    """
+    g = get_geometry(geometry)
+    if not isinstance(image, np.ndarray) or image.dtype != np.uint8:
+        raise ValueError(f"image: expected a uint8 numpy array, got {getattr(image, 'dtype', type(image).__name__)}")
+    if image.shape != g.image_size + (3,):
+        raise ValueError(f"image: expected shape {g.image_size + (3,)} (geometry {g.name!r}), got {image.shape}")
+    img = image[g.crop_top:].astype(np.float32) / np.float32(255.0)
+    if g.resize_to is not None:
+        img = cv2.resize(img, (g.resize_to[1], g.resize_to[0]), interpolation=cv2.INTER_LINEAR)
+    if bgr:
+        img = cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+    s = g.input_scale
+    img = cv2.resize(img, None, fx=s, fy=s, interpolation=cv2.INTER_LINEAR)
+    return np.clip(np.rint(img * np.float32(255.0)), 0, 255).astype(np.uint8)
+
+
+def laneaf_sample(frame: Frame, image: np.ndarray, geometry: str | Geometry) -> dict[str, np.ndarray]:
+    """Network input and LaneAF targets of one frame.
+
+    Parameters
+    ----------
+    frame:
+        The frame's lanes in original pixels; ``frame.image_size`` must equal ``geometry.image_size``.
+    image:
+        ndarray of shape ``frame.image_size + (3,)``, uint8 BGR (``cv2.imread``).
+    geometry:
+        A :class:`~lanebench.geometry.Geometry` or a registered name (``laneaf-culane``, ...).
+
+    Returns
+    -------
+    dict
+        ``image``: uint8 (Hi, Wi, 3) RGB network input; ``instance``: uint8 (Ho, Wo) ids, 0 = background,
+        255 = ignore; ``haf``: float32 (Ho, Wo); ``vaf``: float32 (Ho, Wo, 2).
+
+    Examples
+    --------
+    >>> f = Frame("a.jpg", (720, 1280), [[(400, 710), (500, 600), (600, 500), (640, 400)]])
+    >>> s = laneaf_sample(f, np.zeros((720, 1280, 3), np.uint8), "laneaf-tusimple")
+    >>> {k: (v.shape, v.dtype.name) for k, v in s.items()}["vaf"], int(s["instance"].max())
+    (((88, 160, 2), 'float32'), 2)
+    """
+    g = get_geometry(geometry)
+    inst = instance_mask(frame, g)
+    inp = network_input(image, g)
+    haf, vaf = affinity_fields(inst)
+    return {"image": inp, "instance": inst, "haf": haf, "vaf": vaf}
