@@ -189,9 +189,9 @@ class ProfileResult:
         """A readable multi-line report."""
         g = 1e9
         m = self.macs
-        kinds = f"conv {m.by_kind['conv'] / g:.2f} G (offset/mask convs {m.offset_conv / g:.2f} G)"
+        kinds = f"conv {m.by_kind['conv'] / g:.2f} G"
         if m.by_kind["dcn"]:
-            kinds += f", DCN product {m.by_kind['dcn'] / g:.2f} G"
+            kinds += f" (offset/mask convs {m.offset_conv / g:.2f} G), DCN product {m.by_kind['dcn'] / g:.2f} G"
         kinds += f", deconv {m.by_kind['deconv'] / g:.2f} G"
         mods = ", ".join(f"{k} {v / g:.2f}" for k, v in m.by_module.items())
         shapes = ", ".join(f"{k} {'x'.join(map(str, v))}" for k, v in self.output_shapes.items())
