@@ -20,9 +20,9 @@ from lanebench.converters import llamas as llamas_conv
 from lanebench.converters import tusimple as tusimple_conv
 
 from lanebench.commands import synth as synth_cmd
+from lanebench.masks import label_image
 from lanebench.synth import generate, iter_samples, plan_frames
 from lanebench.synth.base import allocate, split_counts
-from lanebench.synth.culane import seg_mask
 from lanebench.synth.render import render
 from lanebench.synth.scene import (
     CATEGORIES,
@@ -249,6 +249,7 @@ def test_culane_lists_look_like_the_real_ones(culane_root, shared_fixtures):
 
 def test_culane_masks_hold_the_slots_of_the_exist_flags(culane_root):
     rows = [r.split() for r in (culane_root / "list" / "train_gt.txt").read_text().splitlines()]
+    frames = {f.image_path: f for f in culane_conv.read_dataset(culane_root, split="train")}
     checked = 0
     for img, seg, *flags in rows:
         exist = [int(f) for f in flags]
@@ -256,6 +257,7 @@ def test_culane_masks_hold_the_slots_of_the_exist_flags(culane_root):
         assert sum(exist) == len(lanes)  # as in the real labels
         mask = cv2.imread(str(culane_root / seg[1:]), cv2.IMREAD_UNCHANGED)
         assert mask.shape == (590, 1640) and mask.dtype == np.uint8
+        assert np.array_equal(mask, label_image(frames[img[1:]], "laneaf-culane"))
         assert set(np.unique(mask).tolist()) == {0} | {s + 1 for s in range(4) if exist[s]}
         for slot, line in zip([s for s in range(4) if exist[s]], lanes, strict=True):
             pts = np.array(line.split(), float).reshape(-1, 2)
@@ -433,12 +435,6 @@ def test_a_frame_does_not_depend_on_the_other_splits():
     for path, s in small.items():
         if s.spec.split == "train":
             assert np.array_equal(big[path].image, s.image) and big[path].frame == s.frame
-
-
-def test_seg_mask_draws_16_px_lines():
-    mask = seg_mask({0: np.array([[100.0, 580.0], [100.0, 300.0]]), 3: np.array([[900.0, 580.0], [900.0, 300.0]])})
-    assert set(np.unique(mask).tolist()) == {0, 1, 4}
-    assert 15 <= int((mask[400] == 1).sum()) <= 17 and 15 <= int((mask[400] == 4).sum()) <= 17
 
 
 def test_refuses_a_folder_that_is_not_empty(tmp_path):

@@ -28,11 +28,11 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 
 from lanebench.converters import culane as conv
 from lanebench.frame import Frame
+from lanebench.masks import label_image
 from lanebench.synth.base import FrameSpec, Sample, allocate, contiguous_run, encode_image, plan_rng
 from lanebench.synth.scene import PROFILES, Scene, lane_rows
 
@@ -61,7 +61,6 @@ ROW_STEP = 10
 X_MARGIN = 45.0
 #: A slot's line is labelled only with at least this many points in view.
 MIN_POINTS = 6
-SEG_WIDTH = 16
 _SLOT_OF_INDEX = {-2: 0, -1: 1, 1: 2, 2: 3}
 _STEMS = {name: stem for stem, name in conv.CATEGORIES.items()}
 
@@ -139,21 +138,17 @@ def lines_text(lanes: Mapping[int, np.ndarray]) -> str:
     return "".join(out)
 
 
-def seg_mask(lanes: Mapping[int, np.ndarray], size: tuple[int, int] = conv.IMAGE_SIZE, *,
-             width: int = SEG_WIDTH) -> np.ndarray:
-    """The ``laneseg_label_w16`` instance mask: ``ndarray of shape (H, W)``, uint8, lane of slot ``s`` drawn with
-    value ``s + 1`` as a ``width``-px polyline through its points (later slots over earlier ones).
+def seg_mask(frame: Frame) -> np.ndarray:
+    """The ``laneseg_label_w16`` instance mask of a train/val frame: ``ndarray of shape (590, 1640)``, uint8,
+    0 = background, slot + 1 on a 16-px polyline through the lane's points (:func:`lanebench.masks.label_image`
+    with the CULane geometry, so a cache built from the frames and one built from these PNGs agree).
 
-    >>> m = seg_mask({2: np.array([[100.0, 589.0], [110.0, 500.0]])})
+    >>> f = Frame("d/v.MP4/00000.jpg", (590, 1640), [[(100.0, 589.0), (110.0, 500.0)]], [{"slot": 2}])
+    >>> m = seg_mask(f)
     >>> m.dtype, sorted(np.unique(m).tolist()), int(m[550, 105])
     (dtype('uint8'), [0, 3], 3)
     """
-    mask = np.zeros(size, np.uint8)
-    for slot in sorted(lanes):
-        pts = np.round(np.asarray(lanes[slot])).astype(np.int32)
-        if len(pts) >= 2:
-            cv2.polylines(mask, [pts], False, slot + 1, width, cv2.LINE_8)
-    return mask
+    return label_image(frame, "laneaf-culane")
 
 
 def label(scene: Scene, spec: FrameSpec, rng: np.random.Generator) -> tuple[Frame, dict[str, Any]]:
@@ -204,7 +199,7 @@ class Writer:
         self.files += 2
         self.lists[f"list/{spec.split}.txt"].append(conv.format_list_line(conv.ListEntry(entry.image_path)))
         if entry.seg_path is not None:
-            mask = seg_mask(native["lanes"])
+            mask = seg_mask(sample.frame)
             _write(self.root / entry.seg_path, encode_image(mask, ".png"))
             self.files += 1
             self.lists[f"list/{spec.split}_gt.txt"].append(conv.format_list_line(entry))
