@@ -383,6 +383,14 @@ def test_cli_builds_the_laneaf_cache_and_info_and_verify_describe_it(culane_like
     assert "1 bad shard(s)" in text and "shard 00001 (frames 2-3, shards/00001): instance.npy: sha256" in text
 
 
+def test_cli_laneaf_cache_is_byte_identical_with_one_and_two_workers(culane_like, tmp_path):
+    index = str(culane_like / "train.jsonl")
+    for workers in ("1", "2"):
+        assert run_cli("build", index, "--geometry", "laneaf-culane", "--out", str(tmp_path / workers),
+                       "--shard-size", "2", "--workers", workers, "--no-progress") == 0
+    assert_same_tree(tmp_path / "1", tmp_path / "2")
+
+
 def test_cli_refuses_to_resume_with_another_geometry_or_float16(culane_like, tmp_path):
     out = tmp_path / "cache"
     index = str(culane_like / "train.jsonl")

@@ -156,9 +156,14 @@ class _ShardTask:
     float16: bool
     config_sha256: str
     fsync: bool
+    cv2_threads: int | None  # set in worker processes so that N workers x cv2's own threads fit the cores
 
 
 def _build_shard(task: _ShardTask) -> ShardRecord:
+    if task.cv2_threads is not None:
+        import cv2
+
+        cv2.setNumThreads(task.cv2_threads)
     arrays: dict[str, np.ndarray] = {}
     first = ""
     for j, rec in enumerate(task.records):
@@ -267,6 +272,15 @@ def _ray_cluster(workers: int | None, scheduler: str | None) -> Iterator[None]:
 
 # --------------------------------------------------------------------------------------------------------------
 # the build
+
+
+def _cv2_threads(backend: str, workers: int | None) -> int | None:
+    """cv2 threads per worker process: the cores shared among the loky workers, 1 on a cluster, else untouched."""
+    if backend == "loky" and (workers or 1) > 1:
+        import joblib
+
+        return max(1, joblib.cpu_count() // workers)
+    return 1 if backend in ("dask", "ray") else None
 
 
 # ray's joblib backend only returns lists: it is fed chunks of tasks so that the progress bar still moves
@@ -385,7 +399,7 @@ def build_cache(
         Address of a Dask scheduler or Ray cluster (default: ``$DASK_SCHEDULER_ADDRESS`` / ``$RAY_ADDRESS``;
         without one a local cluster is started).
     progress:
-        Show a tqdm progress bar on stderr.
+        Show a tqdm progress bar on stderr (when stderr is a terminal).
     fsync:
         ``fsync`` every file before renaming it into place (durable across power loss).
 
@@ -453,6 +467,9 @@ def build_cache(
         reused = len(records)
         todo_frames = sum(stop - start for k, (start, stop) in enumerate(ranges) if k not in records)
 
+        cv2_threads = _cv2_threads(backend, workers)
+        abs_root, abs_out = os.path.abspath(root), os.path.abspath(out)  # workers may run elsewhere
+
         def tasks() -> Iterator[Any]:  # pass 2: stream the index, one task per unfinished shard
             from joblib import delayed
 
@@ -462,9 +479,9 @@ def build_cache(
                 buf.append(frame_to_record(frame))
                 if len(buf) == ranges[k][1] - ranges[k][0]:
                     if k not in records:
-                        yield delayed(_build_shard)(_ShardTask(k, ranges[k][0], tuple(buf), index_path, str(root),
-                                                               str(out), sample_fn, bool(float16), cfg_sha,
-                                                               fsync))
+                        yield delayed(_build_shard)(_ShardTask(k, ranges[k][0], tuple(buf), index_path, abs_root,
+                                                               abs_out, sample_fn, bool(float16), cfg_sha,
+                                                               fsync, cv2_threads))
                     buf = []
                     k += 1
 
@@ -475,7 +492,7 @@ def build_cache(
                 if old is None:
                     atomic_write_bytes(out / MANIFEST_NAME, fresh.to_bytes(), fsync=fsync)
                 with tqdm(total=len(frames), initial=len(frames) - todo_frames, unit="frame", desc="cache build",
-                          disable=not progress, file=sys.stderr) as bar:
+                          disable=None if progress else True, file=sys.stderr) as bar:
                     for rec in _results(Parallel(n_jobs=n_jobs, return_as=_RETURN_AS[backend]), tasks()):
                         records[rec.index] = rec
                         bar.update(rec.num_frames)

@@ -74,8 +74,8 @@ def verify_cache(cache_dir: str | os.PathLike[str], *, progress: bool = False) -
     problems: list[ShardProblem] = []
     files = nbytes = 0
     ranges = shard_ranges(man.num_frames, man.shard_size)
-    for k, (start, stop) in enumerate(tqdm(ranges, desc="cache verify", unit="shard", disable=not progress,
-                                           file=sys.stderr)):
+    bar = tqdm(ranges, desc="cache verify", unit="shard", disable=None if progress else True, file=sys.stderr)
+    for k, (start, stop) in enumerate(bar):
         on_disk = read_shard_record(root, k)
         record = man.shards[k] if man.complete else on_disk
         if record is None:

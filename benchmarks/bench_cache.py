@@ -1,0 +1,112 @@
+"""Speed of the LaneAF training cache: build frames/s with 1 and 2 workers, per-frame costs, read frames/s.
+
+Run: ``.venv/bin/python benchmarks/bench_cache.py [--frames N] [--datasets culane tusimple llamas]``.
+
+The frames come from the synthetic-dataset generator (:mod:`lanebench.synth`, native layout) read back by the
+converter into an annotation index, so the build reads real JPEG/PNG files at the benchmark's image size.  Every
+build starts from an empty directory, with ``fsync`` on (as the CLI does); the 2-worker rows include starting the
+loky worker processes.  On a shared 2-core machine the 2-worker speed-up is bounded by the cores left free.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from lanebench.cache import CacheReader, build_cache
+from lanebench.cache.laneaf import LaneAFSample, laneaf_sample_config
+from lanebench.geometry import get_geometry
+from lanebench.index import IndexHeader, iter_index, write_index
+
+GEOMETRY = {"culane": "laneaf-culane", "tusimple": "laneaf-tusimple", "llamas": "laneaf-llamas"}
+
+
+def make_index(dataset: str, root: Path, frames: int) -> Path:
+    """A synthetic ``dataset`` of ``frames`` train frames under ``root`` and its annotation index."""
+    from lanebench.converters import get_converter
+
+    from lanebench.synth import generate
+
+    generate(dataset, root, frames=frames, splits={"train": frames}, seed=0)
+    conv = get_converter(dataset)
+    index = root / "train.jsonl"
+    write_index(index, IndexHeader(dataset, "train", conv.VERSION, str(root)),
+                conv.read_dataset(root, split="train"))
+    return index
+
+
+def per_frame_ms(index: Path, root: Path, geometry: str, n: int = 20) -> tuple[float, float]:
+    """Median ms of ``cv2.imread`` and of the LaneAF sample (image + mask + HAF/VAF), one process."""
+    sample = LaneAFSample(get_geometry(geometry))
+    t_read, t_sample = [], []
+    for i, frame in enumerate(iter_index(index)):
+        if i == n:
+            break
+        t0 = time.perf_counter()
+        img = cv2.imread(str(root / frame.image_path), cv2.IMREAD_COLOR)
+        t1 = time.perf_counter()
+        sample(frame, img)
+        t2 = time.perf_counter()
+        t_read.append(t1 - t0)
+        t_sample.append(t2 - t1)
+    return statistics.median(t_read) * 1e3, statistics.median(t_sample) * 1e3
+
+
+def build_rows(index: Path, geometry: str, work: Path, *, shard_size: int,
+               configs: tuple[tuple[int, bool], ...] = ((1, False), (2, False), (2, True))) -> list[dict]:
+    """Build the cache once per ``(workers, float16)``; frames/s, MiB written, read frames/s."""
+    g = get_geometry(geometry)
+    rows = []
+    for workers, half in configs:
+        out = work / f"cache-{workers}-{int(half)}"
+        shutil.rmtree(out, ignore_errors=True)
+        report = build_cache(index, out, LaneAFSample(g), sample_config=laneaf_sample_config(g), workers=workers,
+                             float16=half, shard_size=shard_size, progress=False)
+        size = sum(p.stat().st_size for p in out.rglob("*") if p.is_file())
+        reader = CacheReader(out)
+        t0 = time.perf_counter()
+        for i in range(len(reader)):
+            s = reader[i]
+            int(s["image"][::16, ::16].sum()) + float(np.asarray(s["vaf"][0, 0, 0]))  # touch the maps
+        t_read = time.perf_counter() - t0
+        rows.append({"workers": workers, "float16": half, "frames": report.num_frames,
+                     "seconds": report.seconds, "fps": report.frames_per_second, "mib": size / 2**20,
+                     "read_fps": len(reader) / t_read})
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=96, help="synthetic train frames per dataset (default 96)")
+    parser.add_argument("--shard-size", type=int, default=16, help="frames per shard (default 16)")
+    parser.add_argument("--datasets", nargs="+", choices=sorted(GEOMETRY), default=["culane"])
+    args = parser.parse_args()
+    print(f"LaneAF cache build over {args.frames} synthetic frames, shards of {args.shard_size}, loky backend")
+    print(f"{'dataset':9} {'geometry':16} {'workers':>7} {'float16':>7} {'build s':>8} {'frames/s':>9} "
+          f"{'MiB':>7} {'read frames/s':>14}")
+    notes = []
+    for dataset in args.datasets:
+        with tempfile.TemporaryDirectory() as tmp:
+            work = Path(tmp)
+            index = make_index(dataset, work / "data", args.frames)
+            read_ms, sample_ms = per_frame_ms(index, work / "data", GEOMETRY[dataset])
+            notes.append(f"{dataset}: per frame, one process: cv2.imread {read_ms:.1f} ms, laneaf_sample "
+                         f"(input image + mask + HAF/VAF) {sample_ms:.1f} ms")
+            for r in build_rows(index, GEOMETRY[dataset], work, shard_size=args.shard_size):
+                print(f"{dataset:9} {GEOMETRY[dataset]:16} {r['workers']:7d} {'yes' if r['float16'] else 'no':>7} "
+                      f"{r['seconds']:8.2f} {r['fps']:9.1f} {r['mib']:7.1f} {r['read_fps']:14.0f}")
+                sys.stdout.flush()
+    for line in notes:
+        print(line)
+
+
+if __name__ == "__main__":
+    main()
