@@ -1,9 +1,11 @@
 """Draw a :class:`~lanebench.synth.scene.Scene` as a camera image (numpy + OpenCV, no Python loop over pixels).
 
-Layers, back to front: sky and terrain, asphalt, lane paint and road marks (arrows, crosswalk), vehicles; then one
-float pass for light (day gain and tint, tree shadows, night ambient plus headlights, glare) and sensor noise, and a
-light blur.  Polygons are filled with OpenCV's anti-aliased scan converter at 1/16 px precision.  Lane paint is
-drawn from the same geometry the labels come from, so a label lies on the centre of its painted line.
+Layers, back to front: sky and terrain, asphalt, lane paint and road marks (arrows, crosswalk), vehicles, all drawn
+into one uint8 image; then light: a per-channel lookup table for the day's gain and tint, or a gain map (tree
+shadows, night ambient plus headlights) multiplied in; then additive light (road texture, sensor grain, glare) and
+a light blur.  Light maps are computed at half resolution and upsampled by OpenCV.  Polygons are filled with
+OpenCV's anti-aliased scan converter at 1/16 px precision.  Lane paint is drawn from the same geometry the labels
+come from, so a label lies on the centre of its painted line.
 """
 
 from __future__ import annotations
@@ -67,13 +69,9 @@ def _background(scene: Scene) -> np.ndarray:
     return cv2.resize(column8, (cam.width, cam.height), interpolation=cv2.INTER_NEAREST)
 
 
-def _z_range(cam: Camera, z_far: float) -> tuple[float, float]:
-    return float(cam.row_to_z(cam.height + 40)), z_far
-
-
 def _draw_road(img: np.ndarray, scene: Scene) -> None:
     cam, st = scene.camera, scene.style
-    z_near, _ = _z_range(cam, scene.z_far)
+    z_near = float(cam.row_to_z(cam.height + 40))  # start the asphalt below the image
     z_road = float(cam.row_to_z(cam.cy + 1.5))
     quad = _ground_quads(scene, np.array([scene.road_left]), np.array([scene.road_right]), np.array([z_near]),
                          np.array([z_road]), 96)
