@@ -411,8 +411,12 @@ def test_cli_missing_image_and_frame_of_another_size_are_named(culane_like, tmp_
     with pytest.raises(LaneFormatError, match=r"driver_00/00003\.jpg: image file not found \(needed by frame 3"):
         run_cli("build", str(root / "train.jsonl"), "--geometry", "laneaf-culane", "--root", str(root),
                 "--out", str(tmp_path / "c1"), "--no-progress")
-    assert run_cli("build", str(culane_like / "train.jsonl"), "--geometry", "laneaf-culane", "--out",
-                   str(tmp_path / "c2"), "--geometry", "nope", "--no-progress") == 1
+    with pytest.raises(LaneFormatError, match=r"driver_00/00000\.jpg: frame is 590x1640 \(HxW\) but geometry "
+                                              r"'laneaf-tusimple' is for 720x1280 images"):
+        run_cli("build", str(culane_like / "train.jsonl"), "--geometry", "laneaf-tusimple", "--out",
+                str(tmp_path / "c2"), "--no-progress")
+    assert run_cli("build", str(culane_like / "train.jsonl"), "--out", str(tmp_path / "c3"), "--geometry", "nope",
+                   "--no-progress") == 1
     assert "unknown geometry 'nope'" in capsys.readouterr().err
 
 

@@ -97,7 +97,8 @@ def hash_file(path: Path) -> tuple[int, str]:
 
 def _kill_hook_armed(shard_index: int) -> bool:
     # Test hook for the resume test: LANEBENCH_CACHE_TEST_KILL_SHARD=k makes the process that writes shard k
-    # SIGKILL itself halfway through (one array renamed into place, the next one only in its temporary file).
+    # SIGKILL itself halfway through (one array renamed into place, the next one only in its temporary file;
+    # with a single array, that one only in its temporary file).
     value = os.environ.get("LANEBENCH_CACHE_TEST_KILL_SHARD")
     return value is not None and value.strip() == str(shard_index)
 
@@ -126,7 +127,7 @@ def write_shard(cache_dir: Path, index: int, start: int, arrays: Mapping[str, np
     for j, name in enumerate(sorted(arrays)):
         arr = np.ascontiguousarray(arrays[name])
         target = folder / f"{name}.npy"
-        if kill and j == 1:
+        if kill and j == min(1, len(arrays) - 1):
             tmp = target.with_name(f".{target.name}.killed{TMP_SUFFIX}")
             with open(tmp, "wb") as fh:
                 np.save(fh, arr[: max(1, count // 2)], allow_pickle=False)
