@@ -522,20 +522,22 @@ def read_label(path: str | os.PathLike[str], *, split: str | None = None) -> Fra
     return record_to_frame(record, label_path=str(path), split=split, path=str(path), text=text)
 
 
-def walk_labels(folder: str | os.PathLike[str]) -> list[Path]:
-    """Every ``*.json`` below ``folder`` (as the official ``get_files_from_folder``), sorted by path.
+def walk_labels(folder: str | os.PathLike[str], *, sort: bool = True) -> list[Path]:
+    """Every ``*.json`` below ``folder``, as the official ``helper_scripts.get_files_from_folder`` finds them.
 
-    The original takes ``os.walk`` order, which depends on the file system; sorting makes runs reproducible
-    and changes no count.
+    ``sort=False`` keeps the original's ``os.walk`` order (the file system's directory order), which the
+    evaluators use: the images are then summed in the original's order, so float means agree to the last bit
+    and the first failing file is the one the original reports.  ``sort=True`` (the converter's default) sorts
+    by path, so that an index does not depend on the file system.
     """
     folder = Path(folder)
     if not folder.is_dir():
         raise FileNotFoundError(f"no such label folder: {folder}")
     out = []
-    for root, dirs, files in os.walk(folder):
-        dirs.sort()
-        out.extend(Path(root) / f for f in files if f.endswith(".json"))
-    return sorted(out)
+    for root, _, files in os.walk(folder):
+        out.extend(Path(os.path.abspath(os.path.join(root, f))) for f in files)
+    out = [p for p in out if str(p).endswith(".json")]
+    return sorted(out) if sort else out
 
 
 def _list_entries(list_file: Path) -> list[tuple[int, str]]:
@@ -654,13 +656,13 @@ def parse_lines_txt(text: str, *, path: str = "<lines>") -> list[np.ndarray]:
             raise OfficialToolError(path, lineno, f"odd number of values ({len(tokens)}): expected x y pairs",
                                     original="IndexError")
         try:
-            values = [float(t) for t in tokens]
+            values = np.array(list(map(float, tokens)), dtype=np.float64)  # float(), as the original
         except ValueError:
             bad = next(t for t in tokens if not _is_float(t))
             raise OfficialToolError(path, lineno, f"not a number: {bad!r}", original="ValueError") from None
-        if not all(math.isfinite(v) for v in values):
+        if not np.isfinite(values).all():
             raise LaneFormatError(path, lineno, "NaN or infinite coordinate")
-        lanes.append(np.array(values, dtype=np.float64).reshape(-1, 2))
+        lanes.append(values.reshape(-1, 2))
     return lanes
 
 

@@ -382,7 +382,7 @@ def points_to_row_values(points: np.ndarray) -> np.ndarray:
     rows = ys.astype(np.int64)
     if (rows != ys).any() or (rows < 0).any() or (rows >= IMAGE_HEIGHT).any():
         raise ValueError("a LLAMAS lane needs integer y values in 0..716 (one x per image row)")
-    if np.unique(rows).size != rows.size:
+    if rows.size > 1 and not (np.diff(rows) > 0).all() and np.unique(rows).size != rows.size:
         raise ValueError("a LLAMAS lane has at most one point per image row")
     out = np.full(IMAGE_HEIGHT, -1.0)
     out[rows] = pts[:, 0]

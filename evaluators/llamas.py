@@ -1,0 +1,119 @@
+"""LLAMAS: the three official metrics of karstenBehrendt/unsupervised_llamas, number for number.
+
+* **lane F1** (``culane_metric/evaluate.py``, the leaderboard's CULane-style metric): :func:`evaluate` on frames,
+  :func:`evaluate_files` on a label folder and a ``.lines.txt`` prediction folder
+  (:mod:`lanebench.evaluators.llamas_f1`);
+* **lane regression** (``lane_regression/evaluate.py``, mean absolute error in px): :func:`evaluate_regression`,
+  :func:`evaluate_regression_files` (:mod:`lanebench.evaluators.llamas_regression`);
+* **segmentation** (``evaluation/evaluate_segmentation.py``, AUC and corner precision / recall per class):
+  :func:`evaluate_segmentation`, :func:`evaluate_segmentation_files`
+  (:mod:`lanebench.evaluators.llamas_segmentation`).
+
+Input on which an original script crashes raises :class:`OfficialToolError` (a
+:class:`~lanebench.errors.LaneFormatError` naming the file, the reason and, in ``original``, the exception the
+original raises), so that no number is reported where the official tool gives none.
+
+Command line (``lanebench evaluate llamas``)::
+
+    lanebench evaluate llamas --gt ROOT/labels/valid --pred PRED_DIR [--iou 0.5:0.95:0.05] [--impl official]
+    lanebench evaluate llamas --metric regression --gt ROOT --split valid --pred submission.json
+    lanebench evaluate llamas --metric segmentation --multi-class --gt ROOT/labels/valid --pred SEG_DIR
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from lanebench.converters.llamas_lanes import OfficialToolError
+from lanebench.evaluators.llamas_f1 import (
+    IMPLS,
+    F1Counts,
+    F1Result,
+    ImageF1,
+    evaluate,
+    evaluate_files,
+    parse_thresholds,
+    score_image,
+)
+from lanebench.evaluators.llamas_regression import (
+    RegressionResult,
+    evaluate_regression,
+    evaluate_regression_files,
+)
+from lanebench.evaluators.llamas_segmentation import (
+    SegmentationResult,
+    evaluate_segmentation,
+    evaluate_segmentation_files,
+)
+
+__all__ = [
+    "IMPLS", "METRICS", "VERSION", "F1Counts", "F1Result", "ImageF1", "OfficialToolError", "RegressionResult",
+    "SegmentationResult", "add_arguments", "add_cli_arguments", "evaluate", "evaluate_files",
+    "evaluate_regression", "evaluate_regression_files", "evaluate_segmentation", "evaluate_segmentation_files",
+    "label_folder", "run_cli", "score_image",
+]
+
+VERSION = "1"
+METRICS = ("f1", "regression", "segmentation")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``lanebench evaluate llamas`` (the shared output options are added by the command)."""
+    parser.add_argument("--gt", required=True, help="label folder (every *.json below it, as the official scripts "
+                        "walk it), or the dataset root with --split")
+    parser.add_argument("--pred", required=True, help="f1: folder of <sequence>/<timestamp>.lines.txt; "
+                        "regression: the submission .json; segmentation: folder of <sequence>/<timestamp>.json_<k>.png")
+    parser.add_argument("--split", help="take the labels from GT/labels/SPLIT (train, valid, test)")
+    parser.add_argument("--metric", choices=METRICS, default="f1", help="lane F1 (culane_metric/evaluate.py, "
+                        "default), lane regression (lane_regression/evaluate.py) or segmentation "
+                        "(evaluation/evaluate_segmentation.py)")
+    parser.add_argument("--iou", default="0.5", help="f1: IoU threshold(s): 0.5, a list 0.5,0.75 or a range "
+                         "0.5:0.95:0.05 (all in one pass; default 0.5)")
+    parser.add_argument("--width", type=int, default=30, help="f1: lane width in pixels (default 30, as the original)")
+    parser.add_argument("--impl", choices=IMPLS, default="official", help="f1: official (raster IoU, default), "
+                        "laneatt (LaneATT's copy: no duplicate-point removal) or continuous (the original's "
+                        "--unofficial shapely IoU)")
+    parser.add_argument("--multi-class", action="store_true", help="segmentation: classes 0..4 (background, l1, l0, "
+                        "r0, r1) instead of class 1")
+    parser.add_argument("--workers", type=int, default=1, help="processes (f1 and segmentation; default 1)")
+    parser.add_argument("--official-output", action="store_true", help="print what the original script prints "
+                        "(f1 and regression) instead of the table")
+
+
+add_cli_arguments = add_arguments  # the name docs/architecture.md uses
+
+
+def label_folder(gt: str, split: str | None) -> Path:
+    """The label folder of ``--gt`` and ``--split``."""
+    folder = Path(gt) / "labels" / split if split else Path(gt)
+    if not folder.is_dir():
+        raise FileNotFoundError(f"no such label folder: {folder}")
+    return folder
+
+
+def run_cli(args: argparse.Namespace) -> Any:
+    """Evaluate as ``args`` say; returns a :class:`lanebench.commands.evaluate.Evaluation`."""
+    from lanebench.commands.evaluate import Evaluation
+
+    labels = label_folder(args.gt, getattr(args, "split", None))
+    metric = getattr(args, "metric", "f1")
+    workers = max(1, int(getattr(args, "workers", 1) or 1))
+    params: dict[str, Any] = {"metric": metric, "labels": str(labels)}
+    stdout = None
+    if metric == "f1":
+        thresholds = parse_thresholds(getattr(args, "iou", "0.5"))
+        result: Any = evaluate_files(labels, args.pred, iou_threshold=thresholds, width=args.width,
+                                     impl=args.impl, workers=workers)
+        params.update(iou_thresholds=list(thresholds), width=args.width, impl=args.impl)
+        if getattr(args, "official_output", False):
+            stdout = result.official_text()
+    elif metric == "regression":
+        result = evaluate_regression_files(labels, args.pred)
+        if getattr(args, "official_output", False):
+            stdout = result.official_text()
+    else:
+        result = evaluate_segmentation_files(labels, args.pred, multi_class=args.multi_class, workers=workers)
+        params.update(multi_class=args.multi_class)
+    return Evaluation(result, params, {"gt": str(labels), "pred": str(args.pred)}, stdout)

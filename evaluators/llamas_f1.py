@@ -1,0 +1,659 @@
+"""LLAMAS lane F1: the official ``culane_metric/evaluate.py`` of karstenBehrendt/unsupervised_llamas, exactly.
+
+What is reproduced (commit 9b99f46, the version with the 2022 duplicate-point fix):
+
+* **Ground truth** per image: the official per-row lanes ``[l1, l0, r0, r1]`` (see
+  :mod:`lanebench.converters.llamas_lanes`); a lane is kept when more than one of its 717 rows has ``x >= 0``;
+  ``add_ys`` then keeps rows 300..716 with ``x >= 0`` and **asserts** that more than one is left (a lane that
+  lies above row 300 only makes the original fail: :class:`OfficialToolError`, ``original="AssertionError"``).
+  The polyline is these per-row points, not interpolated.
+* **Predictions**: ``.lines.txt`` lanes with fewer than 2 points are ignored (``load_prediction``); consecutive
+  duplicate points are removed (the original warns once per point; here they are counted in
+  ``ImageF1.duplicates_removed``, nothing is printed or warned); then ``splprep(s=0, k=min(3, n - 1))`` and
+  ``splev`` at ``linspace(0, 1, 50)``: 50 points per lane in total.  A lane left with one point after the
+  duplicate removal makes ``splprep`` fail (``TypeError``).
+* **IoU** (``impl="official"``): every lane drawn with ``cv2.line`` (colour 1, thickness 30) segment by segment
+  on a 717 x 1276 ``uint8`` image after ``astype(np.int32)`` (truncation toward zero), IoU =
+  ``(a & b).sum() / (a | b).sum()``.  Here each lane is drawn once with ``cv2.polylines`` (the same OpenCV
+  ``ThickLine`` calls, so the same pixels) on a canvas cropped to the lane's bounding box; intersections are
+  counted where two boxes overlap.  ``impl="continuous"`` is the original's ``--unofficial`` mode (shapely
+  buffers of 15 px, round caps, mitre joins, clipped to the image polygon); ``impl="laneatt"`` is LaneATT's
+  copy ``utils/llamas_metric.py`` (no duplicate removal: a consecutive duplicate makes ``splprep`` fail with
+  ``ValueError: Invalid inputs.``).
+* **Matching**: ``scipy.optimize.linear_sum_assignment(1 - IoU)``, a pair is a true positive when IoU > t
+  (strict).  ``FP = predictions - TP``, ``FN = ground truth - TP``; no prediction: ``FN = ground truth``; no
+  ground truth: ``FP = predictions``.  Totals over images; ``P = R = F1 = 0`` when ``TP = 0``.
+* Several IoU thresholds are scored in one pass (the assignment does not depend on the threshold).
+
+Input the original cannot score raises :class:`OfficialToolError` with the exception the original raises
+(``original``): a missing prediction, an upper-only lane, a one-point lane after duplicate removal, an IoU of
+0/0 (``linear_sum_assignment`` rejects the NaN).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import warnings
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from lanebench.converters.llamas import (
+    frame_key,
+    kept_lanes,
+    label_key,
+    load_label,
+    parse_label,
+    read_lines_txt,
+    walk_labels,
+)
+from lanebench.converters.llamas_lanes import (
+    FOUR_LANES,
+    IMAGE_HEIGHT,
+    IMAGE_WIDTH,
+    DerivationError,
+    OfficialToolError,
+    four_lane_values,
+    lanes_row_values,
+    points_to_row_values,
+)
+from scipy.interpolate import splev, splprep
+from scipy.optimize import linear_sum_assignment
+
+from lanebench.errors import LaneFormatError
+from lanebench.frame import Frame
+
+__all__ = [
+    "IMPLS", "F1Counts", "F1Result", "ImageF1", "continuous_ious", "evaluate", "evaluate_files", "gt_polylines",
+    "gt_polylines_from_values", "interpolate_lane", "parse_thresholds", "prediction_path", "raster_ious",
+    "remove_consecutive_duplicates", "score_image",
+]
+
+IMPLS = ("official", "laneatt", "continuous")
+GT_FIRST_ROW = 300  # add_ys: xs[300:]
+SPLINE_POINTS = 50  # interpolate_lane(n=50)
+DEFAULT_WIDTH = 30
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# results
+
+
+@dataclass(frozen=True)
+class F1Counts:
+    """True positives, false positives and false negatives, with the official ratio rules.
+
+    >>> c = F1Counts(63, 4, 21)
+    >>> round(c.precision, 6), c.recall, round(c.f1, 6)
+    (0.940299, 0.75, 0.834437)
+    >>> F1Counts(0, 5, 5).f1
+    0
+    """
+
+    tp: int
+    fp: int
+    fn: int
+
+    def __add__(self, other: F1Counts) -> F1Counts:
+        return F1Counts(self.tp + other.tp, self.fp + other.fp, self.fn + other.fn)
+
+    @property
+    def precision(self) -> float:
+        """``float(TP) / (TP + FP)``; ``0`` when ``TP == 0`` (as the original, an int then)."""
+        return float(self.tp) / (self.tp + self.fp) if self.tp else 0
+
+    @property
+    def recall(self) -> float:
+        """``float(TP) / (TP + FN)``; ``0`` when ``TP == 0``."""
+        return float(self.tp) / (self.tp + self.fn) if self.tp else 0
+
+    @property
+    def f1(self) -> float:
+        """``2 P R / (P + R)``; ``0`` when ``TP == 0``."""
+        if not self.tp:
+            return 0
+        p, r = self.precision, self.recall
+        return 2 * p * r / (p + r)
+
+
+@dataclass(frozen=True)
+class ImageF1:
+    """The partial result of one image.
+
+    ``tp`` has one entry per threshold of the evaluation; ``matches`` are the assignment's pairs
+    ``(prediction index, ground-truth index, IoU)`` (indices into the scored lanes: predictions with >= 2 points
+    in file order, ground truth in the order l1, l0, r0, r1 of the lanes that are present).
+    """
+
+    key: str
+    n_pred: int
+    n_gt: int
+    tp: tuple[int, ...]
+    matches: tuple[tuple[int, int, float], ...] = ()
+    gt_ids: tuple[str, ...] = ()
+    short_pred_lanes: int = 0
+    duplicates_removed: int = 0
+
+    def counts(self, index: int) -> F1Counts:
+        """The counts at the ``index``-th threshold."""
+        tp = self.tp[index]
+        return F1Counts(tp, self.n_pred - tp, self.n_gt - tp)
+
+
+@dataclass(frozen=True)
+class F1Result:
+    """Lane F1 over a set of images, at one or more IoU thresholds; merge partial results with :meth:`merge`."""
+
+    thresholds: tuple[float, ...]
+    images: tuple[ImageF1, ...] = ()
+    params: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "thresholds", tuple(float(t) for t in self.thresholds))
+        object.__setattr__(self, "images", tuple(self.images))
+        object.__setattr__(self, "params", dict(self.params))
+
+    def _index(self, iou: float | None) -> int:
+        if iou is None:
+            return 0
+        for i, t in enumerate(self.thresholds):
+            if math.isclose(t, iou, rel_tol=0, abs_tol=1e-9):
+                return i
+        raise KeyError(f"IoU threshold {iou} was not evaluated (thresholds: {list(self.thresholds)})")
+
+    def counts(self, iou: float | None = None) -> F1Counts:
+        """Total counts at threshold ``iou`` (default: the first threshold)."""
+        i = self._index(iou)
+        tp = sum(im.tp[i] for im in self.images)
+        return F1Counts(tp, sum(im.n_pred for im in self.images) - tp, sum(im.n_gt for im in self.images) - tp)
+
+    @property
+    def by_threshold(self) -> dict[float, F1Counts]:
+        """``{threshold: F1Counts}``."""
+        return {t: self.counts(t) for t in self.thresholds}
+
+    @property
+    def duplicates_removed(self) -> int:
+        """Consecutive duplicate prediction points removed (one ``warnings.warn`` each in the original)."""
+        return sum(im.duplicates_removed for im in self.images)
+
+    @property
+    def short_pred_lanes(self) -> int:
+        """Prediction lanes ignored for having fewer than 2 points."""
+        return sum(im.short_pred_lanes for im in self.images)
+
+    def merge(self, other: F1Result) -> F1Result:
+        """The result over the images of both (same thresholds required)."""
+        if self.thresholds != other.thresholds:
+            raise ValueError("cannot merge results evaluated at different IoU thresholds")
+        return F1Result(self.thresholds, self.images + other.images, self.params)
+
+    def official_text(self, iou: float | None = None) -> str:
+        """What the original prints for threshold ``iou``: ``TP: n`` ... ``F1: x.xxxx`` between ``=`` lines."""
+        c = self.counts(iou)
+        header = "=" * 20 + " Results" + "=" * 20
+        rows = [header]
+        for name, value in (("TP", c.tp), ("FP", c.fp), ("FN", c.fn), ("Precision", c.precision),
+                            ("Recall", c.recall), ("F1", c.f1)):
+            rows.append(f"{name}: {value:.4f}" if isinstance(value, float) else f"{name}: {value}")
+        rows.append("=" * len(header))
+        return "\n".join(rows)
+
+    def format(self) -> str:
+        """A readable table: one row per IoU threshold."""
+        impl = self.params.get("impl", "official")
+        head = (f"LLAMAS lane F1 ({impl}; width {self.params.get('width', DEFAULT_WIDTH)}; "
+                f"{len(self.images)} images)")
+        lines = [head, f"{'IoU':>5} {'TP':>7} {'FP':>7} {'FN':>7} {'Precision':>10} {'Recall':>10} {'F1':>10}"]
+        for t in self.thresholds:
+            c = self.counts(t)
+            lines.append(f"{t:>5.2f} {c.tp:>7d} {c.fp:>7d} {c.fn:>7d} {c.precision:>10.6f} {c.recall:>10.6f} "
+                         f"{c.f1:>10.6f}")
+        if len(self.thresholds) > 1:
+            mean_f1 = sum(self.counts(t).f1 for t in self.thresholds) / len(self.thresholds)
+            lines.append(f"mean F1 over the {len(self.thresholds)} thresholds: {mean_f1:.6f}")
+        if self.duplicates_removed:
+            lines.append(f"consecutive duplicate prediction points removed: {self.duplicates_removed}")
+        if self.short_pred_lanes:
+            lines.append(f"prediction lanes with fewer than 2 points (ignored): {self.short_pred_lanes}")
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict[str, Any]:
+        """All metrics, JSON-serialisable."""
+        return {
+            "benchmark": "llamas", "metric": "f1", "params": dict(self.params), "images": len(self.images),
+            "duplicates_removed": self.duplicates_removed, "short_pred_lanes": self.short_pred_lanes,
+            "thresholds": [
+                {"iou": t, "TP": c.tp, "FP": c.fp, "FN": c.fn, "Precision": c.precision, "Recall": c.recall,
+                 "F1": c.f1} for t, c in self.by_threshold.items()
+            ],
+        }
+
+    metrics = to_dict
+
+    def summary_rows(self) -> list[dict[str, Any]]:
+        """One row per threshold: ``iou, TP, FP, FN, Precision, Recall, F1``."""
+        return [dict(row) for row in self.to_dict()["thresholds"]]
+
+    def to_frame(self):
+        """A pandas DataFrame, one row per threshold."""
+        import pandas as pd
+
+        return pd.DataFrame(self.summary_rows())
+
+    def per_frame_records(self) -> list[dict[str, Any]]:
+        """Per image: TP/FP/FN at each threshold and the assignment's pairs."""
+        out = []
+        for im in self.images:
+            rec: dict[str, Any] = {"image": im.key, "n_pred": im.n_pred, "n_gt": im.n_gt, "gt_ids": list(im.gt_ids)}
+            for i, t in enumerate(self.thresholds):
+                c = im.counts(i)
+                rec[f"tp@{t:g}"], rec[f"fp@{t:g}"], rec[f"fn@{t:g}"] = c.tp, c.fp, c.fn
+            rec["matches"] = [{"pred": p, "gt": g, "iou": iou} for p, g, iou in im.matches]
+            if im.duplicates_removed:
+                rec["duplicates_removed"] = im.duplicates_removed
+            if im.short_pred_lanes:
+                rec["short_pred_lanes"] = im.short_pred_lanes
+            out.append(rec)
+        return out
+
+    per_frame_rows = per_frame_records
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# ground truth and predictions of one image
+
+
+def parse_thresholds(text: str | float | Sequence[float]) -> tuple[float, ...]:
+    """IoU thresholds from ``0.5``, ``"0.5,0.75"`` or ``"0.5:0.95:0.05"`` (start:stop:step, stop included).
+
+    >>> parse_thresholds("0.5:0.95:0.05")[-1], len(parse_thresholds("0.5:0.95:0.05"))
+    (0.95, 10)
+    >>> parse_thresholds("0.5,0.75")
+    (0.5, 0.75)
+    """
+    if isinstance(text, (int, float)):
+        values: list[float] = [float(text)]
+    elif isinstance(text, str):
+        if ":" in text:
+            start, stop, step = (float(v) for v in text.split(":"))
+            if step <= 0:
+                raise ValueError("the step of an IoU range must be positive")
+            n = int(math.floor((stop - start) / step + 1e-9)) + 1
+            values = [round(start + i * step, 10) for i in range(n)]
+        else:
+            values = [float(v) for v in text.split(",") if v.strip()]
+    else:
+        values = [float(v) for v in text]
+    if not values or not all(0 <= v <= 1 for v in values):
+        raise ValueError(f"IoU thresholds must lie in [0, 1], got {text!r}")
+    return tuple(values)
+
+
+def gt_polylines(frame: Frame) -> tuple[list[np.ndarray], list[str]]:
+    """The ground-truth polylines the original scores for one image, and their lane ids.
+
+    The lanes ``l1, l0, r0, r1`` (by ``lane_attrs["lane_id"]``; the last of equal ids wins) with more than one
+    row ``x >= 0``; each as its points on rows 300..716 with ``x >= 0``, top to bottom.
+    """
+    by_id: dict[str, np.ndarray] = {}
+    for lane, attrs in zip(frame.lanes, frame.lane_attrs, strict=True):
+        lane_id = attrs.get("lane_id")
+        if lane_id in FOUR_LANES:
+            by_id[lane_id] = lane
+    values = np.full((len(FOUR_LANES), IMAGE_HEIGHT), -1.0)
+    for k, lane_id in enumerate(FOUR_LANES):
+        if lane_id in by_id:
+            try:
+                values[k] = points_to_row_values(by_id[lane_id])
+            except ValueError as exc:
+                raise OfficialToolError(frame.image_path, None, f"lane {lane_id!r}: {exc}",
+                                        original="ValueError") from None
+    return gt_polylines_from_values(values, path=frame.image_path)
+
+
+def gt_polylines_from_values(values: np.ndarray, *, path: str = "<label>") -> tuple[list[np.ndarray], list[str]]:
+    """:func:`gt_polylines` of the ``(4, 717)`` row values ``[l1, l0, r0, r1]`` (-1 = no value).
+
+    >>> v = np.full((4, 717), -1.0); v[1, 299:302] = [5.0, 6.0, 7.0]
+    >>> lanes, ids = gt_polylines_from_values(v)
+    >>> ids, lanes[0].tolist()
+    (['l0'], [[6.0, 300.0], [7.0, 301.0]])
+    """
+    out, ids = [], []
+    valid = values >= 0
+    counts = valid.sum(axis=1)
+    for k, lane_id in enumerate(FOUR_LANES):
+        if counts[k] <= 1:  # "lanes annotated with a single point are ignored"
+            continue
+        rows = np.flatnonzero(valid[k, GT_FIRST_ROW:]) + GT_FIRST_ROW
+        if rows.size <= 1:
+            raise OfficialToolError(path, None, f"lane {lane_id!r} has {rows.size} valid row(s) in rows 300..716 "
+                                    "although it has more above: the official add_ys asserts len(xs) > 1",
+                                    original="AssertionError")
+        out.append(np.stack([values[k, rows], rows.astype(np.float64)], axis=1))
+        ids.append(lane_id)
+    return out, ids
+
+
+def remove_consecutive_duplicates(points: np.ndarray) -> tuple[np.ndarray, int]:
+    """``remove_consecutive_duplicates``: drop points equal to the one before; return them and how many went.
+
+    >>> pts, n = remove_consecutive_duplicates(np.array([[0, 1], [0, 1], [2, 3], [0, 1]], float))
+    >>> pts.tolist(), n
+    ([[0.0, 1.0], [2.0, 3.0], [0.0, 1.0]], 1)
+    """
+    keep = np.ones(len(points), dtype=bool)
+    keep[1:] = (points[1:] != points[:-1]).any(axis=1)
+    return points[keep], int((~keep).sum())
+
+
+def interpolate_lane(points: np.ndarray, *, n: int = SPLINE_POINTS, path: str = "<prediction>") -> np.ndarray:
+    """``interpolate_lane``: ``splprep(s=0, k=min(3, len - 1))`` through the points, ``splev`` at ``n`` uniform u.
+
+    ``points`` are used as given (remove duplicates first, as the official version does).  Returns an array of
+    shape ``(n, 2)``.  Where ``splprep`` fails the original fails too: :class:`OfficialToolError`.
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    k = min(3, len(pts) - 1)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # FITPACK warnings do not stop the original either
+            tck, _ = splprep([pts[:, 0], pts[:, 1]], s=0, t=n, k=k)
+    except (ValueError, TypeError) as exc:
+        raise OfficialToolError(path, None, f"splprep cannot fit this lane ({len(pts)} points): {exc}",
+                                original=type(exc).__name__) from None
+    u = np.linspace(0.0, 1.0, n)
+    return np.array(splev(u, tck)).T
+
+
+def _int32_points(lane: np.ndarray) -> np.ndarray:
+    """``lane.astype(np.int32)``: truncation toward zero (out-of-range values wrap as numpy casts them)."""
+    with np.errstate(invalid="ignore", over="ignore"):
+        return np.ascontiguousarray(np.asarray(lane, dtype=np.float64).astype(np.int32))
+
+
+class _Mask:
+    """A lane drawn with thickness ``width`` on a canvas cropped to its bounding box (``y0, x0`` its origin)."""
+
+    __slots__ = ("area", "bits", "x0", "x1", "y0", "y1")
+
+    def __init__(self, pts: np.ndarray, width: int) -> None:
+        margin = width // 2 + 3
+        p64 = pts.astype(np.int64)
+        far = np.abs(p64).max(initial=0) > 1 << 24
+        if far:  # huge coordinates: draw on the whole image, exactly as the original
+            x0, y0, x1, y1 = 0, 0, IMAGE_WIDTH, IMAGE_HEIGHT
+        else:
+            x0 = int(max(p64[:, 0].min() - margin, 0))
+            y0 = int(max(p64[:, 1].min() - margin, 0))
+            x1 = int(min(p64[:, 0].max() + margin + 1, IMAGE_WIDTH))
+            y1 = int(min(p64[:, 1].max() + margin + 1, IMAGE_HEIGHT))
+        self.x0, self.y0, self.x1, self.y1 = x0, y0, x1, y1
+        if x1 <= x0 or y1 <= y0 or len(pts) < 2:
+            self.bits = np.zeros((0, 0), dtype=np.uint8)
+            self.area = 0
+            return
+        canvas = np.zeros((y1 - y0, x1 - x0), dtype=np.uint8)
+        local = pts if (x0 == 0 and y0 == 0) else np.ascontiguousarray((p64 - (x0, y0)).astype(np.int32))
+        # the same OpenCV ThickLine calls as one cv2.line per segment (each point gets its round cap once)
+        cv2.polylines(canvas, [local.reshape(-1, 1, 2)], False, 1, thickness=width)
+        self.bits = canvas
+        self.area = int(cv2.countNonZero(canvas))
+
+
+def _intersection(a: _Mask, b: _Mask) -> int:
+    x0, y0 = max(a.x0, b.x0), max(a.y0, b.y0)
+    x1, y1 = min(a.x1, b.x1), min(a.y1, b.y1)
+    if x1 <= x0 or y1 <= y0 or not a.area or not b.area:
+        return 0
+    sa = a.bits[y0 - a.y0:y1 - a.y0, x0 - a.x0:x1 - a.x0]
+    sb = b.bits[y0 - b.y0:y1 - b.y0, x0 - b.x0:x1 - b.x0]
+    return int(cv2.countNonZero(cv2.bitwise_and(sa, sb)))
+
+
+def raster_ious(pred: Sequence[np.ndarray], gt: Sequence[np.ndarray], *, width: int = DEFAULT_WIDTH,
+                path: str = "<image>") -> np.ndarray:
+    """``discrete_cross_iou``: IoU of every prediction (rows) with every ground-truth lane (columns)."""
+    pm = [_Mask(_int32_points(p), width) for p in pred]
+    gm = [_Mask(_int32_points(g), width) for g in gt]
+    ious = np.zeros((len(pm), len(gm)))
+    for i, a in enumerate(pm):
+        for j, b in enumerate(gm):
+            inter = _intersection(a, b)
+            union = a.area + b.area - inter
+            if union == 0:
+                raise OfficialToolError(path, None, f"prediction {i} and ground-truth lane {j} both lie outside "
+                                        "the image: IoU 0/0 is NaN, which linear_sum_assignment rejects",
+                                        original="ValueError")
+            ious[i, j] = inter / union
+    return ious
+
+
+def continuous_ious(pred: Sequence[np.ndarray], gt: Sequence[np.ndarray], *, width: int = DEFAULT_WIDTH,
+                    path: str = "<image>") -> np.ndarray:
+    """``continuous_cross_iou`` (``--unofficial``): shapely buffers clipped to the image polygon."""
+    import shapely
+
+    h, w = IMAGE_HEIGHT, IMAGE_WIDTH
+    image = shapely.Polygon([(0, 0), (0, h - 1), (w - 1, h - 1), (w - 1, 0)])
+
+    def shapes(lanes: Sequence[np.ndarray]) -> np.ndarray:
+        lines = np.empty(len(lanes), dtype=object)
+        lines[:] = [shapely.LineString(np.asarray(lane, dtype=np.float64)) for lane in lanes]
+        # LineString.buffer(distance=width / 2., cap_style=1, join_style=2): round caps, mitre joins, defaults
+        buffered = shapely.buffer(lines, width / 2.0, quad_segs=16, cap_style="round", join_style="mitre",
+                                  mitre_limit=5.0)
+        return shapely.intersection(buffered, image)
+
+    ps, gs = shapes(pred), shapes(gt)
+    inter = shapely.area(shapely.intersection(ps[:, None], gs[None, :]))
+    union = shapely.area(shapely.union(ps[:, None], gs[None, :]))
+    if (union == 0).any():
+        raise OfficialToolError(path, None, "a prediction and a ground-truth lane both lie outside the image: "
+                                "the IoU divides 0 by 0", original="ZeroDivisionError")
+    return inter / union
+
+
+def score_image(
+    gt: Sequence[np.ndarray],
+    pred: Sequence[np.ndarray],
+    *,
+    thresholds: Sequence[float] = (0.5,),
+    width: int = DEFAULT_WIDTH,
+    impl: str = "official",
+    key: str = "<image>",
+    gt_ids: Sequence[str] = (),
+) -> ImageF1:
+    """``culane_metric`` for one image: ground-truth polylines (see :func:`gt_polylines`) vs predicted lanes.
+
+    ``pred`` are the lanes as read (lanes with fewer than 2 points are ignored here, as ``load_prediction``
+    ignores them).
+    """
+    if impl not in IMPLS:
+        raise ValueError(f"impl must be one of {', '.join(IMPLS)}, not {impl!r}")
+    lanes = [np.asarray(p, dtype=np.float64).reshape(-1, 2) for p in pred]
+    scored = [p for p in lanes if len(p) >= 2]
+    short = len(lanes) - len(scored)
+    n_pred, n_gt = len(scored), len(gt)
+    zeros = tuple(0 for _ in thresholds)
+    if n_pred == 0 or n_gt == 0:
+        return ImageF1(key, n_pred, n_gt, zeros, (), tuple(gt_ids), short, 0)
+    dups = 0
+    interp = []
+    for lane in scored:
+        if impl != "laneatt":  # the official 2022 fix; LaneATT's copy has no such step
+            lane, removed = remove_consecutive_duplicates(lane)
+            dups += removed
+        interp.append(interpolate_lane(lane, path=key))
+    if impl == "continuous":
+        ious = continuous_ious(interp, gt, width=width, path=key)
+    else:
+        ious = raster_ious(interp, gt, width=width, path=key)
+    rows, cols = linear_sum_assignment(1 - ious)
+    matched = ious[rows, cols]
+    tp = tuple(int((matched > t).sum()) for t in thresholds)
+    matches = tuple((int(r), int(c), float(v)) for r, c, v in zip(rows, cols, matched, strict=True))
+    return ImageF1(key, n_pred, n_gt, tp, matches, tuple(gt_ids), short, dups)
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# many images
+
+
+def _score_chunk(items: list[tuple[str, list[np.ndarray], list[str], list[np.ndarray]]],
+                 thresholds: tuple[float, ...], width: int, impl: str) -> list[ImageF1]:
+    return [score_image(gt, pred, thresholds=thresholds, width=width, impl=impl, key=key, gt_ids=ids)
+            for key, gt, ids, pred in items]
+
+
+def run_chunks(items: list, *, thresholds: tuple[float, ...], width: int, impl: str, workers: int) -> list[ImageF1]:
+    """Score prepared ``(key, gt, gt_ids, pred)`` items, in order, on ``workers`` processes (joblib)."""
+    if workers <= 1 or len(items) < 2:
+        return _score_chunk(items, thresholds, width, impl)
+    from joblib import Parallel, delayed
+
+    n_chunks = min(len(items), workers * 4)
+    bounds = np.linspace(0, len(items), n_chunks + 1).astype(int)
+    parts = Parallel(n_jobs=workers)(
+        delayed(_score_chunk)(items[a:b], thresholds, width, impl) for a, b in zip(bounds[:-1], bounds[1:],
+                                                                                   strict=True) if b > a)
+    return [im for part in parts for im in part]
+
+
+def evaluate(
+    gt_frames: Iterable[Frame],
+    pred_frames: Iterable[Frame],
+    *,
+    iou_threshold: float | Sequence[float] = 0.5,
+    width: int = DEFAULT_WIDTH,
+    impl: str = "official",
+    workers: int = 1,
+) -> F1Result:
+    """The official LLAMAS lane F1 of ``pred_frames`` against ``gt_frames`` (pure; inputs are not changed).
+
+    Parameters
+    ----------
+    gt_frames:
+        Frames read from LLAMAS labels (``lanebench.converters.llamas``): per-row lanes with ``lane_id``.
+    pred_frames:
+        Predicted lanes, paired with the labels by ``<sequence>/<timestamp>`` (the last two components of the
+        image path, as the original pairs ``.lines.txt`` files with labels).  Every label needs a prediction:
+        a missing one raises :class:`OfficialToolError` (``FileNotFoundError`` in the original).
+    iou_threshold:
+        One threshold or several (a result per threshold, one pass).
+    width, impl, workers:
+        Lane width in pixels (30); ``"official"``, ``"laneatt"`` or ``"continuous"``; processes.
+    """
+    thresholds = parse_thresholds(iou_threshold if not isinstance(iou_threshold, str) else iou_threshold)
+    if impl not in IMPLS:
+        raise ValueError(f"impl must be one of {', '.join(IMPLS)}, not {impl!r}")
+    preds: dict[str, Frame] = {}
+    for f in pred_frames:
+        preds[frame_key(f)] = f
+    items = []
+    for g in gt_frames:
+        key = frame_key(g)
+        lanes, ids = gt_polylines(g)
+        p = preds.get(key)
+        if p is None:
+            raise OfficialToolError(f"{key}.lines.txt", None, f"no prediction for label {key}",
+                                    original="FileNotFoundError")
+        items.append((key, lanes, ids, list(p.lanes)))
+    images = run_chunks(items, thresholds=thresholds, width=width, impl=impl, workers=workers)
+    return F1Result(thresholds, images, {"impl": impl, "width": width, "iou_thresholds": list(thresholds)})
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# the file-level runner: a label folder and a prediction folder, as the original reads them
+
+
+def _gt_of_label(path: Path) -> tuple[list[np.ndarray], list[str]]:
+    """Ground-truth polylines of a label file, straight from the official derivation (no Frame is built)."""
+    record, text = load_label(path)
+    label = parse_label(record, path=str(path), text=text)
+    kept, ids, _ = kept_lanes(label, path=str(path), text=text)
+    try:
+        values = lanes_row_values([label.lanes[i].parsed for i in kept])
+    except DerivationError as exc:
+        lane = label.lanes[kept[exc.lane or 0]]
+        reason = f"lane {lane.lane_id!r}: {exc.reason}"
+        if exc.original is None:
+            raise LaneFormatError(str(path), None, reason) from None
+        raise OfficialToolError(str(path), None, reason, original=exc.original) from None
+    return gt_polylines_from_values(four_lane_values(ids, values), path=str(path))
+
+
+def prediction_path(pred_dir: str | os.PathLike[str], label_path: str | os.PathLike[str]) -> Path:
+    """``os.path.join(pred_dir, get_label_base(label).replace('.json', '.lines.txt'))``, as the original."""
+    base = "/".join(str(label_path).replace("\\", "/").split("/")[-2:])
+    return Path(pred_dir) / base.replace(".json", ".lines.txt")
+
+
+def _file_chunk(labels: list[str], pred_dir: str, thresholds: tuple[float, ...], width: int,
+                impl: str) -> tuple[list[ImageF1], tuple[int, int, BaseException] | None]:
+    """Score a chunk of label files; stop at the first error, tagged with its phase as the original orders them
+    (0: reading labels, 1: reading predictions, 2: scoring) and its position in the chunk."""
+    gts = []
+    for i, path in enumerate(labels):
+        try:
+            gts.append(_gt_of_label(Path(path)))
+        except (LaneFormatError, FileNotFoundError) as exc:
+            return [], (0, i, exc)
+    preds = []
+    for i, path in enumerate(labels):
+        pred = prediction_path(pred_dir, path)
+        try:
+            preds.append(read_lines_txt(pred))
+        except FileNotFoundError as exc:
+            return [], (1, i, OfficialToolError(str(pred), None, f"no prediction file for label {label_key(path)}: "
+                                                f"{exc}", original="FileNotFoundError"))
+        except LaneFormatError as exc:
+            return [], (1, i, exc)
+    out = []
+    for i, (path, (gt, ids), pred) in enumerate(zip(labels, gts, preds, strict=True)):
+        try:
+            out.append(score_image(gt, pred, thresholds=thresholds, width=width, impl=impl, key=label_key(path),
+                                   gt_ids=ids))
+        except LaneFormatError as exc:
+            return [], (2, i, exc)
+    return out, None
+
+
+def evaluate_files(
+    label_dir: str | os.PathLike[str],
+    pred_dir: str | os.PathLike[str],
+    *,
+    iou_threshold: float | Sequence[float] | str = 0.5,
+    width: int = DEFAULT_WIDTH,
+    impl: str = "official",
+    workers: int = 1,
+) -> F1Result:
+    """The official lane F1 over a label folder (every ``*.json`` below it) and a ``.lines.txt`` folder.
+
+    ``PRED/<sequence>/<timestamp>.lines.txt`` is the prediction of ``.../<sequence>/<timestamp>.json``.  Errors
+    come in the original's order: every label is read first, then every prediction, then the images are scored.
+    """
+    thresholds = parse_thresholds(iou_threshold)
+    if impl not in IMPLS:
+        raise ValueError(f"impl must be one of {', '.join(IMPLS)}, not {impl!r}")
+    labels = [str(p) for p in walk_labels(label_dir, sort=False)]
+    if workers <= 1 or len(labels) < 2:
+        parts = [_file_chunk(labels, str(pred_dir), thresholds, width, impl)]
+    else:
+        from joblib import Parallel, delayed
+
+        n_chunks = min(len(labels), workers * 4)
+        bounds = np.linspace(0, len(labels), n_chunks + 1).astype(int)
+        parts = Parallel(n_jobs=workers)(
+            delayed(_file_chunk)(labels[a:b], str(pred_dir), thresholds, width, impl)
+            for a, b in zip(bounds[:-1], bounds[1:], strict=True) if b > a)
+    errors = [(err[0], c, err[1], err[2]) for c, (_, err) in enumerate(parts) if err is not None]
+    if errors:
+        raise min(errors, key=lambda e: e[:3])[3]
+    images = [im for part, _ in parts for im in part]
+    return F1Result(thresholds, images, {"impl": impl, "width": width, "iou_thresholds": list(thresholds)})
