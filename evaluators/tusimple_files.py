@@ -1,0 +1,220 @@
+"""Reading a TuSimple submission as ``LaneEval.bench_one_submit`` does, into a :class:`~.tusimple_kernel.Batch`.
+
+lane.py reads both files with ``open(f).readlines()`` and one JSON document per line, checks the line counts,
+builds ``{raw_file: gt_line}`` (a repeated raw_file keeps the last line and shrinks the divisor) and then walks the
+prediction lines in order (:mod:`lanebench.evaluators.tusimple_rules` has the checks and their messages).
+
+Speed: a well-formed submission takes a fast path that converts all lanes with one ``np.array`` call per file.
+Anything the fast path is not sure about (a missing key, an unknown image, a lane of the wrong length, a value that
+is not a plain number, rows of different lengths, ...) sends the whole submission through the record-by-record
+path, which applies lane.py's checks in lane.py's order and so raises what lane.py would raise.  Both paths give
+the same batch (tested).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from lanebench.evaluators.tusimple_kernel import Batch, pack
+from lanebench.evaluators.tusimple_rules import (
+    MSG_COUNT,
+    MSG_FORMAT,
+    MSG_KEYS,
+    MSG_LOAD,
+    MSG_UNKNOWN,
+    OfficialCheckError,
+    gt_from_record,
+    prediction_lanes,
+    run_time_value,
+)
+
+from lanebench.errors import LaneFormatError
+
+__all__ = ["GroundTruth", "Submission", "load_ground_truth", "load_predictions", "read_submission"]
+
+_KEYS = ("raw_file", "lanes", "run_time")
+
+
+def _read_lines(path: str) -> list[str]:
+    with open(path, encoding="utf-8") as fh:  # lane.py: open(f).readlines(), universal newlines
+        return fh.readlines()
+
+
+def load_predictions(path: str) -> list[Any]:
+    """The parsed prediction lines; any failure (a blank line included) is lane.py's ``MSG_LOAD``."""
+    try:
+        lines = _read_lines(path)
+    except (OSError, UnicodeDecodeError) as exc:  # lane.py catches every exception while loading predictions
+        raise OfficialCheckError(path, None, MSG_LOAD, str(exc)) from exc
+    recs = []
+    for i, text in enumerate(lines, start=1):
+        try:
+            recs.append(json.loads(text))
+        except (ValueError, RecursionError) as exc:
+            raise OfficialCheckError(path, i, MSG_LOAD, "blank line" if not text.strip() else str(exc)) from exc
+    return recs
+
+
+@dataclass(frozen=True, eq=False)
+class GroundTruth:
+    """The GT file: ``index`` maps raw_file to a record number (the last line wins, as in lane.py's dict);
+    record ``r`` has lanes ``x[off[r]:off[r] + n[r]]`` (NaN-padded to ``H`` columns) and rows ``rows[r]``."""
+
+    lines: int
+    index: dict[str, int]
+    x: np.ndarray
+    off: np.ndarray
+    n: np.ndarray
+    rows: np.ndarray
+    n_rows: np.ndarray
+
+    def lanes(self, r: int) -> np.ndarray:
+        """Record ``r``'s lanes, shape (n[r], n_rows[r])."""
+        return self.x[self.off[r]:self.off[r] + self.n[r], : self.n_rows[r]]
+
+
+def _numeric(values: list, width: int) -> np.ndarray | None:
+    if not values:
+        return np.zeros((0, width))
+    try:
+        arr = np.array(values)
+    except (ValueError, OverflowError):
+        return None
+    if arr.ndim == 2 and arr.shape[1] == width and arr.dtype.kind in "iuf":
+        return arr.astype(np.float64, copy=False)
+    return None
+
+
+def _fast_ground_truth(recs: list[Any]) -> GroundTruth | None:
+    if not recs or not all(type(r) is dict and "raw_file" in r and "lanes" in r and "h_samples" in r for r in recs):
+        return None
+    h_lists = [r["h_samples"] for r in recs]
+    if not all(type(h) is list for h in h_lists) or not all(type(r["raw_file"]) is str for r in recs):
+        return None
+    rows = _numeric(h_lists, len(h_lists[0]))
+    lanes = [r["lanes"] for r in recs]
+    if rows is None or rows.shape[1] == 0 or not all(type(lane) is list for lane in lanes):
+        return None
+    x = _numeric([v for lane in lanes for v in lane], rows.shape[1])
+    if x is None or not np.isfinite(x).all() or not np.isfinite(rows).all():
+        return None
+    n = np.fromiter((len(lane) for lane in lanes), dtype=np.intp, count=len(lanes))
+    index = {r["raw_file"]: i for i, r in enumerate(recs)}
+    return GroundTruth(len(recs), index, x, np.cumsum(n) - n, n, rows, np.full(len(recs), rows.shape[1]))
+
+
+def load_ground_truth(path: str) -> GroundTruth:
+    """Parse and check a GT label file (a malformed line raises :class:`LaneFormatError` at its line)."""
+    lines = _read_lines(path)
+    recs = []
+    for i, text in enumerate(lines, start=1):
+        try:
+            recs.append(json.loads(text))
+        except (ValueError, RecursionError) as exc:
+            raise LaneFormatError(path, i, f"ground truth is not valid JSON: {exc}") from exc
+    fast = _fast_ground_truth(recs)
+    if fast is not None:
+        return fast
+    parsed = [gt_from_record(rec, path=path, line=i) for i, rec in enumerate(recs, start=1)]
+    n_rows = np.fromiter((h.size for _, _, h in parsed), dtype=np.intp, count=len(parsed))
+    n = np.fromiter((len(x) for _, x, _ in parsed), dtype=np.intp, count=len(parsed))
+    h = int(n_rows.max(initial=1))
+    batch = pack([x for _, x, _ in parsed], [np.zeros((0, r)) for r in n_rows], [hs for _, _, hs in parsed],
+                 [0.0] * len(parsed))
+    index = {raw: i for i, (raw, _, _) in enumerate(parsed)}
+    return GroundTruth(len(recs), index, batch.gt.reshape(-1, h) if len(parsed) else np.zeros((0, h)),
+                       np.cumsum(n) - n, n, batch.rows, n_rows)
+
+
+@dataclass(frozen=True, eq=False)
+class Submission:
+    """A read submission: the predicted images in file order, their batch and lane.py's divisor (unique GT)."""
+
+    images: list[str]
+    batch: Batch
+    num_gt: int
+
+
+def _gt_rows_for(gt: GroundTruth, recs_gt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The flat GT lanes (and per-frame counts) of the GT records ``recs_gt``, one per predicted frame."""
+    n = gt.n[recs_gt]
+    starts = np.repeat(gt.off[recs_gt] - (np.cumsum(n) - n), n) + np.arange(int(n.sum()))
+    return gt.x[starts], n
+
+
+def _fast_submission(recs: list[Any], gt: GroundTruth) -> Submission | None:
+    h = gt.rows.shape[1]
+    if not (gt.n_rows == h).all():
+        return None
+    index = gt.index
+    images, which, run_times, n_pred, lanes = [], [], [], [], []
+    for rec in recs:
+        if type(rec) is not dict or "raw_file" not in rec or "lanes" not in rec or "run_time" not in rec:
+            return None
+        raw, pl = rec["raw_file"], rec["lanes"]
+        r = index.get(raw) if type(raw) is str else None
+        rt = run_time_value(rec["run_time"])
+        if r is None or rt is None or type(pl) is not list:
+            return None
+        images.append(raw)
+        which.append(r)
+        run_times.append(rt)
+        n_pred.append(len(pl))
+        lanes.extend(pl)
+    if not all(type(lane) is list for lane in lanes):
+        return None
+    pred = _numeric(lanes, h)
+    if pred is None:
+        return None
+    recs_gt = np.asarray(which, dtype=np.intp)
+    gx, n_gt = _gt_rows_for(gt, recs_gt)
+    batch = Batch(gx, n_gt, pred, np.asarray(n_pred, dtype=np.intp), gt.rows[recs_gt], gt.n_rows[recs_gt],
+                  np.asarray(run_times, dtype=np.float64))
+    return Submission(images, batch, len(index))
+
+
+def _checked_submission(recs: list[Any], gt: GroundTruth, path: str, max_run_time: float) -> Submission:
+    images, gx, px, rows, rts = [], [], [], [], []
+    for i, rec in enumerate(recs, start=1):
+        if not isinstance(rec, dict):
+            if isinstance(rec, (list, str)) and not all(k in rec for k in _KEYS):
+                raise OfficialCheckError(path, i, MSG_KEYS, "not a JSON object")
+            raise LaneFormatError(path, i, f"prediction is not a JSON object ({type(rec).__name__}); "
+                                           "lane.py crashes on it")
+        if not all(k in rec for k in _KEYS):
+            raise OfficialCheckError(path, i, MSG_KEYS, "missing " + ", ".join(k for k in _KEYS if k not in rec))
+        raw = rec["raw_file"]
+        try:
+            r = gt.index.get(raw)
+        except TypeError:
+            raise LaneFormatError(path, i, f"raw_file {raw!r} is not a string; lane.py crashes on it") from None
+        if r is None:
+            raise OfficialCheckError(path, i, MSG_UNKNOWN, str(raw))
+        x_gt = gt.lanes(r)
+        x_pred = prediction_lanes(rec["lanes"], int(gt.n_rows[r]), len(x_gt), rec["run_time"], max_run_time)
+        if x_pred is None:
+            raise OfficialCheckError(path, i, MSG_FORMAT, str(raw))
+        images.append(raw)
+        gx.append(x_gt)
+        px.append(x_pred)
+        rows.append(gt.rows[r, : gt.n_rows[r]])
+        rts.append(run_time_value(rec["run_time"]))
+    return Submission(images, pack(gx, px, rows, rts), len(gt.index))
+
+
+def read_submission(pred_path: str, gt_path: str, *, max_run_time: float = 200, fast: bool = True) -> Submission:
+    """Read and check a prediction file against a GT file, in lane.py's order; ``fast=False`` skips the fast path.
+
+    Raises :class:`~.tusimple_rules.OfficialCheckError` with lane.py's message where lane.py rejects the
+    submission, :class:`LaneFormatError` for a malformed GT file.
+    """
+    recs = load_predictions(pred_path)
+    gt = load_ground_truth(gt_path)
+    if gt.lines != len(recs):
+        raise OfficialCheckError(pred_path, None, MSG_COUNT,
+                                 f"{len(recs)} prediction lines for {gt.lines} ground-truth lines")
+    sub = _fast_submission(recs, gt) if fast else None
+    return sub if sub is not None else _checked_submission(recs, gt, pred_path, max_run_time)
