@@ -1,0 +1,273 @@
+"""``lanebench evaluate BENCHMARK``: score predictions exactly as the benchmark's official tool does.
+
+One sub-subcommand per entry of :data:`lanebench.evaluators.EVALUATORS` (``lanebench evaluate tusimple ...``).
+Only the chosen benchmark's evaluator module is imported, and only once its arguments are parsed (or its
+``--help`` is asked for), so ``lanebench --help`` and the other commands never pay for it.
+
+The hook an evaluator module implements
+---------------------------------------
+A module ``lanebench.evaluators.<name>`` registered in ``EVALUATORS`` provides:
+
+``VERSION: str``
+    Bumped whenever a number it reports could change; written to ``--json``.
+``add_arguments(parser: argparse.ArgumentParser) -> None``
+    Adds the benchmark's own inputs and options (``--gt``, ``--pred``, ``--iou``, ``--workers``, ...).  The shared
+    output options below are added by this command: do not add them.
+``run_cli(args: argparse.Namespace) -> Evaluation``
+    Reads the inputs named in ``args``, evaluates, and returns an :class:`Evaluation` (import it inside
+    ``run_cli``: ``from lanebench.commands.evaluate import Evaluation``).  Bad input raises
+    :class:`~lanebench.errors.LaneFormatError` (printed as ``file:line: reason``, exit code 1).
+    ``Evaluation.inputs`` names each input by role: a file, a folder (hashed over all its files: slow for a
+    folder that also holds images), or a list of the files actually read (hashed in that order, cheap); an
+    evaluator that already knows a digest can pass it in ``Evaluation.input_sha256`` instead.
+
+``Evaluation.result`` must provide:
+
+``format() -> str``
+    The readable table printed on stdout.
+``metrics() -> dict[str, Any]``
+    Every metric by name, JSON-serialisable (nesting allowed; NaN and infinities are written as ``null``).
+``summary_rows() -> list[dict[str, Any]]``
+    The summary table as rows of scalars (``--csv`` and ``--markdown``).
+``per_frame_rows() -> Iterable[dict[str, Any]]``
+    One JSON-serialisable row per image (``--per-frame``).
+
+Shared options
+--------------
+``--json FILE``: lanebench and evaluator version, benchmark, parameters, inputs with their sha256, metrics and
+summary rows.  ``--csv FILE``: the summary rows.
+``--markdown``: print the summary rows as a Markdown table instead of the readable table.  ``--per-frame FILE``:
+one row per image as JSON Lines, or CSV when FILE ends in ``.csv``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from lanebench.evaluators import EVALUATORS
+
+_TITLES = {"tusimple": "TuSimple", "culane": "CULane", "llamas": "LLAMAS"}
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """What an evaluator's ``run_cli`` returns.
+
+    Parameters
+    ----------
+    result:
+        The evaluator's result object (see the module docstring for the methods it needs).
+    parameters:
+        Every parameter that shaped the numbers (thresholds, limits, ...), JSON-serialisable.
+    inputs:
+        Inputs by role (``{"gt": ..., "pred": ...}``): a file, a folder or a list of files, hashed into ``--json``
+        (see :func:`sha256_path` and :func:`sha256_files`).
+    stdout:
+        Text to print instead of ``result.format()`` (e.g. the official tool's own output line), or None.
+    input_sha256:
+        Digests the evaluator already has, by role; they replace hashing that role's input.
+    """
+
+    result: Any
+    parameters: Mapping[str, Any] = field(default_factory=dict)
+    inputs: Mapping[str, str | Sequence[str]] = field(default_factory=dict)
+    stdout: str | None = None
+    input_sha256: Mapping[str, str] = field(default_factory=dict)
+
+
+class _BenchmarkParser(argparse.ArgumentParser):
+    """The parser of one benchmark: its evaluator adds its arguments the first time the parser is used."""
+
+    def __init__(self, *args: Any, benchmark: str, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._benchmark = benchmark
+        self._populated = False
+
+    def _populate(self) -> None:
+        if self._populated:
+            return
+        self._populated = True
+        from lanebench.evaluators import get_evaluator
+
+        get_evaluator(self._benchmark).add_arguments(self)
+        _add_output_options(self)
+
+    def parse_known_args(self, args: Sequence[str] | None = None, namespace: argparse.Namespace | None = None):
+        self._populate()
+        return super().parse_known_args(args, namespace)
+
+    def format_help(self) -> str:
+        self._populate()
+        return super().format_help()
+
+    def format_usage(self) -> str:
+        self._populate()
+        return super().format_usage()
+
+
+def _add_output_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("output (shared by all benchmarks)")
+    g.add_argument("--json", metavar="FILE", help="write all metrics, the evaluator version, the parameters and "
+                   "the sha256 of every input to FILE")
+    g.add_argument("--csv", metavar="FILE", help="write the summary table to FILE as CSV")
+    g.add_argument("--markdown", action="store_true", help="print the summary table as Markdown instead of the "
+                   "readable table")
+    g.add_argument("--per-frame", metavar="FILE", help="write one row per image (scores and matches, for error "
+                   "analysis) to FILE: JSON Lines, or CSV if FILE ends in .csv")
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    """Register ``evaluate`` and one sub-subcommand per registered evaluator."""
+    p = sub.add_parser(
+        "evaluate",
+        help="score predictions exactly as the official TuSimple / CULane / LLAMAS tools do",
+        description="Score predictions against the ground truth with a faithful reimplementation of the "
+        "benchmark's official evaluator: same numbers, same quirks, much faster. "
+        "'lanebench evaluate BENCHMARK --help' lists the benchmark's options.",
+    )
+    bench = p.add_subparsers(dest="benchmark", metavar="BENCHMARK", parser_class=_BenchmarkParser)
+    bench.required = True
+    for name in EVALUATORS:
+        title = _TITLES.get(name, name)
+        bench.add_parser(name, benchmark=name, help=f"score {title} predictions as the official tool does",
+                         description=f"Score {title} predictions exactly as the official {title} evaluator does.")
+    p.set_defaults(func=run)
+
+
+def _finite(value: Any) -> Any:
+    """``value`` with NaN and infinities replaced by None, recursively (JSON has no NaN)."""
+    if isinstance(value, float):
+        return value if value == value and value not in (float("inf"), float("-inf")) else None
+    if isinstance(value, Mapping):
+        return {str(k): _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    if hasattr(value, "item") and callable(value.item):  # numpy scalars
+        return _finite(value.item())
+    return value
+
+
+def _file_digest(path: str) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def sha256_files(paths: Iterable[str], *, root: str | None = None) -> str:
+    """One sha256 over several files: each file's name (relative to ``root`` if given) and content digest, in order.
+    A missing file counts as the name with an empty digest (an evaluator may read "missing" as "no lanes")."""
+    import hashlib
+    import os
+
+    h = hashlib.sha256()
+    for p in paths:
+        name = os.path.relpath(p, root).replace(os.sep, "/") if root else str(p)
+        h.update(f"{name}\0{_file_digest(p) if os.path.isfile(p) else ''}\n".encode())
+    return h.hexdigest()
+
+
+def sha256_path(path: str) -> str:
+    """sha256 of a file's bytes, or of a folder: its files' relative paths and contents, in sorted order."""
+    import os
+
+    if not os.path.isdir(path):
+        return _file_digest(path)
+    files = []
+    for dirpath, dirnames, filenames in os.walk(path):
+        dirnames.sort()
+        files += [os.path.join(dirpath, name) for name in sorted(filenames)]
+    return sha256_files(files, root=path)
+
+
+def _describe_input(role: str, value: str | Sequence[str], known: Mapping[str, str]) -> dict[str, Any]:
+    import os
+
+    if isinstance(value, (str, os.PathLike)):
+        entry: dict[str, Any] = {"path": os.path.abspath(value)}
+        entry["sha256"] = known[role] if role in known else sha256_path(str(value))
+    else:
+        files = [str(v) for v in value]
+        entry = {"files": len(files), "sha256": known[role] if role in known else sha256_files(files)}
+    return entry
+
+
+def _cell(value: Any) -> str:
+    if isinstance(value, float):
+        return f"{value:.6g}" if value == value else "nan"
+    return "" if value is None else str(value)
+
+
+def markdown_table(rows: Sequence[Mapping[str, Any]]) -> str:
+    """Rows of scalars as a Markdown table (columns in order of first appearance).
+
+    >>> print(markdown_table([{"split": "total", "F1": 0.75}]))
+    | split | F1 |
+    |---|---|
+    | total | 0.75 |
+    """
+    cols = list(dict.fromkeys(k for row in rows for k in row))
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    lines += ["| " + " | ".join(_cell(row.get(c)) for c in cols) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+def _write_csv(path: str, rows: Iterable[Mapping[str, Any]]) -> None:
+    import csv
+    import json
+
+    rows = [{k: (json.dumps(_finite(v)) if isinstance(v, (list, tuple, dict)) else v) for k, v in r.items()}
+            for r in rows]
+    cols = list(dict.fromkeys(k for row in rows for k in row))
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        w = csv.DictWriter(fh, fieldnames=cols)
+        w.writeheader()
+        w.writerows(rows)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Evaluate, print the table and write the requested files."""
+    import json
+
+    from lanebench import __version__
+    from lanebench.evaluators import get_evaluator
+
+    module = get_evaluator(args.benchmark)
+    ev: Evaluation = module.run_cli(args)
+    result = ev.result
+    if ev.stdout is not None:
+        print(ev.stdout)
+    elif args.markdown:
+        print(markdown_table(result.summary_rows()))
+    else:
+        print(result.format())
+    if args.json:
+        doc = {
+            "lanebench_version": __version__,
+            "benchmark": args.benchmark,
+            "evaluator": module.__name__,
+            "evaluator_version": getattr(module, "VERSION", None),
+            "parameters": dict(ev.parameters),
+            "inputs": {role: _describe_input(role, v, ev.input_sha256) for role, v in ev.inputs.items()},
+            "metrics": result.metrics(),
+            "summary": result.summary_rows(),
+        }
+        with open(args.json, "w", encoding="utf-8") as fh:
+            json.dump(_finite(doc), fh, indent=1, allow_nan=False)
+            fh.write("\n")
+    if args.csv:
+        _write_csv(args.csv, result.summary_rows())
+    if args.per_frame:
+        if args.per_frame.lower().endswith(".csv"):
+            _write_csv(args.per_frame, result.per_frame_rows())
+        else:
+            with open(args.per_frame, "w", encoding="utf-8") as fh:
+                for row in result.per_frame_rows():
+                    fh.write(json.dumps(_finite(row), allow_nan=False) + "\n")
+    return 0
