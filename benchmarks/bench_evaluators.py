@@ -1,0 +1,155 @@
+"""Evaluator speed against the issue's targets, one section per benchmark.
+
+Run: ``.venv/bin/python benchmarks/bench_evaluators.py [--repeat R] [--only NAME]``.
+
+Each section is one entry of :data:`SECTIONS`: a name and a function ``(repeat) -> rows`` with rows
+``(what, frames, seconds, target_seconds or None)``, each the best of ``repeat`` runs.  A section makes its own
+input (synthetic files in a temporary folder; the real templates of ``../shared/fixtures`` where they help).  To add
+a benchmark, write ``bench_<name>(repeat)`` and append ``("<name>", bench_<name>)`` to :data:`SECTIONS`.
+
+TuSimple: a 2,782-frame test set like the real one (the real test template's raw_file and h_samples when present;
+2-6 GT lanes of integer x, predictions = GT + noise with dropped and extra lanes, a few over 200 ms).  The official
+``lane.py`` takes about 7 s on it here (``../shared/specs/evaluators.md``); targets: 0.3 s in-process, 1.5 s from the
+command line including Python start-up.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+Row = tuple[str, int, float, "float | None"]
+REPO = Path(__file__).resolve().parents[1]
+TUSIMPLE_TEMPLATE = REPO.parent / "shared" / "fixtures" / "real" / "tusimple" / "test_set" / "test_tasks_0627.json"
+
+
+def _best(fn: Callable[[], object], repeat: int) -> float:
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+# ---------------------------------------------------------------------------------------------------- TuSimple
+def tusimple_test_set(n: int = 2782, *, seed: int = 0) -> tuple[list[dict], list[dict]]:
+    """GT and prediction records of a TuSimple-like test set (``n`` frames; the real template's rows if present)."""
+    rng = np.random.default_rng(seed)
+    if TUSIMPLE_TEMPLATE.is_file() and n <= 2782:
+        template = [json.loads(line) for line in TUSIMPLE_TEMPLATE.read_text().splitlines()[:n]]
+        names, rows_of = [t["raw_file"] for t in template], [t["h_samples"] for t in template]
+    else:
+        names = [f"clips/0530/{1492626047222176976 + k}_0/20.jpg" for k in range(n)]
+        rows_of = [list(range(160, 720, 10))] * n
+    gts, preds = [], []
+    for name, rows in zip(names, rows_of, strict=True):
+        h = np.asarray(rows, dtype=np.float64)
+        lanes = []
+        for _ in range(int(rng.choice([2, 3, 4, 4, 4, 5, 6]))):
+            x = np.round(rng.uniform(200, 1100) + rng.uniform(-1.5, 1.5) * (h - 400))
+            top = int(rng.integers(0, h.size // 3))
+            x[:top] = -2
+            x[(x < 0) | (x >= 1280)] = -2
+            lanes.append(x)
+        gts.append({"raw_file": name, "lanes": [x.astype(int).tolist() for x in lanes], "h_samples": rows})
+        pred = []
+        for x in lanes:
+            if rng.random() < 0.1:
+                continue
+            p = np.where(x >= 0, np.round(x + rng.normal(0, 6, x.size)), -2)
+            pred.append(p.astype(int).tolist())
+        if rng.random() < 0.1:
+            pred.append(np.round(rng.uniform(0, 1280) + np.zeros(h.size)).astype(int).tolist())
+        run_time = float(rng.uniform(5, 50)) if rng.random() > 0.01 else 250.0
+        preds.append({"raw_file": name, "lanes": pred, "run_time": run_time})
+    return gts, preds
+
+
+def _cli_command(gt: Path, pred: Path) -> list[str]:
+    """``lanebench evaluate tusimple`` as a subprocess (through a parser built here while the CLI lacks it)."""
+    from lanebench.cli import COMMANDS
+
+    if "evaluate" in COMMANDS:
+        return [sys.executable, "-m", "lanebench", "evaluate", "tusimple", "--gt", str(gt), "--pred", str(pred)]
+    code = ("import argparse, sys; from lanebench.commands import evaluate; p = argparse.ArgumentParser(); "
+            "s = p.add_subparsers(dest='command'); evaluate.add_parser(s); a = p.parse_args(sys.argv[1:]); "
+            "sys.exit(a.func(a))")
+    return [sys.executable, "-c", code, "evaluate", "tusimple", "--gt", str(gt), "--pred", str(pred)]
+
+
+def bench_tusimple(repeat: int) -> list[Row]:
+    """In-process and command-line times for a 2,782-frame TuSimple test set."""
+    from lanebench.converters import tusimple as conv
+    from lanebench.evaluators import tusimple
+
+    gts, preds = tusimple_test_set()
+    n = len(gts)
+    with tempfile.TemporaryDirectory() as tmp:
+        gt_file, pred_file = Path(tmp) / "test_label.json", Path(tmp) / "pred.json"
+        gt_file.write_text("".join(json.dumps(r) + "\n" for r in gts))
+        pred_file.write_text("".join(json.dumps(r) + "\n" for r in preds))
+        gt_frames = list(conv.read_label_file(gt_file))
+        pred_frames = list(conv.read_label_file(pred_file, h_samples={g["raw_file"]: g["h_samples"] for g in gts}))
+        a = tusimple.evaluate_files(pred_file, gt_file)
+        b = tusimple.evaluate(gt_frames, pred_frames)
+        assert (a.accuracy, a.fp, a.fn) == (b.accuracy, b.fp, b.fn), "files and frames disagree"
+        cmd = _cli_command(gt_file, pred_file)
+        env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1")
+        subprocess.run(cmd, check=True, capture_output=True, env=env)  # warm the page cache
+        rows: list[Row] = [
+            ("evaluate_files (read both files + score)", n,
+             _best(lambda: tusimple.evaluate_files(pred_file, gt_file), repeat), 0.3),
+            ("evaluate (frames already read)", n, _best(lambda: tusimple.evaluate(gt_frames, pred_frames), repeat),
+             None),
+            ("lanebench evaluate tusimple (incl. start-up)", n,
+             _best(lambda: subprocess.run(cmd, check=True, capture_output=True, env=env), repeat), 1.5),
+        ]
+    print(f"TuSimple test set: {n} frames, Accuracy {a.accuracy:.4f}, FP {a.fp:.4f}, FN {a.fn:.4f}; "
+          f"official lane.py: ~6.9 s on this machine's 2 cores (specs/evaluators.md)")
+    return rows
+
+
+#: One entry per benchmark: (name, function (repeat) -> rows).
+SECTIONS: list[tuple[str, Callable[[int], list[Row]]]] = [
+    ("tusimple", bench_tusimple),
+]
+
+
+def format_table(title: str, rows: list[Row]) -> str:
+    """Rows as a readable table with ms per frame and the target."""
+    width = max(len(r[0]) for r in rows)
+    lines = [f"{title:<{width}}  {'frames':>6}  {'seconds':>8}  {'ms/frame':>8}  {'target s':>8}  ok",
+             "-" * (width + 46)]
+    for what, n, sec, target in rows:
+        ok = "" if target is None else ("yes" if sec <= target else "NO")
+        tgt = "" if target is None else f"{target:.2f}"
+        lines.append(f"{what:<{width}}  {n:>6}  {sec:>8.3f}  {1000 * sec / n:>8.3f}  {tgt:>8}  {ok}")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the sections and print one table each."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--repeat", type=int, default=5, help="runs per step (the best is reported)")
+    p.add_argument("--only", choices=[name for name, _ in SECTIONS], help="run one section only")
+    args = p.parse_args(argv)
+    for name, fn in SECTIONS:
+        if args.only and name != args.only:
+            continue
+        print(format_table(f"{name} evaluator", fn(args.repeat)))
+        print()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
