@@ -56,14 +56,16 @@ def network_input(image: np.ndarray, geometry: str | Geometry, *, bgr: bool = Tr
         raise ValueError(f"image: expected a uint8 numpy array, got {getattr(image, 'dtype', type(image).__name__)}")
     if image.shape != g.image_size + (3,):
         raise ValueError(f"image: expected shape {g.image_size + (3,)} (geometry {g.name!r}), got {image.shape}")
-    img = image[g.crop_top:].astype(np.float32) / np.float32(255.0)
+    # The original scales to [0, 1] before resizing; resizing first and scaling after is the same linear map
+    # (differences ~1e-7, far below the uint8 step), and the BGR -> RGB swap commutes with per-channel resizing,
+    # so both are done on the small image.
+    img = image[g.crop_top:].astype(np.float32)
     if g.resize_to is not None:
         img = cv2.resize(img, (g.resize_to[1], g.resize_to[0]), interpolation=cv2.INTER_LINEAR)
-    if bgr:
-        img = cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
     s = g.input_scale
     img = cv2.resize(img, None, fx=s, fy=s, interpolation=cv2.INTER_LINEAR)
-    return np.clip(np.rint(img * np.float32(255.0)), 0, 255).astype(np.uint8)
+    out = np.clip(np.rint(img), 0, 255).astype(np.uint8)
+    return np.ascontiguousarray(out[..., ::-1]) if bgr else out
 
 
 def laneaf_sample(frame: Frame, image: np.ndarray, geometry: str | Geometry) -> dict[str, np.ndarray]:
