@@ -2,8 +2,8 @@
 
 Run: ``.venv/bin/python benchmarks/bench_cache.py [--frames N] [--datasets culane tusimple llamas]``.
 
-The frames come from the synthetic-dataset generator (:mod:`lanebench.synth`, native layout) read back by the
-converter into an annotation index, so the build reads real JPEG/PNG files at the benchmark's image size.  Every
+The frames come from the synthetic-dataset generator (:func:`lanebench.synth.iter_samples`): images written as
+files at the benchmark's image size and suffix, labels as an annotation index, so the build reads real files.  Every
 build starts from an empty directory, with ``fsync`` on (as the CLI does); the 2-worker rows include starting the
 loky worker processes.  On a shared 2-core machine the 2-worker speed-up is bounded by the cores left free.
 """
@@ -11,6 +11,7 @@ loky worker processes.  On a shared 2-core machine the 2-worker speed-up is boun
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import statistics
 import sys
@@ -30,16 +31,17 @@ GEOMETRY = {"culane": "laneaf-culane", "tusimple": "laneaf-tusimple", "llamas": 
 
 
 def make_index(dataset: str, root: Path, frames: int) -> Path:
-    """A synthetic ``dataset`` of ``frames`` train frames under ``root`` and its annotation index."""
-    from lanebench.converters import get_converter
+    """``frames`` synthetic ``dataset`` frames: images written under ``root``, labels in an annotation index."""
+    from lanebench.synth import iter_samples
 
-    from lanebench.synth import generate
-
-    generate(dataset, root, frames=frames, splits={"train": frames}, seed=0)
-    conv = get_converter(dataset)
+    out = []
+    for sample in iter_samples(dataset, frames=frames, splits={"train": frames}, seed=0):
+        path = root / sample.frame.image_path
+        path.parent.mkdir(parents=True, exist_ok=True)
+        cv2.imwrite(str(path), sample.image)
+        out.append(sample.frame)
     index = root / "train.jsonl"
-    write_index(index, IndexHeader(dataset, "train", conv.VERSION, str(root)),
-                conv.read_dataset(root, split="train"))
+    write_index(index, IndexHeader(dataset, "train", "synth", str(root)), out)
     return index
 
 
@@ -89,7 +91,9 @@ def main() -> None:
     parser.add_argument("--shard-size", type=int, default=16, help="frames per shard (default 16)")
     parser.add_argument("--datasets", nargs="+", choices=sorted(GEOMETRY), default=["culane"])
     args = parser.parse_args()
-    print(f"LaneAF cache build over {args.frames} synthetic frames, shards of {args.shard_size}, loky backend")
+    load = ", ".join(f"{v:.1f}" for v in os.getloadavg())
+    print(f"LaneAF cache build over {args.frames} synthetic frames, shards of {args.shard_size}, loky backend; "
+          f"{os.cpu_count()} cores, load average {load} at start")
     print(f"{'dataset':9} {'geometry':16} {'workers':>7} {'float16':>7} {'build s':>8} {'frames/s':>9} "
           f"{'MiB':>7} {'read frames/s':>14}")
     notes = []
