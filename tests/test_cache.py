@@ -209,8 +209,10 @@ def failing_sample(frame: Frame, image: np.ndarray) -> dict[str, np.ndarray]:
 def unfinished(dataset, tmp_path) -> Path:
     """A cache whose build stopped in shard 1 (shard 0 finished)."""
     out = tmp_path / "unfinished"
-    with pytest.raises(RuntimeError, match="simulated crash"):
+    with pytest.raises(RuntimeError, match="simulated crash") as exc:
         build(dataset, out, sample_fn=failing_sample)
+    if sys.version_info >= (3, 11):
+        assert "'imgs/004.png' (frame 4 of" in "".join(exc.value.__notes__)
     assert (out / "shards/00000/shard.json").is_file() and not read_manifest(out).complete
     return out
 

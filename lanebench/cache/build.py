@@ -169,8 +169,14 @@ def _build_shard(task: _ShardTask) -> ShardRecord:
     for j, rec in enumerate(task.records):
         frame = frame_from_record(rec, path=task.index_path)
         where = f"frame {task.start + j} of {task.index_path}"
-        sample = _check_sample(task.sample_fn(frame, load_image(task.root, frame, where=where)), frame,
-                               task.float16)
+        image = load_image(task.root, frame, where=where)
+        try:
+            sample = task.sample_fn(frame, image)
+        except Exception as exc:
+            if not isinstance(exc, LaneFormatError) and hasattr(exc, "add_note"):  # Python >= 3.11
+                exc.add_note(f"while making the sample of {frame.image_path!r} ({where})")
+            raise
+        sample = _check_sample(sample, frame, task.float16)
         if j == 0:
             first = frame.image_path
             arrays = {k: np.empty((len(task.records), *a.shape), a.dtype) for k, a in sample.items()}
