@@ -231,11 +231,13 @@ def lanes_at_rows(frame: Frame, rows: Sequence[float], *, interpolate: bool = Fa
     [[-2.0, 10.0, 12.0, 14.0, -2.0]]
     """
     h = np.asarray(rows, dtype=np.float64)
-    out = np.full((frame.num_lanes, h.size), float(NO_POINT))
-    if frame.num_lanes == 0 or h.size == 0:
+    lanes = frame.lanes
+    n = len(lanes)
+    out = np.full((n, h.size), float(NO_POINT))
+    if n == 0 or h.size == 0:
         return out
     if interpolate:
-        for i, lane in enumerate(frame.lanes):
+        for i, lane in enumerate(lanes):
             if len(lane) == 0:
                 continue
             order = np.argsort(lane[:, 1], kind="stable")
@@ -243,23 +245,25 @@ def lanes_at_rows(frame: Frame, rows: Sequence[float], *, interpolate: bool = Fa
             inside = (h >= ys[0]) & (h <= ys[-1])
             out[i, inside] = np.interp(h[inside], ys, xv)
         return out
-    order = np.argsort(h, kind="stable")
-    hs = h[order]
-    counts = np.fromiter((len(lane) for lane in frame.lanes), dtype=np.intp, count=frame.num_lanes)
-    if counts.sum() == 0:
+    ascending = bool(np.all(h[1:] > h[:-1]))  # TuSimple rows are; then no sorting is needed
+    order = np.arange(h.size) if ascending else np.argsort(h, kind="stable")
+    hs = h if ascending else h[order]
+    counts = [len(lane) for lane in lanes]
+    if not any(counts):
         return out
-    pts = np.concatenate(frame.lanes)
-    lane_id = np.repeat(np.arange(frame.num_lanes), counts)
+    pts = np.concatenate(lanes)
+    lane_id = np.repeat(np.arange(n), counts)
     pos = np.minimum(np.searchsorted(hs, pts[:, 1]), hs.size - 1)
     ok = hs[pos] == pts[:, 1]
     if not ok.all():
         k = int(np.argmin(ok))
         raise ValueError(f"Frame {frame.image_path!r} lane {lane_id[k]}: y={float(pts[k, 1])!r} is not one of the "
                          "rows (pass interpolate=True)")
-    col = order[pos]
+    col = pos if ascending else order[pos]
     flat = lane_id * h.size + col
-    if np.unique(flat).size != flat.size:
-        k = int(np.flatnonzero(np.bincount(flat) > 1)[0])
+    per_cell = np.bincount(flat)
+    if per_cell.max() > 1:
+        k = int(np.flatnonzero(per_cell > 1)[0])
         raise ValueError(f"Frame {frame.image_path!r} lane {k // h.size}: two points at y={float(h[k % h.size])!r}")
     out.reshape(-1)[flat] = pts[:, 0]
     return out
