@@ -3,7 +3,9 @@
 Run: ``.venv/bin/python benchmarks/bench_evaluators.py [--repeat R] [--only NAME]``.
 
 Each section is one entry of :data:`SECTIONS`: a name and a function ``(repeat) -> rows`` with rows
-``(what, frames, seconds, target_seconds or None)``, each the best of ``repeat`` runs.  A section makes its own
+``(what, frames, (wall seconds, CPU seconds), target_seconds or None)``, each the best of ``repeat`` runs (the
+CPU time is printed too because the machine may be shared: on an idle machine wall = CPU for these
+single-threaded steps).  A section makes its own
 input (synthetic files in a temporary folder; the real templates of ``../shared/fixtures`` where they help).  To add
 a benchmark, write ``bench_<name>(repeat)`` and append ``("<name>", bench_<name>)`` to :data:`SECTIONS`.
 
@@ -18,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -27,18 +30,25 @@ from pathlib import Path
 
 import numpy as np
 
-Row = tuple[str, int, float, "float | None"]
+Row = tuple[str, int, tuple[float, float], "float | None"]
 REPO = Path(__file__).resolve().parents[1]
 TUSIMPLE_TEMPLATE = REPO.parent / "shared" / "fixtures" / "real" / "tusimple" / "test_set" / "test_tasks_0627.json"
 
 
-def _best(fn: Callable[[], object], repeat: int) -> float:
-    times = []
+def _cpu() -> float:
+    """CPU seconds used so far by this process and its finished children."""
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def _best(fn: Callable[[], object], repeat: int) -> tuple[float, float]:
+    """Best wall-clock seconds of ``repeat`` runs, and the CPU seconds of that run (robust on a busy machine)."""
+    best = (float("inf"), float("inf"))
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        c0, t0 = _cpu(), time.perf_counter()
         fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
+        best = min(best, (time.perf_counter() - t0, _cpu() - c0))
+    return best
 
 
 # ---------------------------------------------------------------------------------------------------- TuSimple
@@ -128,12 +138,12 @@ SECTIONS: list[tuple[str, Callable[[int], list[Row]]]] = [
 def format_table(title: str, rows: list[Row]) -> str:
     """Rows as a readable table with ms per frame and the target."""
     width = max(len(r[0]) for r in rows)
-    lines = [f"{title:<{width}}  {'frames':>6}  {'seconds':>8}  {'ms/frame':>8}  {'target s':>8}  ok",
-             "-" * (width + 46)]
-    for what, n, sec, target in rows:
-        ok = "" if target is None else ("yes" if sec <= target else "NO")
+    lines = [f"{title:<{width}}  {'frames':>6}  {'wall s':>7}  {'CPU s':>6}  {'ms/frame':>8}  {'target s':>8}  ok",
+             "-" * (width + 54)]
+    for what, n, (sec, cpu), target in rows:
+        ok = "" if target is None else ("yes" if sec <= target else ("CPU only" if cpu <= target else "NO"))
         tgt = "" if target is None else f"{target:.2f}"
-        lines.append(f"{what:<{width}}  {n:>6}  {sec:>8.3f}  {1000 * sec / n:>8.3f}  {tgt:>8}  {ok}")
+        lines.append(f"{what:<{width}}  {n:>6}  {sec:>7.3f}  {cpu:>6.3f}  {1000 * sec / n:>8.3f}  {tgt:>8}  {ok}")
     return "\n".join(lines)
 
 
