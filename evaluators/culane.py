@@ -1,0 +1,669 @@
+"""CULane evaluation exactly as the official C++ tool (SCNN ``tools/lane_evaluation``) computes it.
+
+Per image, every annotated lane is compared with every detected lane by the IoU of their rasterised masks: lanes
+of more than two points are interpolated by the C++ natural cubic spline (:mod:`.culane_spline`), drawn 30 px wide
+as OpenCV 4.6 ``cv::line`` draws them on a 1640 x 590 canvas (:mod:`.culane_raster`), lanes of fewer than two
+points have similarity 0.  The pairs are matched by the C++'s own Kuhn-Munkres port (:mod:`.culane_km`), which
+is threshold independent, and a matched pair is a true positive when its IoU is strictly above the threshold.
+So many thresholds cost one pass: the IoU matrices and matches are computed once and TP is counted per
+threshold.  ``fp = #det - tp`` and ``fn = #anno - tp`` per image; the counts are summed over the list.
+
+Precision is ``tp / (tp + fp)`` or -1 when nothing was detected, recall ``tp / (tp + fn)`` or -1 when there is
+no ground truth, F = ``2PR / (P + R)`` without a guard (``-nan`` when P = R = 0).  The nine test categories
+(``list/test_split/test*_*.txt``, as ``Run.sh`` runs them) are evaluated separately and summed into the total as
+``calTotal.m`` does.
+
+Entry points:
+
+* :func:`evaluate` - pure, over :class:`lanebench.frame.Frame` objects (matched by ``image_path``, categories from
+  ``attrs["category"]``);
+* :func:`evaluate_files` / :func:`evaluate_splits` - the native layout read with the C++'s own lenient rules
+  (:mod:`.culane_io`): one list, or the nine category lists;
+* the ``lanebench evaluate culane`` hook: :func:`add_arguments` and :func:`run_cli`.
+
+All of them return a :class:`Result` (frozen) whose per-image :class:`FrameResult` items merge, so the work can be
+split over processes (``workers=N`` uses joblib; the result does not depend on the worker count or the order of
+the frames).  The per-image scorer is one function (:func:`score_lanes`) behind which other CULane scorers (the
+LaneATT Python metric, the shapely IoU) can later be selected by an ``impl`` parameter; ``params["impl"]`` is
+``"official"``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from decimal import Decimal, InvalidOperation
+from typing import Any
+
+import numpy as np
+from lanebench.evaluators.culane_io import annotation_name, read_lane_file, read_list
+from lanebench.evaluators.culane_km import km_match
+from lanebench.evaluators.culane_raster import Rasteriser, cv_round, raster_iou
+from lanebench.evaluators.culane_spline import interpolate_lane
+
+from lanebench.errors import LaneFormatError
+
+__all__ = [
+    "CATEGORIES",
+    "SPLIT_LISTS",
+    "VERSION",
+    "Counts",
+    "FrameResult",
+    "Result",
+    "add_arguments",
+    "add_cli_arguments",
+    "evaluate",
+    "evaluate_files",
+    "evaluate_splits",
+    "format_cpp",
+    "parse_iou_thresholds",
+    "run_cli",
+    "score_lanes",
+]
+
+#: Bumped whenever a reported number could change.
+VERSION = "1"
+DATASET = "culane"
+#: The nine CULane test categories, in the order of ``list/test_split`` (``test0_normal`` ... ``test8_night``).
+CATEGORIES: tuple[str, ...] = ("normal", "crowd", "hlight", "shadow", "noline", "arrow", "curve", "cross", "night")
+#: The category list files ``Run.sh`` evaluates.
+SPLIT_LISTS: tuple[str, ...] = tuple(f"test{i}_{c}.txt" for i, c in enumerate(CATEGORIES))
+TOTAL = "total"
+DEFAULT_THRESHOLDS: tuple[float, ...] = (0.5,)
+DEFAULT_SIZE: tuple[int, int] = (590, 1640)
+DEFAULT_WIDTH = 30
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# numbers and their printed form
+# ---------------------------------------------------------------------------------------------------------------
+
+
+def format_cpp(value: float) -> str:
+    """A double as ``std::cout << value`` prints it (6 significant digits, ``%g``); NaN as glibc prints x86's
+    default NaN (``-nan``, sign bit set).
+
+    >>> [format_cpp(v) for v in (0.8258317025440313, 1.0, 0.0, -1.0, 0.90942028985, float("nan"), 1e-05)]
+    ['0.825832', '1', '0', '-1', '0.90942', '-nan', '1e-05']
+    """
+    if math.isnan(value):
+        return "-nan"
+    return format(value, ".6g")
+
+
+def parse_iou_thresholds(text: str | float | Sequence[float]) -> tuple[float, ...]:
+    """IoU thresholds from ``0.5``, ``0.5,0.75`` or ``start:stop:step`` (stop included).
+
+    Every value is the double nearest its decimal form, as the C++ ``atof("0.55")`` gives.
+
+    >>> parse_iou_thresholds("0.5:0.95:0.05")
+    (0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.9, 0.95)
+    >>> parse_iou_thresholds("0.5,0.75")
+    (0.5, 0.75)
+    >>> parse_iou_thresholds("0.3:0.1:0.1")
+    Traceback (most recent call last):
+    ...
+    ValueError: IoU range 0.3:0.1:0.1 is empty
+    """
+    if isinstance(text, (int, float)) and not isinstance(text, bool):
+        values = [float(text)]
+    elif isinstance(text, str):
+        values = []
+        for part in text.split(","):
+            part = part.strip()
+            if not part:
+                raise ValueError(f"empty IoU threshold in {text!r}")
+            if ":" in part:
+                bits = part.split(":")
+                if len(bits) != 3:
+                    raise ValueError(f"IoU range must be start:stop:step, got {part!r}")
+                try:
+                    start, stop, step = (Decimal(b) for b in bits)
+                except InvalidOperation:
+                    raise ValueError(f"not a number in IoU range {part!r}") from None
+                if step <= 0:
+                    raise ValueError(f"IoU range step must be positive, got {part!r}")
+                n = int((stop - start) / step) if stop >= start else -1
+                if n < 0:
+                    raise ValueError(f"IoU range {part} is empty")
+                values += [float(str(start + i * step)) for i in range(n + 1)]
+            else:
+                try:
+                    values.append(float(Decimal(part)))
+                except InvalidOperation:
+                    raise ValueError(f"not a number: IoU threshold {part!r}") from None
+    else:
+        values = [float(v) for v in text]
+    if not values:
+        raise ValueError("no IoU threshold given")
+    for v in values:
+        if not math.isfinite(v):
+            raise ValueError(f"IoU threshold must be finite, got {v}")
+    return tuple(dict.fromkeys(values))
+
+
+@dataclass(frozen=True)
+class Counts:
+    """TP / FP / FN summed over images, with the C++'s precision, recall and F.
+
+    >>> c = Counts(211, 24, 65)
+    >>> print(c.cpp_text())
+    precision: 0.897872
+    recall: 0.764493
+    Fmeasure: 0.825832
+    >>> Counts(0, 5, 5).f1, Counts(0, 0, 0).precision, Counts(0, 3, 0).recall
+    (nan, -1.0, -1.0)
+    """
+
+    tp: int = 0
+    fp: int = 0
+    fn: int = 0
+
+    def __add__(self, other: Counts) -> Counts:
+        if not isinstance(other, Counts):
+            return NotImplemented
+        return Counts(self.tp + other.tp, self.fp + other.fp, self.fn + other.fn)
+
+    @property
+    def precision(self) -> float:
+        """``tp / (tp + fp)``; -1 when ``tp + fp == 0`` (C++ ``Counter::get_precision``)."""
+        return -1.0 if self.tp + self.fp == 0 else self.tp / float(self.tp + self.fp)
+
+    @property
+    def recall(self) -> float:
+        """``tp / (tp + fn)``; -1 when ``tp + fn == 0`` (C++ ``Counter::get_recall``)."""
+        return -1.0 if self.tp + self.fn == 0 else self.tp / float(self.tp + self.fn)
+
+    @property
+    def f1(self) -> float:
+        """``2 * P * R / (P + R)`` as ``evaluate.cpp`` computes it: NaN when P = R = 0, -1 when P = R = -1."""
+        p, r = self.precision, self.recall
+        num = 2 * p * r
+        den = p + r
+        if den == 0:
+            return math.nan if num == 0 else math.copysign(math.inf, num)
+        return num / den
+
+    def cpp_text(self) -> str:
+        """The three lines the C++ prints on stdout."""
+        return (f"precision: {format_cpp(self.precision)}\nrecall: {format_cpp(self.recall)}\n"
+                f"Fmeasure: {format_cpp(self.f1)}")
+
+    def out_file_text(self, name: str = "OUT") -> str:
+        """What the C++ writes to its ``-o`` file."""
+        return (f"file: {name}\ntp: {self.tp} fp: {self.fp} fn: {self.fn}\nprecision: {format_cpp(self.precision)}"
+                f"\nrecall: {format_cpp(self.recall)}\nFmeasure: {format_cpp(self.f1)}\n\n")
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"tp": self.tp, "fp": self.fp, "fn": self.fn, "precision": self.precision, "recall": self.recall,
+                "f1": self.f1, "precision_printed": format_cpp(self.precision),
+                "recall_printed": format_cpp(self.recall), "f1_printed": format_cpp(self.f1)}
+
+
+def _score(f: float) -> float:
+    """An F for averaging: -nan (no TP) and the -1 of empty lists count as 0."""
+    return f if math.isfinite(f) and f >= 0 else 0.0
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# per-image results
+# ---------------------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class FrameResult:
+    """One image: the IoU matrix (annotations x detections), the KM match, and the category.
+
+    ``match[i]`` is the detection matched to annotation ``i`` (or -1); it does not depend on the threshold.
+    A pair counts as TP at threshold ``t`` when ``iou[i][match[i]] > t``.
+    """
+
+    image_path: str
+    category: str | None
+    num_gt: int
+    num_pred: int
+    iou: tuple[tuple[float, ...], ...]
+    match: tuple[int, ...]
+
+    def tp_at(self, threshold: float) -> int:
+        """True positives at one IoU threshold."""
+        return sum(1 for i, j in enumerate(self.match) if j >= 0 and self.iou[i][j] > threshold)
+
+    def counts(self, threshold: float) -> Counts:
+        tp = self.tp_at(threshold)
+        return Counts(tp, self.num_pred - tp, self.num_gt - tp)
+
+    def record(self, thresholds: Sequence[float]) -> dict[str, Any]:
+        """A JSON-serialisable row: counts per threshold, matches with their IoU, the IoU matrix (NaN -> None)."""
+        row: dict[str, Any] = {"image": self.image_path, "category": self.category, "gt_lanes": self.num_gt,
+                               "pred_lanes": self.num_pred}
+        for t in thresholds:
+            c = self.counts(t)
+            key = _tkey(t)
+            row[f"tp@{key}"], row[f"fp@{key}"], row[f"fn@{key}"] = c.tp, c.fp, c.fn
+        row["matches"] = [[i, j, _json_float(self.iou[i][j])] for i, j in enumerate(self.match) if j >= 0]
+        row["iou"] = [[_json_float(v) for v in r] for r in self.iou]
+        return row
+
+
+def _json_float(v: float) -> float | None:
+    return v if math.isfinite(v) else None
+
+
+def _tkey(t: float) -> str:
+    return f"{t:g}"
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# the aggregated result
+# ---------------------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Result:
+    """CULane counts per group (``"total"`` and each category present) and per IoU threshold.
+
+    ``counts[group][threshold]`` is a :class:`Counts`.  ``frames`` holds the per-image results (in input order);
+    :meth:`merge` adds two results over disjoint images.  ``total`` is the sum over the images, which equals the
+    sum over the categories (``calTotal.m``) when every image has one category.
+    """
+
+    thresholds: tuple[float, ...]
+    counts: Mapping[str, Mapping[float, Counts]]
+    frames: tuple[FrameResult, ...] = ()
+    params: Mapping[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def from_frames(cls, frames: Iterable[FrameResult], thresholds: Sequence[float],
+                    params: Mapping[str, Any] | None = None) -> Result:
+        """Sum per-image results into a result (groups: ``total`` and each category in :data:`CATEGORIES`
+        order, then any other category by name)."""
+        frames = tuple(frames)
+        thresholds = tuple(thresholds)
+        groups: dict[str, list[Counts]] = {TOTAL: [Counts()] * len(thresholds)}
+        cats = {f.category for f in frames if f.category is not None}
+        order = [c for c in CATEGORIES if c in cats] + sorted(cats - set(CATEGORIES))
+        for c in order:
+            groups[c] = [Counts()] * len(thresholds)
+        for f in frames:
+            per_t = [f.counts(t) for t in thresholds]
+            groups[TOTAL] = [a + b for a, b in zip(groups[TOTAL], per_t, strict=True)]
+            if f.category is not None:
+                groups[f.category] = [a + b for a, b in zip(groups[f.category], per_t, strict=True)]
+        counts = {g: dict(zip(thresholds, v, strict=True)) for g, v in groups.items()}
+        return cls(thresholds, counts, frames, dict(params or {}))
+
+    def merge(self, other: Result) -> Result:
+        """The result over both sets of images (same thresholds needed)."""
+        if self.thresholds != other.thresholds:
+            raise ValueError(f"cannot merge results over different IoU thresholds: {self.thresholds} and "
+                             f"{other.thresholds}")
+        return Result.from_frames(self.frames + other.frames, self.thresholds, self.params)
+
+    # -- lookups ----------------------------------------------------------------------------------------------
+    def get(self, group: str = TOTAL, threshold: float = 0.5) -> Counts:
+        """Counts of one group at one threshold (``KeyError`` naming what exists otherwise)."""
+        if group not in self.counts:
+            raise KeyError(f"no group {group!r}; have: {', '.join(self.counts)}")
+        by_t = self.counts[group]
+        if threshold not in by_t:
+            raise KeyError(f"no IoU threshold {threshold}; have: {', '.join(map(_tkey, self.thresholds))}")
+        return by_t[threshold]
+
+    def f1(self, group: str = TOTAL, threshold: float = 0.5) -> float:
+        """The C++ F of one group at one threshold (NaN when there is no TP but something to count)."""
+        return self.get(group, threshold).f1
+
+    def mf1(self, group: str = TOTAL) -> float:
+        """Mean F1 over the thresholds (as CLRNet-style papers report mF1 over 0.50:0.95:0.05); an F without
+        any TP (-nan) counts as 0."""
+        return sum(_score(self.counts[group][t].f1) for t in self.thresholds) / len(self.thresholds)
+
+    @property
+    def primary_threshold(self) -> float:
+        return 0.5 if 0.5 in self.thresholds else self.thresholds[0]
+
+    # -- outputs ----------------------------------------------------------------------------------------------
+    def summary_rows(self) -> list[dict[str, Any]]:
+        """One row per group and threshold: TP, FP, FN, precision, recall, F1 (and the C++ strings)."""
+        rows = []
+        for g, by_t in self.counts.items():
+            for t in self.thresholds:
+                c = by_t[t]
+                rows.append({"category": g, "iou": t, "TP": c.tp, "FP": c.fp, "FN": c.fn,
+                             "precision": c.precision, "recall": c.recall, "F1": c.f1,
+                             "F1_printed": format_cpp(c.f1)})
+        return rows
+
+    def to_dict(self) -> dict[str, Any]:
+        """Every metric, the parameters and the thresholds (JSON-serialisable except NaN, which callers map)."""
+        groups = {g: {_tkey(t): by_t[t].as_dict() for t in self.thresholds} for g, by_t in self.counts.items()}
+        out: dict[str, Any] = {"params": dict(self.params), "thresholds": list(self.thresholds), "groups": groups,
+                               "images": len(self.frames)}
+        if len(self.thresholds) > 1:
+            out["mF1"] = {g: self.mf1(g) for g in self.counts}
+        for t in (0.5, 0.75):
+            if t in self.thresholds:
+                out[f"F1@{int(round(t * 100))}"] = {g: self.counts[g][t].f1 for g in self.counts}
+        return out
+
+    def metrics(self) -> dict[str, Any]:
+        """The metrics for ``lanebench evaluate --json`` (same as :meth:`to_dict`)."""
+        return self.to_dict()
+
+    def per_frame_records(self) -> list[dict[str, Any]]:
+        """One row per image: counts per threshold, matches and IoU matrix."""
+        return [f.record(self.thresholds) for f in self.frames]
+
+    def per_frame_rows(self) -> list[dict[str, Any]]:
+        """Same as :meth:`per_frame_records` (the name ``lanebench evaluate --per-frame`` uses)."""
+        return self.per_frame_records()
+
+    def to_frame(self):
+        """The summary rows as a :class:`pandas.DataFrame`."""
+        import pandas as pd
+
+        return pd.DataFrame(self.summary_rows())
+
+    def format(self) -> str:
+        """A readable table: counts and the C++'s numbers at the main threshold, F1 per threshold if several."""
+        t0 = self.primary_threshold
+        p = self.params
+        head = (f"CULane (official C++ semantics): IoU > {_tkey(t0)}, lane width {p.get('width', DEFAULT_WIDTH)}, "
+                f"{_size_text(p.get('image_size', DEFAULT_SIZE))}, {len(self.frames)} images")
+        lines = [head, f"{'category':<10} {'TP':>8} {'FP':>8} {'FN':>8} {'precision':>10} {'recall':>10} "
+                       f"{'F1':>10}"]
+        for g, by_t in self.counts.items():
+            c = by_t[t0]
+            lines.append(f"{g:<10} {c.tp:>8} {c.fp:>8} {c.fn:>8} {format_cpp(c.precision):>10} "
+                         f"{format_cpp(c.recall):>10} {format_cpp(c.f1):>10}")
+        if len(self.thresholds) > 1:
+            lines.append("")
+            lines.append("F1 per IoU threshold" + (" (mF1 = mean over the thresholds, -nan counted as 0)"))
+            cols = [_tkey(t) for t in self.thresholds]
+            lines.append(f"{'category':<10} " + " ".join(f"{c:>8}" for c in cols) + f" {'mF1':>8}")
+            for g, by_t in self.counts.items():
+                vals = " ".join(f"{format_cpp(by_t[t].f1):>8}" for t in self.thresholds)
+                lines.append(f"{g:<10} {vals} {format_cpp(self.mf1(g)):>8}")
+        return "\n".join(lines)
+
+
+def _size_text(size: Sequence[int]) -> str:
+    return f"{size[1]}x{size[0]}"
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# scoring
+# ---------------------------------------------------------------------------------------------------------------
+
+
+def _lane_raster(lane: np.ndarray, ras: Rasteriser):
+    """The raster of one lane, or None for a lane with fewer than 2 points (similarity 0)."""
+    if len(lane) < 2:
+        return None
+    pts = interpolate_lane(np.asarray(lane, dtype=np.float64).astype(np.float32))
+    return ras.draw(cv_round(pts))
+
+
+def score_lanes(gt_lanes: Sequence[np.ndarray], pred_lanes: Sequence[np.ndarray], ras: Rasteriser,
+                ) -> tuple[tuple[tuple[float, ...], ...], tuple[int, ...]]:
+    """The C++ ``Counter::count_im_pair`` up to the threshold: IoU matrix and KM match for one image.
+
+    Parameters
+    ----------
+    gt_lanes, pred_lanes:
+        float arrays of shape (N, 2) (rounded to float32 as ``Point2f``); N may be 0 or 1 (similarity 0).
+    ras:
+        The :class:`~lanebench.evaluators.culane_raster.Rasteriser` of the evaluation size and lane width.
+
+    Returns
+    -------
+    ``(iou, match)``: ``iou[i][j]`` for annotation i and detection j, ``match[i]`` the detection matched to i or -1.
+    """
+    n_gt, n_pred = len(gt_lanes), len(pred_lanes)
+    if n_gt == 0 or n_pred == 0:
+        return tuple(tuple(0.0 for _ in range(n_pred)) for _ in range(n_gt)), (-1,) * n_gt
+    ga = [_lane_raster(g, ras) for g in gt_lanes]
+    pa = [_lane_raster(p, ras) for p in pred_lanes]
+    iou = tuple(tuple(0.0 if (a is None or b is None) else raster_iou(a, b) for b in pa) for a in ga)
+    return iou, tuple(km_match(iou))
+
+
+def _score_batch(items: Sequence[tuple[Sequence[np.ndarray], Sequence[np.ndarray]]], width: int,
+                 size: tuple[int, int]) -> list[tuple[tuple[tuple[float, ...], ...], tuple[int, ...]]]:
+    ras = Rasteriser(size, width)
+    return [score_lanes(g, p, ras) for g, p in items]
+
+
+def _score_file_batch(pairs: Sequence[tuple[str, str]], width: int, size: tuple[int, int]):
+    ras = Rasteriser(size, width)
+    out = []
+    for anno, det in pairs:
+        g, p = read_lane_file(anno), read_lane_file(det)
+        out.append((len(g), len(p), *score_lanes(g, p, ras)))
+    return out
+
+
+def _chunks(n: int, workers: int) -> list[tuple[int, int]]:
+    if n == 0:
+        return []
+    k = max(1, min(n, workers * 4 if workers > 1 else 1))
+    bounds = np.linspace(0, n, k + 1).round().astype(int)
+    return [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:], strict=True) if b > a]
+
+
+def _run(fn, items: Sequence[Any], workers: int, *args: Any) -> list[Any]:
+    """``fn(chunk, *args)`` over chunks of ``items``, in-process or with joblib; results in item order."""
+    if workers < 1:
+        raise ValueError(f"workers must be at least 1, got {workers}")
+    spans = _chunks(len(items), workers)
+    if workers == 1 or len(spans) <= 1:
+        return [r for a, b in spans for r in fn(items[a:b], *args)]
+    from joblib import Parallel, delayed
+
+    parts = Parallel(n_jobs=workers)(delayed(fn)(items[a:b], *args) for a, b in spans)
+    return [r for part in parts for r in part]
+
+
+def _check_params(width: int, image_size: Sequence[int]) -> tuple[int, tuple[int, int]]:
+    if int(width) < 1:
+        raise ValueError("width_lane must be positive")  # the C++ message (evaluate.cpp)
+    if int(width) < 2:
+        raise ValueError("lane width 1 (thin-line drawing) is not supported; the CULane protocol uses 30")
+    size = (int(image_size[0]), int(image_size[1]))
+    if min(size) < 1:
+        raise ValueError(f"image_size must be (H, W) with positive values, got {image_size!r}")
+    return int(width), size
+
+
+def _params(thresholds, width, size) -> dict[str, Any]:
+    return {"impl": "official", "iou_thresholds": list(thresholds), "width": width, "image_size": list(size)}
+
+
+def evaluate(gt_frames: Iterable, pred_frames: Iterable, *, iou_thresholds: str | float | Sequence[float] = (0.5,),
+             width: int = DEFAULT_WIDTH, image_size: Sequence[int] = DEFAULT_SIZE, workers: int = 1) -> Result:
+    """Score predicted frames against ground-truth frames as the CULane C++ evaluator does.
+
+    Parameters
+    ----------
+    gt_frames:
+        :class:`~lanebench.frame.Frame` objects, one per evaluated image (a repeated image counts twice, as a
+        repeated list entry does in the C++); ``attrs["category"]`` groups them.
+    pred_frames:
+        Frames matched to the ground truth by ``image_path``; an image without a predicted frame has no
+        detections (the C++'s missing file); predicted frames of other images are ignored.
+    iou_thresholds:
+        One or more thresholds (``0.5``, ``"0.5,0.75"``, ``"0.5:0.95:0.05"``); TP when IoU > threshold.
+    width:
+        Lane width in pixels (``-w``).
+    image_size:
+        ``(H, W)`` of the drawing canvas (``-r``, ``-c``); every lane is drawn on it whatever the frame's size.
+    workers:
+        Processes for the per-image work (joblib); the result does not depend on it.
+
+    Returns
+    -------
+    Result
+
+    Examples
+    --------
+    >>> from lanebench.frame import Frame
+    >>> lane = [(600.0 + 2 * k, 590.0 - 10 * k) for k in range(20)]
+    >>> gt = [Frame("a.jpg", (590, 1640), [lane], attrs={"category": "normal"})]
+    >>> pred = [Frame("a.jpg", (590, 1640), [lane, [(100.0, 500.0), (120.0, 300.0)]])]
+    >>> r = evaluate(gt, pred)
+    >>> c = r.get("normal", 0.5)
+    >>> (c.tp, c.fp, c.fn), format_cpp(c.f1)
+    ((1, 1, 0), '0.666667')
+    """
+    thresholds = parse_iou_thresholds(iou_thresholds)
+    width, size = _check_params(width, image_size)
+    gts = list(gt_frames)
+    preds: dict[str, Any] = {}
+    for f in pred_frames:
+        if f.image_path in preds:
+            raise ValueError(f"two predicted frames for {f.image_path!r}")
+        preds[f.image_path] = f
+    items = []
+    for g in gts:
+        p = preds.get(g.image_path)
+        items.append((list(g.lanes), list(p.lanes) if p is not None else []))
+    scored = _run(_score_batch, items, workers, width, size)
+    frames = []
+    for g, (gl, pl), (iou, match) in zip(gts, items, scored, strict=True):
+        cat = g.attrs.get("category")
+        frames.append(FrameResult(g.image_path, None if cat is None else str(cat), len(gl), len(pl), iou, match))
+    return Result.from_frames(frames, thresholds, _params(thresholds, width, size))
+
+
+def _pairs_for_list(anno_dir: str, detect_dir: str, entries: Sequence[str]) -> list[tuple[str, str]]:
+    out = []
+    for e in entries:
+        name = annotation_name(e)
+        out.append((str(anno_dir) + name, str(detect_dir) + name))
+    return out
+
+
+def _read_list_checked(list_file: str) -> list[str]:
+    try:
+        return read_list(str(list_file))
+    except OSError:
+        # evaluate.cpp: "Error: file <list> not exist!" and exit code 1
+        raise LaneFormatError(str(list_file), None, f"Error: file {list_file} not exist!") from None
+
+
+def _norm_key(path: str) -> str:
+    """Collapse repeated slashes: the same file named twice is read and scored once."""
+    while "//" in path:
+        path = path.replace("//", "/")
+    return path
+
+
+def _score_entries(groups: Sequence[tuple[str | None, list[str]]], anno_dir: str, detect_dir: str,
+                   thresholds: tuple[float, ...], width: int, size: tuple[int, int], workers: int) -> Result:
+    """Score the entries of several lists (category, entries) once per distinct file pair."""
+    jobs: dict[tuple[str, str], int] = {}
+    plan = []
+    for cat, entries in groups:
+        for e, (a, d) in zip(entries, _pairs_for_list(anno_dir, detect_dir, entries), strict=True):
+            key = (_norm_key(a), _norm_key(d))
+            if key not in jobs:
+                jobs[key] = len(jobs)
+            plan.append((e, cat, jobs[key]))
+    pairs = list(jobs)
+    scored = _run(_score_file_batch, pairs, workers, width, size)
+    frames = []
+    for entry, cat, k in plan:
+        n_gt, n_pred, iou, match = scored[k]
+        frames.append(FrameResult(entry, cat, n_gt, n_pred, iou, match))
+    return Result.from_frames(frames, thresholds, _params(thresholds, width, size))
+
+
+def evaluate_files(anno_dir: str | os.PathLike, detect_dir: str | os.PathLike, list_file: str | os.PathLike, *,
+                   iou_thresholds: str | float | Sequence[float] = (0.5,), width: int = DEFAULT_WIDTH,
+                   image_size: Sequence[int] = DEFAULT_SIZE, workers: int = 1, category: str | None = None) -> Result:
+    """The C++ ``evaluate -a ANNO -d DETECT -l LIST`` over the native files, for many thresholds at once.
+
+    File names are ``anno_dir + entry`` and ``detect_dir + entry`` (cut at the entry's last ``.`` plus
+    ``.lines.txt``) by plain string concatenation, as the C++ builds them: pass the directories with their
+    trailing ``/`` when the list entries have no leading one.  ``category`` labels every image (the ``total``
+    group is always there).
+    """
+    thresholds = parse_iou_thresholds(iou_thresholds)
+    width, size = _check_params(width, image_size)
+    entries = _read_list_checked(os.fspath(list_file))
+    return _score_entries([(category, entries)], os.fspath(anno_dir), os.fspath(detect_dir), thresholds, width,
+                          size, workers)
+
+
+def evaluate_splits(anno_dir: str | os.PathLike, detect_dir: str | os.PathLike, split_dir: str | os.PathLike, *,
+                    iou_thresholds: str | float | Sequence[float] = (0.5,), width: int = DEFAULT_WIDTH,
+                    image_size: Sequence[int] = DEFAULT_SIZE, workers: int = 1) -> Result:
+    """The nine category lists of ``split_dir`` (``test0_normal.txt`` ... ``test8_night.txt``, as ``Run.sh``).
+
+    Each category is a group of the result; ``total`` is their sum (``calTotal.m``).  An image listed in two
+    lists counts in both, as two runs of the C++ would count it; it is read and scored once.
+    """
+    thresholds = parse_iou_thresholds(iou_thresholds)
+    width, size = _check_params(width, image_size)
+    groups = []
+    for cat, name in zip(CATEGORIES, SPLIT_LISTS, strict=True):
+        groups.append((cat, _read_list_checked(os.path.join(os.fspath(split_dir), name))))
+    return _score_entries(groups, os.fspath(anno_dir), os.fspath(detect_dir), thresholds, width, size, workers)
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# command line hook (lanebench evaluate culane)
+# ---------------------------------------------------------------------------------------------------------------
+
+
+def add_arguments(parser) -> None:
+    """Options of ``lanebench evaluate culane``."""
+    parser.add_argument("--gt", required=True, help="annotation directory (the C++ -a): ANNO + list entry is "
+                        "the annotation file; keep its trailing '/' if the entries lack a leading one")
+    parser.add_argument("--pred", required=True, help="detection directory (the C++ -d), laid out like --gt")
+    parser.add_argument("--list", dest="list_file", help="image list (the C++ -l; default: GT/list/test.txt "
+                        "unless --split-dir is given)")
+    parser.add_argument("--split-dir", help="folder with the nine category lists test0_normal.txt ... "
+                        "test8_night.txt (as Run.sh); gives one row per category and their total")
+    parser.add_argument("--iou", default="0.5", help="IoU threshold(s): 0.5, 0.5,0.75 or 0.5:0.95:0.05 "
+                        "(TP when IoU > threshold; default 0.5)")
+    parser.add_argument("--width", type=int, default=DEFAULT_WIDTH, help="lane width in pixels (the C++ -w, "
+                        "default 30)")
+    parser.add_argument("--size", default="1640x590", help="drawing canvas WxH (the C++ -c and -r, default "
+                        "1640x590)")
+    parser.add_argument("--workers", type=int, default=1, help="processes (default 1)")
+
+
+#: the name the docs use for the hook
+add_cli_arguments = add_arguments
+
+
+def _parse_size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise ValueError(f"--size must be WxH, e.g. 1640x590, got {text!r}") from None
+    return h, w
+
+
+def run_cli(args):
+    """Evaluate the files named by ``args`` (see :func:`add_arguments`)."""
+    from lanebench.commands.evaluate import Evaluation
+
+    thresholds = parse_iou_thresholds(args.iou)
+    size = _parse_size(args.size)
+    common = {"iou_thresholds": thresholds, "width": args.width, "image_size": size, "workers": args.workers}
+    inputs = {"gt": args.gt, "pred": args.pred}
+    if args.split_dir:
+        result = evaluate_splits(args.gt, args.pred, args.split_dir, **common)
+        inputs["split_dir"] = args.split_dir
+    else:
+        list_file = args.list_file or os.path.join(args.gt, "list", "test.txt")
+        result = evaluate_files(args.gt, args.pred, list_file, **common)
+        inputs["list"] = list_file
+    if not os.path.exists(args.pred):
+        inputs.pop("pred")  # a missing detection folder is allowed (every image has no detections)
+    return Evaluation(result=result, parameters=dict(result.params), inputs=inputs)

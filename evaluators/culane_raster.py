@@ -1,0 +1,981 @@
+"""Exact rasterisation of CULane lanes as the official C++ draws them (OpenCV 4.6 ``cv::line``, LINE_8).
+
+The SCNN ``lane_evaluation`` tool draws every interpolated lane segment by segment with
+``cv::line(im, p_n, p_n+1, Scalar(1), lane_width)`` on a zero ``CV_8UC1`` image of the evaluation size.  For a
+thickness above 1 OpenCV's ``ThickLine`` draws, per segment, a filled convex quadrilateral (``FillConvexPoly`` in
+16.16 fixed point, whose outline is also drawn with the fixed-point ``Line2``, clipped to the image) and a filled
+circle (``Circle``, radius ``(thickness + 1) // 2``) at both end points.  The lane mask is the union of those
+primitives, clipped to the image.
+
+Two implementations live here:
+
+* a *reference* one (:func:`draw_polyline_reference`) that follows OpenCV 4.6's integer arithmetic step by step on
+  the full image.  It is slow and only used by tests and for building templates;
+* the *fast* one (:class:`Rasteriser`) used by the evaluator: every primitive except a clipped outline is
+  translation-equivariant (all arithmetic is on differences and floor shifts of multiples of 2**16), so each
+  segment ``p -> p + d`` is drawn as a cached template for ``d`` (disc, quadrilateral, outline, disc) shifted to
+  ``p`` and intersected with the image.  Outlines of segments whose quadrilateral leaves the image are computed
+  exactly with clipping.  The union is kept as one ``[lo, hi]`` pixel interval per row when it is one (always for
+  a lane whose points are monotone in y), otherwise as a cropped bitmap.
+
+Notes on what is reproduced (SCNN lane_evaluation + OpenCV 4.6.0 as shipped by Debian 12, checked against that
+library with a test program on random lanes, including segments far outside the image):
+
+* ``Point2f -> Point`` is ``cvRound`` on the float: round half to even; NaN and values outside the int range
+  become ``INT_MIN`` (SSE2 ``cvtss2si``);
+* a lane whose spline is NaN (consecutive duplicate points) therefore has all points at ``(INT_MIN, INT_MIN)``
+  except the last one; OpenCV 4.6 then draws only the outline of the last segment's quadrilateral (two 1 px
+  lines towards the top-left corner, the fill returns early because ``(int)xmin`` wraps) and the circle at the
+  last point.  OpenCV >= 4.7 draws these differently (it clips thick lines first), which is why lanebench does
+  not use ``cv2`` for the drawing.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "INT_MIN",
+    "LaneRaster",
+    "Rasteriser",
+    "cv_round",
+    "draw_polyline_reference",
+    "raster_iou",
+]
+
+XY_SHIFT = 16
+XY_ONE = 1 << XY_SHIFT
+HALF = XY_ONE >> 1
+INT_MIN = -(2**31)
+_DBL_EPSILON = 2.220446049250313e-16
+
+
+def _i32(v: int) -> int:
+    """C ``(int)`` cast of an int64 value: wrap to 32 bits."""
+    return ((v + 2**31) & 0xFFFFFFFF) - 2**31
+
+
+def _cdiv(a: int, b: int) -> int:
+    """C integer division (truncation toward zero)."""
+    q = abs(a) // abs(b)
+    return q if (a >= 0) == (b > 0) else -q
+
+
+def cv_round(values: np.ndarray) -> np.ndarray:
+    """OpenCV ``cvRound`` of float32 values (``Point2f -> Point``), as int64.
+
+    Round half to even; NaN, infinities and values outside the int32 range give ``INT_MIN``
+    (SCNN lane_evaluation: the implicit ``Point2f -> Point`` conversion is ``saturate_cast<int>`` = ``cvRound``,
+    which is ``cvtss2si`` on x86-64).
+
+    >>> cv_round(np.array([0.5, 1.5, 2.5, -0.5, np.nan], np.float32)).tolist()
+    [0, 2, 2, 0, -2147483648]
+    """
+    v = np.asarray(values, dtype=np.float64)
+    out = np.full(v.shape, INT_MIN, dtype=np.int64)
+    ok = np.isfinite(v)
+    r = np.rint(np.where(ok, v, 0.0))
+    ok &= (r >= -(2.0**31)) & (r < 2.0**31)
+    out[ok] = r[ok].astype(np.int64)
+    return out
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Reference primitives: OpenCV 4.6 drawing.cpp semantics, written for Python integers
+# ---------------------------------------------------------------------------------------------------------------
+
+
+def _clip_line(right: int, bottom: int, x1: int, y1: int, x2: int, y2: int) -> tuple[int, int, int, int] | None:
+    """``clipLine(Size2l, Point2l&, Point2l&)``: Cohen-Sutherland clip to ``[0, right] x [0, bottom]``.
+
+    The intersections are computed in double and truncated, as in OpenCV 4.6.  Returns ``None`` when the segment
+    misses the rectangle.
+    """
+    c1 = (x1 < 0) + (x1 > right) * 2 + (y1 < 0) * 4 + (y1 > bottom) * 8
+    c2 = (x2 < 0) + (x2 > right) * 2 + (y2 < 0) * 4 + (y2 > bottom) * 8
+    if (c1 & c2) == 0 and (c1 | c2) != 0:
+        if c1 & 12:
+            a = 0 if c1 < 8 else bottom
+            x1 += int(float(a - y1) * float(x2 - x1) / float(y2 - y1))
+            y1 = a
+            c1 = (x1 < 0) + (x1 > right) * 2
+        if c2 & 12:
+            a = 0 if c2 < 8 else bottom
+            x2 += int(float(a - y2) * float(x2 - x1) / float(y2 - y1))
+            y2 = a
+            c2 = (x2 < 0) + (x2 > right) * 2
+        if (c1 & c2) == 0 and (c1 | c2) != 0:
+            if c1:
+                a = 0 if c1 == 1 else right
+                y1 += int(float(a - x1) * float(y2 - y1) / float(x2 - x1))
+                x1 = a
+                c1 = 0
+            if c2:
+                a = 0 if c2 == 1 else right
+                y2 += int(float(a - x2) * float(y2 - y1) / float(x2 - x1))
+                x2 = a
+                c2 = 0
+    if c1 | c2:
+        return None
+    return x1, y1, x2, y2
+
+
+def _line2(x1: int, y1: int, x2: int, y2: int, size: tuple[int, int] | None) -> tuple[np.ndarray, np.ndarray]:
+    """Pixels of OpenCV's fixed-point ``Line2`` (16.16 end points) as ``(xs, ys)`` int64 arrays.
+
+    ``size=(H, W)`` clips as OpenCV does (``clipLine`` to the scaled image, then only in-image pixels);
+    ``size=None`` draws without clipping (for translation-invariant templates).
+    """
+    if size is not None:
+        h, w = size
+        clipped = _clip_line((w << XY_SHIFT) - 1, (h << XY_SHIFT) - 1, x1, y1, x2, y2)
+        if clipped is None:
+            return np.empty(0, np.int64), np.empty(0, np.int64)
+        x1, y1, x2, y2 = clipped
+    dx = x2 - x1
+    dy = y2 - y1
+    ax = abs(dx)
+    ay = abs(dy)
+    if ax > ay:
+        if dx < 0:
+            dy = -dy
+            x1, x2, y1, y2 = x2, x1, y2, y1
+        y_step = _cdiv(dy * XY_ONE, ax | 1)
+        ecount = (x2 - x1) >> XY_SHIFT
+        i = np.arange(ecount + 1, dtype=np.int64)
+        xs = ((x1 + HALF) >> XY_SHIFT) + i
+        ys = (y1 + HALF + i * y_step) >> XY_SHIFT
+    else:
+        if dy < 0:
+            dx = -dx
+            x1, x2, y1, y2 = x2, x1, y2, y1
+        x_step = _cdiv(dx * XY_ONE, ay | 1)
+        ecount = (y2 - y1) >> XY_SHIFT
+        i = np.arange(max(ecount + 1, 0), dtype=np.int64)
+        xs = (x1 + HALF + i * x_step) >> XY_SHIFT
+        ys = ((y1 + HALF) >> XY_SHIFT) + i
+    xs = np.append(xs, (x2 + HALF) >> XY_SHIFT)
+    ys = np.append(ys, (y2 + HALF) >> XY_SHIFT)
+    if size is not None:
+        keep = (xs >= 0) & (xs < size[1]) & (ys >= 0) & (ys < size[0])
+        xs, ys = xs[keep], ys[keep]
+    return xs, ys
+
+
+def _line2_batch(x1: np.ndarray, y1: np.ndarray, x2: np.ndarray, y2: np.ndarray,
+                 size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_line2` with clipping for many 16.16 segments at once (int64 arrays); in-image pixels only."""
+    h, w = size
+    right, bottom = (w << XY_SHIFT) - 1, (h << XY_SHIFT) - 1
+    x1, y1, x2, y2 = (np.asarray(v, dtype=np.int64).copy() for v in (x1, y1, x2, y2))
+
+    def code(x, y):
+        return (x < 0) * 1 + (x > right) * 2 + (y < 0) * 4 + (y > bottom) * 8
+
+    c1, c2 = code(x1, y1), code(x2, y2)
+    todo = ((c1 & c2) == 0) & ((c1 | c2) != 0)
+    f = np.float64
+    with np.errstate(all="ignore"):
+        m = todo & ((c1 & 12) != 0)
+        a = np.where(c1 < 8, 0, bottom)
+        step = np.trunc((a - y1).astype(f) * (x2 - x1).astype(f) / (y2 - y1).astype(f))
+        x1 = np.where(m, x1 + np.where(m, step, 0).astype(np.int64), x1)
+        y1 = np.where(m, a, y1)
+        c1 = np.where(m, (x1 < 0) * 1 + (x1 > right) * 2, c1)
+        m = todo & ((c2 & 12) != 0)
+        a = np.where(c2 < 8, 0, bottom)
+        step = np.trunc((a - y2).astype(f) * (x2 - x1).astype(f) / (y2 - y1).astype(f))
+        x2 = np.where(m, x2 + np.where(m, step, 0).astype(np.int64), x2)
+        y2 = np.where(m, a, y2)
+        c2 = np.where(m, (x2 < 0) * 1 + (x2 > right) * 2, c2)
+        todo2 = todo & ((c1 & c2) == 0) & ((c1 | c2) != 0)
+        m = todo2 & (c1 != 0)
+        a = np.where(c1 == 1, 0, right)
+        step = np.trunc((a - x1).astype(f) * (y2 - y1).astype(f) / (x2 - x1).astype(f))
+        y1 = np.where(m, y1 + np.where(m, step, 0).astype(np.int64), y1)
+        x1 = np.where(m, a, x1)
+        c1 = np.where(m, 0, c1)
+        m = todo2 & (c2 != 0)
+        a = np.where(c2 == 1, 0, right)
+        step = np.trunc((a - x2).astype(f) * (y2 - y1).astype(f) / (x2 - x1).astype(f))
+        y2 = np.where(m, y2 + np.where(m, step, 0).astype(np.int64), y2)
+        x2 = np.where(m, a, x2)
+        c2 = np.where(m, 0, c2)
+    ok = (c1 | c2) == 0
+    x1, y1, x2, y2 = x1[ok], y1[ok], x2[ok], y2[ok]
+    dx, dy = x2 - x1, y2 - y1
+    xmajor = np.abs(dx) > np.abs(dy)
+    swap = np.where(xmajor, dx < 0, dy < 0)
+    x1, x2 = np.where(swap, x2, x1), np.where(swap, x1, x2)
+    y1, y2 = np.where(swap, y2, y1), np.where(swap, y1, y2)
+    dx, dy = x2 - x1, y2 - y1
+    amaj = np.where(xmajor, dx, dy)  # >= 0 after the swap
+    dmin = np.where(xmajor, dy, dx)
+    num = dmin * XY_ONE
+    den = amaj | 1
+    step = np.sign(num) * (np.abs(num) // den)  # C division: truncation toward zero
+    ecount = np.where(xmajor, (x2 - x1) >> XY_SHIFT, (y2 - y1) >> XY_SHIFT)
+    counts = np.maximum(ecount + 1, 0)
+    total = int(counts.sum())
+    seg = np.repeat(np.arange(len(x1)), counts)
+    starts = np.cumsum(counts) - counts
+    i = np.arange(total, dtype=np.int64) - starts[seg]
+    maj0 = np.where(xmajor, (x1 + HALF) >> XY_SHIFT, (y1 + HALF) >> XY_SHIFT)[seg] + i
+    minv = np.where(xmajor, y1 + HALF, x1 + HALF)[seg] + i * step[seg]
+    minv >>= XY_SHIFT
+    xm = xmajor[seg]
+    xs = np.concatenate([np.where(xm, maj0, minv), (x2 + HALF) >> XY_SHIFT])
+    ys = np.concatenate([np.where(xm, minv, maj0), (y2 + HALF) >> XY_SHIFT])
+    keep = (xs >= 0) & (xs < w) & (ys >= 0) & (ys < h)
+    return xs[keep], ys[keep]
+
+
+def _fill_convex_spans(v: list[tuple[int, int]], size: tuple[int, int] | None) -> tuple[np.ndarray, ...]:
+    """Row spans ``(ys, x_lo, x_hi)`` filled by OpenCV's ``FillConvexPoly`` (16.16 vertices, LINE_8).
+
+    Reproduces the edge walk (x starts at the vertex x of each edge, integer step per row), the ``edges``
+    counter that ends the walk, the early return on the rounded bounding box and the clipping of rows and
+    columns.  The outline (drawn by ``Line2``) is not included.  ``size=None``: no clipping at all.
+    """
+    npts = len(v)
+    empty = (np.empty(0, np.int64),) * 3
+    if npts < 3:
+        return empty
+    xmin = xmax = v[0][0]
+    ymin = ymax = v[0][1]
+    imin = 0
+    for i, (x, y) in enumerate(v):
+        if y < ymin:
+            ymin = y
+            imin = i
+        ymax = max(ymax, y)
+        xmax = max(xmax, x)
+        xmin = min(xmin, x)
+    xmin = (xmin + HALF) >> XY_SHIFT
+    xmax = (xmax + HALF) >> XY_SHIFT
+    ymin = (ymin + HALF) >> XY_SHIFT
+    ymax = (ymax + HALF) >> XY_SHIFT
+    if size is not None:
+        h, w = size
+        if _i32(xmax) < 0 or _i32(ymax) < 0 or _i32(xmin) >= w or _i32(ymin) >= h:
+            return empty
+        ymax = min(ymax, h - 1)
+        y = _i32(ymin)
+        ylast = _i32(ymax)
+    else:
+        y = ymin
+        ylast = ymax
+    # edge state: [idx, di, x, dx, ye]
+    edge = [[imin, 1, -XY_ONE, 0, y], [imin, npts - 1, -XY_ONE, 0, y]]
+    edges = npts
+    ys_out, lo_out, hi_out = [], [], []
+    while True:
+        for e in edge:
+            if y >= e[4]:
+                idx0, di = e[0], e[1]
+                idx = idx0 + di
+                if idx >= npts:
+                    idx -= npts
+                while True:
+                    more = edges > 0
+                    edges -= 1
+                    if not more:
+                        break
+                    ty = (v[idx][1] + HALF) >> XY_SHIFT
+                    if size is not None:
+                        ty = _i32(ty)
+                    if ty > y:
+                        xs, xe = v[idx0][0], v[idx][0]
+                        e[4] = ty
+                        e[3] = _cdiv((xe - xs) * 2 + (ty - y), 2 * (ty - y))
+                        e[2] = xs
+                        e[0] = idx
+                        break
+                    idx0 = idx
+                    idx += di
+                    if idx >= npts:
+                        idx -= npts
+        if edges < 0:
+            break
+        y_next = min(edge[0][4], edge[1][4], ylast + 1)
+        n = y_next - y
+        # rows above the image are walked but not drawn: skip them without materialising them
+        k = np.arange(max(0, -y) if size is not None else 0, max(n, 0), dtype=np.int64)
+        xa = edge[0][2] + k * edge[0][3]
+        xb = edge[1][2] + k * edge[1][3]
+        rows = y + k
+        lo = (np.minimum(xa, xb) + HALF) >> XY_SHIFT
+        hi = (np.maximum(xa, xb) + HALF) >> XY_SHIFT
+        if size is not None:
+            keep = (hi >= 0) & (lo < size[1])
+            rows, lo, hi = rows[keep], np.maximum(lo[keep], 0), np.minimum(hi[keep], size[1] - 1)
+        ys_out.append(rows)
+        lo_out.append(lo)
+        hi_out.append(hi)
+        edge[0][2] += n * edge[0][3]
+        edge[1][2] += n * edge[1][3]
+        y = y_next
+        if y > ylast:
+            break
+    if not ys_out:
+        return empty
+    return np.concatenate(ys_out), np.concatenate(lo_out), np.concatenate(hi_out)
+
+
+def disc_half_widths(radius: int) -> np.ndarray:
+    """Half-widths of OpenCV's filled ``Circle`` (midpoint algorithm) for row offsets ``-radius..radius``.
+
+    >>> disc_half_widths(2).tolist()
+    [1, 2, 2, 2, 1]
+    """
+    hw = np.full(2 * radius + 1, -1, dtype=np.int64)
+    err, dx, dy, plus, minus = 0, radius, 0, 1, (radius << 1) - 1
+    while dx >= dy:
+        for off, half in ((dy, dx), (-dy, dx), (dx, dy), (-dx, dy)):
+            hw[off + radius] = max(hw[off + radius], half)
+        dy += 1
+        err += plus
+        plus += 2
+        mask = 0 if err <= 0 else -1
+        err -= minus & mask
+        dx += mask
+        minus -= mask & 2
+    return hw
+
+
+def _quad(p0: tuple[int, int], p1: tuple[int, int], thickness: int) -> list[tuple[int, int]] | None:
+    """The four 16.16 vertices ThickLine fills for integer end points, or ``None`` for a zero-length segment."""
+    x0, y0 = p0[0] << XY_SHIFT, p0[1] << XY_SHIFT
+    x1, y1 = p1[0] << XY_SHIFT, p1[1] << XY_SHIFT
+    dx = float(x0 - x1) / XY_ONE
+    dy = float(y1 - y0) / XY_ONE
+    r = dx * dx + dy * dy
+    if not abs(r) > _DBL_EPSILON:
+        return None
+    odd = thickness & 1
+    r = ((thickness << (XY_SHIFT - 1)) + odd * XY_ONE * 0.5) / math.sqrt(r)
+    dpx = _round_half_even(dy * r)
+    dpy = _round_half_even(dx * r)
+    return [(x0 + dpx, y0 + dpy), (x0 - dpx, y0 - dpy), (x1 - dpx, y1 - dpy), (x1 + dpx, y1 + dpy)]
+
+
+def _round_half_even(v: float) -> int:
+    """``cvRound(double)`` (``cvtsd2si``): round half to even, INT_MIN outside the int range."""
+    if not math.isfinite(v):
+        return INT_MIN
+    r = round(v)
+    return r if -(2**31) <= r < 2**31 else INT_MIN
+
+
+def draw_polyline_reference(points: np.ndarray, size: tuple[int, int], thickness: int) -> np.ndarray:
+    """Full-image mask of ``cv::line`` drawn between consecutive integer points, as OpenCV 4.6 does (slow).
+
+    Parameters
+    ----------
+    points:
+        int array of shape (N, 2) of ``(x, y)`` pixel points (already ``cvRound``-ed), N >= 1.
+    size:
+        ``(H, W)`` of the image.
+    thickness:
+        Line thickness (> 1).
+
+    Returns
+    -------
+    ndarray of shape (H, W), bool.
+
+    >>> m = draw_polyline_reference(np.array([[5, 5], [5, 5]]), (11, 11), 4)
+    >>> int(m.sum()), bool(m[5, 5]), bool(m[5, 7]), bool(m[5, 8])
+    (21, True, True, False)
+    """
+    h, w = size
+    mask = np.zeros((h, w), dtype=bool)
+    radius = (thickness + 1) // 2
+    hw = disc_half_widths(radius)
+    pts = [(int(x), int(y)) for x, y in np.asarray(points, dtype=np.int64)]
+    if len(pts) == 1:
+        pts = pts * 2
+
+    def paint_spans(rows: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
+        for yy, a, b in zip(rows.tolist(), lo.tolist(), hi.tolist(), strict=True):
+            if a <= b:
+                mask[yy, a : b + 1] = True
+
+    def circle(c: tuple[int, int]) -> None:
+        cx, cy = c
+        rows = cy + np.arange(-radius, radius + 1, dtype=np.int64)
+        keep = (rows >= 0) & (rows < h)
+        lo = np.maximum(cx - hw, 0)[keep]
+        hi = np.minimum(cx + hw, w - 1)[keep]
+        paint_spans(rows[keep], lo, hi)
+
+    for p0, p1 in zip(pts[:-1], pts[1:], strict=True):
+        quad = _quad(p0, p1, thickness)
+        if quad is not None:
+            prev = quad[-1]
+            for q in quad:
+                xs, ys = _line2(prev[0], prev[1], q[0], q[1], size)
+                mask[ys, xs] = True
+                prev = q
+            paint_spans(*_fill_convex_spans(quad, size))
+        circle(p0)
+        circle(p1)
+    return mask
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Fast path
+# ---------------------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Template:
+    """Pixels of one segment ``(0, 0) -> d`` relative to its start, as row intervals.
+
+    ``dy0`` is the first row offset; ``lo``/``hi`` give one interval per row (``lo > hi`` for an empty row).
+    ``convex`` is False when some row of the full template is not one interval (then the general path is used).
+    """
+
+    dy0: int
+    lo: np.ndarray
+    hi: np.ndarray
+    convex: bool
+    # the same without the quadrilateral outline (used for segments whose outline is clipped)
+    lo_fill: np.ndarray
+    hi_fill: np.ndarray
+    convex_fill: bool
+    quad: tuple[tuple[int, int], ...] | None
+    # raw primitives for the general path: spans of discs + fill, and the unclipped outline pixels
+    span_rows: np.ndarray
+    span_lo: np.ndarray
+    span_hi: np.ndarray
+    out_x: np.ndarray
+    out_y: np.ndarray
+    # pixels of fill + outline (ext) and of the fill alone (ext_fill) that the two end discs do not cover
+    ext_x: np.ndarray
+    ext_y: np.ndarray
+    ext_fill_x: np.ndarray
+    ext_fill_y: np.ndarray
+
+
+def _rows_to_intervals(
+    dy0: int, n: int, rows: np.ndarray, lo: np.ndarray, hi: np.ndarray, extra: tuple[np.ndarray, np.ndarray]
+) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Union of spans (and extra pixels) per row; returns (lo, hi, is_interval_per_row)."""
+    grid_w_lo = int(min(lo.min(initial=0), extra[0].min(initial=0)))
+    grid_w_hi = int(max(hi.max(initial=0), extra[0].max(initial=0)))
+    width = grid_w_hi - grid_w_lo + 1
+    grid = np.zeros((n, width + 1), dtype=np.int32)
+    r = rows - dy0
+    np.add.at(grid, (r, lo - grid_w_lo), 1)
+    np.add.at(grid, (r, hi - grid_w_lo + 1), -1)
+    filled = np.cumsum(grid, axis=1)[:, :width] > 0
+    if extra[0].size:
+        filled[extra[1] - dy0, extra[0] - grid_w_lo] = True
+    any_row = filled.any(axis=1)
+    first = np.argmax(filled, axis=1)
+    last = width - 1 - np.argmax(filled[:, ::-1], axis=1)
+    count = filled.sum(axis=1)
+    convex = bool(np.all(~any_row | (count == last - first + 1)))
+    out_lo = np.where(any_row, first + grid_w_lo, 1).astype(np.int64)
+    out_hi = np.where(any_row, last + grid_w_lo, 0).astype(np.int64)
+    return out_lo, out_hi, convex
+
+
+def _make_template(d: tuple[int, int], thickness: int, hw: np.ndarray) -> _Template:
+    radius = (len(hw) - 1) // 2
+    dx, dy = d
+    quad = _quad((0, 0), (dx, dy), thickness)
+    rows = [np.arange(-radius, radius + 1, dtype=np.int64), dy + np.arange(-radius, radius + 1, dtype=np.int64)]
+    los = [-hw, dx - hw]
+    his = [hw.copy(), dx + hw]
+    ox = [np.empty(0, np.int64)]
+    oy = [np.empty(0, np.int64)]
+    if quad is not None:
+        fr, flo, fhi = _fill_convex_spans(quad, None)
+        rows.append(fr)
+        los.append(flo)
+        his.append(fhi)
+        prev = quad[-1]
+        for q in quad:
+            xs, ys = _line2(prev[0], prev[1], q[0], q[1], None)
+            ox.append(xs)
+            oy.append(ys)
+            prev = q
+    rows_a = np.concatenate(rows)
+    lo_a = np.concatenate(los)
+    hi_a = np.concatenate(his)
+    outline = (np.concatenate(ox), np.concatenate(oy))
+    dy0 = int(min(rows_a.min(), outline[1].min(initial=rows_a.min())))
+    dy1 = int(max(rows_a.max(), outline[1].max(initial=rows_a.max())))
+    n = dy1 - dy0 + 1
+    lo, hi, convex = _rows_to_intervals(dy0, n, rows_a, lo_a, hi_a, outline)
+    none = (np.empty(0, np.int64), np.empty(0, np.int64))
+    lo_f, hi_f, convex_f = _rows_to_intervals(dy0, n, rows_a, lo_a, hi_a, none)
+    ext = _outside_discs(d, hw, rows[2:], los[2:], his[2:], outline)
+    ext_fill = _outside_discs(d, hw, rows[2:], los[2:], his[2:], none)
+    return _Template(dy0, lo, hi, convex, lo_f, hi_f, convex_f, None if quad is None else tuple(quad),
+                     rows_a, lo_a, hi_a, outline[0], outline[1], *ext, *ext_fill)
+
+
+def _outside_discs(d, hw, rows, los, his, pixels) -> tuple[np.ndarray, np.ndarray]:
+    """Pixels of the given spans and pixels that are not in the discs at (0, 0) and at ``d``."""
+    radius = (len(hw) - 1) // 2
+    xs_l, ys_l = [pixels[0]], [pixels[1]]
+    for r, a, b in zip(rows, los, his, strict=True):
+        n = np.maximum(b - a + 1, 0)
+        ys_l.append(np.repeat(r, n))
+        xs_l.append(np.concatenate([np.arange(u, v + 1) for u, v in zip(a.tolist(), b.tolist(), strict=True)])
+                    if len(a) else np.empty(0, np.int64))
+    xs = np.concatenate(xs_l).astype(np.int64)
+    ys = np.concatenate(ys_l).astype(np.int64)
+    inside = np.zeros(xs.shape, dtype=bool)
+    for cx, cy in ((0, 0), d):
+        off = ys - cy
+        near = np.abs(off) <= radius
+        half = np.where(near, hw[np.clip(off + radius, 0, 2 * radius)], -1)
+        inside |= near & (np.abs(xs - cx) <= half)
+    if not xs.size:
+        return xs, ys
+    key = np.unique((ys[~inside] << 32) + (xs[~inside] + 2**31))
+    return (key & 0xFFFFFFFF) - 2**31, key >> 32
+
+
+def _attach_pixels(rows: np.ndarray, lo: np.ndarray, hi: np.ndarray, ex: np.ndarray,
+                   ey: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """Add exact pixels to per-row intervals; ``None`` when one would leave a gap (not an interval any more)."""
+    if rows.size == 0:
+        return None
+    r = ey - int(rows[0])
+    if (r < 0).any() or (r >= len(rows)).any():
+        return None
+    outside = (ex < lo[r]) | (ex > hi[r])
+    if not outside.any():
+        return lo, hi
+    lo = lo.copy()
+    hi = hi.copy()
+    rr, xx = r[outside], ex[outside]
+    pending = sorted(set(zip(rr.tolist(), xx.tolist(), strict=True)))
+    while pending:
+        rest = []
+        for ri, x in pending:
+            a, b = lo[ri], hi[ri]
+            if a <= x <= b:
+                continue
+            if a <= b and (x == a - 1 or x == b + 1):
+                lo[ri] = min(a, x)
+                hi[ri] = max(b, x)
+            else:
+                rest.append((ri, x))
+        if len(rest) == len(pending):
+            return None
+        pending = rest
+    return lo, hi
+
+
+@dataclass(frozen=True)
+class LaneRaster:
+    """A lane mask clipped to the image: rows ``y0 .. y0 + len(lo) - 1``.
+
+    Either one interval per row (``lo``/``hi``, empty rows have ``lo > hi``) with ``bitmap=None``, or a bitmap
+    (``bitmap[r, c]`` is pixel ``(x0 + c, y0 + r)``).  ``area`` is the number of pixels.
+    """
+
+    y0: int
+    lo: np.ndarray | None
+    hi: np.ndarray | None
+    x0: int
+    bitmap: np.ndarray | None
+    area: int
+
+    @property
+    def rows(self) -> int:
+        return len(self.lo) if self.bitmap is None else self.bitmap.shape[0]
+
+    def to_bitmap(self, size: tuple[int, int]) -> np.ndarray:
+        """The full-image bool mask (for tests)."""
+        out = np.zeros(size, dtype=bool)
+        if self.bitmap is not None:
+            h, w = self.bitmap.shape
+            out[self.y0 : self.y0 + h, self.x0 : self.x0 + w] = self.bitmap
+            return out
+        for r, (a, b) in enumerate(zip(self.lo.tolist(), self.hi.tolist(), strict=True)):
+            if a <= b:
+                out[self.y0 + r, a : b + 1] = True
+        return out
+
+    def _bitmap_in(self, y0: int, x0: int, h: int, w: int) -> np.ndarray:
+        """This mask cropped/padded to the window ``[y0, y0+h) x [x0, x0+w)``."""
+        out = np.zeros((h, w), dtype=bool)
+        if self.bitmap is not None:
+            bh, bw = self.bitmap.shape
+            ya, yb = max(y0, self.y0), min(y0 + h, self.y0 + bh)
+            xa, xb = max(x0, self.x0), min(x0 + w, self.x0 + bw)
+            if ya < yb and xa < xb:
+                out[ya - y0 : yb - y0, xa - x0 : xb - x0] = self.bitmap[ya - self.y0 : yb - self.y0,
+                                                                        xa - self.x0 : xb - self.x0]
+            return out
+        cols = np.arange(x0, x0 + w)
+        ya, yb = max(y0, self.y0), min(y0 + h, self.y0 + len(self.lo))
+        if ya < yb:
+            lo = self.lo[ya - self.y0 : yb - self.y0, None]
+            hi = self.hi[ya - self.y0 : yb - self.y0, None]
+            out[ya - y0 : yb - y0] = (cols >= lo) & (cols <= hi)
+        return out
+
+    def _bbox(self) -> tuple[int, int, int, int]:
+        if self.bitmap is not None:
+            return self.y0, self.y0 + self.bitmap.shape[0], self.x0, self.x0 + self.bitmap.shape[1]
+        ok = self.lo <= self.hi
+        if not ok.any():
+            return self.y0, self.y0, 0, 0
+        return self.y0, self.y0 + len(self.lo), int(self.lo[ok].min()), int(self.hi[ok].max()) + 1
+
+
+_EMPTY = LaneRaster(0, np.empty(0, np.int64), np.empty(0, np.int64), 0, None, 0)
+
+
+def intersection_area(a: LaneRaster, b: LaneRaster) -> int:
+    """Number of pixels in both masks."""
+    if a.area == 0 or b.area == 0:
+        return 0
+    if a.bitmap is None and b.bitmap is None:
+        ya, yb = max(a.y0, b.y0), min(a.y0 + len(a.lo), b.y0 + len(b.lo))
+        if ya >= yb:
+            return 0
+        lo = np.maximum(a.lo[ya - a.y0 : yb - a.y0], b.lo[ya - b.y0 : yb - b.y0])
+        hi = np.minimum(a.hi[ya - a.y0 : yb - a.y0], b.hi[ya - b.y0 : yb - b.y0])
+        return int(np.maximum(hi - lo + 1, 0).sum())
+    a0, a1, ax0, ax1 = a._bbox()
+    b0, b1, bx0, bx1 = b._bbox()
+    y0, y1, x0, x1 = max(a0, b0), min(a1, b1), max(ax0, bx0), min(ax1, bx1)
+    if y0 >= y1 or x0 >= x1:
+        return 0
+    h, w = y1 - y0, x1 - x0
+    return int(np.count_nonzero(a._bitmap_in(y0, x0, h, w) & b._bitmap_in(y0, x0, h, w)))
+
+
+def raster_iou(a: LaneRaster, b: LaneRaster) -> float:
+    """IoU as the C++ computes it: ``inter / (sum1 + sum2 - inter)`` in double (NaN when both are empty)."""
+    inter = intersection_area(a, b)
+    union = a.area + b.area - inter
+    if union == 0:
+        return math.nan
+    return inter / union
+
+
+class Rasteriser:
+    """Draws integer-point polylines exactly as OpenCV 4.6 ``cv::line`` does, fast.
+
+    One instance caches the per-direction templates; it is cheap to create and holds no state besides that
+    cache (create one per evaluation or per worker).
+
+    Parameters
+    ----------
+    size:
+        ``(H, W)`` of the evaluation image.
+    thickness:
+        Lane width in pixels (the C++ ``-w``), > 1.
+    """
+
+    def __init__(self, size: tuple[int, int], thickness: int) -> None:
+        if thickness < 2:
+            raise ValueError(f"lane width must be at least 2 (thick-line drawing), got {thickness}")
+        self.size = (int(size[0]), int(size[1]))
+        self.thickness = int(thickness)
+        self.radius = (thickness + 1) // 2
+        self._hw = disc_half_widths(self.radius)
+        self._templates: dict[tuple[int, int], _Template] = {}
+
+    def template(self, d: tuple[int, int]) -> _Template:
+        t = self._templates.get(d)
+        if t is None:
+            t = _make_template(d, self.thickness, self._hw)
+            self._templates[d] = t
+        return t
+
+    def draw(self, points: np.ndarray) -> LaneRaster:
+        """The mask of the polyline through ``points`` (int array (N, 2), N >= 1, already ``cvRound``-ed)."""
+        pts = np.asarray(points, dtype=np.int64)
+        if len(pts) > 1:
+            keep = np.ones(len(pts), dtype=bool)
+            keep[1:] = np.any(pts[1:] != pts[:-1], axis=1)
+            pts = pts[keep]
+        h, w = self.size
+        far = (np.abs(pts[:, 0]) > 8 * w + 64).any() or (np.abs(pts[:, 1]) > 8 * h + 64).any()
+        if far:
+            # INT_MIN points (NaN spline) or absurd coordinates: OpenCV's own overflow behaviour, done slowly
+            return self._from_bitmap(draw_polyline_reference(pts, self.size, self.thickness))
+        if len(pts) == 1:
+            pts = np.concatenate([pts, pts])
+            d_all = np.zeros((0, 2), np.int64)
+        else:
+            d_all = pts[1:] - pts[:-1]
+        return self._draw_segments(pts, d_all)
+
+    def _draw_segments(self, pts: np.ndarray, d_all: np.ndarray) -> LaneRaster:
+        h, w = self.size
+        n_seg = len(d_all)
+        if n_seg == 0:
+            # one point: the circle only
+            return self._single_disc(int(pts[0, 0]), int(pts[0, 1]))
+        keys = [tuple(x) for x in d_all.tolist()]
+        uniq = {}
+        for k in keys:
+            if k not in uniq:
+                uniq[k] = self.template(k)
+        starts = pts[:-1]
+        # which segments have a quadrilateral vertex outside the (16.16) image box: their outline is clipped
+        margin = self.radius + 1
+        near = (
+            (np.minimum(starts[:, 0], pts[1:, 0]) < margin)
+            | (np.maximum(starts[:, 0], pts[1:, 0]) > w - 1 - margin)
+            | (np.minimum(starts[:, 1], pts[1:, 1]) < margin)
+            | (np.maximum(starts[:, 1], pts[1:, 1]) > h - 1 - margin)
+        )
+        clipped_outline = np.zeros(n_seg, dtype=bool)
+        ex = ey = np.empty(0, np.int64)
+        border_idx = np.flatnonzero(near)
+        if border_idx.size:
+            quads = np.array([uniq[keys[k]].quad or ((0, 0),) * 4 for k in border_idx.tolist()], dtype=np.int64)
+            has_quad = np.array([uniq[keys[k]].quad is not None for k in border_idx.tolist()], dtype=bool)
+            quads = quads + (starts[border_idx] << XY_SHIFT)[:, None, :]
+            qx, qy = quads[..., 0], quads[..., 1]
+            inside = ((qx >= 0) & (qx <= (w << XY_SHIFT) - 1) & (qy >= 0) & (qy <= (h << XY_SHIFT) - 1)).all(axis=1)
+            sel = has_quad & ~inside
+            if sel.any():
+                clipped_outline[border_idx[sel]] = True
+                q = quads[sel]
+                # edges v3->v0, v0->v1, v1->v2, v2->v3 of every affected quadrilateral
+                prev = np.roll(q, 1, axis=1)
+                ex, ey = _line2_batch(prev[..., 0].ravel(), prev[..., 1].ravel(), q[..., 0].ravel(),
+                                      q[..., 1].ravel(), self.size)
+        ys = pts[:, 1]
+        dys = np.diff(ys)
+        monotone = bool((dys >= 0).all() or (dys <= 0).all())
+        if monotone and (np.abs(d_all) <= 1).all():
+            raster = self._union_king(pts, d_all, keys, uniq, clipped_outline, ex, ey)
+            if raster is not None:
+                return raster
+        convex = all(t.convex and t.convex_fill for t in uniq.values())
+        if monotone and convex:
+            raster = self._union_monotone(starts, keys, uniq, clipped_outline, ex, ey)
+            if raster is not None:
+                return raster
+        return self._union_general(starts, keys, uniq, clipped_outline, ex, ey)
+
+    def _single_disc(self, cx: int, cy: int) -> LaneRaster:
+        h, w = self.size
+        r = self.radius
+        rows = cy + np.arange(-r, r + 1)
+        lo = np.maximum(cx - self._hw, 0)
+        hi = np.minimum(cx + self._hw, w - 1)
+        keep = (rows >= 0) & (rows < h)
+        return self._from_intervals(rows[keep], lo[keep], hi[keep])
+
+    def _from_intervals(self, rows: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> LaneRaster:
+        """Rows must be consecutive and increasing."""
+        if rows.size == 0:
+            return _EMPTY
+        area = int(np.maximum(hi - lo + 1, 0).sum())
+        if area == 0:
+            return _EMPTY
+        return LaneRaster(int(rows[0]), lo, hi, 0, None, area)
+
+    def _from_bitmap(self, full: np.ndarray) -> LaneRaster:
+        ys = np.flatnonzero(full.any(axis=1))
+        if ys.size == 0:
+            return _EMPTY
+        xs = np.flatnonzero(full.any(axis=0))
+        crop = full[ys[0] : ys[-1] + 1, xs[0] : xs[-1] + 1]
+        return self._bitmap_raster(int(ys[0]), int(xs[0]), crop)
+
+    def _bitmap_raster(self, y0: int, x0: int, crop: np.ndarray) -> LaneRaster:
+        area = int(np.count_nonzero(crop))
+        if area == 0:
+            return _EMPTY
+        # try to express it as one interval per row
+        any_row = crop.any(axis=1)
+        width = crop.shape[1]
+        first = np.argmax(crop, axis=1)
+        last = width - 1 - np.argmax(crop[:, ::-1], axis=1)
+        count = crop.sum(axis=1)
+        if np.all(~any_row | (count == last - first + 1)):
+            lo = np.where(any_row, first + x0, 1).astype(np.int64)
+            hi = np.where(any_row, last + x0, 0).astype(np.int64)
+            return LaneRaster(y0, lo, hi, 0, None, area)
+        return LaneRaster(y0, None, None, x0, crop, area)
+
+    def _gather(self, starts, keys, uniq, clipped_outline):
+        """Per segment: absolute first row, lo/hi arrays padded to a common height."""
+        n_seg = len(keys)
+        heights = {k: len(t.lo) for k, t in uniq.items()}
+        hmax = max(heights.values())
+        lo = np.full((n_seg, hmax), 2**40, dtype=np.int64)
+        hi = np.full((n_seg, hmax), -(2**40), dtype=np.int64)
+        dy0 = np.empty(n_seg, dtype=np.int64)
+        key_index = {k: i for i, k in enumerate(uniq)}
+        tl = np.full((len(uniq) * 2, hmax), 2**40, dtype=np.int64)
+        th = np.full((len(uniq) * 2, hmax), -(2**40), dtype=np.int64)
+        td = np.empty(len(uniq), dtype=np.int64)
+        for k, i in key_index.items():
+            t = uniq[k]
+            m = len(t.lo)
+            ok = t.lo <= t.hi
+            tl[2 * i, :m] = np.where(ok, t.lo, 2**40)
+            th[2 * i, :m] = np.where(ok, t.hi, -(2**40))
+            okf = t.lo_fill <= t.hi_fill
+            tl[2 * i + 1, :m] = np.where(okf, t.lo_fill, 2**40)
+            th[2 * i + 1, :m] = np.where(okf, t.hi_fill, -(2**40))
+            td[i] = t.dy0
+        sel = np.array([key_index[k] for k in keys], dtype=np.int64)
+        row_sel = 2 * sel + clipped_outline.astype(np.int64)
+        lo = tl[row_sel] + starts[:, 0:1]
+        hi = th[row_sel] + starts[:, 0:1]
+        dy0 = td[sel] + starts[:, 1]
+        return lo, hi, dy0, hmax
+
+    def _union_king(self, pts, d_all, keys, uniq, clipped_outline, ex, ey) -> LaneRaster | None:
+        """Monotone-in-y path of 8-neighbour steps: discs per row of vertices, then the few extra pixels.
+
+        On such a path the vertices of one row form a run of consecutive x and every row between the first and
+        the last one has vertices, so the union of the discs is one interval per image row (neighbouring rows'
+        runs touch); the extra pixels of each capsule touch that interval (the capsule is one interval per row
+        and contains both discs).  Outline pixels of clipped segments are attached when they touch, otherwise
+        the caller falls back to another path.
+        """
+        h, w = self.size
+        r = self.radius
+        hw = self._hw
+        for t in uniq.values():
+            if not (t.convex and t.convex_fill):
+                return None
+        xs, ys = pts[:, 0], pts[:, 1]
+        if ys[-1] < ys[0]:
+            xs, ys = xs[::-1], ys[::-1]
+        bounds = np.concatenate([[0], np.flatnonzero(np.diff(ys)) + 1])
+        xmin = np.minimum.reduceat(xs, bounds)
+        xmax = np.maximum.reduceat(xs, bounds)
+        y0 = int(ys[0])
+        nr = len(bounds)
+        span = 2 * r + 1
+        big = 2**40
+        ii = np.arange(nr)[:, None] + np.arange(span)[None, :]
+        flat = (ii * span + np.arange(span)[None, :]).ravel()
+        b_lo = np.full((nr + 2 * r) * span, big, dtype=np.int64)
+        b_hi = np.full((nr + 2 * r) * span, -big, dtype=np.int64)
+        b_lo[flat] = (xmin[:, None] - hw[None, :]).ravel()
+        b_hi[flat] = (xmax[:, None] + hw[None, :]).ravel()
+        out_lo = b_lo.reshape(-1, span).min(axis=1)
+        out_hi = b_hi.reshape(-1, span).max(axis=1)
+        top = y0 - r
+        diag = np.flatnonzero((d_all[:, 0] != 0) & (d_all[:, 1] != 0))
+        if diag.size:
+            px_l, py_l = [], []
+            groups: dict[tuple[int, int], list[int]] = {}
+            for k in diag.tolist():
+                groups.setdefault((keys[k], bool(clipped_outline[k])), []).append(k)
+            for (key, clipped), idx in groups.items():
+                t = uniq[key]
+                gx, gy = (t.ext_fill_x, t.ext_fill_y) if clipped else (t.ext_x, t.ext_y)
+                if gx.size:
+                    sel = np.asarray(idx, dtype=np.int64)
+                    px_l.append((pts[sel, 0][:, None] + gx[None, :]).ravel())
+                    py_l.append((pts[sel, 1][:, None] + gy[None, :]).ravel())
+            if px_l:
+                px = np.concatenate(px_l)
+                pr = np.concatenate(py_l) - top
+                if (pr < 0).any() or (pr >= len(out_lo)).any():
+                    return None
+                np.minimum.at(out_lo, pr, px)
+                np.maximum.at(out_hi, pr, px)
+        rows = np.arange(top, top + len(out_lo))
+        keep = (rows >= 0) & (rows < h)
+        rows, out_lo, out_hi = rows[keep], np.maximum(out_lo[keep], 0), np.minimum(out_hi[keep], w - 1)
+        if ex.size:
+            res = _attach_pixels(rows, out_lo, out_hi, ex, ey)
+            if res is None:
+                return None
+            out_lo, out_hi = res
+        return self._from_intervals(rows, out_lo, out_hi)
+
+    def _union_monotone(self, starts, keys, uniq, clipped_outline, ex, ey) -> LaneRaster | None:
+        h, w = self.size
+        lo, hi, row0, hmax = self._gather(starts, keys, uniq, clipped_outline)
+        # reduce segments that start on the same row first, so that every (row, offset) cell is written once
+        order = np.argsort(row0, kind="stable")
+        row_s = row0[order]
+        bounds = np.concatenate([[0], np.flatnonzero(np.diff(row_s)) + 1])
+        lo_r = np.minimum.reduceat(lo[order], bounds, axis=0)
+        hi_r = np.maximum.reduceat(hi[order], bounds, axis=0)
+        base = row_s[bounds]
+        ymin = int(base.min())
+        ymax = int(base.max()) + hmax - 1
+        nrows = ymax - ymin + 1
+        if nrows > 4 * (h + 2 * hmax) + len(base) * hmax:
+            return None
+        big_lo = np.full((nrows, hmax), 2**40, dtype=np.int64)
+        big_hi = np.full((nrows, hmax), -(2**40), dtype=np.int64)
+        off = (base - ymin)[:, None] + np.arange(hmax)[None, :]
+        cols = np.broadcast_to(np.arange(hmax)[None, :], off.shape)
+        big_lo[off, cols] = lo_r
+        big_hi[off, cols] = hi_r
+        out_lo = big_lo.min(axis=1)
+        out_hi = big_hi.max(axis=1)
+        rows = np.arange(ymin, ymax + 1)
+        # clip to the image
+        keep = (rows >= 0) & (rows < h)
+        rows, out_lo, out_hi = rows[keep], out_lo[keep], out_hi[keep]
+        out_lo = np.maximum(out_lo, 0)
+        out_hi = np.minimum(out_hi, w - 1)
+        if ex.size:
+            res = _attach_pixels(rows, out_lo, out_hi, ex, ey)
+            if res is None:
+                return None
+            out_lo, out_hi = res
+        return self._from_intervals(rows, out_lo, out_hi)
+
+    def _union_general(self, starts, keys, uniq, clipped_outline, ex, ey) -> LaneRaster:
+        """Any path: paint every primitive's spans into a cropped bitmap (difference array per row)."""
+        h, w = self.size
+        groups: dict[tuple[int, int], list[int]] = {}
+        for i, k in enumerate(keys):
+            groups.setdefault(k, []).append(i)
+        rows_l, lo_l, hi_l, px_l, py_l = [], [], [], [ex], [ey]
+        for k, idx in groups.items():
+            t = uniq[k]
+            sel = np.asarray(idx, dtype=np.int64)
+            sx = starts[sel, 0][:, None]
+            sy = starts[sel, 1][:, None]
+            rows_l.append((sy + t.span_rows[None, :]).ravel())
+            lo_l.append((sx + t.span_lo[None, :]).ravel())
+            hi_l.append((sx + t.span_hi[None, :]).ravel())
+            own = sel[~clipped_outline[sel]]
+            if own.size and t.out_x.size:
+                px_l.append((starts[own, 0][:, None] + t.out_x[None, :]).ravel())
+                py_l.append((starts[own, 1][:, None] + t.out_y[None, :]).ravel())
+        rows = np.concatenate(rows_l)
+        lo = np.maximum(np.concatenate(lo_l), 0)
+        hi = np.minimum(np.concatenate(hi_l), w - 1)
+        ok = (rows >= 0) & (rows < h) & (lo <= hi)
+        rows, lo, hi = rows[ok], lo[ok], hi[ok]
+        px = np.concatenate(px_l)
+        py = np.concatenate(py_l)
+        ok = (px >= 0) & (px < w) & (py >= 0) & (py < h)
+        px, py = px[ok], py[ok]
+        if rows.size == 0 and px.size == 0:
+            return _EMPTY
+        all_y = np.concatenate([rows, py])
+        y0, y1 = int(all_y.min()), int(all_y.max())
+        x0 = int(min(lo.min(initial=w), px.min(initial=w)))
+        x1 = int(max(hi.max(initial=-1), px.max(initial=-1)))
+        hh, ww = y1 - y0 + 1, x1 - x0 + 1
+        base = (rows - y0) * (ww + 1)
+        size = hh * (ww + 1)
+        diff = np.bincount(base + (lo - x0), minlength=size) - np.bincount(base + (hi - x0 + 1), minlength=size)
+        crop = np.cumsum(diff.reshape(hh, ww + 1), axis=1)[:, :ww] > 0
+        if px.size:
+            crop[py - y0, px - x0] = True
+        return self._bitmap_raster(y0, x0, crop)

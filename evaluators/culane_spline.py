@@ -1,0 +1,208 @@
+"""The CULane C++ lane interpolation (SCNN lane_evaluation ``Spline::splineInterpTimes``), bit for bit.
+
+A lane of more than two points is interpolated by a natural cubic spline (end moments zero) of x and of y against
+the cumulative chord length, solved with the Thomas algorithm (TDMA), and sampled ``times`` (50) times per segment
+at ``t = k * h / times``, ``k = 0 .. times - 1``; the last input point is appended.  A two-point lane is used as
+it is.
+
+What makes it bit-exact:
+
+* the points are ``cv::Point2f``: the file's doubles are rounded to float32, and the differences
+  ``p[i+1].x - p[i].x`` are float32 subtractions (the C++ subtracts two floats);
+* everything else is double arithmetic in the C++ order of operations;
+* ``pow(t, 2)`` and ``pow(t, 3)`` are glibc's ``pow`` (the tool is built without optimisation, so they are calls,
+  and glibc's ``pow`` is not always correctly rounded).  Products ``t * t`` and ``t * t * t`` are used first and
+  every sample whose float32 result could depend on the last bits of the powers (a rigorous error bound
+  straddles a float32 rounding boundary) is recomputed with ``numpy.float_power``, which calls the C library's
+  ``pow``;
+* the samples are rounded to float32 (``Point2f(x1, y1)``);
+* a zero chord (consecutive duplicate points) divides by zero: the spline becomes NaN everywhere except the
+  appended last point, as in the C++.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["interpolate_lane", "spline_coefficients"]
+
+_TIMES = 50
+
+
+def spline_coefficients(points: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Per-segment coefficients ``(ax, bx, cx, dx, ay, by, cy, dy, h)`` of the C++ ``Spline::cal_fun``.
+
+    Parameters
+    ----------
+    points:
+        float32 array of shape (n, 2), n >= 3.
+
+    Returns
+    -------
+    Nine float64 arrays of length n - 1.
+    """
+    p = np.asarray(points, dtype=np.float32)
+    n = len(p)
+    if n < 3:
+        raise ValueError(f"the spline needs at least 3 points, got {n}")
+    # float32 differences, as the C++ subtracts two floats
+    dxf = (p[1:, 0] - p[:-1, 0]).astype(np.float64)
+    dyf = (p[1:, 1] - p[:-1, 1]).astype(np.float64)
+    # pow(float, 2) of a float is exact in double, so it equals the product
+    h = np.sqrt(dxf * dxf + dyf * dyf)
+    if np.all(h > 0) and np.all(np.isfinite(h)):
+        try:
+            mx, my = _moments_float(h.tolist(), dxf.tolist(), dyf.tolist())
+        except (ZeroDivisionError, OverflowError):
+            mx, my = _moments_numpy(h, dxf, dyf)
+    else:
+        mx, my = _moments_numpy(h, dxf, dyf)
+    with np.errstate(all="ignore"):
+        ax = p[:-1, 0].astype(np.float64)
+        ay = p[:-1, 1].astype(np.float64)
+        bx = dxf / h - (2 * h * mx[:-1] + h * mx[1:]) / 6
+        by = dyf / h - (2 * h * my[:-1] + h * my[1:]) / 6
+        cx = mx[:-1] / 2
+        cy = my[:-1] / 2
+        dx = (mx[1:] - mx[:-1]) / (6 * h)
+        dy = (my[1:] - my[:-1]) / (6 * h)
+    return ax, bx, cx, dx, ay, by, cy, dy, h
+
+
+def _moments_float(h: list[float], dxf: list[float], dyf: list[float]) -> tuple[np.ndarray, np.ndarray]:
+    """Second derivatives M (natural spline) by the C++ TDMA, in Python floats (same IEEE doubles)."""
+    m = len(h) - 1  # n - 2 unknowns
+    a = h[:m]
+    b = [2 * (h[i] + h[i + 1]) for i in range(m)]
+    c = h[1 : m + 1]
+    c = list(c)
+    ddx = [6 * (dxf[i + 1] / h[i + 1] - dxf[i] / h[i]) for i in range(m)]
+    ddy = [6 * (dyf[i + 1] / h[i + 1] - dyf[i] / h[i]) for i in range(m)]
+    c[0] = c[0] / b[0]
+    ddx[0] = ddx[0] / b[0]
+    ddy[0] = ddy[0] / b[0]
+    for i in range(1, m):
+        tmp = b[i] - a[i] * c[i - 1]
+        c[i] = c[i] / tmp
+        ddx[i] = (ddx[i] - a[i] * ddx[i - 1]) / tmp
+        ddy[i] = (ddy[i] - a[i] * ddy[i - 1]) / tmp
+    n = m + 2
+    mx = [0.0] * n
+    my = [0.0] * n
+    mx[n - 2] = ddx[m - 1]
+    my[n - 2] = ddy[m - 1]
+    for i in range(n - 4, -1, -1):
+        mx[i + 1] = ddx[i] - c[i] * mx[i + 2]
+        my[i + 1] = ddy[i] - c[i] * my[i + 2]
+    mx[0] = mx[n - 1] = 0.0
+    my[0] = my[n - 1] = 0.0
+    return np.array(mx), np.array(my)
+
+
+def _moments_numpy(h: np.ndarray, dxf: np.ndarray, dyf: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The same TDMA with IEEE semantics for division by zero (inf / NaN), as the C++ gets for a zero chord."""
+    f = np.float64
+    m = len(h) - 1
+    with np.errstate(all="ignore"):
+        a = [f(v) for v in h[:m]]
+        b = [f(2) * (f(h[i]) + f(h[i + 1])) for i in range(m)]
+        c = [f(v) for v in h[1 : m + 1]]
+        ddx = [f(6) * (f(dxf[i + 1]) / f(h[i + 1]) - f(dxf[i]) / f(h[i])) for i in range(m)]
+        ddy = [f(6) * (f(dyf[i + 1]) / f(h[i + 1]) - f(dyf[i]) / f(h[i])) for i in range(m)]
+        c[0] = c[0] / b[0]
+        ddx[0] = ddx[0] / b[0]
+        ddy[0] = ddy[0] / b[0]
+        for i in range(1, m):
+            tmp = b[i] - a[i] * c[i - 1]
+            c[i] = c[i] / tmp
+            ddx[i] = (ddx[i] - a[i] * ddx[i - 1]) / tmp
+            ddy[i] = (ddy[i] - a[i] * ddy[i - 1]) / tmp
+        n = m + 2
+        mx = [f(0)] * n
+        my = [f(0)] * n
+        mx[n - 2] = ddx[m - 1]
+        my[n - 2] = ddy[m - 1]
+        for i in range(n - 4, -1, -1):
+            mx[i + 1] = ddx[i] - c[i] * mx[i + 2]
+            my[i + 1] = ddy[i] - c[i] * my[i + 2]
+    mx[0] = mx[n - 1] = f(0)
+    my[0] = my[n - 1] = f(0)
+    return np.array(mx, dtype=np.float64), np.array(my, dtype=np.float64)
+
+
+def _eval_axis(a, b, c, d, t, p2, p3):
+    """``a + b*t1 + c*pow(t1,2) + d*pow(t1,3)`` in the C++ order."""
+    return ((a + b * t) + c * p2) + d * p3
+
+
+def interpolate_lane(points: np.ndarray, times: int = _TIMES) -> np.ndarray:
+    """The C++ ``splineInterpTimes(lane, times)`` result as float32 points (two-point lanes are returned as is).
+
+    Parameters
+    ----------
+    points:
+        float32 (or float64, rounded to float32 as ``Point2f`` does) array of shape (n, 2), n >= 2.
+    times:
+        Samples per segment (the C++ uses 50).
+
+    Returns
+    -------
+    float32 array of shape ``((n - 1) * times + 1, 2)`` for n > 2, the input for n == 2.
+
+    Examples
+    --------
+    >>> out = interpolate_lane(np.array([[0, 0], [10, 10], [20, 30]], np.float32), times=2)
+    >>> out.shape, out[0].tolist(), out[-1].tolist()
+    ((5, 2), [0.0, 0.0], [20.0, 30.0])
+    """
+    p = np.asarray(points, dtype=np.float32)
+    n = len(p)
+    if n < 2:
+        raise ValueError(f"a lane needs at least 2 points to be drawn, got {n}")
+    if n == 2:
+        return p.copy()
+    ax, bx, cx, dx, ay, by, cy, dy, h = spline_coefficients(p)
+    k = np.arange(times, dtype=np.float64)
+    with np.errstate(all="ignore"):
+        delta = h / times
+        t = (delta[:, None] * k[None, :]).ravel()
+        seg = np.repeat(np.arange(n - 1), times)
+        cols = (ax[seg], bx[seg], cx[seg], dx[seg], ay[seg], by[seg], cy[seg], dy[seg])
+        p2 = t * t
+        p3 = p2 * t
+        out = np.empty((len(t) + 1, 2), dtype=np.float32)
+        for axis, (a, b, c, d) in enumerate((cols[:4], cols[4:])):
+            v = _eval_axis(a, b, c, d, t, p2, p3)
+            f = v.astype(np.float32)
+            # rigorous bound on what glibc pow could change: 2**-44 of the sum of the terms' magnitudes
+            bound = (np.abs(a) + np.abs(b * t) + np.abs(c) * p2 + np.abs(d) * p3) * 2.0**-44
+            unsure = (v - bound).astype(np.float32) != (v + bound).astype(np.float32)
+            unsure &= np.isfinite(v)
+            if unsure.any():
+                tu = t[unsure]
+                v_exact = _eval_axis(a[unsure], b[unsure], c[unsure], d[unsure], tu,
+                                     np.float_power(tu, 2.0), np.float_power(tu, 3.0))
+                f[unsure] = v_exact.astype(np.float32)
+            out[:-1, axis] = f
+    out[-1] = p[-1]
+    return out
+
+
+def _reference_interpolate(points: np.ndarray, times: int = _TIMES) -> np.ndarray:
+    """Slow scalar version with ``math.pow`` (glibc) for every sample, for tests."""
+    p = np.asarray(points, dtype=np.float32)
+    if len(p) == 2:
+        return p.copy()
+    ax, bx, cx, dx, ay, by, cy, dy, h = spline_coefficients(p)
+    res = []
+    for j in range(len(h)):
+        delta = float(h[j]) / times
+        for kk in range(times):
+            t1 = delta * kk
+            x1 = float(ax[j]) + float(bx[j]) * t1 + float(cx[j]) * math.pow(t1, 2) + float(dx[j]) * math.pow(t1, 3)
+            y1 = float(ay[j]) + float(by[j]) * t1 + float(cy[j]) * math.pow(t1, 2) + float(dy[j]) * math.pow(t1, 3)
+            res.append((x1, y1))
+    res.append((float(p[-1, 0]), float(p[-1, 1])))
+    return np.array(res, dtype=np.float64).astype(np.float32)
