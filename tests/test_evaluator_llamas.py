@@ -1,0 +1,368 @@
+"""LLAMAS lane F1: every official case (three implementations), the raster against the original's drawing,
+one test per quirk, hypothesis."""
+
+from __future__ import annotations
+
+import json
+import random
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from lanebench.converters import llamas as conv
+from lanebench.converters.llamas_lanes import OfficialToolError
+from lanebench.evaluators import llamas as ev
+from lanebench.evaluators import llamas_f1 as f1
+from scipy.interpolate import splev, splprep
+
+from lanebench.frame import Frame
+
+TOL = 1e-12
+FIXTURES = Path(__file__).resolve().parents[2] / "shared" / "fixtures"
+EXPECTED = FIXTURES / "official" / "expected" / "llamas"
+F1_CASES = sorted(p.stem for p in (EXPECTED / "f1").glob("*.json")) or ["<fixtures absent>"]
+SPECIAL_CASES = sorted(p.stem for p in (EXPECTED / "f1_special").glob("*.json")) or ["<fixtures absent>"]
+UNOFFICIAL_CASES = sorted(p.stem for p in (EXPECTED / "f1_unofficial").glob("*.json")) or ["<fixtures absent>"]
+MULTI_CASES = sorted(p.stem for p in (EXPECTED.parent / "llamas_multi_iou").glob("*.json")) or ["<fixtures absent>"]
+
+
+def _expected(shared: Path, *parts: str) -> dict:
+    path = shared.joinpath("official", "expected", *parts)
+    if not path.is_file():
+        pytest.skip(f"no expected output {path}")
+    return json.loads(path.read_text())
+
+
+def _labels(shared: Path) -> Path:
+    return shared / "official" / "cases" / "llamas" / "labels" / "valid"
+
+
+def _check(result: f1.F1Result, expected: dict, iou: float = 0.5) -> None:
+    c = result.counts(iou)
+    assert (c.tp, c.fp, c.fn) == (expected["TP"], expected["FP"], expected["FN"])
+    for got, name in ((c.precision, "Precision"), (c.recall, "Recall"), (c.f1, "F1")):
+        assert abs(got - expected[name]) <= TOL, (name, got, expected[name])
+
+
+def _check_error(exc: OfficialToolError, expected: dict) -> None:
+    assert expected["error"].startswith(exc.original), (exc.original, expected["error"])
+
+
+@pytest.fixture(scope="module")
+def gt_frames(shared_fixtures) -> list[Frame]:
+    return list(conv.read_dataset(_labels(shared_fixtures)))
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# official cases
+
+
+@pytest.mark.parametrize("name", F1_CASES)
+def test_official_case_files(shared_fixtures, name):
+    # culane_metric/evaluate.py on cases/llamas/labels/valid, through the file runner
+    d = _expected(shared_fixtures, "llamas", "f1", f"{name}.json")
+    expected = d["result"]["official"]
+    if "error" in expected:
+        with pytest.raises(OfficialToolError) as err:
+            f1.evaluate_files(_labels(shared_fixtures), shared_fixtures / "official" / d["pred"])
+        _check_error(err.value, expected)
+        return
+    result = f1.evaluate_files(_labels(shared_fixtures), shared_fixtures / "official" / d["pred"])
+    _check(result, expected)
+    assert result.duplicates_removed == expected["n_warnings"]  # one warnings.warn per removed point there
+
+
+@pytest.mark.parametrize("name", F1_CASES)
+def test_laneatt_case_frames(shared_fixtures, gt_frames, name):
+    # LaneATT utils/llamas_metric.py, through the pure API on frames
+    d = _expected(shared_fixtures, "llamas", "f1", f"{name}.json")
+    expected = d["result"]["laneatt"]
+    pred_dir = shared_fixtures / "official" / d["pred"]
+    if not pred_dir.is_dir():
+        assert "FileNotFoundError" in expected["error"]
+        with pytest.raises(OfficialToolError) as err:
+            f1.evaluate(gt_frames, [], impl="laneatt")
+        _check_error(err.value, expected)
+        return
+    preds = list(conv.read_predictions(pred_dir))
+    if "error" in expected:
+        with pytest.raises(OfficialToolError) as err:
+            f1.evaluate(gt_frames, preds, impl="laneatt")
+        _check_error(err.value, expected)
+        return
+    _check(f1.evaluate(gt_frames, preds, impl="laneatt"), expected)
+
+
+@pytest.mark.parametrize("name", SPECIAL_CASES)
+@pytest.mark.parametrize("impl", ["official", "laneatt"])
+def test_special_case(shared_fixtures, name, impl):
+    d = _expected(shared_fixtures, "llamas", "f1_special", f"{name}.json")
+    expected = d["result"][impl]
+    case = name.split("__")[0]
+    labels = shared_fixtures / "official" / "cases" / "llamas" / "labels_special" / case / "valid"
+    pred = shared_fixtures / "official" / d["pred"]
+    if "error" in expected:
+        with pytest.raises(OfficialToolError) as err:
+            f1.evaluate_files(labels, pred, impl=impl)
+        _check_error(err.value, expected)
+    else:
+        _check(f1.evaluate_files(labels, pred, impl=impl), expected)
+
+
+@pytest.mark.parametrize("name", UNOFFICIAL_CASES)
+def test_unofficial_shapely_case(shared_fixtures, name):
+    # the original's --unofficial: shapely buffers (LaneATT's copy of that path fails with a NameError)
+    d = _expected(shared_fixtures, "llamas", "f1_unofficial", f"{name}.json")
+    result = f1.evaluate_files(_labels(shared_fixtures), shared_fixtures / "official" / d["pred"], impl="continuous")
+    _check(result, d["result"]["official"])
+    assert d["result"]["laneatt"]["error"].startswith("NameError")
+
+
+@pytest.mark.parametrize("name", MULTI_CASES)
+def test_several_thresholds_in_one_pass(shared_fixtures, name):
+    d = _expected(shared_fixtures, "llamas_multi_iou", f"{name}.json")
+    thresholds = [float(t) for t in d["thresholds"]]
+    first = d["results"][d["thresholds"][0]]["official"]
+    if "error" in first:
+        with pytest.raises(OfficialToolError):
+            f1.evaluate_files(_labels(shared_fixtures), shared_fixtures / "official" / d["pred"],
+                              iou_threshold=thresholds)
+        return
+    result = f1.evaluate_files(_labels(shared_fixtures), shared_fixtures / "official" / d["pred"],
+                               iou_threshold=thresholds)
+    for key, t in zip(d["thresholds"], thresholds, strict=True):
+        _check(result, d["results"][key]["official"], iou=t)
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# the raster IoU against the original's drawing (cv2.line per segment on the full image)
+
+
+def _original_mask(lane: np.ndarray) -> np.ndarray:
+    img = np.zeros((717, 1276), dtype=np.uint8)
+    with np.errstate(invalid="ignore", over="ignore"):
+        pts = lane.astype(np.int32)
+    for p1, p2 in zip(pts[:-1], pts[1:], strict=True):
+        cv2.line(img, (int(p1[0]), int(p1[1])), (int(p2[0]), int(p2[1])), color=(1,), thickness=30)
+    return img > 0
+
+
+def _original_ious(pred: list[np.ndarray], gt: list[np.ndarray]) -> np.ndarray:
+    pm = [_original_mask(p) for p in pred]
+    gm = [_original_mask(g) for g in gt]
+    out = np.zeros((len(pm), len(gm)))
+    for i, a in enumerate(pm):
+        for j, b in enumerate(gm):
+            out[i, j] = (a & b).sum() / (a | b).sum()
+    return out
+
+
+def _random_gt(rng: np.random.Generator) -> np.ndarray:
+    top = int(rng.integers(300, 700))
+    rows = np.arange(top, 717)
+    x = rng.uniform(-20, 1300) + np.cumsum(rng.normal(rng.uniform(-3, 3), 0.5, rows.size))
+    keep = x >= 0
+    return np.stack([x[keep], rows[keep].astype(float)], axis=1)
+
+
+def _random_pred(rng: np.random.Generator) -> np.ndarray:
+    kind = rng.integers(0, 4)
+    t = np.linspace(0, 1, int(rng.integers(2, 8)))
+    x0, x1 = rng.uniform(-400, 1700, size=2)
+    y0, y1 = rng.uniform(250, 760), rng.uniform(-50, 760)
+    pts = np.stack([x0 + (x1 - x0) * t + rng.normal(0, 20, t.size), y0 + (y1 - y0) * t], axis=1)
+    if kind == 0:
+        pts *= rng.choice([1.0, 30.0, 1e6])  # far outside, and beyond the int32 range after scaling
+    return f1.interpolate_lane(f1.remove_consecutive_duplicates(pts)[0])
+
+
+def test_raster_iou_equals_the_original_drawing():
+    rng = np.random.default_rng(12)
+    checked = 0
+    for _ in range(40):
+        gt = [_random_gt(rng) for _ in range(int(rng.integers(1, 4)))]
+        gt = [g for g in gt if len(g) >= 2]
+        pred = [_random_pred(rng) for _ in range(int(rng.integers(1, 4)))]
+        try:
+            expected = _original_ious(pred, gt)
+        except ZeroDivisionError:
+            continue
+        if not np.isfinite(expected).all():
+            with pytest.raises(OfficialToolError):
+                f1.raster_ious(pred, gt)
+            continue
+        assert f1.raster_ious(pred, gt).tolist() == expected.tolist()
+        checked += 1
+    assert checked >= 30
+
+
+def test_spline_is_scipy_splprep_with_50_samples_in_total():
+    pts = np.array([[10.0, 700.0], [40.0, 600.0], [55.0, 500.0], [60.0, 400.0], [62.0, 350.0]])
+    tck, _ = splprep([pts[:, 0].tolist(), pts[:, 1].tolist()], s=0, t=50, k=3)
+    expected = np.array(splev(np.linspace(0.0, 1.0, 50), tck)).T
+    got = f1.interpolate_lane(pts)
+    assert got.shape == (50, 2) and got.tolist() == expected.tolist()
+    assert f1.interpolate_lane(pts[:2]).shape == (50, 2)  # k = min(3, n - 1) = 1
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# quirks kept on purpose
+
+
+def _one(shared: Path, case: str, index: int = 0) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    labels = sorted(_labels(shared).rglob("*.json"))
+    gt, _ = f1._gt_of_label(labels[index])
+    pred = conv.read_lines_txt(f1.prediction_path(shared / "official" / "cases" / "llamas" / "pred" / case,
+                                                  labels[index]))
+    return gt, pred
+
+
+def test_duplicate_points_are_removed_and_counted_not_warned(shared_fixtures):
+    # the 2022 fix: remove_consecutive_duplicates warns once per point; lanebench counts (warnings are errors here)
+    gt, pred = _one(shared_fixtures, "dup_consecutive_points")
+    im = f1.score_image(gt, pred)
+    assert im.duplicates_removed > 0 and im.tp == (len(gt),)
+    with pytest.raises(OfficialToolError) as err:  # LaneATT's copy has no such step: splprep fails
+        f1.score_image(gt, pred, impl="laneatt")
+    assert err.value.original == "ValueError" and "Invalid inputs" in err.value.reason
+
+
+def test_one_point_lanes_are_ignored_not_false_positives():
+    gt = [np.array([[500.0, 400.0 + k] for k in range(300)])]
+    im = f1.score_image(gt, [np.array([[500.0, 500.0]]), np.empty((0, 2))])
+    assert (im.n_pred, im.short_pred_lanes, im.counts(0)) == (0, 2, f1.F1Counts(0, 0, 1))
+
+
+def test_a_lane_left_with_one_point_after_duplicate_removal_cannot_be_scored():
+    gt = [np.array([[500.0, 400.0 + k] for k in range(300)])]
+    with pytest.raises(OfficialToolError) as err:
+        f1.score_image(gt, [np.array([[500.0, 500.0], [500.0, 500.0]])])
+    assert err.value.original == "TypeError"  # splprep: 1 <= k = 0 <= 5 must hold
+    # ... but only when there is ground truth: without it culane_metric returns before the spline
+    assert f1.score_image([], [np.array([[500.0, 500.0], [500.0, 500.0]])]).counts(0) == f1.F1Counts(0, 1, 0)
+
+
+def test_missing_prediction_is_an_error_not_zero_lanes(gt_frames):
+    preds = [Frame(f.image_path, f.image_size, []) for f in gt_frames[1:]]
+    with pytest.raises(OfficialToolError) as err:
+        f1.evaluate(gt_frames, preds)
+    assert err.value.original == "FileNotFoundError" and conv.frame_key(gt_frames[0]) in err.value.reason
+
+
+def test_ground_truth_is_rows_300_to_716_with_x_at_least_0():
+    values = np.full((4, 717), -1.0)
+    values[1, 100:717] = np.linspace(-50, 600, 617)
+    lanes, ids = f1.gt_polylines_from_values(values)
+    assert ids == ["l0"]
+    assert lanes[0][0, 1] >= 300 and (lanes[0][:, 0] >= 0).all() and lanes[0][-1, 1] == 716
+    values[2, 120:140] = 300.0  # more than one valid row, but none below row 300: add_ys asserts
+    with pytest.raises(OfficialToolError) as err:
+        f1.gt_polylines_from_values(values)
+    assert err.value.original == "AssertionError"
+    values[2] = -1.0
+    values[3, 500] = 10.0  # a single valid row: the lane is ignored
+    assert f1.gt_polylines_from_values(values)[1] == ["l0"]
+
+
+def test_true_positive_needs_iou_strictly_above_the_threshold(shared_fixtures):
+    gt, pred = _one(shared_fixtures, "mixed")
+    im = f1.score_image(gt, pred)
+    iou = max(v for _, _, v in im.matches)
+    below = float(np.nextafter(iou, 0))
+    strict = f1.score_image(gt, pred, thresholds=(iou, below))
+    assert strict.tp[1] == strict.tp[0] + sum(v == iou for _, _, v in im.matches)
+
+
+def test_no_true_positive_gives_integer_zero_ratios():
+    c = f1.F1Counts(0, 3, 4)
+    assert (c.precision, c.recall, c.f1) == (0, 0, 0) and isinstance(c.f1, int)
+
+
+def test_assignment_is_scipy_linear_sum_assignment_on_one_minus_iou():
+    gt = [np.array([[400.0 + 0.5 * k, 300.0 + k] for k in range(417)]),
+          np.array([[430.0 + 0.5 * k, 300.0 + k] for k in range(417)])]
+    pred = [np.array([[415.0 + 0.5 * k, 300.0 + k] for k in range(0, 417, 8)])]
+    im = f1.score_image(gt, pred, thresholds=(0.0, 0.5))
+    ious = f1.raster_ious([f1.interpolate_lane(pred[0])], gt)
+    assert im.matches[0][1] == int(np.argmax(ious[0])) and im.n_gt == 2 and im.counts(0).fn == 1
+
+
+def test_merge_and_totals(gt_frames):
+    preds = [Frame(f.image_path, f.image_size, [p for p in f1.gt_polylines(f)[0]]) for f in gt_frames]
+    a = f1.evaluate(gt_frames[:10], preds)
+    b = f1.evaluate(gt_frames[10:], preds)
+    both = a.merge(b)
+    assert both.counts() == f1.evaluate(gt_frames, preds).counts() == a.counts() + b.counts()
+    with pytest.raises(ValueError):
+        a.merge(f1.evaluate(gt_frames[10:], preds, iou_threshold=0.7))
+    assert "TP" in both.format() and both.to_frame().shape[0] == 1
+    assert both.per_frame_records()[0]["image"] == conv.frame_key(gt_frames[0])
+    assert both.official_text().splitlines()[1] == f"TP: {both.counts().tp}"
+
+
+def test_parse_thresholds():
+    assert f1.parse_thresholds("0.5:0.95:0.05") == tuple(round(0.5 + 0.05 * i, 10) for i in range(10))
+    assert f1.parse_thresholds(0.5) == (0.5,)
+    with pytest.raises(ValueError):
+        f1.parse_thresholds("1.5")
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# hypothesis and invariances
+
+
+@st.composite
+def image_inputs(draw):
+    seed = draw(st.integers(0, 2**31 - 1))
+    rng = np.random.default_rng(seed)
+    gt = [g for g in (_random_gt(rng) for _ in range(draw(st.integers(0, 4)))) if len(g) >= 2]
+    gt = [g for g in gt if (g[:, 0] < 1260).any()]  # inside the image somewhere (else the original's IoU is 0/0)
+    preds = []
+    for _ in range(draw(st.integers(0, 5))):
+        n = draw(st.integers(0, 12))
+        x = rng.uniform(-100, 1400) + np.cumsum(rng.normal(0, 15, n))
+        y = np.sort(rng.uniform(250, 716, n))[::-1] if n else np.empty(0)
+        y = y - np.arange(n) * 1e-3  # distinct consecutive points
+        preds.append(np.stack([x, y], axis=1) if n else np.empty((0, 2)))
+    return gt, preds
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(image_inputs())
+def test_random_valid_input_never_crashes(inputs):
+    gt, pred = inputs
+    for impl in ("official", "continuous"):
+        im = f1.score_image(gt, pred, thresholds=(0.3, 0.5), impl=impl)
+        assert 0 <= im.tp[1] <= im.tp[0] <= min(im.n_pred, im.n_gt)
+        assert im.n_gt == len(gt) and im.n_pred == sum(len(p) >= 2 for p in pred)
+
+
+def test_perfect_prediction_scores_f1_one(gt_frames):
+    from lanebench.synth import iter_samples
+
+    frames = list(gt_frames) + [s.frame for s in iter_samples("llamas", frames=6, seed=3)]
+    preds = [Frame(f.image_path, f.image_size, f1.gt_polylines(f)[0]) for f in frames]
+    result = f1.evaluate(frames, preds, iou_threshold=(0.5, 0.9))
+    assert result.counts(0.5).f1 == 1.0 and result.counts(0.5).tp == sum(len(f1.gt_polylines(f)[0]) for f in frames)
+
+
+def test_independent_of_worker_count_and_file_order(shared_fixtures, gt_frames):
+    preds = list(conv.read_predictions(shared_fixtures / "official" / "cases" / "llamas" / "pred" / "mixed"))
+    serial = f1.evaluate(gt_frames, preds, iou_threshold=(0.5, 0.75))
+    parallel = f1.evaluate(gt_frames, preds, iou_threshold=(0.5, 0.75), workers=2)
+    assert parallel.images == serial.images
+    shuffled = list(gt_frames)
+    random.Random(5).shuffle(shuffled)
+    again = f1.evaluate(shuffled, preds[::-1], iou_threshold=(0.5, 0.75))
+    assert again.by_threshold == serial.by_threshold
+    files = f1.evaluate_files(_labels(shared_fixtures), shared_fixtures / "official" / "cases" / "llamas" / "pred"
+                              / "mixed", iou_threshold=(0.5, 0.75), workers=2)
+    assert files.by_threshold == serial.by_threshold
+
+
+def test_registry_module_exposes_the_metrics():
+    assert ev.evaluate is f1.evaluate and ev.METRICS == ("f1", "regression", "segmentation")
+    assert set(ev.IMPLS) == {"official", "laneatt", "continuous"}
