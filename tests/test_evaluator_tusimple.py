@@ -437,3 +437,26 @@ def test_random_valid_files_never_crash_and_perfect_scores_f1_one(tmp_path_facto
     perfect = [{"raw_file": g["raw_file"], "lanes": g["lanes"], "run_time": 5.0} for g in gt]
     r = ev.evaluate_files(*_files(tmp, gt, perfect))
     assert (r.fp, r.fn, r.f1_rates, r.f1_clrnet) == (0.0, 0.0, 1.0, 1.0)
+
+
+def test_written_predictions_are_what_lane_py_reads(shared_fixtures, tmp_path):
+    cases = shared_fixtures / "official" / "cases" / "tusimple"
+    gt = list(conv.read_label_file(cases / "gt.json"))
+    # predictions from elsewhere: points between the GT rows, sampled back onto them by the writer
+    preds = [g.replace(lanes=[lane + [0.0, 5.0] for lane in g.lanes], attrs={"run_time": 7.0}) for g in gt]
+    out = tmp_path / "pred.json"
+    conv.write_predictions(preds, out, gt, interpolate=True)
+    r = ev.evaluate_files(out, cases / "gt.json")
+    assert ev.evaluate(gt, preds, interpolate=True) == r
+    assert r.fp == 0.0 and r.fn == 0.0  # a 5 px step in y moves x by less than the threshold
+
+
+def test_results_and_errors_cross_process_boundaries(shared_fixtures):
+    import pickle
+
+    _, pred, gt = _expected(shared_fixtures, "mixed")
+    r = ev.evaluate_files(pred, gt)
+    assert pickle.loads(pickle.dumps(r)) == r
+    err = ev.OfficialCheckError("p.json", 3, MSG_FORMAT, "x.jpg")
+    back = pickle.loads(pickle.dumps(err))
+    assert (back.path, back.line, back.message, str(back)) == ("p.json", 3, MSG_FORMAT, str(err))
