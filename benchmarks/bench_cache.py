@@ -4,8 +4,9 @@ Run: ``.venv/bin/python benchmarks/bench_cache.py [--frames N] [--datasets culan
 
 The frames come from the synthetic-dataset generator (:func:`lanebench.synth.iter_samples`): images written as
 files at the benchmark's image size and suffix, labels as an annotation index, so the build reads real files.  Every
-build starts from an empty directory, with ``fsync`` on (as the CLI does); the 2-worker rows include starting the
-loky worker processes.  On a shared 2-core machine the 2-worker speed-up is bounded by the cores left free.
+build starts from an empty directory, with ``fsync`` on (as the CLI does); the loky worker processes are started
+before the clock (a one-off ~1 s in a real build).  On a shared 2-core machine the 2-worker speed-up is bounded
+by the cores other processes leave free (the table prints the load average).
 """
 
 from __future__ import annotations
@@ -14,7 +15,6 @@ import argparse
 import os
 import shutil
 import statistics
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -62,12 +62,22 @@ def per_frame_ms(index: Path, root: Path, geometry: str, n: int = 20) -> tuple[f
     return statistics.median(t_read) * 1e3, statistics.median(t_sample) * 1e3
 
 
+def _warm() -> int:
+    import lanebench.cache.laneaf  # noqa: F401
+
+    return os.getpid()
+
+
 def build_rows(index: Path, geometry: str, work: Path, *, shard_size: int,
                configs: tuple[tuple[int, bool], ...] = ((1, False), (2, False), (2, True))) -> list[dict]:
     """Build the cache once per ``(workers, float16)``; frames/s, MiB written, read frames/s."""
+    from joblib import Parallel, delayed
+
     g = get_geometry(geometry)
     rows = []
     for workers, half in configs:
+        if workers > 1:  # start the loky workers (and their imports) before the clock: steady-state frames/s
+            Parallel(n_jobs=workers, backend="loky")(delayed(_warm)() for _ in range(2 * workers))
         out = work / f"cache-{workers}-{int(half)}"
         shutil.rmtree(out, ignore_errors=True)
         report = build_cache(index, out, LaneAFSample(g), sample_config=laneaf_sample_config(g), workers=workers,
@@ -85,31 +95,36 @@ def build_rows(index: Path, geometry: str, work: Path, *, shard_size: int,
     return rows
 
 
+def cache_build_table(datasets: list[str], frames: int, shard_size: int) -> list[str]:
+    """The table lines: one row per (dataset, workers, float16), then the per-frame costs."""
+    load = ", ".join(f"{v:.1f}" for v in os.getloadavg())
+    lines = [f"LaneAF cache build over {frames} synthetic frames, shards of {shard_size}, loky backend; "
+             f"{os.cpu_count()} cores, load average {load} at start; wall time, fsync on, "
+             "workers started before timing",
+             f"{'dataset':9} {'geometry':16} {'workers':>7} {'float16':>7} {'build s':>8} {'frames/s':>9} "
+             f"{'MiB':>7} {'read frames/s':>14}"]
+    notes = []
+    for dataset in datasets:
+        with tempfile.TemporaryDirectory() as tmp:
+            work = Path(tmp)
+            index = make_index(dataset, work / "data", frames)
+            read_ms, sample_ms = per_frame_ms(index, work / "data", GEOMETRY[dataset])
+            notes.append(f"{dataset}: per frame, one process: cv2.imread {read_ms:.1f} ms, laneaf_sample "
+                         f"(input image + mask + HAF/VAF) {sample_ms:.1f} ms")
+            for r in build_rows(index, GEOMETRY[dataset], work, shard_size=shard_size):
+                lines.append(f"{dataset:9} {GEOMETRY[dataset]:16} {r['workers']:7d} "
+                             f"{'yes' if r['float16'] else 'no':>7} {r['seconds']:8.2f} {r['fps']:9.1f} "
+                             f"{r['mib']:7.1f} {r['read_fps']:14.0f}")
+    return lines + notes
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=96, help="synthetic train frames per dataset (default 96)")
     parser.add_argument("--shard-size", type=int, default=16, help="frames per shard (default 16)")
     parser.add_argument("--datasets", nargs="+", choices=sorted(GEOMETRY), default=["culane"])
     args = parser.parse_args()
-    load = ", ".join(f"{v:.1f}" for v in os.getloadavg())
-    print(f"LaneAF cache build over {args.frames} synthetic frames, shards of {args.shard_size}, loky backend; "
-          f"{os.cpu_count()} cores, load average {load} at start")
-    print(f"{'dataset':9} {'geometry':16} {'workers':>7} {'float16':>7} {'build s':>8} {'frames/s':>9} "
-          f"{'MiB':>7} {'read frames/s':>14}")
-    notes = []
-    for dataset in args.datasets:
-        with tempfile.TemporaryDirectory() as tmp:
-            work = Path(tmp)
-            index = make_index(dataset, work / "data", args.frames)
-            read_ms, sample_ms = per_frame_ms(index, work / "data", GEOMETRY[dataset])
-            notes.append(f"{dataset}: per frame, one process: cv2.imread {read_ms:.1f} ms, laneaf_sample "
-                         f"(input image + mask + HAF/VAF) {sample_ms:.1f} ms")
-            for r in build_rows(index, GEOMETRY[dataset], work, shard_size=args.shard_size):
-                print(f"{dataset:9} {GEOMETRY[dataset]:16} {r['workers']:7d} {'yes' if r['float16'] else 'no':>7} "
-                      f"{r['seconds']:8.2f} {r['fps']:9.1f} {r['mib']:7.1f} {r['read_fps']:14.0f}")
-                sys.stdout.flush()
-    for line in notes:
-        print(line)
+    print("\n".join(cache_build_table(args.datasets, args.frames, args.shard_size)))
 
 
 if __name__ == "__main__":

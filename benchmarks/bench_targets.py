@@ -128,10 +128,17 @@ def bench_sample(name: str, frames: int) -> tuple[float, float]:
 
 
 # ---- cache build frames/s ------------------------------------------------------------------------------------
-# Owned by the cache engineer: `benchmarks/bench_cache.py` measures `lanebench cache build` frames/s with 1 and 2
-# workers.  Put a summary row for this table here (return lines to print), or leave the pointer.
-def cache_build_section() -> list[str]:
-    return ["cache build frames/s (1 and 2 workers): see benchmarks/bench_cache.py"]
+# Owned by the cache engineer: the rows come from `benchmarks/bench_cache.py` (run it alone for more frames or
+# the LLAMAS geometry).
+def cache_build_section(frames: int = 48, shard_size: int = 8) -> list[str]:
+    """``lanebench cache build`` frames/s with 1 and 2 loky workers (and float16), CULane and TuSimple."""
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location("bench_cache", Path(__file__).with_name("bench_cache.py"))
+    bench_cache = importlib.util.module_from_spec(spec)  # type: ignore[arg-type]
+    spec.loader.exec_module(bench_cache)  # type: ignore[union-attr]
+    return bench_cache.cache_build_table(["culane", "tusimple"], frames, shard_size)
 
 
 def main(argv: list[str] | None = None) -> int:
