@@ -27,6 +27,7 @@ Known difference: the official tool parses JSON with ujson, which also accepts n
 from __future__ import annotations
 
 import json
+import os
 import re
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
@@ -134,7 +135,9 @@ class FrameScore:
     the > 4 lanes rule) are the counts behind the rates.  ``rule`` is ``""``, or ``"run_time"`` /
     ``"too_many_lanes"`` when the frame got (0, 0, 1) without being compared (its counts are then 0 and the
     per-lane tuples empty).  Per GT lane: ``line_accs`` (best accuracy over all predictions), ``best_pred`` (index of
-    the prediction giving it, -1 when there are none) and ``thresholds`` (the angle-adjusted pixel threshold).
+    the prediction giving it, -1 when there are none) and ``thresholds`` (the angle-adjusted pixel threshold, from
+    the closed-form fit: within a few units in the last place of lane.py's, and equal to it wherever that could
+    change a count).
     """
 
     image_path: str
@@ -360,7 +363,8 @@ def evaluate(gt_frames: Iterable[Frame], pred_frames: Iterable[Frame], *, params
     return _result(images, kernel.pack(gx, px, rows, rts), len(gts), params)
 
 
-def evaluate_files(pred_file: str | Any, gt_file: str | Any, *, params: Params = OFFICIAL) -> Result:
+def evaluate_files(pred_file: str | os.PathLike[str], gt_file: str | os.PathLike[str], *,
+                   params: Params = OFFICIAL) -> Result:
     """Score a prediction file against a GT label file with lane.py's reading rules and messages.
 
     Parameters
