@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from lanebench.errors import LaneFormatError
 
 #: Subcommands in the order ``--help`` lists them (module names in :mod:`lanebench.commands`).
-COMMANDS: tuple[str, ...] = ("synth", "convert", "info")
+COMMANDS: tuple[str, ...] = ("synth", "convert", "info", "cache")
 
 
 def build_parser() -> argparse.ArgumentParser:
