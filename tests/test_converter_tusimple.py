@@ -103,6 +103,17 @@ def test_real_files_round_trip_through_the_index(train_frames, shared_fixtures, 
             assert not bad, f"{name}: line {bad[0] + 1} differs"
 
 
+def test_other_real_files_round_trip(shared_fixtures, tmp_path):
+    real = _real(shared_fixtures)
+    odd = real / "oddities" / "mohtashimbutt_test_baseline_TRUNCATED_copy_of_test_label.json"  # test_label.json
+    for src in (real / "predictions" / "gadm21_lanenet" / "pred_file.json", odd):
+        frames = list(tusimple.read_label_file(src, on_error="skip", log=SkipLog()))
+        out = tmp_path / src.name
+        tusimple.write_label_file(frames, out)
+        original = src.read_text().splitlines()[: len(frames)]
+        assert [_canon(line) for line in out.read_text().splitlines()] == [_canon(line) for line in original]
+
+
 def test_truncated_real_file_names_the_line(shared_fixtures):
     path = _real(shared_fixtures) / "oddities" / "mohtashimbutt_test_baseline_TRUNCATED_copy_of_test_label.json"
     with pytest.raises(LaneFormatError, match=r"TRUNCATED_copy_of_test_label\.json:1144: truncated JSON") as info:
