@@ -83,6 +83,8 @@ def _check(fg_in: object, haf_in: object, vaf_in: object, fg_thresh: float, err_
     fg, haf, vaf = _real_array(fg_in, "fg"), _real_array(haf_in, "haf"), _real_array(vaf_in, "vaf")
     if fg.ndim not in (2, 3) or min(fg.shape) < 1:
         raise ValueError(f"decode: fg must have shape (H, W) or (B, H, W), got {fg.shape}")
+    if fg.ndim == 3 and fg.shape[2] == 1:
+        raise ValueError(f"decode: fg of shape {fg.shape} looks like (H, W, 1); pass fg[..., 0] (a stack is (B, H, W))")
     single = fg.ndim == 2
     if haf.shape == fg.shape + (1,):
         haf = haf[..., 0]

@@ -239,6 +239,7 @@ def test_more_than_255_lanes_is_an_error():
         (np.zeros(5, np.uint8), np.zeros(5), np.zeros((5, 2)), "fg must have shape"),
         (np.zeros((4, 5), np.complex64), np.zeros((4, 5)), np.zeros((4, 5, 2)), "real-valued"),
         ([[0]], np.zeros((1, 1)), np.zeros((1, 1, 2)), "numpy array"),
+        (np.zeros((4, 5, 1), np.uint8), np.zeros((4, 5, 1)), np.zeros((4, 5, 2)), "looks like"),
     ],
 )
 def test_bad_input_is_a_value_error(fg, haf, vaf, match):
