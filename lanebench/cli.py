@@ -9,13 +9,14 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 
 from lanebench.errors import LaneFormatError
 
 #: Subcommands in the order ``--help`` lists them (module names in :mod:`lanebench.commands`).
-COMMANDS: tuple[str, ...] = ("synth", "convert", "info", "cache")
+COMMANDS: tuple[str, ...] = ("synth", "convert", "info", "cache", "evaluate")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -44,7 +45,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except LaneFormatError as exc:
         print(f"lanebench {args.command}: error: {exc}", file=sys.stderr)
         return 1
-    except (FileNotFoundError, NotADirectoryError, IsADirectoryError) as exc:
+    except (FileNotFoundError, NotADirectoryError, IsADirectoryError, ValueError) as exc:
+        # Bad input or options (unknown split, malformed range, ...): one line, no traceback.
+        # LANEBENCH_DEBUG=1 shows the traceback for bug reports.
+        if os.environ.get("LANEBENCH_DEBUG"):
+            raise
         print(f"lanebench {args.command}: error: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:

@@ -83,11 +83,15 @@ def write_index(path: str | os.PathLike[str], header: IndexHeader, frames: Itera
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
     count = 0
-    with open(tmp, "w", encoding="utf-8") as fh:
-        fh.write(json.dumps(header.to_record(), separators=(",", ":")) + "\n")
-        for frame in frames:
-            fh.write(json.dumps(frame_to_record(frame), separators=(",", ":"), allow_nan=False) + "\n")
-            count += 1
+    try:
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write(json.dumps(header.to_record(), separators=(",", ":")) + "\n")
+            for frame in frames:
+                fh.write(json.dumps(frame_to_record(frame), separators=(",", ":"), allow_nan=False) + "\n")
+                count += 1
+    except BaseException:
+        tmp.unlink(missing_ok=True)  # a failed conversion leaves neither a partial index nor a temp file
+        raise
     os.replace(tmp, path)
     return count
 

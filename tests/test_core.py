@@ -107,3 +107,23 @@ def test_summary_counts():
     assert s.empty_lanes == 1
     assert dict(s.splits) == {"test": 2}
     assert "frames:            2" in s.format()
+
+
+def test_failed_index_write_leaves_no_files(tmp_path):
+    def frames():
+        yield _frame()
+        raise LaneFormatError("src.json", 5, "truncated JSON")
+
+    out = tmp_path / "out.jsonl"
+    with pytest.raises(LaneFormatError):
+        write_index(out, IndexHeader("tusimple", None, "1", None), frames())
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_cli_reports_bad_options_without_traceback(capsys, tmp_path):
+    from lanebench.cli import main
+
+    rc = main(["convert", "culane", "--root", str(tmp_path), "--split", "nope", "--out", str(tmp_path / "x.jsonl")])
+    assert rc == 1
+    err = capsys.readouterr().err
+    assert err.startswith("lanebench convert: error:") and "Traceback" not in err
