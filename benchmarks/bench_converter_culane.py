@@ -16,8 +16,8 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-from lanebench.converters import culane
 
+from lanebench.converters import culane
 from lanebench.frame import Frame
 from lanebench.index import IndexHeader, iter_index, write_index
 

@@ -34,7 +34,9 @@ from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
 from lanebench.converters.tusimple import lanes_at_rows
+from lanebench.errors import LaneFormatError
 from lanebench.evaluators import tusimple_kernel as kernel
 from lanebench.evaluators.tusimple_files import read_submission
 from lanebench.evaluators.tusimple_rules import (
@@ -45,8 +47,6 @@ from lanebench.evaluators.tusimple_rules import (
     OfficialCheckError,
     run_time_value,
 )
-
-from lanebench.errors import LaneFormatError
 from lanebench.frame import Frame
 
 if TYPE_CHECKING:

@@ -18,6 +18,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
+from lanebench.errors import LaneFormatError
 from lanebench.evaluators.tusimple_kernel import Batch, pack
 from lanebench.evaluators.tusimple_rules import (
     MSG_COUNT,
@@ -30,8 +32,6 @@ from lanebench.evaluators.tusimple_rules import (
     prediction_lanes,
     run_time_value,
 )
-
-from lanebench.errors import LaneFormatError
 
 __all__ = ["GroundTruth", "Submission", "load_ground_truth", "load_predictions", "read_submission"]
 

@@ -11,9 +11,9 @@ import sys
 from pathlib import Path
 
 import pytest
-from lanebench.evaluators import EVALUATORS
 
 from lanebench.commands import evaluate
+from lanebench.evaluators import EVALUATORS
 
 CASE = ("official", "cases", "tusimple")
 

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from lanebench.converters import culane
 
+from lanebench.converters import culane
 from lanebench.errors import LaneFormatError, SkipLog
 from lanebench.frame import Frame
 from lanebench.index import IndexHeader, iter_index, write_index

@@ -12,13 +12,13 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
 from lanebench.converters import tusimple as conv
+from lanebench.errors import LaneFormatError
 from lanebench.evaluators import tusimple as ev
 from lanebench.evaluators import tusimple_kernel as kernel
 from lanebench.evaluators.tusimple_files import read_submission
 from lanebench.evaluators.tusimple_rules import MSG_COUNT, MSG_FORMAT, MSG_KEYS, MSG_UNKNOWN
-
-from lanebench.errors import LaneFormatError
 from lanebench.frame import Frame
 
 TOL = 1e-12

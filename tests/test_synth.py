@@ -15,11 +15,11 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
+from lanebench.commands import synth as synth_cmd
 from lanebench.converters import culane as culane_conv
 from lanebench.converters import llamas as llamas_conv
 from lanebench.converters import tusimple as tusimple_conv
-
-from lanebench.commands import synth as synth_cmd
 from lanebench.masks import label_image
 from lanebench.synth import generate, iter_samples, plan_frames
 from lanebench.synth.base import allocate, split_counts
