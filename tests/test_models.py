@@ -11,11 +11,13 @@ import doctest
 import json
 import math
 
+import pytest
+import torch
+from torch import nn
+
 import lanebench.baselines.laneaf.dcn as dcn_module
 import lanebench.baselines.laneaf.heads as heads_module
 import lanebench.baselines.laneaf.registry as registry_module
-import pytest
-import torch
 from lanebench.baselines.laneaf.dla import DLA, UNUSED_PARAMETERS, IDAUp, dla34_backbone
 from lanebench.baselines.laneaf.enet import LaneAFENet
 from lanebench.baselines.laneaf.erfnet import Encoder
@@ -29,8 +31,6 @@ from lanebench.baselines.laneaf.registry import (
     map_checkpoint_keys,
     unwrap_checkpoint,
 )
-from torch import nn
-
 from lanebench.commands import profile as profile_command
 
 #: fixture file -> (registry name, build options)
@@ -194,15 +194,24 @@ def test_ida_upsampling_starts_bilinear():
         assert torch.allclose(out[..., f:-f, f:-f], torch.tensor(2.5))
 
 
-def test_dla_unused_parameters_get_no_gradient_and_the_dead_projection_still_runs():
-    model = build_model("dla34", dcn_impl="torch", with_base_fc=True).train()
-    bn = model.base.level3.project[1]
-    before = bn.running_mean.clone()
+@pytest.mark.parametrize(("name", "cfg"), [("dla34", {"with_base_fc": True}), ("dla34", {}), ("erfnet", {}),
+                                           ("enet", {}), ("enet-small", {})])
+def test_unused_parameters_are_exactly_those_without_gradient(name, cfg):
+    model = build_model(name, **cfg).train()
     out = model(torch.randn(2, 3, 64, 64, generator=torch.Generator().manual_seed(1)))
     sum(v.float().pow(2).mean() for v in out.values()).backward()
     no_grad = {n for n, p in model.named_parameters() if p.grad is None}
-    assert no_grad == set(UNUSED_PARAMETERS)
-    assert not torch.equal(before, bn.running_mean)  # as in the original, its BN statistics still update
+    assert no_grad == set(model.unused_parameters)
+
+
+def test_dla_dead_projection_still_runs_as_in_the_original():
+    model = build_model("dla34", dcn_impl="torch", with_base_fc=True).train()
+    assert set(model.unused_parameters) == set(UNUSED_PARAMETERS)
+    bn = model.base.level3.project[1]
+    before = bn.running_mean.clone()
+    with torch.no_grad():
+        model(torch.randn(2, 3, 64, 64, generator=torch.Generator().manual_seed(1)))
+    assert not torch.equal(before, bn.running_mean)  # its BN statistics update although its output is discarded
 
 
 def test_enet_small_is_a_narrow_enet_that_trains():

@@ -308,6 +308,8 @@ class LaneAFDLA(nn.Module):
                              f"{last_level}")
         if isinstance(head_conv, bool) or not isinstance(head_conv, int) or head_conv < 0:
             raise ValueError(f"head_conv must be an int >= 0, got {head_conv!r}")
+        #: Parameters that never receive a gradient (for DDP's ``find_unused_parameters``).
+        self.unused_parameters = tuple(n for n in UNUSED_PARAMETERS if with_base_fc or not n.startswith("base.fc."))
         self.first_level = int(math.log2(down_ratio))
         self.last_level = last_level
         self.heads = heads

@@ -183,6 +183,8 @@ class LaneAFENet(nn.Module):
 
     output_stride = 4
     input_multiple = 8
+    #: Parameters that never receive a gradient: none in ENet.
+    unused_parameters: tuple[str, ...] = ()
 
     def __init__(self, heads: Mapping[str, int] | None = None, hm_bias: float = HM_BIAS, width: float = 1.0) -> None:
         super().__init__()

@@ -130,6 +130,8 @@ class LaneAFERFNet(nn.Module):
 
     output_stride = 4
     input_multiple = 8
+    #: Parameters that never receive a gradient (the encoder-only classifier; for DDP's find_unused_parameters).
+    unused_parameters: tuple[str, ...] = ("encoder.output_conv.weight", "encoder.output_conv.bias")
 
     def __init__(self, heads: Mapping[str, int] | None = None, hm_bias: float = HM_BIAS) -> None:
         super().__init__()

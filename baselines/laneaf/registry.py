@@ -3,7 +3,9 @@
 ``build_model(name, **cfg)`` is the one entry point the trainer, inference and ``lanebench profile`` use; names are
 the keys of :data:`MODELS`.  Every model maps ``(B, 3, H, W)`` images (ImageNet-normalised RGB, as the original
 datasets feed them) to ``{"hm": (B,1,H/4,W/4), "vaf": (B,2,H/4,W/4), "haf": (B,1,H/4,W/4)}`` -- the original models'
-``output[-1]`` -- and has ``output_stride`` (4), ``input_multiple`` (H and W must be multiples of it) and ``heads``.
+``output[-1]`` -- and has ``output_stride`` (4), ``input_multiple`` (H and W must be multiples of it), ``heads`` and
+``unused_parameters`` (names of parameters that never get a gradient: DDP needs ``find_unused_parameters=True``
+when it is not empty, as for ``dla34`` and ``erfnet``).
 
 Weights are never downloaded.  :func:`load_pretrained` reads a local file (an original LaneAF ``net_XXXX.pth`` or a
 lanebench checkpoint) through the explicit key map :func:`map_checkpoint_keys`.
