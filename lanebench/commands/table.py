@@ -1,0 +1,178 @@
+"""``lanebench table``: paper-style tables (TuSimple, CULane, LLAMAS) from results files.
+
+Each positional argument is a results file, optionally prefixed with the method name: ``NAME=FILE``.  A file is
+either what ``lanebench evaluate BENCHMARK --json FILE`` writes, or the simple schema of
+:mod:`lanebench.tables` (numbers copied from a paper; one method or several).  Several files under one name are
+several runs (seeds) of that method and are printed as mean ± std.  ``FILE`` may be a glob pattern, expanded
+here (``laneaf='runs/seed*/culane.json'``), because the shell does not expand a pattern behind ``NAME=``.
+
+The method name is, in this order: ``NAME=``, the file's ``method``, the file's name without ``.json``.  The seed
+is the file's ``seed`` (runs without one are told apart by file).  MACs come from the file (``macs_g``) or from
+``--macs NAME=GMACS``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+_SUFFIX_FORMATS = {".md": "markdown", ".markdown": "markdown", ".csv": "csv", ".tex": "latex"}
+_GLOB = set("*?[")
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    """Register ``table``."""
+    p = sub.add_parser(
+        "table",
+        help="paper-style result tables (TuSimple, CULane, LLAMAS) as Markdown, CSV or LaTeX",
+        description="Tabulate results files in the layout of the LaneAF paper's tables: TuSimple (F1, Acc, FP, "
+        "FN, MACs), CULane (Total, the nine categories with Cross as an FP count, MACs), LLAMAS (F1, Precision, "
+        "Recall). One row per method; several runs of a method (NAME=FILE given more than once, or a glob) are "
+        "shown as mean ± std; the best value of each column is marked.",
+        epilog="examples:\n"
+        "  lanebench table dla34=runs/culane.json tests/data/paper_tables/laneaf_culane.json\n"
+        "  lanebench table 'laneaf=runs/seed*/tusimple.json' --format latex --out table.tex\n"
+        "  lanebench table a.json b.json --benchmark llamas --format csv",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("results", nargs="+", metavar="[NAME=]FILE",
+                   help="a results file: 'lanebench evaluate ... --json' output or the simple paper-numbers "
+                   "schema; NAME= names the method (repeat a NAME for several seeds); FILE may be a glob")
+    p.add_argument("--benchmark", choices=("tusimple", "culane", "llamas"),
+                   help="table layout (default: what the files say)")
+    p.add_argument("--format", choices=("markdown", "csv", "latex"),
+                   help="output format (default: from the --out suffix .md/.csv/.tex, else markdown)")
+    p.add_argument("--out", metavar="FILE", help="write the table to FILE instead of printing it")
+    p.add_argument("--iou", type=float, default=0.5,
+                   help="CULane / LLAMAS: which IoU threshold of an evaluator file to show (default 0.5)")
+    p.add_argument("--tusimple-f1", choices=("rates", "clrnet"), default="rates",
+                   help="TuSimple: which F1 of an evaluator file to show: rates = 2(1-FP)(1-FN)/(2-FP-FN), as in "
+                   "the LaneAF and LaneATT tables (default), or clrnet = CLRNet's")
+    p.add_argument("--macs", action="append", default=[], metavar="NAME=GMACS",
+                   help="MACs (in G) of a method, for files that do not hold them (repeatable)")
+    p.add_argument("--ours", action="append", default=[], metavar="NAME",
+                   help="print this method's name in bold, as papers mark their own rows (repeatable)")
+    p.add_argument("--caption", help="caption (LaTeX; default 'Results on the <benchmark> benchmark')")
+    p.add_argument("--label", help="LaTeX label (default tab:<benchmark>)")
+    p.add_argument("--no-best", action="store_true", help="do not mark the best value of each column")
+    p.set_defaults(func=run)
+
+
+def split_name(arg: str, exists=None) -> tuple[str | None, str]:
+    """``NAME=FILE`` -> ``(NAME, FILE)``; ``FILE`` -> ``(None, FILE)`` (also when the whole argument is a file).
+
+    >>> split_name("dla34=runs/a.json", exists=lambda p: False)
+    ('dla34', 'runs/a.json')
+    >>> split_name("runs/a.json"), split_name("=a.json", exists=lambda p: False)
+    ((None, 'runs/a.json'), (None, '=a.json'))
+    """
+    import os
+
+    exists = exists or os.path.exists
+    name, sep, path = arg.partition("=")
+    if not sep or not name or exists(arg):
+        return None, arg
+    return name, path
+
+
+def expand(path: str) -> list[str]:
+    """The files a ``FILE`` argument names: itself, or the sorted matches of a glob pattern (an error if none)."""
+    import glob
+
+    if not _GLOB & set(path):
+        return [path]
+    found = sorted(glob.glob(path))
+    if not found:
+        raise FileNotFoundError(f"no results file matches {path!r}")
+    return found
+
+
+def _read_json(path: str):
+    import json
+
+    from lanebench.errors import LaneFormatError
+
+    with open(path, encoding="utf-8") as fh:
+        text = fh.read()
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise LaneFormatError(path, exc.lineno, f"not valid JSON: {exc.msg}") from None
+
+
+def _name_values(items: list[str], what: str) -> dict[str, float]:
+    out = {}
+    for item in items:
+        name, sep, value = item.rpartition("=")
+        try:
+            out[name] = float(value)
+        except ValueError:
+            name = ""
+        if not sep or not name:
+            raise ValueError(f"{what} expects NAME=NUMBER, got {item!r}")
+    return out
+
+
+def load_runs(args: argparse.Namespace) -> list:
+    """Every run named on the command line, in order (reads the files; names and MACs applied)."""
+    import os
+
+    from lanebench.tables import Run, runs_from_document
+
+    macs = _name_values(args.macs, "--macs")
+    ours = set(args.ours)
+    runs, seen = [], {}
+    for arg in args.results:
+        name, pattern = split_name(arg)
+        for path in expand(pattern):
+            key = os.path.realpath(path)
+            if key in seen:
+                raise ValueError(f"{path} is given twice ({seen[key]!r} and {arg!r}): each run counts once")
+            seen[key] = arg
+            stem = os.path.basename(path)
+            stem = stem[: -len(".json")] if stem.endswith(".json") else stem
+            found = runs_from_document(_read_json(path), benchmark=args.benchmark, method=name,
+                                       default_method=stem, source=path, iou=args.iou,
+                                       tusimple_f1=args.tusimple_f1)
+            for r in found:
+                metrics = dict(r.metrics)
+                if r.method in macs and metrics.get("macs_g") is None:
+                    metrics["macs_g"] = macs[r.method]
+                runs.append(Run(r.method, r.benchmark, metrics, seed=r.seed, ours=r.ours or r.method in ours,
+                                source=r.source))
+    unknown = sorted((set(macs) | ours) - {r.method for r in runs})
+    if unknown:
+        raise ValueError(f"--macs / --ours name no method of the table: {', '.join(unknown)}")
+    return runs
+
+
+def run(args: argparse.Namespace) -> int:
+    """Print or write the table."""
+    import os
+
+    from lanebench.errors import LaneFormatError
+    from lanebench.tables import build_table, render
+
+    try:
+        runs = load_runs(args)
+        benchmarks = sorted({r.benchmark for r in runs})
+        if len(benchmarks) > 1:
+            raise ValueError(f"the files hold results of several benchmarks ({', '.join(benchmarks)}): one table "
+                             "per benchmark, so tabulate them separately")
+        table = build_table(runs, caption=args.caption, mark_best=not args.no_best)
+    except LaneFormatError:
+        raise  # a bad results file: printed as FILE: reason by the CLI (exit 1)
+    except ValueError as exc:
+        print(f"lanebench table: error: {exc}", file=sys.stderr)
+        return 2
+    fmt = args.format or _SUFFIX_FORMATS.get(os.path.splitext(args.out or "")[1].lower(), "markdown")
+    text = render(table, fmt, **({"label": args.label} if fmt == "latex" else {}))
+    text = text if text.endswith("\n") else text + "\n"
+    if args.out:
+        with open(args.out, "w", encoding="utf-8", newline="") as fh:
+            fh.write(text)
+        print(f"wrote the {table.benchmark} table ({len(table.rows)} methods, {len(runs)} runs, {fmt}) to "
+              f"{args.out}")
+    else:
+        sys.stdout.write(text)
+    return 0
