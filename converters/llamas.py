@@ -68,6 +68,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from lanebench.converters.llamas_lanes import (
     FOUR_LANES,
     IMAGE_HEIGHT,
@@ -80,7 +81,6 @@ from lanebench.converters.llamas_lanes import (
     lanes_row_values,
     row_values_to_points,
 )
-
 from lanebench.errors import LaneFormatError, OnError, SkipLog, handle
 from lanebench.frame import Frame
 
@@ -252,36 +252,38 @@ def _point(marker: Mapping[str, Any], key: str, keys: tuple[str, ...], where: _W
     return [point[k] for k in keys]
 
 
-def _fast_markers(markers: list) -> tuple[list[list], np.ndarray] | None:
+def _fast_markers(markers: list, raw: bool) -> tuple[list[list], np.ndarray] | None:
     """Parse well-formed markers quickly; ``None`` sends the lane to the checking parser for a precise error."""
     try:
-        compact = []
-        pix: list = []
-        world: list = []
-        for marker in markers:
-            p1, p2, w1, w2 = marker["pixel_start"], marker["pixel_end"], marker["world_start"], marker["world_end"]
-            if len(p1) != 2 or len(p2) != 2 or len(w1) != 3 or len(w2) != 3 or len(marker) != 5:
-                return None
-            ps, pe = [p1["x"], p1["y"]], [p2["x"], p2["y"]]
-            ws, we = [w1["x"], w1["y"], w1["z"]], [w2["x"], w2["y"], w2["z"]]
-            compact.append([marker["lane_marker_id"], ps, pe, ws, we])
-            pix += ps + pe
-            world += ws + we
+        if any(len(m) != 5 for m in markers):
+            return None
+        p1 = [m["pixel_start"] for m in markers]
+        p2 = [m["pixel_end"] for m in markers]
+        w1 = [m["world_start"] for m in markers]
+        w2 = [m["world_end"] for m in markers]
+        if any(len(p) != 2 for p in p1 + p2) or any(len(w) != 3 for w in w1 + w2):
+            return None
+        pix = [p["x"] for p in p1] + [p["y"] for p in p1] + [p["x"] for p in p2] + [p["y"] for p in p2]
+        world = [w[c] for part in (w1, w2) for c in "xyz" for w in part]
         if not set(map(type, pix)) <= {str, int} or not set(map(type, world)) <= {str, int, float}:
             return None
-        ints = np.array(list(map(int, pix)), dtype=np.int64).reshape(-1, 4)  # int("12.5") fails, as in the original
-        floats = np.array(list(map(float, world)), dtype=np.float64).reshape(-1, 6)
+        ints = np.array(list(map(int, pix)), dtype=np.int64)  # int("12.5") fails, as in the original
+        floats = np.array(list(map(float, world)), dtype=np.float64)
+        compact = ([[m["lane_marker_id"], [a["x"], a["y"]], [b["x"], b["y"]], [c["x"], c["y"], c["z"]],
+                     [d["x"], d["y"], d["z"]]] for m, a, b, c, d in zip(markers, p1, p2, w1, w2, strict=True)]
+                   if raw else [])
     except (KeyError, TypeError, ValueError, OverflowError):
         return None
     if (np.abs(ints) >= _PIXEL_LIMIT).any() or not np.isfinite(floats).all():
         return None
-    nums = np.empty((len(markers), 10))
-    nums[:, :4] = ints
-    nums[:, 4:] = floats
+    n = len(markers)
+    nums = np.empty((n, 10))
+    nums[:, :4] = ints.reshape(4, n).T
+    nums[:, 4:] = floats.reshape(6, n).T
     return compact, nums
 
 
-def _parse_lane(lane: Any, index: int, where: _Where) -> LabelLane:
+def _parse_lane(lane: Any, index: int, where: _Where, raw: bool = True) -> LabelLane:
     if not isinstance(lane, dict):
         raise where.error(f"lane {index}: expected an object, got {type(lane).__name__}")
     for key in _LANE_KEYS:
@@ -292,7 +294,7 @@ def _parse_lane(lane: Any, index: int, where: _Where) -> LabelLane:
         raise where.error(f"lane {index}: lane_id must be a string, got {json.dumps(lane_id)}")
     if not isinstance(markers, list):
         raise where.error(f"lane {lane_id!r}: 'markers' must be a list", lane_id)
-    fast = _fast_markers(markers)
+    fast = _fast_markers(markers, raw)
     compact, nums = fast if fast is not None else _checked_markers(markers, lane_id, where)
     parsed = LaneMarkers(nums[:, 0:2].astype(np.int64), nums[:, 2:4].astype(np.int64), nums[:, 4:7], nums[:, 7:10])
     return LabelLane(lane_id, compact, parsed, {k: v for k, v in lane.items() if k not in _LANE_KEYS})
@@ -337,10 +339,11 @@ def _projection(value: Any, where: _Where) -> Any:
     return value
 
 
-def parse_label(record: Any, *, path: str = "<label>", text: str | None = None) -> ParsedLabel:
+def parse_label(record: Any, *, path: str = "<label>", text: str | None = None, raw: bool = True) -> ParsedLabel:
     """Check and parse one label JSON object (no lane is dropped here; see :func:`record_to_frame`).
 
-    ``text`` (the file's text) only serves to find the line of a bad value for the error message.
+    ``text`` (the file's text) only serves to find the line of a bad value for the error message; ``raw=False``
+    skips keeping the markers' original values (``LabelLane.markers`` is then empty), for the evaluators.
     """
     where = _Where(path, text)
     if not isinstance(record, dict):
@@ -351,13 +354,13 @@ def parse_label(record: Any, *, path: str = "<label>", text: str | None = None) 
     if not isinstance(record["lanes"], list):
         raise where.error("'lanes' must be a list", "lanes")
     matrix = _projection(record["projection_matrix"], where)
-    lanes = [_parse_lane(lane, i, where) for i, lane in enumerate(record["lanes"])]
+    lanes = [_parse_lane(lane, i, where, raw) for i, lane in enumerate(record["lanes"])]
     extra = {k: v for k, v in record.items() if k not in _TOP_KEYS}
     return ParsedLabel(record.get("image_name"), matrix, lanes, extra)
 
 
 def _official_error(where: _Where, exc: DerivationError, lane: LabelLane) -> LaneFormatError:
-    needle = lane.markers[exc.marker][0] if exc.marker is not None else lane.lane_id
+    needle = lane.markers[exc.marker][0] if exc.marker is not None and lane.markers else lane.lane_id
     reason = f"lane {lane.lane_id!r}: {exc.reason}"
     if exc.original is None:
         return where.error(reason, needle)

@@ -257,14 +257,16 @@ def _fill_gaps(values: np.ndarray, is_set: np.ndarray) -> None:
     if gaps.size == 0:
         return
     flat = values.reshape(-1)
+    vals = flat.tolist()
     for start, stop in zip(idx[gaps].tolist(), idx[gaps + 1].tolist(), strict=True):
-        prev = float(flat[start])
-        target = float(flat[stop])
+        prev = vals[start]
+        target = vals[stop]
         out = []
-        for r in range(start + 1, stop):
-            prev = prev + (target - prev) / (stop - r + 1)
+        for d in range(stop - start, 1, -1):  # row r = stop + 1 - d: v[r] = v[r-1] + (v[stop] - v[r-1]) / d
+            prev = prev + (target - prev) / d
             out.append(prev)
-        flat[start + 1:stop] = out
+        vals[start + 1:stop] = out
+    flat[:] = vals
 
 
 def _sample(ps: np.ndarray, pe: np.ndarray, lane_of: np.ndarray, n_lanes: int) -> np.ndarray:

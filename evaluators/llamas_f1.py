@@ -42,6 +42,9 @@ from typing import Any
 
 import cv2
 import numpy as np
+from scipy.interpolate import splev, splprep
+from scipy.optimize import linear_sum_assignment
+
 from lanebench.converters.llamas import (
     frame_key,
     kept_lanes,
@@ -61,9 +64,6 @@ from lanebench.converters.llamas_lanes import (
     lanes_row_values,
     points_to_row_values,
 )
-from scipy.interpolate import splev, splprep
-from scipy.optimize import linear_sum_assignment
-
 from lanebench.errors import LaneFormatError
 from lanebench.frame import Frame
 
@@ -352,6 +352,44 @@ def remove_consecutive_duplicates(points: np.ndarray) -> tuple[np.ndarray, int]:
     return points[keep], int((~keep).sum())
 
 
+try:  # FITPACK's parcur and splev without scipy's Python wrappers (same routines, same arguments; ~2x faster)
+    from scipy.interpolate import _dfitpack as _DFITPACK
+    from scipy.interpolate import _fitpack as _FITPACK
+    from scipy.interpolate._fitpack_impl import _iermess as _IERMESS
+    from scipy.interpolate._fitpack_impl import dfitpack_int as _DFITPACK_INT
+except ImportError:  # pragma: no cover - another scipy layout: the public functions below
+    _FITPACK = None
+
+
+def _splprep_splev(pts: np.ndarray, k: int, n: int) -> np.ndarray:
+    """``splev(linspace(0, 1, n), splprep([x, y], s=0, t=n, k=k)[0])`` through FITPACK directly.
+
+    The arguments are those ``scipy.interpolate.splprep`` passes to ``_fitpack._parcur`` for ``s=0, task=0``
+    (weights 1, ``nest = m + k + 1``, the ignored ``t`` included) and those ``splev`` passes to
+    ``_dfitpack.splev``; ``tests/test_evaluator_llamas.py`` checks the result against the public functions.
+    """
+    if not 1 <= k <= 5:
+        raise TypeError(f"1 <= k= {k} <=5 must hold")
+    m = len(pts)
+    nest = max(m + k + 1, 2 * k + 3)
+    t, c, o = _FITPACK._parcur(np.ascontiguousarray(pts, dtype=np.float64).ravel(), np.ones(m), np.zeros(m), 0, 1,
+                               k, 0, False, 0, np.atleast_1d(n), nest, np.array([], float),
+                               np.array([], _DFITPACK_INT), 0)
+    ier = o["ier"]
+    if ier > 0 and ier not in (1, 2, 3):  # 1..3 only warn in splprep
+        message, error = _IERMESS.get(ier, _IERMESS["unknown"])
+        raise error(message)
+    c = c.reshape((2, len(t) - k - 1))
+    u = np.linspace(0.0, 1.0, n)
+    out = []
+    for coef in c:
+        y, ier = _DFITPACK.splev(t, coef, k, u, 0)
+        if ier:
+            raise ValueError("Invalid input data" if ier == 10 else "An error occurred")
+        out.append(y)
+    return np.array(out).T
+
+
 def interpolate_lane(points: np.ndarray, *, n: int = SPLINE_POINTS, path: str = "<prediction>") -> np.ndarray:
     """``interpolate_lane``: ``splprep(s=0, k=min(3, len - 1))`` through the points, ``splev`` at ``n`` uniform u.
 
@@ -363,12 +401,13 @@ def interpolate_lane(points: np.ndarray, *, n: int = SPLINE_POINTS, path: str = 
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # FITPACK warnings do not stop the original either
+            if _FITPACK is not None:
+                return _splprep_splev(pts, k, n)
             tck, _ = splprep([pts[:, 0], pts[:, 1]], s=0, t=n, k=k)
     except (ValueError, TypeError) as exc:
         raise OfficialToolError(path, None, f"splprep cannot fit this lane ({len(pts)} points): {exc}",
                                 original=type(exc).__name__) from None
-    u = np.linspace(0.0, 1.0, n)
-    return np.array(splev(u, tck)).T
+    return np.array(splev(np.linspace(0.0, 1.0, n), tck)).T
 
 
 def _int32_points(lane: np.ndarray) -> np.ndarray:
@@ -575,7 +614,7 @@ def evaluate(
 def _gt_of_label(path: Path) -> tuple[list[np.ndarray], list[str]]:
     """Ground-truth polylines of a label file, straight from the official derivation (no Frame is built)."""
     record, text = load_label(path)
-    label = parse_label(record, path=str(path), text=text)
+    label = parse_label(record, path=str(path), text=text, raw=False)
     kept, ids, _ = kept_lanes(label, path=str(path), text=text)
     try:
         values = lanes_row_values([label.lanes[i].parsed for i in kept])

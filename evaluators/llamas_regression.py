@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from lanebench.converters.llamas import (
     frame_key,
     kept_lanes,
@@ -46,7 +47,6 @@ from lanebench.converters.llamas_lanes import (
     lanes_row_values,
     points_to_row_values,
 )
-
 from lanebench.errors import LaneFormatError
 from lanebench.frame import Frame
 
@@ -93,9 +93,10 @@ def compare_lane(reference: np.ndarray, detected: Sequence[Any], *, path: str = 
     elif n != ROWS:
         raise OfficialToolError(path, None, f"{where}Evaluations not implemented for length of detected lane: {n}",
                                 original="NotImplementedError")
-    if not all(isinstance(v, (int, float)) for v in detected):
-        bad = next(v for v in detected if not isinstance(v, (int, float)))
-        raise OfficialToolError(path, None, f"{where}not a number: {bad!r}", original="TypeError")
+    if not set(map(type, detected)) <= {int, float, bool, np.float64}:  # math.isnan() in the original
+        bad = [v for v in detected if not isinstance(v, (int, float, np.floating, np.integer))]
+        if bad:
+            raise OfficialToolError(path, None, f"{where}not a number: {bad[0]!r}", original="TypeError")
     det = np.asarray(detected, dtype=np.float64)
     ref = np.asarray(reference, dtype=np.float64)[CUTOFF:].copy()
     ref[ref == -1] = np.nan
@@ -218,7 +219,7 @@ def evaluate_regression(gt_frames: Iterable[Frame], submission: Mapping[str, Any
 
 def _reference(path: Path) -> np.ndarray:
     record, text = load_label(path)
-    label = parse_label(record, path=str(path), text=text)
+    label = parse_label(record, path=str(path), text=text, raw=False)
     kept, ids, _ = kept_lanes(label, path=str(path), text=text)
     try:
         values = lanes_row_values([label.lanes[i].parsed for i in kept])

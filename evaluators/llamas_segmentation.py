@@ -34,6 +34,7 @@ from typing import Any
 
 import cv2
 import numpy as np
+
 from lanebench.converters.llamas import (
     ParsedLabel,
     frame_key,
@@ -45,7 +46,6 @@ from lanebench.converters.llamas import (
     walk_labels,
 )
 from lanebench.converters.llamas_lanes import IMAGE_HEIGHT, IMAGE_WIDTH, OfficialToolError
-
 from lanebench.frame import Frame
 
 __all__ = [
@@ -371,7 +371,7 @@ def _file_chunk(labels: list[str], seg_dir: str, multi_class: bool) -> list[Imag
     out = []
     for path in labels:
         record, text = load_label(path)
-        label = parse_label(record, path=path, text=text)
+        label = parse_label(record, path=path, text=text, raw=False)
         target = (multi_class_target if multi_class else binary_target)(label, path=path)
         base = "/".join(path.replace("\\", "/").split("/")[-2:])  # helper_scripts.get_label_base
 

@@ -12,12 +12,12 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from scipy.interpolate import splev, splprep
+
 from lanebench.converters import llamas as conv
 from lanebench.converters.llamas_lanes import OfficialToolError
 from lanebench.evaluators import llamas as ev
 from lanebench.evaluators import llamas_f1 as f1
-from scipy.interpolate import splev, splprep
-
 from lanebench.frame import Frame
 
 TOL = 1e-12
@@ -206,6 +206,12 @@ def test_spline_is_scipy_splprep_with_50_samples_in_total():
     got = f1.interpolate_lane(pts)
     assert got.shape == (50, 2) and got.tolist() == expected.tolist()
     assert f1.interpolate_lane(pts[:2]).shape == (50, 2)  # k = min(3, n - 1) = 1
+    rng = np.random.default_rng(4)  # the direct FITPACK calls equal the public functions, bit for bit
+    for _ in range(200):
+        m = int(rng.integers(2, 40))
+        pts = np.cumsum(rng.normal(0, 25, (m, 2)), axis=0)
+        tck, _ = splprep([pts[:, 0].tolist(), pts[:, 1].tolist()], s=0, t=50, k=min(3, m - 1))
+        assert f1.interpolate_lane(pts).tolist() == np.array(splev(np.linspace(0.0, 1.0, 50), tck)).T.tolist()
 
 
 # ---------------------------------------------------------------------------------------------------------------
