@@ -99,9 +99,18 @@ def bench_tusimple(n_frames: int, repeat: int) -> list[Row]:
     return rows
 
 
+def bench_llamas(n_frames: int, repeat: int) -> list[Row]:
+    """LLAMAS converter steps on lanebench.synth labels (see ``bench_llamas.py``; at most 1,000 frames)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import bench_llamas as llamas_bench
+
+    return llamas_bench.bench_converter(n_frames, repeat)
+
+
 #: One entry per converter: (name, function (frames, repeat) -> rows).
 BENCHES: list[tuple[str, Callable[[int, int], list[Row]]]] = [
     ("tusimple", bench_tusimple),
+    ("llamas", bench_llamas),
 ]
 
 

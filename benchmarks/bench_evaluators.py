@@ -129,9 +129,19 @@ def bench_tusimple(repeat: int) -> list[Row]:
     return rows
 
 
+# ------------------------------------------------------------------------------------------------------ LLAMAS
+def bench_llamas(repeat: int) -> list[Row]:
+    """LLAMAS lane F1 / regression / segmentation on 2,000 labels (see ``bench_llamas.py``)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import bench_llamas as llamas_bench
+
+    return llamas_bench.bench_evaluators(repeat)
+
+
 #: One entry per benchmark: (name, function (repeat) -> rows).
 SECTIONS: list[tuple[str, Callable[[int], list[Row]]]] = [
     ("tusimple", bench_tusimple),
+    ("llamas", bench_llamas),
 ]
 
 

@@ -1,0 +1,247 @@
+"""LLAMAS speed: the converter (frames/s) and the three evaluators, against the official scripts' times here.
+
+Run: ``.venv/bin/python benchmarks/bench_llamas.py [--labels N] [--repeat R] [--only converter|evaluators]``.
+``bench_evaluators.py`` and ``bench_converters.py`` run the same functions as their ``llamas`` sections.
+
+Input: ``N`` (default 2,000) label files in a temporary folder, in the dataset layout
+(``labels/valid/<sequence>/<timestamp>.json``), with ``.lines.txt`` predictions beside them:
+
+* ``fixture-like``: the 24 synthetic labels of ``../shared/fixtures/official/cases/llamas`` repeated under new
+  names, with their ``gt_exact`` and ``mixed`` predictions -- the inputs the official times below were taken on
+  (``../shared/fixtures/official/expected/timing.tsv``: 37.4 s and 32.9 s for 2,000 labels with
+  ``culane_metric/evaluate.py --sequential``, 5.7 s for ``lane_regression/evaluate.py``);
+* ``synthetic``: labels drawn by ``lanebench.synth`` (bigger than the fixtures: ~110 markers each), predictions
+  = the ground-truth lanes every 5th row, shifted by noise, 10 % of the lanes left out.
+
+Target (lane F1): at least 10 times faster than the official script, i.e. at most 1/10 of its time (scaled to the
+number of labels).  CPU seconds are this process's; the worker processes of the 2-worker rows are not counted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import resource
+import shutil
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+CASES = REPO.parent / "shared" / "fixtures" / "official" / "cases" / "llamas"
+REAL_LABEL = REPO.parent / "shared" / "fixtures" / "real" / "llamas" / "benchmarks_website_pipeline" / \
+    "1419287247_0942030000.json"
+OFFICIAL_F1 = {"gt_exact": 37.4, "mixed": 32.9}  # s for 2,000 labels, timing.tsv
+OFFICIAL_REGRESSION = 5.7
+
+Row = tuple[str, int, tuple[float, float], "float | None"]
+
+
+def _cpu() -> float:
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def _best(fn: Callable[[], object], repeat: int) -> tuple[float, float]:
+    """Best wall-clock seconds of ``repeat`` runs and the CPU seconds of that run."""
+    best = (float("inf"), float("inf"))
+    for _ in range(repeat):
+        c0, t0 = _cpu(), time.perf_counter()
+        fn()
+        best = min(best, (time.perf_counter() - t0, _cpu() - c0))
+    return best
+
+
+# ---------------------------------------------------------------------------------------------------------- data
+def fixture_like(root: Path, n: int, variant: str) -> bool:
+    """``n`` labels repeated from the fixture cases, with the ``variant`` predictions; False when absent."""
+    labels = sorted((CASES / "labels" / "valid").glob("*/*.json"))
+    if not labels or not (CASES / "pred" / variant).is_dir():
+        return False
+    for k in range(n):
+        src = labels[k % len(labels)]
+        seq, name = f"images-bench-{k // 100:03d}", f"{src.stem}_{k:05d}"
+        (root / "labels" / "valid" / seq).mkdir(parents=True, exist_ok=True)
+        (root / "pred" / seq).mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(src, root / "labels" / "valid" / seq / f"{name}.json")
+        shutil.copyfile(CASES / "pred" / variant / src.parent.name / f"{src.stem}.lines.txt",
+                        root / "pred" / seq / f"{name}.lines.txt")
+    return True
+
+
+def synthetic(root: Path, n: int, *, seed: int = 0) -> list:
+    """``n`` lanebench.synth labels (no images) and noisy predictions; returns the ground-truth frames."""
+    from lanebench.converters import llamas as conv
+    from lanebench.synth.base import frame_rng
+
+    gen = importlib.import_module("lanebench.synth.generate")
+    fmt = gen.format_module("llamas")
+    rng = np.random.default_rng(seed + 1)
+    frames, preds = [], []
+    for spec in gen.plan_frames("llamas", frames=n, seed=seed, splits={"valid": n}):
+        draw = frame_rng(seed, fmt.DATASET, spec.split, spec.index)  # as lanebench.synth draws a frame (no image)
+        scene = gen.sample_scene(draw, fmt.PROFILE, spec.category, max_lines=spec.info.get("max_lines"))
+        frame, native = fmt.label(scene, spec, draw)
+        path = root / native["label_path"]
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(native["text"])
+        frames.append(frame)
+        lanes = []
+        for lane, attrs in zip(frame.lanes, frame.lane_attrs, strict=True):
+            pts = lane[lane[:, 1] >= 300][::5].copy()
+            if attrs["lane_id"] in ("l1", "l0", "r0", "r1") and len(pts) >= 2 and rng.random() > 0.1:
+                pts[:, 0] += rng.normal(0, 3) + rng.normal(0, 1, len(pts))
+                lanes.append(pts)
+        preds.append(frame.replace(lanes=lanes))
+    conv.write_predictions(preds, root / "pred")
+    return frames
+
+
+# ---------------------------------------------------------------------------------------------------- evaluators
+def bench_evaluators(repeat: int, n: int = 2000) -> list[Row]:
+    """Lane F1 (file runner, frames, 2 workers, 10 thresholds), regression and segmentation times."""
+    import cv2
+
+    from lanebench.converters import llamas as conv
+    from lanebench.evaluators import llamas_f1, llamas_regression, llamas_segmentation
+
+    rows: list[Row] = []
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp_path = Path(tmp)
+        for variant in ("gt_exact", "mixed"):
+            root = tmp_path / variant
+            if not fixture_like(root, n, variant):
+                print("fixture cases absent: the fixture-like rows are skipped")
+                break
+            labels, pred = root / "labels" / "valid", root / "pred"
+            r = llamas_f1.evaluate_files(labels, pred)
+            c = r.counts()
+            print(f"fixture-like {variant}: {n} labels, TP {c.tp} FP {c.fp} FN {c.fn}, F1 {c.f1:.6f}; official "
+                  f"culane_metric/evaluate.py --sequential: {OFFICIAL_F1[variant]} s here (timing.tsv)")
+            target = OFFICIAL_F1[variant] * n / 2000 / 10
+            rows.append((f"F1 evaluate_files, {variant} (read labels + predictions, score)", n,
+                         _best(lambda labels=labels, pred=pred: llamas_f1.evaluate_files(labels, pred), repeat),
+                         target))
+            llamas_f1.evaluate_files(labels, pred, workers=2)  # start the worker processes once
+            rows.append((f"F1 evaluate_files, {variant}, 2 workers", n,
+                         _best(lambda labels=labels, pred=pred: llamas_f1.evaluate_files(labels, pred, workers=2),
+                               repeat), target))
+            if variant == "mixed":
+                gt_frames = list(conv.read_dataset(labels))
+                pred_frames = list(conv.read_predictions(pred))
+                rows.append(("F1 evaluate (frames already read)", n,
+                             _best(lambda g=gt_frames, q=pred_frames: llamas_f1.evaluate(g, q), repeat), None))
+                rows.append(("F1 evaluate_files at 10 IoU thresholds 0.5:0.95", n,
+                             _best(lambda labels=labels, pred=pred: llamas_f1.evaluate_files(
+                                 labels, pred, iou_threshold="0.5:0.95:0.05"), repeat), target))
+                sub = root / "submission.json"
+                conv.write_regression_json(gt_frames, sub, rows=717)
+                rows.append(("regression evaluate_files (717 values per lane)", n,
+                             _best(lambda labels=labels, sub=sub: llamas_regression.evaluate_regression_files(
+                                 labels, sub), repeat), None))
+                print(f"official lane_regression/evaluate.py: {OFFICIAL_REGRESSION} s for 2,000 labels here "
+                      "(timing.tsv; no speed target)")
+        root = tmp_path / "synthetic"
+        m = min(n, 500)
+        frames = synthetic(root, m)
+        labels, pred = root / "labels" / "valid", root / "pred"
+        c = llamas_f1.evaluate_files(labels, pred).counts()
+        print(f"synthetic: {m} lanebench.synth labels, TP {c.tp} FP {c.fp} FN {c.fn}")
+        rows.append(("F1 evaluate_files, synthetic labels", m,
+                     _best(lambda: llamas_f1.evaluate_files(labels, pred), repeat), None))
+        seg = root / "seg"
+        k = 20
+        for f in frames[:k]:
+            target = llamas_segmentation.binary_target(conv.label_markers(f))
+            out = seg / (conv.frame_key(f) + ".json_1.png")
+            out.parent.mkdir(parents=True, exist_ok=True)
+            cv2.imwrite(str(out), cv2.GaussianBlur(target * 255, (7, 7), 2))
+        few = tmp_path / "few" / "valid"
+        for f in frames[:k]:
+            dst = few / (conv.frame_key(f) + ".json")
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(root / conv.label_path_for_image(f.image_path), dst)
+        rows.append(("segmentation binary evaluate_files (PNG read + target + AUC)", k,
+                     _best(lambda: llamas_segmentation.evaluate_segmentation_files(few, seg), repeat), None))
+    return rows
+
+
+# ---------------------------------------------------------------------------------------------------- converter
+def bench_converter(n_frames: int, repeat: int) -> list[tuple[str, int, float]]:
+    """Converter steps on lanebench.synth labels (and the real label, repeated, when present)."""
+    from lanebench.converters import llamas as conv
+    from lanebench.index import IndexHeader, iter_index, write_index
+
+    n = min(n_frames, 1000)
+    out: list[tuple[str, int, float]] = []
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp) / "native"
+        synthetic(root, n)
+
+        def read() -> list:
+            return list(conv.read_dataset(root, split="valid"))
+
+        frames = read()
+        paths = conv.walk_labels(root / "labels" / "valid")
+        records = [(json.loads(p.read_text()), str(p)) for p in paths]
+        out.append(("record_to_frame (pure; synthetic labels)", n,
+                    _best(lambda: [conv.record_to_frame(r, label_path=p) for r, p in records], repeat)[0]))
+        out.append(("frame_to_record (pure)", n, _best(lambda: [conv.frame_to_record(f) for f in frames], repeat)[0]))
+        out.append(("read_dataset (label JSON -> Frames)", n, _best(read, repeat)[0]))
+        out.append(("write_dataset (Frames -> label JSON)", n,
+                    _best(lambda: conv.write_dataset(frames, Path(tmp) / "out"), repeat)[0]))
+        index = Path(tmp) / "llamas.jsonl"
+        header = IndexHeader(conv.DATASET, "valid", conv.VERSION, str(root))
+        out.append(("native -> index (lanebench convert)", n,
+                    _best(lambda: write_index(index, header, read()), repeat)[0]))
+        out.append(("index -> native", n, _best(lambda: conv.write_dataset(iter_index(index), Path(tmp) / "back"),
+                                                repeat)[0]))
+        out.append(("write_predictions (.lines.txt)", n,
+                    _best(lambda: conv.write_predictions(frames, Path(tmp) / "pred"), repeat)[0]))
+        if REAL_LABEL.is_file():
+            real = json.loads(REAL_LABEL.read_text())
+            out.append(("record_to_frame (the real 195-marker label)", 200,
+                        _best(lambda: [conv.record_to_frame(real, label_path="labels/valid/s/x.json")
+                                       for _ in range(200)], repeat)[0]))
+    return out
+
+
+# ---------------------------------------------------------------------------------------------------- printing
+def format_evaluator_table(rows: list[Row]) -> str:
+    width = max(len(r[0]) for r in rows)
+    lines = [f"{'LLAMAS evaluators':<{width}}  {'labels':>6}  {'wall s':>7}  {'CPU s':>7}  {'ms/label':>8}  "
+             f"{'target s':>8}", "-" * (width + 48)]
+    for what, n, (wall, cpu), target in rows:
+        t = f"{target:>8.2f}" if target is not None else f"{'-':>8}"
+        lines.append(f"{what:<{width}}  {n:>6}  {wall:>7.3f}  {cpu:>7.3f}  {1000 * wall / n:>8.3f}  {t}")
+    return "\n".join(lines)
+
+
+def format_converter_table(rows: list[tuple[str, int, float]]) -> str:
+    width = max(len(r[0]) for r in rows)
+    lines = [f"{'llamas converter':<{width}}  {'frames':>7}  {'seconds':>8}  {'frames/s':>10}", "-" * (width + 31)]
+    lines += [f"{what:<{width}}  {n:>7}  {sec:>8.3f}  {n / sec:>10.0f}" for what, n, sec in rows]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--labels", type=int, default=2000, help="labels per evaluator benchmark (default 2000)")
+    p.add_argument("--repeat", type=int, default=1, help="runs per step (the best is reported)")
+    p.add_argument("--only", choices=["converter", "evaluators"])
+    args = p.parse_args(argv)
+    if args.only in (None, "converter"):
+        print(format_converter_table(bench_converter(args.labels, args.repeat)))
+        print()
+    if args.only in (None, "evaluators"):
+        print(format_evaluator_table(bench_evaluators(args.repeat, args.labels)))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
