@@ -415,6 +415,8 @@ class FieldsPicture:
     image: np.ndarray
     panels: Mapping[str, tuple[tuple[float, float, float, float], tuple[int, int, int, int]]]
     zoom: tuple[int, int, int, int]
+    foreground: int = 0  #: foreground pixels (above the threshold)
+    lanes: int = 0  #: lane instances among them
 
     def to_pixel(self, panel: str, x: float, y: float) -> tuple[int, int]:
         """Image pixel ``(column, row)`` of the centre of grid pixel ``(x, y)`` in ``panel``."""
@@ -539,8 +541,11 @@ def fields_picture(fg: Any, haf: Any, vaf: Any, *, image: np.ndarray | None = No
     unassigned = on & (big_ids == 0)  # foreground the decoder gave no lane: light grey
     overlay[unassigned] = 200
 
-    if zoom is None:
-        zoom = zoom_window(ids) if ids.any() else (0, 0, max(1, w // 4), max(1, h // 4))
+    if zoom is None and ids.any():
+        zoom = zoom_window(ids)
+    elif zoom is None:  # nothing to find: the lower middle, where lanes usually are
+        zw, zh = max(1, w // 4), max(1, h // 4)
+        zoom = ((w - zw) // 2, max(0, h - zh - h // 8), (w - zw) // 2 + zw, max(0, h - zh - h // 8) + zh)
     zx0, zy0, zx1, zy1 = (int(v) for v in zoom)
     if not (0 <= zx0 < zx1 <= w and 0 <= zy0 < zy1 <= h):
         raise ValueError(f"fields: zoom window {zoom} is not inside the {w} x {h} grid")
@@ -589,4 +594,4 @@ def fields_picture(fg: Any, haf: Any, vaf: Any, *, image: np.ndarray | None = No
     for panel, (ax, lim) in axes.items():
         (x0, y0), (x1, y1) = ax.transData.transform([(lim[0] - 0.5, lim[1] - 0.5), (lim[2] - 0.5, lim[3] - 0.5)])
         panels[panel] = ((float(x0), float(height - y0), float(x1), float(height - y1)), tuple(int(v) for v in lim))
-    return FieldsPicture(np.ascontiguousarray(rgba[..., :3]), panels, (zx0, zy0, zx1, zy1))
+    return FieldsPicture(np.ascontiguousarray(rgba[..., :3]), panels, (zx0, zy0, zx1, zy1), int(mask.sum()), n_ids)

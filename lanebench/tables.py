@@ -1,7 +1,7 @@
 """Paper-style result tables: results of several methods (and seeds) -> one table -> Markdown, CSV or LaTeX.
 
-The layouts are those of the LaneAF paper (Abualsaud et al., 2021), Tables II-IV, which most lane-detection
-papers share:
+The layouts are those of the LaneAF paper's results tables (Abualsaud et al., 2021: "LaneAF results on the
+TuSimple / CULane / LLAMAS benchmark"), which most lane-detection papers share:
 
 * **TuSimple**: Method, F1 (%), Acc (%), FP, FN, MACs (G);
 * **CULane**: Method, Total, Normal, Crowded, Dazzle, Shadow, No line, Arrow, Curve, Cross (a false-positive
@@ -48,6 +48,8 @@ import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
+
+from lanebench.errors import LaneFormatError
 
 __all__ = [
     "BENCHMARKS",
@@ -286,8 +288,6 @@ def runs_from_document(doc: Any, *, benchmark: str | None = None, method: str | 
     ...
     lanebench.errors.LaneFormatError: a.json: unknown llamas metric(s) 'F1'; the columns are f1, precision, recall
     """
-    from lanebench.errors import LaneFormatError
-
     if benchmark is not None and benchmark not in LAYOUTS:
         raise ValueError(f"unknown benchmark {benchmark!r}; choose one of {', '.join(BENCHMARKS)}")
     if not isinstance(doc, Mapping):

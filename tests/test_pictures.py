@@ -263,8 +263,9 @@ def test_show_fields_from_npz_and_from_an_index(sample, tmp_path, capsys):
     np.savez(npz, fg=prob[None], haf=s["haf"][None, ..., None], vaf=s["vaf"][None], image=s["image"])
     out = tmp_path / "fields.png"
     assert run_cli(["fields", "--npz", str(npz), "--out", str(out), "--zoom", "20,30,80,50"]) == 0
-    assert "predicted HAF and VAF on the 208 x 72 output grid, arrows in the window x 20..79, y 30..49" in \
-        capsys.readouterr().out
+    n_fg, n_ids = int((s["instance"] > 0).sum()), len(np.unique(s["instance"])) - 1
+    assert (f"predicted HAF and VAF on the 208 x 72 output grid, {n_ids} lane instance(s) in {n_fg} foreground "
+            "pixels, arrows in the window x 20..79, y 30..49") in capsys.readouterr().out
     assert cv2.imread(str(out)).shape[1] == 1600
 
     root = tmp_path / "data"

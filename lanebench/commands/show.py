@@ -391,6 +391,10 @@ def run_fields(args: argparse.Namespace) -> int:
     write_png(args.out, pic.image, rgb=True)
     h, w = data["fg"].shape[:2]
     x0, y0, x1, y1 = pic.zoom
-    print(f"wrote {args.out}: {title.lower()} HAF and VAF on the {w} x {h} output grid, arrows in the window "
-          f"x {x0}..{x1 - 1}, y {y0}..{y1 - 1} (--zoom to choose another)")
+    print(f"wrote {args.out}: {title.lower()} HAF and VAF on the {w} x {h} output grid, {pic.lanes} lane "
+          f"instance(s) in {pic.foreground} foreground pixels, arrows in the window x {x0}..{x1 - 1}, "
+          f"y {y0}..{y1 - 1} (--zoom to choose another)")
+    if not pic.foreground:
+        print(f"no pixel is above the foreground threshold {args.fg_thresh:g}: no lanes to show (an untrained "
+              "model? try --fg-thresh)")
     return 0
