@@ -17,6 +17,7 @@ import statistics
 import time
 
 import torch
+
 from lanebench.baselines.laneaf.losses import laneaf_loss
 from lanebench.baselines.laneaf.profile import count_parameters, measure_latency
 from lanebench.baselines.laneaf.registry import MODELS, build_model

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 import torch
 import torch.nn.functional as F
+
 from lanebench.baselines.laneaf.dcn import DCN, deform_conv2d, resolve_impl, torchvision_deform_conv2d
 
 TOL = 1e-10

@@ -11,6 +11,7 @@ import math
 import pytest
 import torch
 import torch.nn.functional as F
+
 from lanebench.baselines.laneaf.losses import (
     IGNORE_INDEX,
     POS_WEIGHT,
