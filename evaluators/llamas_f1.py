@@ -40,7 +40,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 from scipy.interpolate import splev, splprep
 from scipy.optimize import linear_sum_assignment
@@ -65,6 +64,7 @@ from lanebench.converters.llamas_lanes import (
     points_to_row_values,
 )
 from lanebench.errors import LaneFormatError
+from lanebench.evaluators.llamas_raster import BitmapMask, intersection_area
 from lanebench.frame import Frame
 
 __all__ = [
@@ -416,54 +416,19 @@ def _int32_points(lane: np.ndarray) -> np.ndarray:
         return np.ascontiguousarray(np.asarray(lane, dtype=np.float64).astype(np.int32))
 
 
-class _Mask:
-    """A lane drawn with thickness ``width`` on a canvas cropped to its bounding box (``y0, x0`` its origin)."""
-
-    __slots__ = ("area", "bits", "x0", "x1", "y0", "y1")
-
-    def __init__(self, pts: np.ndarray, width: int) -> None:
-        margin = width // 2 + 3
-        p64 = pts.astype(np.int64)
-        far = np.abs(p64).max(initial=0) > 1 << 24
-        if far:  # huge coordinates: draw on the whole image, exactly as the original
-            x0, y0, x1, y1 = 0, 0, IMAGE_WIDTH, IMAGE_HEIGHT
-        else:
-            x0 = int(max(p64[:, 0].min() - margin, 0))
-            y0 = int(max(p64[:, 1].min() - margin, 0))
-            x1 = int(min(p64[:, 0].max() + margin + 1, IMAGE_WIDTH))
-            y1 = int(min(p64[:, 1].max() + margin + 1, IMAGE_HEIGHT))
-        self.x0, self.y0, self.x1, self.y1 = x0, y0, x1, y1
-        if x1 <= x0 or y1 <= y0 or len(pts) < 2:
-            self.bits = np.zeros((0, 0), dtype=np.uint8)
-            self.area = 0
-            return
-        canvas = np.zeros((y1 - y0, x1 - x0), dtype=np.uint8)
-        local = pts if (x0 == 0 and y0 == 0) else np.ascontiguousarray((p64 - (x0, y0)).astype(np.int32))
-        # the same OpenCV ThickLine calls as one cv2.line per segment (each point gets its round cap once)
-        cv2.polylines(canvas, [local.reshape(-1, 1, 2)], False, 1, thickness=width)
-        self.bits = canvas
-        self.area = int(cv2.countNonZero(canvas))
-
-
-def _intersection(a: _Mask, b: _Mask) -> int:
-    x0, y0 = max(a.x0, b.x0), max(a.y0, b.y0)
-    x1, y1 = min(a.x1, b.x1), min(a.y1, b.y1)
-    if x1 <= x0 or y1 <= y0 or not a.area or not b.area:
-        return 0
-    sa = a.bits[y0 - a.y0:y1 - a.y0, x0 - a.x0:x1 - a.x0]
-    sb = b.bits[y0 - b.y0:y1 - b.y0, x0 - b.x0:x1 - b.x0]
-    return int(cv2.countNonZero(cv2.bitwise_and(sa, sb)))
-
-
 def raster_ious(pred: Sequence[np.ndarray], gt: Sequence[np.ndarray], *, width: int = DEFAULT_WIDTH,
                 path: str = "<image>") -> np.ndarray:
-    """``discrete_cross_iou``: IoU of every prediction (rows) with every ground-truth lane (columns)."""
-    pm = [_Mask(_int32_points(p), width) for p in pred]
-    gm = [_Mask(_int32_points(g), width) for g in gt]
+    """``discrete_cross_iou``: IoU of every prediction (rows) with every ground-truth lane (columns).
+
+    The masks are the pixels ``draw_lane`` draws (``cv2.line`` per segment, thickness ``width``, on 717 x 1276),
+    see :mod:`lanebench.evaluators.llamas_raster`; IoU = intersection / union pixel counts.
+    """
+    pm = [BitmapMask(_int32_points(p), width) for p in pred]
+    gm = [BitmapMask(_int32_points(g), width) for g in gt]
     ious = np.zeros((len(pm), len(gm)))
     for i, a in enumerate(pm):
         for j, b in enumerate(gm):
-            inter = _intersection(a, b)
+            inter = intersection_area(a, b)
             union = a.area + b.area - inter
             if union == 0:
                 raise OfficialToolError(path, None, f"prediction {i} and ground-truth lane {j} both lie outside "
