@@ -52,6 +52,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         print(f"lanebench {args.command}: error: {exc}", file=sys.stderr)
         return 1
+    except BrokenPipeError:
+        # stdout closed early (e.g. piped into `head`): stop quietly, as Unix tools do.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141
     except KeyboardInterrupt:
         print(f"lanebench {args.command}: interrupted", file=sys.stderr)
         return 130
