@@ -390,7 +390,8 @@ def _splprep_splev(pts: np.ndarray, k: int, n: int) -> np.ndarray:
     return np.array(out).T
 
 
-def interpolate_lane(points: np.ndarray, *, n: int = SPLINE_POINTS, path: str = "<prediction>") -> np.ndarray:
+def interpolate_lane(points: np.ndarray, *, n: int = SPLINE_POINTS, path: str = "<prediction>",
+                     line: int | None = None) -> np.ndarray:
     """``interpolate_lane``: ``splprep(s=0, k=min(3, len - 1))`` through the points, ``splev`` at ``n`` uniform u.
 
     ``points`` are used as given (remove duplicates first, as the official version does).  Returns an array of
@@ -405,7 +406,7 @@ def interpolate_lane(points: np.ndarray, *, n: int = SPLINE_POINTS, path: str = 
                 return _splprep_splev(pts, k, n)
             tck, _ = splprep([pts[:, 0], pts[:, 1]], s=0, t=n, k=k)
     except (ValueError, TypeError) as exc:
-        raise OfficialToolError(path, None, f"splprep cannot fit this lane ({len(pts)} points): {exc}",
+        raise OfficialToolError(path, line, f"splprep cannot fit this lane ({len(pts)} points): {exc}",
                                 original=type(exc).__name__) from None
     return np.array(splev(np.linspace(0.0, 1.0, n), tck)).T
 
@@ -472,16 +473,19 @@ def score_image(
     impl: str = "official",
     key: str = "<image>",
     gt_ids: Sequence[str] = (),
+    path: str | None = None,
 ) -> ImageF1:
     """``culane_metric`` for one image: ground-truth polylines (see :func:`gt_polylines`) vs predicted lanes.
 
     ``pred`` are the lanes as read (lanes with fewer than 2 points are ignored here, as ``load_prediction``
-    ignores them).
+    ignores them).  ``path`` names the prediction in errors (default: ``key``).
     """
+    path = key if path is None else path
     if impl not in IMPLS:
         raise ValueError(f"impl must be one of {', '.join(IMPLS)}, not {impl!r}")
     lanes = [np.asarray(p, dtype=np.float64).reshape(-1, 2) for p in pred]
-    scored = [p for p in lanes if len(p) >= 2]
+    lines = [i + 1 for i, p in enumerate(lanes) if len(p) >= 2]  # .lines.txt line of each scored lane
+    scored = [lanes[i - 1] for i in lines]
     short = len(lanes) - len(scored)
     n_pred, n_gt = len(scored), len(gt)
     zeros = tuple(0 for _ in thresholds)
@@ -489,15 +493,15 @@ def score_image(
         return ImageF1(key, n_pred, n_gt, zeros, (), tuple(gt_ids), short, 0)
     dups = 0
     interp = []
-    for lane in scored:
+    for lane, line in zip(scored, lines, strict=True):
         if impl != "laneatt":  # the official 2022 fix; LaneATT's copy has no such step
             lane, removed = remove_consecutive_duplicates(lane)
             dups += removed
-        interp.append(interpolate_lane(lane, path=key))
+        interp.append(interpolate_lane(lane, path=path, line=line))
     if impl == "continuous":
-        ious = continuous_ious(interp, gt, width=width, path=key)
+        ious = continuous_ious(interp, gt, width=width, path=path)
     else:
-        ious = raster_ious(interp, gt, width=width, path=key)
+        ious = raster_ious(interp, gt, width=width, path=path)
     rows, cols = linear_sum_assignment(1 - ious)
     matched = ious[rows, cols]
     tp = tuple(int((matched > t).sum()) for t in thresholds)
@@ -622,7 +626,7 @@ def _file_chunk(labels: list[str], pred_dir: str, thresholds: tuple[float, ...],
     for i, (path, (gt, ids), pred) in enumerate(zip(labels, gts, preds, strict=True)):
         try:
             out.append(score_image(gt, pred, thresholds=thresholds, width=width, impl=impl, key=label_key(path),
-                                   gt_ids=ids))
+                                   gt_ids=ids, path=str(prediction_path(pred_dir, path))))
         except LaneFormatError as exc:
             return [], (2, i, exc)
     return out, None
