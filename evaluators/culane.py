@@ -38,12 +38,12 @@ from decimal import Decimal, InvalidOperation
 from typing import Any
 
 import numpy as np
-from lanebench.evaluators.culane_io import annotation_name, read_lane_file, read_list
-from lanebench.evaluators.culane_km import km_match
-from lanebench.evaluators.culane_raster import Rasteriser, cv_round, raster_iou
-from lanebench.evaluators.culane_spline import interpolate_lane
 
 from lanebench.errors import LaneFormatError
+from lanebench.evaluators.culane_io import annotation_name, read_lane_file, read_list
+from lanebench.evaluators.culane_km import km_match
+from lanebench.evaluators.culane_raster import Rasteriser, lane_vertices, raster_iou
+from lanebench.evaluators.culane_spline import interpolate_lanes
 
 __all__ = [
     "CATEGORIES",
@@ -399,12 +399,25 @@ def _size_text(size: Sequence[int]) -> str:
 # ---------------------------------------------------------------------------------------------------------------
 
 
-def _lane_raster(lane: np.ndarray, ras: Rasteriser):
-    """The raster of one lane, or None for a lane with fewer than 2 points (similarity 0)."""
-    if len(lane) < 2:
-        return None
-    pts = interpolate_lane(np.asarray(lane, dtype=np.float64).astype(np.float32))
-    return ras.draw(cv_round(pts))
+def _rasters(lanes: Sequence[np.ndarray], ras: Rasteriser, batch: int = 64) -> list:
+    """Rasters of lanes (None for a lane with fewer than 2 points: similarity 0), drawn in batches."""
+    out: list = [None] * len(lanes)
+    todo = [i for i, lane in enumerate(lanes) if len(lane) >= 2]
+    for a in range(0, len(todo), batch):
+        idx = todo[a : a + batch]
+        pts, offsets = interpolate_lanes([np.asarray(lanes[i], dtype=np.float64).astype(np.float32) for i in idx])
+        verts, voff = lane_vertices(pts, offsets)
+        for i, r in zip(idx, ras.draw_batch(verts, voff, deduplicated=True), strict=True):
+            out[i] = r
+    return out
+
+
+def _match_image(ga: Sequence, pa: Sequence) -> tuple[tuple[tuple[float, ...], ...], tuple[int, ...]]:
+    n_gt, n_pred = len(ga), len(pa)
+    if n_gt == 0 or n_pred == 0:
+        return tuple(tuple(0.0 for _ in range(n_pred)) for _ in range(n_gt)), (-1,) * n_gt
+    iou = tuple(tuple(0.0 if (a is None or b is None) else raster_iou(a, b) for b in pa) for a in ga)
+    return iou, tuple(km_match(iou))
 
 
 def score_lanes(gt_lanes: Sequence[np.ndarray], pred_lanes: Sequence[np.ndarray], ras: Rasteriser,
@@ -422,28 +435,42 @@ def score_lanes(gt_lanes: Sequence[np.ndarray], pred_lanes: Sequence[np.ndarray]
     -------
     ``(iou, match)``: ``iou[i][j]`` for annotation i and detection j, ``match[i]`` the detection matched to i or -1.
     """
-    n_gt, n_pred = len(gt_lanes), len(pred_lanes)
-    if n_gt == 0 or n_pred == 0:
-        return tuple(tuple(0.0 for _ in range(n_pred)) for _ in range(n_gt)), (-1,) * n_gt
-    ga = [_lane_raster(g, ras) for g in gt_lanes]
-    pa = [_lane_raster(p, ras) for p in pred_lanes]
-    iou = tuple(tuple(0.0 if (a is None or b is None) else raster_iou(a, b) for b in pa) for a in ga)
-    return iou, tuple(km_match(iou))
+    return _score_many([(gt_lanes, pred_lanes)], ras)[0]
+
+
+def _score_many(items: Sequence[tuple[Sequence[np.ndarray], Sequence[np.ndarray]]], ras: Rasteriser):
+    """:func:`score_lanes` for many images, drawing all their lanes in batches."""
+    lanes: list[np.ndarray] = []
+    spans = []
+    for g, p in items:
+        if len(g) == 0 or len(p) == 0:
+            spans.append(None)  # nothing is drawn for an image without annotations or detections
+            continue
+        a = len(lanes)
+        lanes.extend(g)
+        b = len(lanes)
+        lanes.extend(p)
+        spans.append((a, b, len(lanes)))
+    rasters = _rasters(lanes, ras)
+    out = []
+    for (g, p), sp in zip(items, spans, strict=True):
+        if sp is None:
+            out.append(_match_image([None] * len(g), [None] * len(p)))
+        else:
+            a, b, c = sp
+            out.append(_match_image(rasters[a:b], rasters[b:c]))
+    return out
 
 
 def _score_batch(items: Sequence[tuple[Sequence[np.ndarray], Sequence[np.ndarray]]], width: int,
                  size: tuple[int, int]) -> list[tuple[tuple[tuple[float, ...], ...], tuple[int, ...]]]:
-    ras = Rasteriser(size, width)
-    return [score_lanes(g, p, ras) for g, p in items]
+    return _score_many(items, Rasteriser(size, width))
 
 
 def _score_file_batch(pairs: Sequence[tuple[str, str]], width: int, size: tuple[int, int]):
-    ras = Rasteriser(size, width)
-    out = []
-    for anno, det in pairs:
-        g, p = read_lane_file(anno), read_lane_file(det)
-        out.append((len(g), len(p), *score_lanes(g, p, ras)))
-    return out
+    items = [(read_lane_file(anno), read_lane_file(det)) for anno, det in pairs]
+    scored = _score_many(items, Rasteriser(size, width))
+    return [(len(g), len(p), iou, match) for (g, p), (iou, match) in zip(items, scored, strict=True)]
 
 
 def _chunks(n: int, workers: int) -> list[tuple[int, int]]:

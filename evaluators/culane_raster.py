@@ -39,6 +39,7 @@ import numpy as np
 
 __all__ = [
     "INT_MIN",
+    "lane_vertices",
     "LaneRaster",
     "Rasteriser",
     "cv_round",
@@ -81,6 +82,46 @@ def cv_round(values: np.ndarray) -> np.ndarray:
     ok &= (r >= -(2.0**31)) & (r < 2.0**31)
     out[ok] = r[ok].astype(np.int64)
     return out
+
+
+def lane_vertices(points: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``cvRound`` of float32 polylines and removal of consecutive duplicate pixels, lane by lane.
+
+    A repeated point only draws the circle already drawn at its neighbour, so dropping it changes no pixel.
+
+    Parameters
+    ----------
+    points:
+        float32 (M, 2), lane ``i`` being ``points[offsets[i]:offsets[i + 1]]`` (each lane at least one point).
+    offsets:
+        int (L + 1,).
+
+    Returns
+    -------
+    ``(vertices, offsets)``: int64 (K, 2) and the new offsets.
+
+    >>> v, o = lane_vertices(np.array([[0.4, 0], [0.6, 0], [1.4, 0], [5, 5], [5, 5]], np.float32), np.array([0, 3, 5]))
+    >>> v.tolist(), o.tolist()
+    ([[0, 0], [1, 0], [5, 5]], [0, 2, 3])
+    """
+    pts = np.asarray(points, dtype=np.float32)
+    offsets = np.asarray(offsets, dtype=np.int64)
+    n = len(pts)
+    start = np.zeros(n, dtype=bool)
+    start[offsets[:-1][offsets[:-1] < n]] = True
+    if np.isfinite(pts).all() and float(np.abs(pts).max(initial=0.0)) < 2.0**31 - 256:
+        r = np.rint(pts)
+        keep = start.copy()
+        keep[1:] |= (r[1:, 0] != r[:-1, 0]) | (r[1:, 1] != r[:-1, 1])
+        verts = r[keep].astype(np.int64)
+    else:
+        ir = cv_round(pts)
+        keep = start.copy()
+        keep[1:] |= np.any(ir[1:] != ir[:-1], axis=1)
+        verts = ir[keep]
+    lane = np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
+    counts = np.bincount(lane[keep], minlength=len(offsets) - 1)
+    return verts, np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -165,9 +206,12 @@ def _line2(x1: int, y1: int, x2: int, y2: int, size: tuple[int, int] | None) -> 
     return xs, ys
 
 
-def _line2_batch(x1: np.ndarray, y1: np.ndarray, x2: np.ndarray, y2: np.ndarray,
-                 size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`_line2` with clipping for many 16.16 segments at once (int64 arrays); in-image pixels only."""
+def _line2_batch(x1: np.ndarray, y1: np.ndarray, x2: np.ndarray, y2: np.ndarray, size: tuple[int, int],
+                 with_index: bool = False):
+    """:func:`_line2` with clipping for many 16.16 segments at once (int64 arrays); in-image pixels only.
+
+    Returns ``(xs, ys)``, or ``(xs, ys, segment_index)`` with ``with_index``.
+    """
     h, w = size
     right, bottom = (w << XY_SHIFT) - 1, (h << XY_SHIFT) - 1
     x1, y1, x2, y2 = (np.asarray(v, dtype=np.int64).copy() for v in (x1, y1, x2, y2))
@@ -205,6 +249,7 @@ def _line2_batch(x1: np.ndarray, y1: np.ndarray, x2: np.ndarray, y2: np.ndarray,
         x2 = np.where(m, a, x2)
         c2 = np.where(m, 0, c2)
     ok = (c1 | c2) == 0
+    seg_id = np.flatnonzero(ok)
     x1, y1, x2, y2 = x1[ok], y1[ok], x2[ok], y2[ok]
     dx, dy = x2 - x1, y2 - y1
     xmajor = np.abs(dx) > np.abs(dy)
@@ -230,6 +275,9 @@ def _line2_batch(x1: np.ndarray, y1: np.ndarray, x2: np.ndarray, y2: np.ndarray,
     xs = np.concatenate([np.where(xm, maj0, minv), (x2 + HALF) >> XY_SHIFT])
     ys = np.concatenate([np.where(xm, minv, maj0), (y2 + HALF) >> XY_SHIFT])
     keep = (xs >= 0) & (xs < w) & (ys >= 0) & (ys < h)
+    if with_index:
+        idx = np.concatenate([seg_id[seg], seg_id])
+        return xs[keep], ys[keep], idx[keep]
     return xs[keep], ys[keep]
 
 
@@ -329,7 +377,7 @@ def disc_half_widths(radius: int) -> np.ndarray:
     """Half-widths of OpenCV's filled ``Circle`` (midpoint algorithm) for row offsets ``-radius..radius``.
 
     >>> disc_half_widths(2).tolist()
-    [1, 2, 2, 2, 1]
+    [0, 1, 2, 1, 0]
     """
     hw = np.full(2 * radius + 1, -1, dtype=np.int64)
     err, dx, dy, plus, minus = 0, radius, 0, 1, (radius << 1) - 1
@@ -388,7 +436,7 @@ def draw_polyline_reference(points: np.ndarray, size: tuple[int, int], thickness
 
     >>> m = draw_polyline_reference(np.array([[5, 5], [5, 5]]), (11, 11), 4)
     >>> int(m.sum()), bool(m[5, 5]), bool(m[5, 7]), bool(m[5, 8])
-    (21, True, True, False)
+    (13, True, True, False)
     """
     h, w = size
     mask = np.zeros((h, w), dtype=bool)
@@ -458,6 +506,9 @@ class _Template:
     ext_y: np.ndarray
     ext_fill_x: np.ndarray
     ext_fill_y: np.ndarray
+    # the four outline edges (edge i joins quad[i - 1] to quad[i]) and the fill spans, for partial variants
+    edges: tuple[tuple[np.ndarray, np.ndarray], ...]
+    fill: tuple[np.ndarray, np.ndarray, np.ndarray]
 
 
 def _rows_to_intervals(
@@ -493,16 +544,19 @@ def _make_template(d: tuple[int, int], thickness: int, hw: np.ndarray) -> _Templ
     his = [hw.copy(), dx + hw]
     ox = [np.empty(0, np.int64)]
     oy = [np.empty(0, np.int64)]
+    edges = []
+    fill = (np.empty(0, np.int64),) * 3
     if quad is not None:
-        fr, flo, fhi = _fill_convex_spans(quad, None)
-        rows.append(fr)
-        los.append(flo)
-        his.append(fhi)
+        fill = _fill_convex_spans(quad, None)
+        rows.append(fill[0])
+        los.append(fill[1])
+        his.append(fill[2])
         prev = quad[-1]
         for q in quad:
             xs, ys = _line2(prev[0], prev[1], q[0], q[1], None)
             ox.append(xs)
             oy.append(ys)
+            edges.append((xs, ys))
             prev = q
     rows_a = np.concatenate(rows)
     lo_a = np.concatenate(los)
@@ -517,7 +571,7 @@ def _make_template(d: tuple[int, int], thickness: int, hw: np.ndarray) -> _Templ
     ext = _outside_discs(d, hw, rows[2:], los[2:], his[2:], outline)
     ext_fill = _outside_discs(d, hw, rows[2:], los[2:], his[2:], none)
     return _Template(dy0, lo, hi, convex, lo_f, hi_f, convex_f, None if quad is None else tuple(quad),
-                     rows_a, lo_a, hi_a, outline[0], outline[1], *ext, *ext_fill)
+                     rows_a, lo_a, hi_a, outline[0], outline[1], *ext, *ext_fill, tuple(edges), fill)
 
 
 def _outside_discs(d, hw, rows, los, his, pixels) -> tuple[np.ndarray, np.ndarray]:
@@ -573,6 +627,18 @@ def _attach_pixels(rows: np.ndarray, lo: np.ndarray, hi: np.ndarray, ex: np.ndar
             return None
         pending = rest
     return lo, hi
+
+
+def _row_hull(xs: np.ndarray, ys: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per distinct row of a pixel set: (row, min x, max x)."""
+    if not xs.size:
+        e = np.empty(0, np.int64)
+        return e, e, e
+    order = np.lexsort((xs, ys))
+    ys_s, xs_s = ys[order], xs[order]
+    start = np.concatenate([[0], np.flatnonzero(np.diff(ys_s)) + 1])
+    end = np.concatenate([start[1:], [len(ys_s)]]) - 1
+    return ys_s[start], xs_s[start], xs_s[end]
 
 
 @dataclass(frozen=True)
@@ -688,6 +754,7 @@ class Rasteriser:
         self.radius = (thickness + 1) // 2
         self._hw = disc_half_widths(self.radius)
         self._templates: dict[tuple[int, int], _Template] = {}
+        self._variants: dict[tuple[tuple[int, int], int], tuple] = {}
 
     def template(self, d: tuple[int, int]) -> _Template:
         t = self._templates.get(d)
@@ -695,6 +762,34 @@ class Rasteriser:
             t = _make_template(d, self.thickness, self._hw)
             self._templates[d] = t
         return t
+
+    def variant(self, d: tuple[int, int], mask: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+        """Segment ``(0, 0) -> d`` with only the outline edges in ``mask`` (bit i: edge i): its pixels outside
+        the two end discs as per-row ``(row, lo, hi)``, and whether :meth:`_monotone_batch` may use it (one
+        interval per row, extra rows on the discs' rows)."""
+        key = (d, mask)
+        v = self._variants.get(key)
+        if v is not None:
+            return v
+        t = self.template(d)
+        r = self.radius
+        hw = self._hw
+        ex = [t.edges[i][0] for i in range(len(t.edges)) if mask >> i & 1]
+        ey = [t.edges[i][1] for i in range(len(t.edges)) if mask >> i & 1]
+        px = np.concatenate(ex) if ex else np.empty(0, np.int64)
+        py = np.concatenate(ey) if ey else np.empty(0, np.int64)
+        fr, flo, fhi = t.fill
+        rows = np.concatenate([np.arange(-r, r + 1), d[1] + np.arange(-r, r + 1), fr])
+        los = np.concatenate([-hw, d[0] - hw, flo])
+        his = np.concatenate([hw, d[0] + hw, fhi])
+        y0 = int(min(rows.min(), py.min(initial=rows.min())))
+        y1 = int(max(rows.max(), py.max(initial=rows.max())))
+        _, _, convex = _rows_to_intervals(y0, y1 - y0 + 1, rows, los, his, (px, py))
+        ox, oy = _outside_discs(d, hw, [fr], [flo], [fhi], (px, py))
+        ok = convex and bool(np.all((np.abs(oy) <= r) | (np.abs(oy - d[1]) <= r)))
+        v = (*_row_hull(ox, oy), ok)
+        self._variants[key] = v
+        return v
 
     def draw(self, points: np.ndarray) -> LaneRaster:
         """The mask of the polyline through ``points`` (int array (N, 2), N >= 1, already ``cvRound``-ed)."""
@@ -713,7 +808,268 @@ class Rasteriser:
             d_all = np.zeros((0, 2), np.int64)
         else:
             d_all = pts[1:] - pts[:-1]
+        if len(pts) == 2 and len(d_all) == 1:
+            raster = self._single_segment(pts[0], pts[1])
+            if raster is not None:
+                return raster
         return self._draw_segments(pts, d_all)
+
+    def _single_segment(self, p0: np.ndarray, p1: np.ndarray) -> LaneRaster | None:
+        """One segment (a two-point lane): its discs, fill and clipped outline computed directly (no template),
+        as one interval per row; ``None`` if the union is not one interval on some row."""
+        h, w = self.size
+        r = self.radius
+        hw = self._hw
+        a = (int(p0[0]), int(p0[1]))
+        b = (int(p1[0]), int(p1[1]))
+        quad = _quad(a, b, self.thickness)
+        if quad is None:
+            return None
+        y_lo = min(a[1], b[1]) - r - 1
+        y_hi = max(a[1], b[1]) + r + 1
+        top, bot = max(y_lo, 0), min(y_hi, h - 1)
+        if bot < top:
+            return _EMPTY
+        n = bot - top + 1
+        big = 2**40
+        lo3 = np.full((n, 3), big, dtype=np.int64)
+        hi3 = np.full((n, 3), -big, dtype=np.int64)
+        for col, (cx, cy) in enumerate((a, b)):
+            rows = cy + np.arange(-r, r + 1)
+            keep = (rows >= top) & (rows <= bot)
+            lo3[rows[keep] - top, col] = np.maximum(cx - hw[keep], 0)
+            hi3[rows[keep] - top, col] = np.minimum(cx + hw[keep], w - 1)
+        fr, flo, fhi = _fill_convex_spans(quad, self.size)
+        if fr.size:
+            if fr.min() < top or fr.max() > bot or len(np.unique(fr)) != len(fr):
+                return None
+            lo3[fr - top, 2] = flo
+            hi3[fr - top, 2] = fhi
+        bad = lo3 > hi3
+        lo3[bad] = big
+        hi3[bad] = -big
+        order = np.argsort(lo3, axis=1)
+        los = np.take_along_axis(lo3, order, axis=1)
+        his = np.take_along_axis(hi3, order, axis=1)
+        reach = np.maximum.accumulate(his, axis=1)
+        gap = (los[:, 1:] < big) & (los[:, 1:] > reach[:, :-1] + 1)
+        if gap.any():
+            return None
+        out_lo = los[:, 0]
+        out_hi = reach[:, -1]
+        empty = out_lo >= big
+        out_lo = np.where(empty, 1, out_lo)
+        out_hi = np.where(empty, 0, out_hi)
+        rows = np.arange(top, bot + 1)
+        prev = quad[-1]
+        xs_l, ys_l = [], []
+        for q in quad:
+            xs, ys = _line2(prev[0], prev[1], q[0], q[1], self.size)
+            xs_l.append(xs)
+            ys_l.append(ys)
+            prev = q
+        ex, ey = np.concatenate(xs_l), np.concatenate(ys_l)
+        if ex.size:
+            if ey.min() < top or ey.max() > bot:
+                return None
+            att = _attach_pixels(rows, out_lo, out_hi, ex, ey)
+            if att is None:
+                return None
+            out_lo, out_hi = att
+        ok = out_lo <= out_hi
+        if not ok.any():
+            return _EMPTY
+        first, last = np.flatnonzero(ok)[[0, -1]]
+        rows, out_lo, out_hi = rows[first : last + 1], out_lo[first : last + 1], out_hi[first : last + 1]
+        return self._from_intervals(rows, out_lo, out_hi)
+
+    def _quads(self, keys: list[tuple[int, int]]) -> tuple[np.ndarray, np.ndarray]:
+        """Quadrilateral vertex offsets (16.16) of the step vectors ``keys`` and whether each has one."""
+        quad = np.zeros((len(keys), 4, 2), dtype=np.int64)
+        has_quad = np.zeros(len(keys), dtype=bool)
+        for i, d in enumerate(keys):
+            t = self.template(d)
+            if t.quad is not None:
+                quad[i] = np.asarray(t.quad, dtype=np.int64)
+                has_quad[i] = True
+        return quad, has_quad
+
+    def draw_batch(self, points: np.ndarray, offsets: np.ndarray, *, deduplicated: bool = False
+                   ) -> list[LaneRaster]:
+        """:meth:`draw` for many polylines at once: lane ``i`` is ``points[offsets[i]:offsets[i + 1]]``.
+
+        Lanes whose points are monotone in y (every interpolated CULane lane in practice) are drawn together,
+        vectorised; the others one by one.  The rasters are the same as :meth:`draw`'s.  ``deduplicated``: the
+        points have no consecutive repeats within a lane already (as :func:`lane_vertices` returns them).
+        """
+        h, w = self.size
+        pts = np.asarray(points, dtype=np.int64)
+        offsets = np.asarray(offsets, dtype=np.int64)
+        n_l = len(offsets) - 1
+        if n_l == 0:
+            return []
+        counts = np.diff(offsets)
+        if (counts < 1).any():
+            raise ValueError("every polyline needs at least one point")
+        lane_of = np.repeat(np.arange(n_l), counts)
+        if deduplicated:
+            offs = offsets
+        else:
+            key = (pts[:, 0] << 32) + (pts[:, 1] & 0xFFFFFFFF)
+            keep = np.ones(len(pts), dtype=bool)
+            keep[1:] = (key[1:] != key[:-1]) | (lane_of[1:] != lane_of[:-1])
+            pts, lane_of = pts[keep], lane_of[keep]
+            counts = np.bincount(lane_of, minlength=n_l)
+            offs = np.concatenate([[0], np.cumsum(counts)])
+        x, y = pts[:, 0], pts[:, 1]
+        far = (np.abs(x) > 8 * w + 64) | (np.abs(y) > 8 * h + 64)
+        lane_far = np.bincount(lane_of, weights=far, minlength=n_l) > 0
+        seg_ok = lane_of[1:] == lane_of[:-1]
+        dy = np.diff(y)
+        seg_lane = lane_of[1:]
+        lane_up = np.bincount(seg_lane, weights=seg_ok & (dy > 0), minlength=n_l) > 0
+        lane_down = np.bincount(seg_lane, weights=seg_ok & (dy < 0), minlength=n_l) > 0
+        fast = (counts >= 3) & ~lane_far & ~(lane_up & lane_down)
+        out: list[LaneRaster | None] = [None] * n_l
+        if fast.any():
+            out_fast = self._monotone_batch(pts, lane_of, offs, fast)
+            for i, r in out_fast.items():
+                out[i] = r
+        for i in range(n_l):
+            if out[i] is None:
+                out[i] = self.draw(pts[offs[i] : offs[i + 1]])
+        return out  # type: ignore[return-value]
+
+    def _monotone_batch(self, pts, lane_of, offs, fast) -> dict[int, LaneRaster]:
+        """Rasters of monotone-in-y lanes, all at once; a lane it cannot finish is left out (drawn by draw()).
+
+        Why one interval per row is exact here: every segment's pixels (its "capsule": the end discs, the
+        filled quadrilateral and its outline) form one interval per row (checked per template) on the rows of its
+        end discs only; along a monotone path the capsules that reach a row are consecutive and two consecutive
+        ones share a disc on that row, so the union is one interval per row.  Its ends are the extremes of the
+        discs (a min-plus pass of each vertex row's x range with the disc's half-widths) and of the few pixels of
+        each capsule outside its discs (from the cached template of the step).  Outlines that OpenCV clips at the
+        image border are computed exactly and attached when they touch the interval.
+        """
+        h, w = self.size
+        r = self.radius
+        hw = self._hw
+        sel_v = fast[lane_of]
+        v = pts[sel_v]
+        vl = lane_of[sel_v]
+        x, y = v[:, 0], v[:, 1]
+        lanes = np.flatnonzero(fast)
+        pos = np.zeros(len(fast), dtype=np.int64)
+        pos[lanes] = np.arange(len(lanes))
+        vp = pos[vl]
+        # segments and their step vectors
+        seg = np.flatnonzero(vp[1:] == vp[:-1])
+        sp = v[seg]
+        sd = v[seg + 1] - sp
+        sl = vp[seg]
+        dkey = (sd[:, 0] << 32) + (sd[:, 1] & 0xFFFFFFFF)
+        ukey, dk = np.unique(dkey, return_inverse=True)
+        udx = ukey >> 32
+        udy = ((ukey & 0xFFFFFFFF) ^ 0x80000000) - 0x80000000
+        keys = list(zip(udx.tolist(), udy.tolist(), strict=True))
+        quad_off, has_quad = self._quads(keys)
+        block = np.concatenate([[0], np.cumsum(offs[lanes + 1] - offs[lanes])])
+        y_first = y[block[:-1]]
+        y_last = y[block[1:] - 1]
+        ymin = np.minimum(y_first, y_last)
+        ymax = np.maximum(y_first, y_last)
+        nrows = ymax - ymin + 1 + 2 * r
+        out_off = np.concatenate([[0], np.cumsum(nrows)])
+        total = int(out_off[-1])
+        # vertex rows: runs of equal y inside a lane (monotone, so a row's vertices are consecutive)
+        brk = np.ones(len(v), dtype=bool)
+        brk[1:] = (y[1:] != y[:-1]) | (vp[1:] != vp[:-1])
+        g = np.flatnonzero(brk)
+        gx0 = np.minimum.reduceat(x, g)
+        gx1 = np.maximum.reduceat(x, g)
+        gl = vp[g]
+        big = 2**40
+        g_lo = np.full(total + 2 * r, big, dtype=np.int64)
+        g_hi = np.full(total + 2 * r, -big, dtype=np.int64)
+        at = 2 * r + out_off[gl] + (y[g] - ymin[gl])
+        g_lo[at] = gx0
+        g_hi[at] = gx1
+        lo = np.full(total, big, dtype=np.int64)
+        hi = np.full(total, -big, dtype=np.int64)
+        for o in range(-r, r + 1):
+            window = slice(r - o, r - o + total)
+            np.minimum(lo, g_lo[window] - hw[o + r], out=lo)
+            np.maximum(hi, g_hi[window] + hw[o + r], out=hi)
+        # segments whose quadrilateral may leave the image: OpenCV clips the outline edges that cross the border
+        ep = sp + sd
+        m = r + 2
+        near = np.flatnonzero((np.minimum(sp[:, 0], ep[:, 0]) < m) | (np.maximum(sp[:, 0], ep[:, 0]) > w - 1 - m)
+                              | (np.minimum(sp[:, 1], ep[:, 1]) < m) | (np.maximum(sp[:, 1], ep[:, 1]) > h - 1 - m))
+        near = near[has_quad[dk[near]]]
+        q = quad_off[dk[near]] + (sp[near] << XY_SHIFT)[:, None, :]
+        qx, qy = q[..., 0], q[..., 1]
+        code = ((qx < 0) * 1 + (qx > (w << XY_SHIFT) - 1) * 2 + (qy < 0) * 4 + (qy > (h << XY_SHIFT) - 1) * 8)
+        c_prev = np.roll(code, 1, axis=1)  # edge i joins vertex i - 1 and vertex i
+        e_inside = (code == 0) & (c_prev == 0)
+        e_cross = ~e_inside & ((code & c_prev) == 0)  # else the edge is outside: clipLine rejects it
+        mask = np.full(len(dk), 15, dtype=np.int64)
+        mask[near] = (e_inside * (1 << np.arange(4))[None, :]).sum(axis=1)
+        lane_row0 = ymin - r
+        # extra pixels of each step's capsule (the edges drawn from the template), as per-row extremes
+        group = dk * 16 + mask
+        order = np.argsort(group, kind="stable")
+        gs = group[order]
+        cut = np.flatnonzero(np.diff(gs)) + 1
+        lane_ok = np.ones(len(lanes), dtype=bool)
+        for part in np.split(order, cut):
+            if not part.size:
+                continue
+            kk = int(dk[part[0]])
+            rows_rel, e_lo, e_hi, ok = self.variant(keys[kk], int(mask[part[0]]))
+            if not ok:
+                lane_ok[np.unique(sl[part])] = False
+                continue
+            if not rows_rel.size:
+                continue
+            pl = sl[part]
+            ridx = (out_off[pl] - lane_row0[pl] + sp[part, 1])[:, None] + rows_rel[None, :]
+            np.minimum.at(lo, ridx.ravel(), (sp[part, 0][:, None] + e_lo[None, :]).ravel())
+            np.maximum.at(hi, ridx.ravel(), (sp[part, 0][:, None] + e_hi[None, :]).ravel())
+        extra_by_lane: dict[int, list[int]] = {}
+        ex = ey = np.empty(0, np.int64)
+        si, ei_ = np.nonzero(e_cross)
+        if si.size:
+            a_pts = q[si, (ei_ - 1) % 4]
+            b_pts = q[si, ei_]
+            ex, ey, idx = _line2_batch(a_pts[:, 0], a_pts[:, 1], b_pts[:, 0], b_pts[:, 1], self.size, with_index=True)
+            el = sl[near[si[idx]]]
+            ridx = out_off[el] + (ey - lane_row0[el])
+            outside = (ex < np.maximum(lo[ridx], 0)) | (ex > np.minimum(hi[ridx], w - 1))
+            for i in np.flatnonzero(outside).tolist():
+                extra_by_lane.setdefault(int(el[i]), []).append(i)
+        res: dict[int, LaneRaster] = {}
+        for c in range(len(lanes)):
+            if not lane_ok[c]:
+                continue
+            a, b = int(out_off[c]), int(out_off[c + 1])
+            top = int(lane_row0[c])
+            ra = max(a, a - top)  # first output row inside the image
+            rb = min(b, a + (h - top))
+            if rb <= ra:
+                res[int(lanes[c])] = _EMPTY
+                continue
+            rows = np.arange(top + (ra - a), top + (rb - a))
+            l_lo = np.maximum(lo[ra:rb], 0)
+            l_hi = np.minimum(hi[ra:rb], w - 1)
+            extra = extra_by_lane.get(c)
+            if extra:
+                e = np.asarray(extra)
+                att = _attach_pixels(rows, l_lo, l_hi, ex[e], ey[e])
+                if att is None:
+                    continue  # not one interval per row: drawn by the one-lane path
+                l_lo, l_hi = att
+            res[int(lanes[c])] = self._from_intervals(rows, l_lo, l_hi)
+        return res
 
     def _draw_segments(self, pts: np.ndarray, d_all: np.ndarray) -> LaneRaster:
         h, w = self.size

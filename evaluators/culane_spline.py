@@ -206,3 +206,133 @@ def _reference_interpolate(points: np.ndarray, times: int = _TIMES) -> np.ndarra
             res.append((x1, y1))
     res.append((float(p[-1, 0]), float(p[-1, 1])))
     return np.array(res, dtype=np.float64).astype(np.float32)
+
+
+def _moments_padded(h: np.ndarray, dxf: np.ndarray, dyf: np.ndarray, nseg: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """The C++ TDMA for many lanes at once, padded to a common length.
+
+    ``h``, ``dxf``, ``dyf``: (L, S) with each lane's ``nseg[l]`` real segments first (all ``h > 0``, finite).  The
+    rows past a lane's ``nseg - 1`` unknowns are identity rows (a = c = d = 0, b = 1): the forward sweep of the
+    real rows is unchanged, the padded moments are 0, and the last real row gets ``d - c * 0 = d``, which is the
+    C++'s ``Mx[n-2] = Dx[n-3]`` (c is finite for h > 0).  Element-wise IEEE arithmetic: each lane's moments are
+    the C++'s.
+    """
+    n_lanes, smax = h.shape
+    m = smax - 1
+    real = np.arange(m)[None, :] < (nseg - 1)[:, None]
+    h0, h1 = h[:, :m], h[:, 1 : m + 1]
+    a = np.where(real, h0, 0.0)
+    b = np.where(real, 2 * (h0 + h1), 1.0)
+    c = np.where(real, h1, 0.0)
+    ddx = np.where(real, 6 * (dxf[:, 1 : m + 1] / h1 - dxf[:, :m] / h0), 0.0)
+    ddy = np.where(real, 6 * (dyf[:, 1 : m + 1] / h1 - dyf[:, :m] / h0), 0.0)
+    c[:, 0] = c[:, 0] / b[:, 0]
+    ddx[:, 0] = ddx[:, 0] / b[:, 0]
+    ddy[:, 0] = ddy[:, 0] / b[:, 0]
+    for i in range(1, m):
+        tmp = b[:, i] - a[:, i] * c[:, i - 1]
+        c[:, i] = c[:, i] / tmp
+        ddx[:, i] = (ddx[:, i] - a[:, i] * ddx[:, i - 1]) / tmp
+        ddy[:, i] = (ddy[:, i] - a[:, i] * ddy[:, i - 1]) / tmp
+    mx = np.zeros((n_lanes, smax + 1))
+    my = np.zeros((n_lanes, smax + 1))
+    mx[:, m] = ddx[:, m - 1]
+    my[:, m] = ddy[:, m - 1]
+    for i in range(m - 2, -1, -1):
+        mx[:, i + 1] = ddx[:, i] - c[:, i] * mx[:, i + 2]
+        my[:, i + 1] = ddy[:, i] - c[:, i] * my[:, i + 2]
+    mx[:, 0] = 0.0
+    my[:, 0] = 0.0
+    last = nseg  # index n - 1 of each lane
+    mx[np.arange(n_lanes), last] = 0.0
+    my[np.arange(n_lanes), last] = 0.0
+    return mx, my
+
+
+def interpolate_lanes(lanes: list[np.ndarray], times: int = _TIMES) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`interpolate_lane` for many lanes at once (each with at least 2 points), bit for bit the same.
+
+    Returns
+    -------
+    ``(points, offsets)``: float32 array (M, 2) of all lanes' samples one after the other, and int64 offsets
+    (len(lanes) + 1) so that lane ``i`` is ``points[offsets[i]:offsets[i + 1]]``.
+    """
+    sizes = np.array([len(p) for p in lanes], dtype=np.int64)
+    if (sizes < 2).any():
+        raise ValueError("every lane needs at least 2 points")
+    out_sizes = np.where(sizes == 2, 2, (sizes - 1) * times + 1)
+    offsets = np.concatenate([[0], np.cumsum(out_sizes)]).astype(np.int64)
+    out = np.empty((int(offsets[-1]), 2), dtype=np.float32)
+    spline_idx = []
+    for i, n in enumerate(sizes.tolist()):
+        if n == 2:
+            out[offsets[i] : offsets[i] + 2] = np.asarray(lanes[i], dtype=np.float32)
+        else:
+            spline_idx.append(i)
+    if not spline_idx:
+        return out, offsets
+    nmax = int(sizes[spline_idx].max())
+    p = np.empty((len(spline_idx), nmax, 2), dtype=np.float32)
+    for r, i in enumerate(spline_idx):
+        lane = np.asarray(lanes[i], dtype=np.float32)
+        p[r, : len(lane)] = lane
+        p[r, len(lane) :] = lane[-1]
+    n_pts = sizes[spline_idx]
+    nseg = n_pts - 1
+    with np.errstate(all="ignore"):
+        dxf = (p[:, 1:, 0] - p[:, :-1, 0]).astype(np.float64)
+        dyf = (p[:, 1:, 1] - p[:, :-1, 1]).astype(np.float64)
+        h = np.sqrt(dxf * dxf + dyf * dyf)
+        real_seg = np.arange(nmax - 1)[None, :] < nseg[:, None]
+        good = np.all(~real_seg | ((h > 0) & np.isfinite(h)), axis=1)
+        for r in np.flatnonzero(~good).tolist():
+            # a zero or non-finite chord: the exact NaN/inf arithmetic of the scalar path
+            i = spline_idx[r]
+            out[offsets[i] : offsets[i + 1]] = interpolate_lane(lanes[i], times)
+        if not good.any():
+            return out, offsets
+        rows = np.flatnonzero(good)
+        p, dxf, dyf, h, nseg, real_seg = p[rows], dxf[rows], dyf[rows], h[rows], nseg[rows], real_seg[rows]
+        h = np.where(real_seg, h, 1.0)
+        mx, my = _moments_padded(h, dxf, dyf, nseg)
+        ax = p[:, :-1, 0].astype(np.float64)
+        ay = p[:, :-1, 1].astype(np.float64)
+        bx = dxf / h - (2 * h * mx[:, :-1] + h * mx[:, 1:]) / 6
+        by = dyf / h - (2 * h * my[:, :-1] + h * my[:, 1:]) / 6
+        cx = mx[:, :-1] / 2
+        cy = my[:, :-1] / 2
+        ddx = (mx[:, 1:] - mx[:, :-1]) / (6 * h)
+        ddy = (my[:, 1:] - my[:, :-1]) / (6 * h)
+        coef = np.stack([ax, bx, cx, ddx, ay, by, cy, ddy, h], axis=-1)[real_seg]  # (S, 9) real segments
+        last_pts = p[np.arange(len(rows)), nseg]
+        k = np.arange(times, dtype=np.float64)
+        t = coef[:, 8:9] / times * k[None, :]  # (S, times): delta * k
+        p2 = t * t
+        p3 = p2 * t
+        hh = coef[:, 8:9]
+        samples = np.empty((len(coef), times, 2), dtype=np.float32)
+        for axis in (0, 1):
+            a, b, c, d = (coef[:, 4 * axis + j : 4 * axis + j + 1] for j in range(4))
+            v = _eval_axis(a, b, c, d, t, p2, p3)
+            f = v.astype(np.float32)
+            # per-segment bound (t < h) on what glibc's pow could change: see interpolate_lane
+            bound = (np.abs(a) + np.abs(b) * hh + np.abs(c) * hh * hh + np.abs(d) * hh * hh * hh) * 2.0**-44
+            unsure = (v - bound).astype(np.float32) != (v + bound).astype(np.float32)
+            if unsure.any():
+                ui, uj = np.nonzero(unsure)
+                tu = t[ui, uj]
+                f[ui, uj] = _eval_axis(a[ui, 0], b[ui, 0], c[ui, 0], d[ui, 0], tu, np.float_power(tu, 2.0),
+                                       np.float_power(tu, 3.0)).astype(np.float32)
+            samples[:, :, axis] = f
+        # lane-major: each lane's segments' samples, then its last point
+        seg_count = nseg * times
+        ends = np.cumsum(seg_count)
+        good_out = np.insert(samples.reshape(-1, 2), ends, last_pts, axis=0)
+        lane_of = np.asarray(spline_idx)[rows]
+        if len(lane_of) == len(lanes):
+            return good_out, offsets  # every lane was a regular spline lane: already in place
+        go = np.concatenate([[0], np.cumsum(seg_count + 1)])
+        for j, i in enumerate(lane_of.tolist()):
+            out[offsets[i] : offsets[i + 1]] = good_out[go[j] : go[j + 1]]
+    return out, offsets
