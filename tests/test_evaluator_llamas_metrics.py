@@ -13,12 +13,12 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
+from lanebench.commands import evaluate as evaluate_command
 from lanebench.converters import llamas as conv
 from lanebench.converters.llamas_lanes import OfficialToolError
 from lanebench.evaluators import llamas_regression as reg
 from lanebench.evaluators import llamas_segmentation as seg
-
-from lanebench.commands import evaluate as evaluate_command
 
 TOL = 1e-12
 FIXTURES = Path(__file__).resolve().parents[2] / "shared" / "fixtures"
