@@ -651,10 +651,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--gt", required=True, help="annotation directory (the C++ -a): ANNO + list entry is "
                         "the annotation file; keep its trailing '/' if the entries lack a leading one")
     parser.add_argument("--pred", required=True, help="detection directory (the C++ -d), laid out like --gt")
-    parser.add_argument("--list", dest="list_file", help="image list (the C++ -l; default: GT/list/test.txt "
-                        "unless --split-dir is given)")
-    parser.add_argument("--split-dir", help="folder with the nine category lists test0_normal.txt ... "
-                        "test8_night.txt (as Run.sh); gives one row per category and their total")
+    which = parser.add_mutually_exclusive_group()
+    which.add_argument("--list", dest="list_file", help="image list (the C++ -l; default: GT/list/test.txt)")
+    which.add_argument("--split-dir", help="folder with the nine category lists test0_normal.txt ... "
+                       "test8_night.txt (as Run.sh): one row per category and their total (calTotal.m)")
     parser.add_argument("--iou", default="0.5", help="IoU threshold(s): 0.5, 0.5,0.75 or 0.5:0.95:0.05 "
                         "(TP when IoU > threshold; default 0.5)")
     parser.add_argument("--width", type=int, default=DEFAULT_WIDTH, help="lane width in pixels (the C++ -w, "

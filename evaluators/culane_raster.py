@@ -480,33 +480,18 @@ def draw_polyline_reference(points: np.ndarray, size: tuple[int, int], thickness
 
 @dataclass(frozen=True)
 class _Template:
-    """Pixels of one segment ``(0, 0) -> d`` relative to its start, as row intervals.
+    """Pixels of one segment ``(0, 0) -> d`` relative to its start (translation-invariant, unclipped).
 
-    ``dy0`` is the first row offset; ``lo``/``hi`` give one interval per row (``lo > hi`` for an empty row).
-    ``convex`` is False when some row of the full template is not one interval (then the general path is used).
+    ``span_*``: the two end discs and the filled quadrilateral as row spans; ``out_*``: the quadrilateral's outline
+    pixels; ``edges``: the same per edge (edge i joins ``quad[i - 1]`` to ``quad[i]``); ``fill``: the fill spans.
     """
 
-    dy0: int
-    lo: np.ndarray
-    hi: np.ndarray
-    convex: bool
-    # the same without the quadrilateral outline (used for segments whose outline is clipped)
-    lo_fill: np.ndarray
-    hi_fill: np.ndarray
-    convex_fill: bool
     quad: tuple[tuple[int, int], ...] | None
-    # raw primitives for the general path: spans of discs + fill, and the unclipped outline pixels
     span_rows: np.ndarray
     span_lo: np.ndarray
     span_hi: np.ndarray
     out_x: np.ndarray
     out_y: np.ndarray
-    # pixels of fill + outline (ext) and of the fill alone (ext_fill) that the two end discs do not cover
-    ext_x: np.ndarray
-    ext_y: np.ndarray
-    ext_fill_x: np.ndarray
-    ext_fill_y: np.ndarray
-    # the four outline edges (edge i joins quad[i - 1] to quad[i]) and the fill spans, for partial variants
     edges: tuple[tuple[np.ndarray, np.ndarray], ...]
     fill: tuple[np.ndarray, np.ndarray, np.ndarray]
 
@@ -558,31 +543,29 @@ def _make_template(d: tuple[int, int], thickness: int, hw: np.ndarray) -> _Templ
             oy.append(ys)
             edges.append((xs, ys))
             prev = q
-    rows_a = np.concatenate(rows)
-    lo_a = np.concatenate(los)
-    hi_a = np.concatenate(his)
     outline = (np.concatenate(ox), np.concatenate(oy))
-    dy0 = int(min(rows_a.min(), outline[1].min(initial=rows_a.min())))
-    dy1 = int(max(rows_a.max(), outline[1].max(initial=rows_a.max())))
-    n = dy1 - dy0 + 1
-    lo, hi, convex = _rows_to_intervals(dy0, n, rows_a, lo_a, hi_a, outline)
-    none = (np.empty(0, np.int64), np.empty(0, np.int64))
-    lo_f, hi_f, convex_f = _rows_to_intervals(dy0, n, rows_a, lo_a, hi_a, none)
-    ext = _outside_discs(d, hw, rows[2:], los[2:], his[2:], outline)
-    ext_fill = _outside_discs(d, hw, rows[2:], los[2:], his[2:], none)
-    return _Template(dy0, lo, hi, convex, lo_f, hi_f, convex_f, None if quad is None else tuple(quad),
-                     rows_a, lo_a, hi_a, outline[0], outline[1], *ext, *ext_fill, tuple(edges), fill)
+    return _Template(None if quad is None else tuple(quad), np.concatenate(rows), np.concatenate(los),
+                     np.concatenate(his), outline[0], outline[1], tuple(edges), fill)
+
+
+def _span_pixels(rows: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every pixel ``(x, y)`` of row spans ``[lo, hi]``."""
+    n = np.maximum(hi - lo + 1, 0)
+    total = int(n.sum())
+    seg = np.repeat(np.arange(len(n)), n)
+    start = np.cumsum(n) - n
+    xs = lo[seg] + (np.arange(total) - start[seg])
+    return xs.astype(np.int64), rows[seg].astype(np.int64)
 
 
 def _outside_discs(d, hw, rows, los, his, pixels) -> tuple[np.ndarray, np.ndarray]:
-    """Pixels of the given spans and pixels that are not in the discs at (0, 0) and at ``d``."""
+    """Pixels of the given spans and pixels that are not in the discs at (0, 0) and at ``d`` (unique)."""
     radius = (len(hw) - 1) // 2
     xs_l, ys_l = [pixels[0]], [pixels[1]]
     for r, a, b in zip(rows, los, his, strict=True):
-        n = np.maximum(b - a + 1, 0)
-        ys_l.append(np.repeat(r, n))
-        xs_l.append(np.concatenate([np.arange(u, v + 1) for u, v in zip(a.tolist(), b.tolist(), strict=True)])
-                    if len(a) else np.empty(0, np.int64))
+        px, py = _span_pixels(np.asarray(r), np.asarray(a), np.asarray(b))
+        xs_l.append(px)
+        ys_l.append(py)
     xs = np.concatenate(xs_l).astype(np.int64)
     ys = np.concatenate(ys_l).astype(np.int64)
     inside = np.zeros(xs.shape, dtype=bool)
@@ -1077,6 +1060,12 @@ class Rasteriser:
         if n_seg == 0:
             # one point: the circle only
             return self._single_disc(int(pts[0, 0]), int(pts[0, 1]))
+        dys = d_all[:, 1]
+        if (dys >= 0).all() or (dys <= 0).all():
+            got = self._monotone_batch(pts, np.zeros(len(pts), dtype=np.int64), np.array([0, len(pts)]),
+                                       np.array([True]))
+            if 0 in got:
+                return got[0]
         keys = [tuple(x) for x in d_all.tolist()]
         uniq = {}
         for k in keys:
@@ -1108,18 +1097,6 @@ class Rasteriser:
                 prev = np.roll(q, 1, axis=1)
                 ex, ey = _line2_batch(prev[..., 0].ravel(), prev[..., 1].ravel(), q[..., 0].ravel(),
                                       q[..., 1].ravel(), self.size)
-        ys = pts[:, 1]
-        dys = np.diff(ys)
-        monotone = bool((dys >= 0).all() or (dys <= 0).all())
-        if monotone and (np.abs(d_all) <= 1).all():
-            raster = self._union_king(pts, d_all, keys, uniq, clipped_outline, ex, ey)
-            if raster is not None:
-                return raster
-        convex = all(t.convex and t.convex_fill for t in uniq.values())
-        if monotone and convex:
-            raster = self._union_monotone(starts, keys, uniq, clipped_outline, ex, ey)
-            if raster is not None:
-                return raster
         return self._union_general(starts, keys, uniq, clipped_outline, ex, ey)
 
     def _single_disc(self, cx: int, cy: int) -> LaneRaster:
@@ -1163,135 +1140,6 @@ class Rasteriser:
             hi = np.where(any_row, last + x0, 0).astype(np.int64)
             return LaneRaster(y0, lo, hi, 0, None, area)
         return LaneRaster(y0, None, None, x0, crop, area)
-
-    def _gather(self, starts, keys, uniq, clipped_outline):
-        """Per segment: absolute first row, lo/hi arrays padded to a common height."""
-        n_seg = len(keys)
-        heights = {k: len(t.lo) for k, t in uniq.items()}
-        hmax = max(heights.values())
-        lo = np.full((n_seg, hmax), 2**40, dtype=np.int64)
-        hi = np.full((n_seg, hmax), -(2**40), dtype=np.int64)
-        dy0 = np.empty(n_seg, dtype=np.int64)
-        key_index = {k: i for i, k in enumerate(uniq)}
-        tl = np.full((len(uniq) * 2, hmax), 2**40, dtype=np.int64)
-        th = np.full((len(uniq) * 2, hmax), -(2**40), dtype=np.int64)
-        td = np.empty(len(uniq), dtype=np.int64)
-        for k, i in key_index.items():
-            t = uniq[k]
-            m = len(t.lo)
-            ok = t.lo <= t.hi
-            tl[2 * i, :m] = np.where(ok, t.lo, 2**40)
-            th[2 * i, :m] = np.where(ok, t.hi, -(2**40))
-            okf = t.lo_fill <= t.hi_fill
-            tl[2 * i + 1, :m] = np.where(okf, t.lo_fill, 2**40)
-            th[2 * i + 1, :m] = np.where(okf, t.hi_fill, -(2**40))
-            td[i] = t.dy0
-        sel = np.array([key_index[k] for k in keys], dtype=np.int64)
-        row_sel = 2 * sel + clipped_outline.astype(np.int64)
-        lo = tl[row_sel] + starts[:, 0:1]
-        hi = th[row_sel] + starts[:, 0:1]
-        dy0 = td[sel] + starts[:, 1]
-        return lo, hi, dy0, hmax
-
-    def _union_king(self, pts, d_all, keys, uniq, clipped_outline, ex, ey) -> LaneRaster | None:
-        """Monotone-in-y path of 8-neighbour steps: discs per row of vertices, then the few extra pixels.
-
-        On such a path the vertices of one row form a run of consecutive x and every row between the first and
-        the last one has vertices, so the union of the discs is one interval per image row (neighbouring rows'
-        runs touch); the extra pixels of each capsule touch that interval (the capsule is one interval per row
-        and contains both discs).  Outline pixels of clipped segments are attached when they touch, otherwise
-        the caller falls back to another path.
-        """
-        h, w = self.size
-        r = self.radius
-        hw = self._hw
-        for t in uniq.values():
-            if not (t.convex and t.convex_fill):
-                return None
-        xs, ys = pts[:, 0], pts[:, 1]
-        if ys[-1] < ys[0]:
-            xs, ys = xs[::-1], ys[::-1]
-        bounds = np.concatenate([[0], np.flatnonzero(np.diff(ys)) + 1])
-        xmin = np.minimum.reduceat(xs, bounds)
-        xmax = np.maximum.reduceat(xs, bounds)
-        y0 = int(ys[0])
-        nr = len(bounds)
-        span = 2 * r + 1
-        big = 2**40
-        ii = np.arange(nr)[:, None] + np.arange(span)[None, :]
-        flat = (ii * span + np.arange(span)[None, :]).ravel()
-        b_lo = np.full((nr + 2 * r) * span, big, dtype=np.int64)
-        b_hi = np.full((nr + 2 * r) * span, -big, dtype=np.int64)
-        b_lo[flat] = (xmin[:, None] - hw[None, :]).ravel()
-        b_hi[flat] = (xmax[:, None] + hw[None, :]).ravel()
-        out_lo = b_lo.reshape(-1, span).min(axis=1)
-        out_hi = b_hi.reshape(-1, span).max(axis=1)
-        top = y0 - r
-        diag = np.flatnonzero((d_all[:, 0] != 0) & (d_all[:, 1] != 0))
-        if diag.size:
-            px_l, py_l = [], []
-            groups: dict[tuple[int, int], list[int]] = {}
-            for k in diag.tolist():
-                groups.setdefault((keys[k], bool(clipped_outline[k])), []).append(k)
-            for (key, clipped), idx in groups.items():
-                t = uniq[key]
-                gx, gy = (t.ext_fill_x, t.ext_fill_y) if clipped else (t.ext_x, t.ext_y)
-                if gx.size:
-                    sel = np.asarray(idx, dtype=np.int64)
-                    px_l.append((pts[sel, 0][:, None] + gx[None, :]).ravel())
-                    py_l.append((pts[sel, 1][:, None] + gy[None, :]).ravel())
-            if px_l:
-                px = np.concatenate(px_l)
-                pr = np.concatenate(py_l) - top
-                if (pr < 0).any() or (pr >= len(out_lo)).any():
-                    return None
-                np.minimum.at(out_lo, pr, px)
-                np.maximum.at(out_hi, pr, px)
-        rows = np.arange(top, top + len(out_lo))
-        keep = (rows >= 0) & (rows < h)
-        rows, out_lo, out_hi = rows[keep], np.maximum(out_lo[keep], 0), np.minimum(out_hi[keep], w - 1)
-        if ex.size:
-            res = _attach_pixels(rows, out_lo, out_hi, ex, ey)
-            if res is None:
-                return None
-            out_lo, out_hi = res
-        return self._from_intervals(rows, out_lo, out_hi)
-
-    def _union_monotone(self, starts, keys, uniq, clipped_outline, ex, ey) -> LaneRaster | None:
-        h, w = self.size
-        lo, hi, row0, hmax = self._gather(starts, keys, uniq, clipped_outline)
-        # reduce segments that start on the same row first, so that every (row, offset) cell is written once
-        order = np.argsort(row0, kind="stable")
-        row_s = row0[order]
-        bounds = np.concatenate([[0], np.flatnonzero(np.diff(row_s)) + 1])
-        lo_r = np.minimum.reduceat(lo[order], bounds, axis=0)
-        hi_r = np.maximum.reduceat(hi[order], bounds, axis=0)
-        base = row_s[bounds]
-        ymin = int(base.min())
-        ymax = int(base.max()) + hmax - 1
-        nrows = ymax - ymin + 1
-        if nrows > 4 * (h + 2 * hmax) + len(base) * hmax:
-            return None
-        big_lo = np.full((nrows, hmax), 2**40, dtype=np.int64)
-        big_hi = np.full((nrows, hmax), -(2**40), dtype=np.int64)
-        off = (base - ymin)[:, None] + np.arange(hmax)[None, :]
-        cols = np.broadcast_to(np.arange(hmax)[None, :], off.shape)
-        big_lo[off, cols] = lo_r
-        big_hi[off, cols] = hi_r
-        out_lo = big_lo.min(axis=1)
-        out_hi = big_hi.max(axis=1)
-        rows = np.arange(ymin, ymax + 1)
-        # clip to the image
-        keep = (rows >= 0) & (rows < h)
-        rows, out_lo, out_hi = rows[keep], out_lo[keep], out_hi[keep]
-        out_lo = np.maximum(out_lo, 0)
-        out_hi = np.minimum(out_hi, w - 1)
-        if ex.size:
-            res = _attach_pixels(rows, out_lo, out_hi, ex, ey)
-            if res is None:
-                return None
-            out_lo, out_hi = res
-        return self._from_intervals(rows, out_lo, out_hi)
 
     def _union_general(self, starts, keys, uniq, clipped_outline, ex, ey) -> LaneRaster:
         """Any path: paint every primitive's spans into a cropped bitmap (difference array per row)."""
