@@ -14,7 +14,10 @@ Input: ``N`` (default 2,000) label files in a temporary folder, in the dataset l
   = the ground-truth lanes every 5th row, shifted by noise, 10 % of the lanes left out.
 
 Target (lane F1): at least 10 times faster than the official script, i.e. at most 1/10 of its time (scaled to the
-number of labels).  CPU seconds are this process's; the worker processes of the 2-worker rows are not counted.
+number of labels).  Because the official times were taken at another moment, the section also runs the original's
+steps written out literally (:func:`literal_f1`: same counts, asserted) and lanebench on the same 200 labels,
+interleaved, and prints that same-moment speed-up.  CPU seconds are this process's; the worker processes of the
+2-worker rows are not counted (on a machine whose cores are busy, workers cannot help).
 """
 
 from __future__ import annotations
@@ -102,6 +105,104 @@ def synthetic(root: Path, n: int, *, seed: int = 0) -> list:
     return frames
 
 
+# ------------------------------------------------------------------------------------- the original, literally
+def literal_f1(label_dir: Path, pred_dir: Path) -> tuple[int, int, int]:
+    """The official lane F1 written out step by step as the original does it (Python row lists, one ``cv2.line``
+    per segment on full-size images, full-image boolean masks): a same-machine, same-moment yardstick."""
+    import cv2
+    from scipy.interpolate import splev, splprep
+    from scipy.optimize import linear_sum_assignment
+
+    def lane_values(markers: list[dict]) -> list[float]:
+        usable = [m for m in markers if m["ps"][1] != m["pe"][1] and m["ps"][0] != m["pe"][0]]
+        best = min(usable, key=lambda m: m["wz"])
+        if best["wz"] >= 0:
+            (sx, sy), (ex, ey) = best["ps"], best["pe"]
+            zero_x = sx + (716 - sy) * (ex - sx) / (ey - sy)
+            if zero_x < 0:
+                pt = (0, sy - sx * (ey - sy) / (ex - sx))
+            elif zero_x > 1276:
+                pt = (1276, sy + (1276 - sx) * (ey - sy) / (ex - sx))
+            else:
+                pt = (zero_x, 716)
+            markers = [{"ps": (int(round(pt[0])), int(round(pt[1]))), "pe": best["ps"]}, *markers]
+        rows: list = [[] for _ in range(717)]
+        for m in markers:
+            (sx, sy), (ex, ey) = m["ps"], m["pe"]
+            rows[sy].append(sx)
+            h = sy - ey
+            if h > 2:
+                for i in range(h + 1):
+                    rows[int(round(sy - i))].append(int(round(sx + (ex - sx) / h * i)))
+        vals = [sum(v) / float(len(v)) if v else -1 for v in rows]
+        cur = 0
+        while vals[cur] == -1:
+            cur += 1
+        nxt = 0
+        while cur < 717:
+            if vals[cur] != -1:
+                cur += 1
+                continue
+            while nxt <= cur or vals[nxt] == -1:
+                nxt += 1
+                if nxt >= 717:
+                    return vals
+            vals[cur] = vals[cur - 1] + (vals[nxt] - vals[cur - 1]) / (nxt - cur + 1)
+            cur += 1
+        return vals
+
+    def draw(lane: np.ndarray) -> np.ndarray:
+        img = np.zeros((717, 1276), dtype=np.uint8)
+        pts = lane.astype(np.int32)
+        for p1, p2 in zip(pts[:-1], pts[1:], strict=True):
+            cv2.line(img, (int(p1[0]), int(p1[1])), (int(p2[0]), int(p2[1])), color=(1,), thickness=30)
+        return img > 0
+
+    tp = fp = fn = 0
+    for path in sorted(label_dir.rglob("*.json")):
+        label = json.loads(path.read_text())
+        lanes = []
+        for lane in label["lanes"]:
+            ys = [int(m["pixel_start"]["y"]) for m in lane["markers"]]
+            if max(ys) - min(ys) >= 20 and len(ys) >= 2:
+                lanes.append(lane)
+        mapping, counters = {}, {"l": 0, "r": 0}
+        for key in sorted(lane["lane_id"] for lane in lanes):
+            mapping[key] = f"{key[0]}{counters[key[0]]}"
+            counters[key[0]] += 1
+        sampled = {}
+        for lane in lanes:
+            ms = [{"ps": (int(m["pixel_start"]["x"]), int(m["pixel_start"]["y"])),
+                   "pe": (int(m["pixel_end"]["x"]), int(m["pixel_end"]["y"])), "wz": float(m["world_start"]["z"])}
+                  for m in lane["markers"]]
+            sampled[mapping[lane["lane_id"]]] = lane_values(ms)
+        gt = []
+        for name in ("l1", "l0", "r0", "r1"):
+            xs = np.array(sampled.get(name, [-1] * 717))
+            if (xs >= 0).sum() > 1:
+                valid = xs[300:] >= 0
+                gt.append(np.stack([xs[300:][valid], np.arange(300, 717)[valid]], axis=1))
+        text = (pred_dir / path.parent.name / (path.stem + ".lines.txt")).read_text().splitlines()
+        preds = [np.array(list(map(float, line.split()))).reshape(-1, 2) for line in text]
+        preds = [p for p in preds if len(p) >= 2]
+        if not preds or not gt:
+            fp, fn = fp + len(preds), fn + len(gt)
+            continue
+        curves = []
+        for p in preds:
+            keep = np.ones(len(p), dtype=bool)
+            keep[1:] = (p[1:] != p[:-1]).any(axis=1)
+            p = p[keep]
+            tck, _ = splprep([p[:, 0].tolist(), p[:, 1].tolist()], s=0, t=50, k=min(3, len(p) - 1))
+            curves.append(np.array(splev(np.linspace(0.0, 1.0, 50), tck)).T)
+        pm, gm = [draw(c) for c in curves], [draw(g) for g in gt]
+        ious = np.array([[(a & b).sum() / (a | b).sum() for b in gm] for a in pm])
+        r, c = linear_sum_assignment(1 - ious)
+        t = int((ious[r, c] > 0.5).sum())
+        tp, fp, fn = tp + t, fp + len(preds) - t, fn + len(gt) - t
+    return tp, fp, fn
+
+
 # ---------------------------------------------------------------------------------------------------- evaluators
 def bench_evaluators(repeat: int, n: int = 2000) -> list[Row]:
     """Lane F1 (file runner, frames, 2 workers, 10 thresholds), regression and segmentation times."""
@@ -146,6 +247,21 @@ def bench_evaluators(repeat: int, n: int = 2000) -> list[Row]:
                                  labels, sub), repeat), None))
                 print(f"official lane_regression/evaluate.py: {OFFICIAL_REGRESSION} s for 2,000 labels here "
                       "(timing.tsv; no speed target)")
+        small = tmp_path / "small"
+        if fixture_like(small, 200, "mixed"):
+            lab, prd = small / "labels" / "valid", small / "pred"
+            lit = literal_f1(lab, prd)
+            c = llamas_f1.evaluate_files(lab, prd).counts()
+            assert lit == (c.tp, c.fp, c.fn), (lit, c)
+            # interleaved, so that both see the same load on a shared machine
+            times_lit, times_lb = [], []
+            for _ in range(max(repeat, 2)):
+                times_lit.append(_best(lambda: literal_f1(lab, prd), 1))
+                times_lb.append(_best(lambda: llamas_f1.evaluate_files(lab, prd), 1))
+            a, b = min(times_lit), min(times_lb)
+            rows.append(("F1: the original's steps written out (same 200 labels)", 200, a, None))
+            rows.append(("F1: lanebench evaluate_files (same 200 labels)", 200, b, a[1] / 10))
+            print(f"same-moment speed-up on 200 mixed labels: {a[1] / b[1]:.1f}x CPU, {a[0] / b[0]:.1f}x wall")
         root = tmp_path / "synthetic"
         m = min(n, 500)
         frames = synthetic(root, m)
