@@ -573,9 +573,9 @@ def read_dataset(
         is ``test`` and ``root/labels/test`` does not exist, the frames have no lanes and
         ``attrs["labelled"] = False``.  Any other missing label is an error at the list line.
     split:
-        ``train``, ``valid`` or ``test``: every label below ``root/labels/<split>``.  With neither option, every
-        split under ``root/labels`` (train, valid, test, then any other folder), or every ``*.json`` below
-        ``root`` when it has no ``labels`` folder.
+        ``train``, ``valid`` (or ``val``) or ``test``: every label below ``root/labels/<split>``.  With neither
+        option, every split under ``root/labels`` (train, valid, test, then any other folder), or every ``*.json``
+        below ``root`` when it has no ``labels`` folder.
     on_error, log:
         ``"raise"`` (default) raises :class:`LaneFormatError`; ``"skip"`` records it in ``log`` and goes on.
     """
@@ -587,6 +587,8 @@ def read_dataset(
         yield from _read_list(root, list_file, on_error=on_error, log=log)
         return
     if split is not None:
+        if split == "val" and not (root / "labels" / "val").is_dir():
+            split = "valid"  # LLAMAS names its validation split "valid"
         folders = [(root / "labels" / split, split)]
     elif (root / "labels").is_dir():
         names = sorted(p.name for p in (root / "labels").iterdir() if p.is_dir())
