@@ -42,7 +42,7 @@ import numpy as np
 from lanebench.errors import LaneFormatError
 from lanebench.evaluators.culane_io import annotation_name, read_lane_file, read_list
 from lanebench.evaluators.culane_km import km_match
-from lanebench.evaluators.culane_raster import Rasteriser, lane_vertices, raster_iou
+from lanebench.evaluators.culane_raster import Rasteriser, iou_matrix, lane_vertices
 from lanebench.evaluators.culane_spline import interpolate_lanes
 
 __all__ = [
@@ -282,16 +282,30 @@ class Result:
         order, then any other category by name)."""
         frames = tuple(frames)
         thresholds = tuple(thresholds)
-        groups: dict[str, list[Counts]] = {TOTAL: [Counts()] * len(thresholds)}
         cats = {f.category for f in frames if f.category is not None}
         order = [c for c in CATEGORIES if c in cats] + sorted(cats - set(CATEGORIES))
-        for c in order:
-            groups[c] = [Counts()] * len(thresholds)
-        for f in frames:
-            per_t = [f.counts(t) for t in thresholds]
-            groups[TOTAL] = [a + b for a, b in zip(groups[TOTAL], per_t, strict=True)]
-            if f.category is not None:
-                groups[f.category] = [a + b for a, b in zip(groups[f.category], per_t, strict=True)]
+        # matched IoUs of every frame, then TP per frame and threshold in one go (NaN is never above)
+        vals, owner = [], []
+        for k, f in enumerate(frames):
+            for i, j in enumerate(f.match):
+                if j >= 0:
+                    vals.append(f.iou[i][j])
+                    owner.append(k)
+        n = len(frames)
+        v = np.asarray(vals, dtype=np.float64)
+        o = np.asarray(owner, dtype=np.int64)
+        tp = np.stack([np.bincount(o, weights=v > t, minlength=n) for t in thresholds]) if n else \
+            np.zeros((len(thresholds), 0))
+        n_gt = np.array([f.num_gt for f in frames], dtype=np.int64)
+        n_pred = np.array([f.num_pred for f in frames], dtype=np.int64)
+        cat_of = {c: i for i, c in enumerate(order)}
+        gid = np.array([cat_of.get(f.category, -1) if f.category is not None else -1 for f in frames],
+                       dtype=np.int64)
+        groups: dict[str, list[Counts]] = {}
+        for name, sel in [(TOTAL, np.ones(n, dtype=bool))] + [(c, gid == i) for i, c in enumerate(order)]:
+            t_sum = tp[:, sel].sum(axis=1).round().astype(np.int64)
+            g_sum, p_sum = int(n_gt[sel].sum()), int(n_pred[sel].sum())
+            groups[name] = [Counts(int(x), p_sum - int(x), g_sum - int(x)) for x in t_sum]
         counts = {g: dict(zip(thresholds, v, strict=True)) for g, v in groups.items()}
         return cls(thresholds, counts, frames, dict(params or {}))
 
@@ -416,7 +430,7 @@ def _match_image(ga: Sequence, pa: Sequence) -> tuple[tuple[tuple[float, ...], .
     n_gt, n_pred = len(ga), len(pa)
     if n_gt == 0 or n_pred == 0:
         return tuple(tuple(0.0 for _ in range(n_pred)) for _ in range(n_gt)), (-1,) * n_gt
-    iou = tuple(tuple(0.0 if (a is None or b is None) else raster_iou(a, b) for b in pa) for a in ga)
+    iou = tuple(tuple(row) for row in iou_matrix(list(ga), list(pa)))
     return iou, tuple(km_match(iou))
 
 

@@ -44,6 +44,7 @@ __all__ = [
     "Rasteriser",
     "cv_round",
     "draw_polyline_reference",
+    "iou_matrix",
     "raster_iou",
 ]
 
@@ -207,10 +208,11 @@ def _line2(x1: int, y1: int, x2: int, y2: int, size: tuple[int, int] | None) -> 
 
 
 def _line2_batch(x1: np.ndarray, y1: np.ndarray, x2: np.ndarray, y2: np.ndarray, size: tuple[int, int],
-                 with_index: bool = False):
+                 with_index: bool = False, ends_only: np.ndarray | None = None, keep_ends: int = 4):
     """:func:`_line2` with clipping for many 16.16 segments at once (int64 arrays); in-image pixels only.
 
-    Returns ``(xs, ys)``, or ``(xs, ys, segment_index)`` with ``with_index``.
+    Returns ``(xs, ys)``, or ``(xs, ys, segment_index)`` with ``with_index``.  With ``ends_only`` (bool per
+    segment), those segments give only the first and last ``keep_ends`` pixels of their (clipped) walk.
     """
     h, w = size
     right, bottom = (w << XY_SHIFT) - 1, (h << XY_SHIFT) - 1
@@ -250,6 +252,7 @@ def _line2_batch(x1: np.ndarray, y1: np.ndarray, x2: np.ndarray, y2: np.ndarray,
         c2 = np.where(m, 0, c2)
     ok = (c1 | c2) == 0
     seg_id = np.flatnonzero(ok)
+    trim = None if ends_only is None else np.asarray(ends_only, dtype=bool)[ok]
     x1, y1, x2, y2 = x1[ok], y1[ok], x2[ok], y2[ok]
     dx, dy = x2 - x1, y2 - y1
     xmajor = np.abs(dx) > np.abs(dy)
@@ -264,10 +267,16 @@ def _line2_batch(x1: np.ndarray, y1: np.ndarray, x2: np.ndarray, y2: np.ndarray,
     step = np.sign(num) * (np.abs(num) // den)  # C division: truncation toward zero
     ecount = np.where(xmajor, (x2 - x1) >> XY_SHIFT, (y2 - y1) >> XY_SHIFT)
     counts = np.maximum(ecount + 1, 0)
+    if trim is not None:
+        trim = trim & (counts > 2 * keep_ends)
+        counts = np.where(trim, 2 * keep_ends, counts)
     total = int(counts.sum())
     seg = np.repeat(np.arange(len(x1)), counts)
     starts = np.cumsum(counts) - counts
     i = np.arange(total, dtype=np.int64) - starts[seg]
+    if trim is not None:
+        tail = trim[seg] & (i >= keep_ends)
+        i = np.where(tail, ecount[seg] - (2 * keep_ends - 1 - i), i)
     maj0 = np.where(xmajor, (x1 + HALF) >> XY_SHIFT, (y1 + HALF) >> XY_SHIFT)[seg] + i
     minv = np.where(xmajor, y1 + HALF, x1 + HALF)[seg] + i * step[seg]
     minv >>= XY_SHIFT
@@ -715,6 +724,41 @@ def raster_iou(a: LaneRaster, b: LaneRaster) -> float:
     return inter / union
 
 
+def iou_matrix(gts: list[LaneRaster | None], preds: list[LaneRaster | None]) -> list[list[float]]:
+    """IoU of every (annotation, detection) pair as :func:`raster_iou` computes it; ``None`` (a lane of fewer
+    than 2 points) gives 0.  Interval rasters are compared all at once."""
+    out = [[0.0] * len(preds) for _ in gts]
+    gi = [i for i, a in enumerate(gts) if a is not None and a.bitmap is None and a.area]
+    pi = [j for j, b in enumerate(preds) if b is not None and b.bitmap is None and b.area]
+    if gi and pi:
+        y0 = min(min(gts[i].y0 for i in gi), min(preds[j].y0 for j in pi))
+        y1 = max(max(gts[i].y0 + len(gts[i].lo) for i in gi), max(preds[j].y0 + len(preds[j].lo) for j in pi))
+
+        def stack(rs):
+            lo = np.ones((len(rs), y1 - y0), dtype=np.int64)
+            hi = np.zeros((len(rs), y1 - y0), dtype=np.int64)
+            for k, r in enumerate(rs):
+                lo[k, r.y0 - y0 : r.y0 - y0 + len(r.lo)] = r.lo
+                hi[k, r.y0 - y0 : r.y0 - y0 + len(r.hi)] = r.hi
+            return lo, hi
+
+        glo, ghi = stack([gts[i] for i in gi])
+        plo, phi = stack([preds[j] for j in pi])
+        inter = np.maximum(np.minimum(ghi[:, None], phi[None]) - np.maximum(glo[:, None], plo[None]) + 1, 0)
+        inter = inter.sum(axis=2)
+        for a, i in enumerate(gi):
+            for b, j in enumerate(pi):
+                n = int(inter[a, b])
+                out[i][j] = n / (gts[i].area + preds[j].area - n)
+    for i, a in enumerate(gts):
+        for j, b in enumerate(preds):
+            if a is None or b is None:
+                continue
+            if a.bitmap is not None or b.bitmap is not None or a.area == 0 or b.area == 0:
+                out[i][j] = raster_iou(a, b)
+    return out
+
+
 class Rasteriser:
     """Draws integer-point polylines exactly as OpenCV 4.6 ``cv::line`` does, fast.
 
@@ -937,25 +981,39 @@ class Rasteriser:
         h, w = self.size
         r = self.radius
         hw = self._hw
-        sel_v = fast[lane_of]
-        v = pts[sel_v]
-        vl = lane_of[sel_v]
-        x, y = v[:, 0], v[:, 1]
         lanes = np.flatnonzero(fast)
-        pos = np.zeros(len(fast), dtype=np.int64)
-        pos[lanes] = np.arange(len(lanes))
-        vp = pos[vl]
-        # segments and their step vectors
-        seg = np.flatnonzero(vp[1:] == vp[:-1])
-        sp = v[seg]
-        sd = v[seg + 1] - sp
+        if len(lanes) == len(fast):
+            v, vp = pts, lane_of
+        else:
+            sel_v = fast[lane_of]
+            v = pts[sel_v]
+            pos = np.zeros(len(fast), dtype=np.int64)
+            pos[lanes] = np.arange(len(lanes))
+            vp = pos[lane_of[sel_v]]
+        x, y = np.ascontiguousarray(v[:, 0]), np.ascontiguousarray(v[:, 1])
+        # segments and their step vectors, coded as small integers
+        same = vp[1:] == vp[:-1]
+        seg = np.flatnonzero(same)
+        sx, sy = x[:-1][same], y[:-1][same]
+        sdx, sdy = x[1:][same] - sx, y[1:][same] - sy
         sl = vp[seg]
-        dkey = (sd[:, 0] << 32) + (sd[:, 1] & 0xFFFFFFFF)
-        ukey, dk = np.unique(dkey, return_inverse=True)
-        udx = ukey >> 32
-        udy = ((ukey & 0xFFFFFFFF) ^ 0x80000000) - 0x80000000
-        keys = list(zip(udx.tolist(), udy.tolist(), strict=True))
+        if len(sdx) and max(int(np.abs(sdx).max()), int(np.abs(sdy).max())) <= 7:
+            code = (sdx + 8) * 17 + (sdy + 8)
+            present = np.flatnonzero(np.bincount(code, minlength=289))
+            remap = np.zeros(289, dtype=np.int64)
+            remap[present] = np.arange(len(present))
+            dk = remap[code]
+            keys = [(int(c // 17) - 8, int(c % 17) - 8) for c in present]
+        else:
+            dkey = (sdx << 32) + (sdy & 0xFFFFFFFF)
+            ukey, dk = np.unique(dkey, return_inverse=True)
+            udx = ukey >> 32
+            udy = ((ukey & 0xFFFFFFFF) ^ 0x80000000) - 0x80000000
+            keys = list(zip(udx.tolist(), udy.tolist(), strict=True))
         quad_off, has_quad = self._quads(keys)
+        full = [self.variant(k, 15) for k in keys]
+        full_ok = np.array([f[3] for f in full], dtype=bool)
+        full_ext = np.array([f[0].size > 0 for f in full], dtype=bool)
         block = np.concatenate([[0], np.cumsum(offs[lanes + 1] - offs[lanes])])
         y_first = y[block[:-1]]
         y_last = y[block[1:] - 1]
@@ -984,12 +1042,12 @@ class Rasteriser:
             np.minimum(lo, g_lo[window] - hw[o + r], out=lo)
             np.maximum(hi, g_hi[window] + hw[o + r], out=hi)
         # segments whose quadrilateral may leave the image: OpenCV clips the outline edges that cross the border
-        ep = sp + sd
-        m = r + 2
-        near = np.flatnonzero((np.minimum(sp[:, 0], ep[:, 0]) < m) | (np.maximum(sp[:, 0], ep[:, 0]) > w - 1 - m)
-                              | (np.minimum(sp[:, 1], ep[:, 1]) < m) | (np.maximum(sp[:, 1], ep[:, 1]) > h - 1 - m))
+        m = r + 2 + 8  # steps are at most 7 px here, or the quad test below decides anyway
+        near = np.flatnonzero((sx < m) | (sx > w - 1 - m) | (sy < m) | (sy > h - 1 - m)
+                              | (np.abs(sdx) > 7) | (np.abs(sdy) > 7))
         near = near[has_quad[dk[near]]]
-        q = quad_off[dk[near]] + (sp[near] << XY_SHIFT)[:, None, :]
+        sp_near = np.stack([sx[near], sy[near]], axis=1)
+        q = quad_off[dk[near]] + (sp_near << XY_SHIFT)[:, None, :]
         qx, qy = q[..., 0], q[..., 1]
         code = ((qx < 0) * 1 + (qx > (w << XY_SHIFT) - 1) * 2 + (qy < 0) * 4 + (qy > (h << XY_SHIFT) - 1) * 8)
         c_prev = np.roll(code, 1, axis=1)  # edge i joins vertex i - 1 and vertex i
@@ -998,12 +1056,17 @@ class Rasteriser:
         mask = np.full(len(dk), 15, dtype=np.int64)
         mask[near] = (e_inside * (1 << np.arange(4))[None, :]).sum(axis=1)
         lane_row0 = ymin - r
-        # extra pixels of each step's capsule (the edges drawn from the template), as per-row extremes
-        group = dk * 16 + mask
-        order = np.argsort(group, kind="stable")
-        gs = group[order]
-        cut = np.flatnonzero(np.diff(gs)) + 1
+        # extra pixels of each step's capsule (the edges drawn from the template), as per-row extremes; only
+        # segments with a partial outline or a step whose full capsule has pixels outside its discs matter
         lane_ok = np.ones(len(lanes), dtype=bool)
+        bad_full = ~full_ok[dk] & (mask == 15)
+        if bad_full.any():
+            lane_ok[np.unique(sl[bad_full])] = False
+        cand = np.flatnonzero((mask != 15) | full_ext[dk])
+        group = dk[cand] * 16 + mask[cand]
+        order = cand[np.argsort(group, kind="stable")]
+        gs = dk[order] * 16 + mask[order]
+        cut = np.flatnonzero(np.diff(gs)) + 1
         for part in np.split(order, cut):
             if not part.size:
                 continue
@@ -1015,43 +1078,49 @@ class Rasteriser:
             if not rows_rel.size:
                 continue
             pl = sl[part]
-            ridx = (out_off[pl] - lane_row0[pl] + sp[part, 1])[:, None] + rows_rel[None, :]
-            np.minimum.at(lo, ridx.ravel(), (sp[part, 0][:, None] + e_lo[None, :]).ravel())
-            np.maximum.at(hi, ridx.ravel(), (sp[part, 0][:, None] + e_hi[None, :]).ravel())
+            ridx = (out_off[pl] - lane_row0[pl] + sy[part])[:, None] + rows_rel[None, :]
+            np.minimum.at(lo, ridx.ravel(), (sx[part][:, None] + e_lo[None, :]).ravel())
+            np.maximum.at(hi, ridx.ravel(), (sx[part][:, None] + e_hi[None, :]).ravel())
         extra_by_lane: dict[int, list[int]] = {}
         ex = ey = np.empty(0, np.int64)
         si, ei_ = np.nonzero(e_cross)
         if si.size:
             a_pts = q[si, (ei_ - 1) % 4]
             b_pts = q[si, ei_]
-            ex, ey, idx = _line2_batch(a_pts[:, 0], a_pts[:, 1], b_pts[:, 0], b_pts[:, 1], self.size, with_index=True)
+            # edges 1 and 3 cross the segment at an end point: their pixels more than 3 steps from both ends are
+            # within 12.8 px of that point, inside its disc, so only the ends are computed
+            ex, ey, idx = _line2_batch(a_pts[:, 0], a_pts[:, 1], b_pts[:, 0], b_pts[:, 1], self.size,
+                                       with_index=True, ends_only=(ei_ % 2 == 1), keep_ends=4)
             el = sl[near[si[idx]]]
             ridx = out_off[el] + (ey - lane_row0[el])
             outside = (ex < np.maximum(lo[ridx], 0)) | (ex > np.minimum(hi[ridx], w - 1))
             for i in np.flatnonzero(outside).tolist():
                 extra_by_lane.setdefault(int(el[i]), []).append(i)
         res: dict[int, LaneRaster] = {}
-        for c in range(len(lanes)):
+        np.maximum(lo, 0, out=lo)
+        np.minimum(hi, w - 1, out=hi)
+        ra = out_off[:-1] + np.maximum(0, -lane_row0)  # first output row of each lane inside the image
+        rb = np.minimum(out_off[1:], out_off[:-1] + (h - lane_row0))
+        width = np.maximum(hi - lo + 1, 0)
+        csum = np.concatenate([[0], np.cumsum(width)])
+        area = csum[np.maximum(rb, ra)] - csum[ra]
+        top_row = lane_row0 + (ra - out_off[:-1])
+        for c, (a_, b_, t_, ar) in enumerate(zip(ra.tolist(), rb.tolist(), top_row.tolist(), area.tolist(),
+                                                  strict=True)):
             if not lane_ok[c]:
                 continue
-            a, b = int(out_off[c]), int(out_off[c + 1])
-            top = int(lane_row0[c])
-            ra = max(a, a - top)  # first output row inside the image
-            rb = min(b, a + (h - top))
-            if rb <= ra:
+            extra = extra_by_lane.get(c)
+            if b_ <= a_ or (ar == 0 and not extra):
                 res[int(lanes[c])] = _EMPTY
                 continue
-            rows = np.arange(top + (ra - a), top + (rb - a))
-            l_lo = np.maximum(lo[ra:rb], 0)
-            l_hi = np.minimum(hi[ra:rb], w - 1)
-            extra = extra_by_lane.get(c)
             if extra:
                 e = np.asarray(extra)
-                att = _attach_pixels(rows, l_lo, l_hi, ex[e], ey[e])
+                att = _attach_pixels(np.arange(t_, t_ + b_ - a_), lo[a_:b_], hi[a_:b_], ex[e], ey[e])
                 if att is None:
                     continue  # not one interval per row: drawn by the one-lane path
-                l_lo, l_hi = att
-            res[int(lanes[c])] = self._from_intervals(rows, l_lo, l_hi)
+                res[int(lanes[c])] = self._from_intervals(np.arange(t_, t_ + b_ - a_), *att)
+                continue
+            res[int(lanes[c])] = LaneRaster(t_, lo[a_:b_], hi[a_:b_], 0, None, ar)
         return res
 
     def _draw_segments(self, pts: np.ndarray, d_all: np.ndarray) -> LaneRaster:

@@ -327,8 +327,12 @@ def interpolate_lanes(lanes: list[np.ndarray], times: int = _TIMES) -> tuple[np.
             samples[:, :, axis] = f
         # lane-major: each lane's segments' samples, then its last point
         seg_count = nseg * times
-        ends = np.cumsum(seg_count)
-        good_out = np.insert(samples.reshape(-1, 2), ends, last_pts, axis=0)
+        ends = np.cumsum(seg_count + 1) - 1  # where each lane's last point goes
+        good_out = np.empty((int(ends[-1]) + 1, 2), dtype=np.float32)
+        is_last = np.zeros(len(good_out), dtype=bool)
+        is_last[ends] = True
+        good_out[~is_last] = samples.reshape(-1, 2)
+        good_out[ends] = last_pts
         lane_of = np.asarray(spline_idx)[rows]
         if len(lane_of) == len(lanes):
             return good_out, offsets  # every lane was a regular spline lane: already in place
