@@ -138,9 +138,21 @@ def bench_llamas(repeat: int) -> list[Row]:
     return llamas_bench.bench_evaluators(repeat)
 
 
+# ---------------------------------------------------------------------------------------------------- CULane
+def bench_culane(repeat: int) -> list[Row]:
+    """A 2,000-image CULane-like test set (4 GT lanes each), 10 IoU thresholds, all categories; the official C++
+    takes 15-20 ms per image for one threshold here.  Target 1.5 ms per image per core.  Details and the data
+    generator: ``benchmarks/bench_evaluator_culane.py``."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import bench_evaluator_culane as culane_bench
+
+    return culane_bench.bench_evaluators(repeat)
+
+
 #: One entry per benchmark: (name, function (repeat) -> rows).
 SECTIONS: list[tuple[str, Callable[[int], list[Row]]]] = [
     ("tusimple", bench_tusimple),
+    ("culane", bench_culane),
     ("llamas", bench_llamas),
 ]
 
