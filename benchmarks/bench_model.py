@@ -79,6 +79,9 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--train-step", action="store_true", help="also time CPU training steps of ENet(-small)")
     parser.add_argument("--batch", type=int, default=8, help="batch of --train-step (default 8)")
+    parser.add_argument("--no-decode", action="store_true",
+                        help="skip the decoder + writer rows (bench_inference.py: per frame, on ideal fields)")
+    parser.add_argument("--decode-frames", type=int, default=20, help="synthetic frames per benchmark for them")
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -105,6 +108,24 @@ def main() -> None:
         print(f"{'model':11s} {'input':>14s} {'median ms':>10s} {'min ms':>9s}")
         for r in train_step_rows(batch=args.batch, steps=3, threads=torch.get_num_threads()):
             print(f"{r['model']:11s} {r['input']:>14s} {r['median']:>10.1f} {r['min']:>9.1f}")
+    if not args.no_decode:
+        decode_rows(args.decode_frames)
+
+
+def decode_rows(frames: int) -> None:
+    """Decoder and writer time per frame after the network (rows of ``bench_inference.py``)."""
+    import tempfile
+    from pathlib import Path
+
+    from bench_inference import decode_write_rows  # benchmarks/ is on sys.path when run as a script
+
+    print()
+    print(f"After the network, per frame (decoder on ideal fields of {frames} synthetic frames, CPU):")
+    print(f"{'dataset':9s} {'output':>7s} {'decode ms':>9s} {'stacked':>8s} {'write ms':>8s} {'total ms':>8s}")
+    with tempfile.TemporaryDirectory() as d:
+        for r in decode_write_rows(frames, 3, Path(d)):
+            print(f"{r['dataset']:9s} {r['output']:>7s} {r['decode_ms']:>9.3f} {r['stacked_ms']:>8.3f} "
+                  f"{r['write_ms']:>8.3f} {r['decode_ms'] + r['write_ms']:>8.3f}")
 
 
 if __name__ == "__main__":
