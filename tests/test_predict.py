@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 from pathlib import Path
 
@@ -81,9 +82,10 @@ def test_untrained_outputs_find_nothing(culane):
     from lanebench.baselines.laneaf.registry import build_model
 
     root, frames = culane
-    ds = FrameDataset(frames[:2], root, "laneaf-culane")
+    quarter = dataclasses.replace(get_geometry("laneaf-culane"), name="quarter", input_scale=0.25)
+    ds = FrameDataset(frames[:2], root, quarter)
     torch.manual_seed(0)
-    predictor = Predictor(build_model("enet-small"), "laneaf-culane", dataset="culane")
+    predictor = Predictor(build_model("enet-small"), quarter, dataset="culane", min_rows=10)
     preds, _ = predict(predictor, ds, frames[:2], None, progress=False)
     assert all(len(p.lanes) == 0 for p in preds)  # hm bias -4.595: sigmoid 0.01 < 128/255 everywhere
     assert score_frames("culane", frames[:2], preds)["f1"] == 0
@@ -199,6 +201,17 @@ def test_predict_command(culane, checkpoint, tmp_path, capsys):
     assert len(list((tmp_path / "pred").rglob("*.lines.txt"))) == 5
     timing = json.loads((tmp_path / "t.json").read_text(encoding="utf-8"))
     assert timing["frames"] == 5 and timing["batches"] == 2
+    # from a cache of the same frames: the same files, byte for byte
+    from lanebench.cache.laneaf import build_laneaf_cache
+
+    build_laneaf_cache(index, tmp_path / "cache", geometry=Predictor.from_checkpoint(path).geometry, root=root,
+                       workers=1, progress=False)
+    args = p.parse_args(["predict", "--checkpoint", path, "--root", str(root), "--index", str(index),
+                         "--cache", str(tmp_path / "cache"), "--out", str(tmp_path / "pred_c"), "--limit", "5",
+                         "--no-progress", "--device", "cpu"])
+    assert args.func(args) == 0
+    for f in (tmp_path / "pred").rglob("*.lines.txt"):
+        assert (tmp_path / "pred_c" / f.relative_to(tmp_path / "pred")).read_bytes() == f.read_bytes()
     # the list of the dataset works too (image paths only, no labels needed)
     args = p.parse_args(["predict", "--checkpoint", path, "--root", str(root), "--list", "list/val.txt",
                          "--out", str(tmp_path / "pred2"), "--no-progress", "--device", "cpu", "--limit", "2"])
