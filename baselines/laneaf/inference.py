@@ -303,7 +303,8 @@ class PredictReport:
     seconds: float
     fps: float
     #: Mean ms per frame: ``load`` (waiting for the next batch), ``forward`` (incl. host->device copy),
-    #: ``fields`` (sigmoid, uint8, device->host), ``decode``, ``write`` (splines + prediction frames).
+    #: ``fields`` (sigmoid, uint8, device->host), ``decode``, ``write`` (splines + prediction frames) and
+    #: ``files`` (the native prediction files, when written).
     ms_per_frame: dict[str, float] = field(default_factory=dict)
     #: Median ms per frame of the forward pass over the batches (the first batch excluded when there are more).
     forward_median_ms: float = 0.0
