@@ -413,12 +413,21 @@ def _size_text(size: Sequence[int]) -> str:
 # ---------------------------------------------------------------------------------------------------------------
 
 
-def _rasters(lanes: Sequence[np.ndarray], ras: Rasteriser, batch: int = 64) -> list:
-    """Rasters of lanes (None for a lane with fewer than 2 points: similarity 0), drawn in batches."""
+def _rasters(lanes: Sequence[np.ndarray], ras: Rasteriser, batch: int = 64, max_samples: int = 400_000) -> list:
+    """Rasters of lanes (None for a lane with fewer than 2 points: similarity 0), drawn in batches of at most
+    ``batch`` lanes and about ``max_samples`` spline samples."""
     out: list = [None] * len(lanes)
     todo = [i for i, lane in enumerate(lanes) if len(lane) >= 2]
-    for a in range(0, len(todo), batch):
-        idx = todo[a : a + batch]
+    groups: list[list[int]] = []
+    size = 0
+    for i in todo:
+        n = 50 * len(lanes[i])
+        if not groups or len(groups[-1]) >= batch or size + n > max_samples:
+            groups.append([])
+            size = 0
+        groups[-1].append(i)
+        size += n
+    for idx in groups:
         pts, offsets = interpolate_lanes([np.asarray(lanes[i], dtype=np.float64).astype(np.float32) for i in idx])
         verts, voff = lane_vertices(pts, offsets)
         for i, r in zip(idx, ras.draw_batch(verts, voff, deduplicated=True), strict=True):
