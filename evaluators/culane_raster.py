@@ -10,13 +10,16 @@ primitives, clipped to the image.
 Two implementations live here:
 
 * a *reference* one (:func:`draw_polyline_reference`) that follows OpenCV 4.6's integer arithmetic step by step on
-  the full image.  It is slow and only used by tests and for building templates;
-* the *fast* one (:class:`Rasteriser`) used by the evaluator: every primitive except a clipped outline is
-  translation-equivariant (all arithmetic is on differences and floor shifts of multiples of 2**16), so each
-  segment ``p -> p + d`` is drawn as a cached template for ``d`` (disc, quadrilateral, outline, disc) shifted to
-  ``p`` and intersected with the image.  Outlines of segments whose quadrilateral leaves the image are computed
-  exactly with clipping.  The union is kept as one ``[lo, hi]`` pixel interval per row when it is one (always for
-  a lane whose points are monotone in y), otherwise as a cropped bitmap.
+  the full image.  It is slow: tests use it, and the evaluator only for lanes with points far outside the image
+  (NaN splines included), where OpenCV's own overflow behaviour matters;
+* the *fast* one (:class:`Rasteriser`, :meth:`Rasteriser.draw_batch` for many lanes at once).  Every primitive
+  except a clipped outline is translation-equivariant (all arithmetic is on differences and floor shifts of
+  multiples of 2**16), so a segment ``p -> p + d`` is a cached template for ``d`` shifted to ``p`` and intersected
+  with the image; outline edges that OpenCV clips at the border are computed exactly.  For a lane whose points are
+  monotone in y (every interpolated lane in practice) the union is one ``[lo, hi]`` interval per row: the ends are
+  a min-plus pass of the vertices' x ranges with the disc's half-widths plus the few template pixels outside the
+  discs (see :meth:`Rasteriser._monotone_batch` for why that is exact).  A two-point lane is drawn directly; any
+  other lane is painted into a cropped bitmap.
 
 Notes on what is reproduced (SCNN lane_evaluation + OpenCV 4.6.0 as shipped by Debian 12, checked against that
 library with a test program on random lanes, including segments far outside the image):
@@ -26,7 +29,9 @@ library with a test program on random lanes, including segments far outside the 
 * a lane whose spline is NaN (consecutive duplicate points) therefore has all points at ``(INT_MIN, INT_MIN)``
   except the last one; OpenCV 4.6 then draws only the outline of the last segment's quadrilateral (two 1 px
   lines towards the top-left corner, the fill returns early because ``(int)xmin`` wraps) and the circle at the
-  last point.  OpenCV >= 4.7 draws these differently (it clips thick lines first), which is why lanebench does
+  last point;
+* newer OpenCV (the ``cv2`` 5.x installed with lanebench) draws thick lines that cross the image border differently
+  from 4.6 (off by a pixel along whole edges) and the INT_MIN case very differently, which is why lanebench does
   not use ``cv2`` for the drawing.
 """
 
