@@ -190,6 +190,23 @@ def test_quirk_odd_trailing_number_is_dropped():
     assert parse_lane_line("7 1e400").tolist() == []  # overflow sets failbit
 
 
+def test_reader_crlf_directory_and_no_final_newline(tmp_path):
+    # getline keeps the '\r', which is whitespace for operator>>; a directory opens but reads nothing
+    _write(tmp_path / "a.lines.txt", "1 2 3 4\r\n5 6 7 8")
+    assert [lane.tolist() for lane in read_lane_file(str(tmp_path / "a.lines.txt"))] == [
+        [[1.0, 2.0], [3.0, 4.0]], [[5.0, 6.0], [7.0, 8.0]]]
+    assert read_lane_file(str(tmp_path)) == []
+
+
+def test_evaluator_imports_neither_torch_nor_cv2():
+    import subprocess
+    import sys
+
+    code = ("import sys, lanebench.evaluators.culane as c; c.evaluate([], []); "
+            "sys.exit(bool({'torch', 'cv2'} & set(sys.modules)))")
+    assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+
+
 def test_quirk_cross_category_counts_detections_as_fp():
     # cross GT files have no lanes: count_im_pair returns fp = #det; P = 0, R = -1, F = 0 (test7_cross)
     gts = [_frame([], f"{k}.jpg", "cross") for k in range(3)]
