@@ -553,6 +553,8 @@ class Trainer:
 
     def validate(self, epoch: int) -> dict[str, Any]:
         """Decode the validation frames, score them with the benchmark's evaluator; every rank returns the same."""
+        from tqdm import tqdm
+
         from .inference import Predictor, score_frames
 
         assert self.val_ds is not None and self.val_frames is not None
@@ -569,8 +571,6 @@ class Trainer:
         pixel = torch.zeros(3, dtype=torch.float64)  # tp, fp, fn of the original's pixel F1 at 0.5
         loss_sum = torch.zeros(1, dtype=torch.float64)
         preds: list[Any] = []
-        from tqdm import tqdm
-
         for batch in tqdm(loader, desc=f"validate {epoch}", unit="batch", leave=False, file=sys.stderr,
                           disable=not (cfg.run.progress and self.ctx.is_main)):
             outputs = predictor.forward(batch["image"])
@@ -585,7 +585,7 @@ class Trainer:
                                    float((~pred & gt).sum())], dtype=torch.float64)
             frames = [self.val_frames[int(i)] for i in batch["index"]]
             preds.extend(predictor.frames_from_outputs(outputs, frames))
-        totals = torch.cat([pixel, loss_sum])
+        totals = torch.cat([pixel, loss_sum]).to(self.device)  # nccl reduces CUDA tensors only
         if self.ctx.distributed:
             # Frame holds mapping proxies, which do not pickle: ship plain fields and rebuild
             plain = [(p.image_path, p.image_size, [np.asarray(x) for x in p.lanes], dict(p.attrs)) for p in preds]
