@@ -1034,18 +1034,24 @@ class Rasteriser:
         gx0 = np.minimum.reduceat(x, g)
         gx1 = np.maximum.reduceat(x, g)
         gl = vp[g]
-        big = 2**40
-        g_lo = np.full(total + 2 * r, big, dtype=np.int64)
-        g_hi = np.full(total + 2 * r, -big, dtype=np.int64)
+        # int32 is plenty here (|x| <= 8 * w + 64) and halves the memory traffic of the pass
+        big = 2**30
+        g_lo = np.full(total + 2 * r, big, dtype=np.int32)
+        g_hi = np.full(total + 2 * r, -big, dtype=np.int32)
         at = 2 * r + out_off[gl] + (y[g] - ymin[gl])
         g_lo[at] = gx0
         g_hi[at] = gx1
-        lo = np.full(total, big, dtype=np.int64)
-        hi = np.full(total, -big, dtype=np.int64)
+        lo = np.full(total, big, dtype=np.int32)
+        hi = np.full(total, -big, dtype=np.int32)
+        tmp = np.empty(total, dtype=np.int32)
         for o in range(-r, r + 1):
             window = slice(r - o, r - o + total)
-            np.minimum(lo, g_lo[window] - hw[o + r], out=lo)
-            np.maximum(hi, g_hi[window] + hw[o + r], out=hi)
+            np.subtract(g_lo[window], np.int32(hw[o + r]), out=tmp)
+            np.minimum(lo, tmp, out=lo)
+            np.add(g_hi[window], np.int32(hw[o + r]), out=tmp)
+            np.maximum(hi, tmp, out=hi)
+        lo = lo.astype(np.int64)
+        hi = hi.astype(np.int64)
         # segments whose quadrilateral may leave the image: OpenCV clips the outline edges that cross the border
         m = r + 2 + 8  # steps are at most 7 px here, or the quad test below decides anyway
         near = np.flatnonzero((sx < m) | (sx > w - 1 - m) | (sy < m) | (sy > h - 1 - m)
