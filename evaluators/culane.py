@@ -461,8 +461,13 @@ def score_lanes(gt_lanes: Sequence[np.ndarray], pred_lanes: Sequence[np.ndarray]
     return _score_many([(gt_lanes, pred_lanes)], ras)[0]
 
 
+_GROUP = 32  # images whose lanes are drawn together (bounded memory, long enough batches)
+
+
 def _score_many(items: Sequence[tuple[Sequence[np.ndarray], Sequence[np.ndarray]]], ras: Rasteriser):
-    """:func:`score_lanes` for many images, drawing all their lanes in batches."""
+    """:func:`score_lanes` for many images, drawing the lanes of :data:`_GROUP` images at a time."""
+    if len(items) > _GROUP:
+        return [r for a in range(0, len(items), _GROUP) for r in _score_many(items[a : a + _GROUP], ras)]
     lanes: list[np.ndarray] = []
     spans = []
     for g, p in items:
@@ -491,9 +496,13 @@ def _score_batch(items: Sequence[tuple[Sequence[np.ndarray], Sequence[np.ndarray
 
 
 def _score_file_batch(pairs: Sequence[tuple[str, str]], width: int, size: tuple[int, int]):
-    items = [(read_lane_file(anno), read_lane_file(det)) for anno, det in pairs]
-    scored = _score_many(items, Rasteriser(size, width))
-    return [(len(g), len(p), iou, match) for (g, p), (iou, match) in zip(items, scored, strict=True)]
+    ras = Rasteriser(size, width)
+    out = []
+    for a in range(0, len(pairs), _GROUP):
+        items = [(read_lane_file(anno), read_lane_file(det)) for anno, det in pairs[a : a + _GROUP]]
+        scored = _score_many(items, ras)
+        out += [(len(g), len(p), iou, match) for (g, p), (iou, match) in zip(items, scored, strict=True)]
+    return out
 
 
 def _chunks(n: int, workers: int) -> list[tuple[int, int]]:
