@@ -149,10 +149,105 @@ def bench_culane(repeat: int) -> list[Row]:
     return culane_bench.bench_evaluators(repeat)
 
 
+def _culane_lanes(data: Path, pred: Path, lst: Path, limit: int) -> list[tuple[list, list]]:
+    """The interpolated (predictions, annotations) of the first ``limit`` images that have both (LaneATT's way)."""
+    from lanebench.evaluators import culane_laneatt as la
+
+    lines = la.read_list(lst)[:limit]
+    out = []
+    for p, a in zip(la.lane_file_paths(pred, lines), la.lane_file_paths(data, lines), strict=True):
+        pl, ga = la.read_lane_file(p)[0], la.read_lane_file(a)[0]
+        if pl and ga:
+            out.append(([la.interpolate(x) for x in pl], [la.interpolate(x) for x in ga]))
+    return out
+
+
+def _laneatt_raster_loop(images: list[tuple[list, list]]) -> list[np.ndarray]:
+    """LaneATT's discrete_cross_iou as written: each lane drawn on a full (590, 1640, 3) image, pixel sums."""
+    import cv2
+
+    def draw(lane: np.ndarray) -> np.ndarray:
+        img = np.zeros((590, 1640, 3), dtype=np.uint8)
+        pts = lane.astype(np.int32)
+        for p1, p2 in zip(pts[:-1], pts[1:], strict=True):
+            cv2.line(img, (int(p1[0]), int(p1[1])), (int(p2[0]), int(p2[1])), (255, 255, 255), thickness=30)
+        return img > 0
+
+    out = []
+    for pred, gt in images:
+        xs, ys = [draw(p) for p in pred], [draw(g) for g in gt]
+        out.append(np.array([[(x & y).sum() / (x | y).sum() for y in ys] for x in xs]))
+    return out
+
+
+def _laneatt_shapely_loop(images: list[tuple[list, list]]) -> list[np.ndarray]:
+    """LaneATT's continuous_cross_iou as written: one shapely call per lane and per pair."""
+    from shapely.geometry import LineString, Polygon
+
+    image = Polygon([(0, 0), (0, 589), (1639, 589), (1639, 0)])
+    out = []
+    for pred, gt in images:
+        xs = [LineString(p).buffer(distance=15.0, cap_style=1, join_style=2).intersection(image) for p in pred]
+        ys = [LineString(g).buffer(distance=15.0, cap_style=1, join_style=2).intersection(image) for g in gt]
+        out.append(np.array([[x.intersection(y).area / x.union(y).area for y in ys] for x in xs]))
+    return out
+
+
+def bench_culane_impls(repeat: int, n: int = 400) -> list[Row]:
+    """The three CULane scorers on the same CULane-like test set (``bench_evaluator_culane.write_test_set``):
+    the official C++ semantics, LaneATT's raster IoU and its shapely ("continuous") IoU, end to end; then the IoU
+    step alone, lanebench's way beside the original's own loops on the same interpolated lanes (the shapely array
+    functions must beat the per-pair loop, the cropped masks the full-image drawing).  Target for the LaneATT
+    runners: the original script, 102-119 s for 3,000 images sequential (34 ms per image, specs/evaluators.md)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import bench_evaluator_culane as culane_bench
+
+    from lanebench.evaluators import culane, culane_laneatt
+    from lanebench.evaluators.culane_continuous import continuous_ious_many
+
+    with tempfile.TemporaryDirectory() as tmp:
+        root = culane_bench.write_test_set(Path(tmp), n)
+        data, pred, lst = root / "data", root / "pred", root / "data" / "list" / "test.txt"
+        results = {"official": culane.evaluate_files(f"{data}/", f"{pred}/", lst)}
+        for impl in culane_laneatt.IMPLS:
+            results[impl] = culane_laneatt.evaluate_files(data, pred, lst, impl=impl)
+        images = _culane_lanes(data, pred, lst, n)
+        few = images[:60]
+        vec = continuous_ious_many(images)
+        assert all((a == m).all() for a, (m, _) in zip(_laneatt_shapely_loop(images), vec, strict=True)), \
+            "the shapely arrays disagree with the per-pair loop"
+        mine = [culane_laneatt.raster_ious(p, g)[0] for p, g in few]
+        assert all((a == b).all() for a, b in zip(_laneatt_raster_loop(few), mine, strict=True)), \
+            "the cropped masks disagree with the full-image drawing"
+        original = 0.034 * n
+        rows: list[Row] = [
+            ("official (C++ semantics): evaluate_files", n,
+             _best(lambda: culane.evaluate_files(f"{data}/", f"{pred}/", lst), repeat), None),
+            ("laneatt (raster IoU): evaluate_files", n,
+             _best(lambda: culane_laneatt.evaluate_files(data, pred, lst, impl="laneatt"), repeat), original),
+            ("continuous (shapely IoU): evaluate_files", n,
+             _best(lambda: culane_laneatt.evaluate_files(data, pred, lst, impl="continuous"), repeat), original),
+        ]
+        loop_shp = _best(lambda: _laneatt_shapely_loop(images), max(1, repeat // 2))
+        loop_ras = _best(lambda: _laneatt_raster_loop(few), 1)
+        rows += [
+            ("  IoU step: shapely array functions (lanebench)", len(images),
+             _best(lambda: continuous_ious_many(images), repeat), loop_shp[0]),
+            ("  IoU step: shapely per-pair loop (the original's)", len(images), loop_shp, None),
+            ("  IoU step: cropped cv2 masks (lanebench)", len(few),
+             _best(lambda: [culane_laneatt.raster_ious(p, g) for p, g in few], repeat), loop_ras[0]),
+            ("  IoU step: full-image draw_lane (the original's)", len(few), loop_ras, None),
+        ]
+    print(f"CULane-like test set: {n} images x 4 GT lanes, IoU > 0.5: " + ", ".join(
+        f"{impl} TP {r.get().tp} FP {r.get().fp} FN {r.get().fn} F1 {r.get().f1:.4f}" for impl, r in results.items()))
+    return rows
+
+
 #: One entry per benchmark: (name, function (repeat) -> rows).
 SECTIONS: list[tuple[str, Callable[[int], list[Row]]]] = [
     ("tusimple", bench_tusimple),
     ("culane", bench_culane),
+    ("culane_impls", bench_culane_impls),
     ("llamas", bench_llamas),
 ]
 
