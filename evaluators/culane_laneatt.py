@@ -36,6 +36,7 @@ import os
 import warnings
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import cv2
@@ -470,11 +471,30 @@ class Result:
     def impl(self) -> str:
         return str(self.params.get("impl", "laneatt"))
 
-    @property
+    @cached_property
     def groups(self) -> tuple[str, ...]:
         """``"total"``, then the categories present (in :data:`CATEGORIES` order, then others by name)."""
         cats = {im.category for im in self.images if im.category is not None}
         return (TOTAL, *[c for c in CATEGORIES if c in cats], *sorted(cats - set(CATEGORIES)))
+
+    @cached_property
+    def _table(self) -> dict[str, dict[float, F1Counts]]:
+        """``{group: {threshold: F1Counts}}``, summed once over the images."""
+        n, ths = len(self.images), np.array(self.thresholds)
+        ious = [m[2] for im in self.images for m in im.matches]
+        owner = np.repeat(np.arange(n), [len(im.matches) for im in self.images])
+        tp = np.zeros((n, len(ths)), dtype=np.int64)
+        np.add.at(tp, owner, (np.array(ious, dtype=np.float64).reshape(-1, 1) > ths).astype(np.int64))
+        n_pred = np.array([im.num_pred for im in self.images], dtype=np.int64)
+        n_gt = np.array([im.num_gt for im in self.images], dtype=np.int64)
+        cats = np.array([im.category for im in self.images], dtype=object)
+        table = {}
+        for g in self.groups:
+            sel = np.ones(n, dtype=bool) if g == TOTAL else cats == g
+            t_sum, p_sum, g_sum = tp[sel].sum(axis=0), int(n_pred[sel].sum()), int(n_gt[sel].sum())
+            table[g] = {t: F1Counts(int(v), p_sum - int(v), g_sum - int(v)) for t, v in zip(self.thresholds, t_sum,
+                                                                                         strict=True)}
+        return table
 
     @property
     def primary_threshold(self) -> float:
@@ -493,11 +513,7 @@ class Result:
         t = self._threshold(threshold)
         if group not in self.groups:
             raise KeyError(f"no group {group!r}; have: {', '.join(self.groups)}")
-        total = F1Counts(0, 0, 0)
-        for im in self.images:
-            if group == TOTAL or im.category == group:
-                total = total + im.counts(t)
-        return total
+        return self._table[group][t]
 
     counts = get
 
