@@ -180,7 +180,9 @@ class Comparison:
         return "\n".join(lines)
 
 
-def _run_all(impls: Sequence[str], run: Callable[[str], Any], params: Mapping[str, Any]) -> Comparison:
+def _run_all(impls: Sequence[str], run: Callable[[str], Any]) -> Comparison:
+    """``run(impl)`` for each implementation; an input error becomes that row's error.  The parameters shared by
+    all (thresholds, width, image size) are taken from the first result."""
     results: dict[str, Any] = {}
     for impl in impls:
         if impl not in IMPLS:
@@ -189,7 +191,8 @@ def _run_all(impls: Sequence[str], run: Callable[[str], Any], params: Mapping[st
             results[impl] = run(impl)
         except LaneFormatError as exc:
             results[impl] = exc
-    return Comparison(results, params)
+    first = next((r for r in results.values() if not isinstance(r, Exception)), None)
+    return Comparison(results, {k: v for k, v in (first.params if first else {}).items() if k != "impl"})
 
 
 def compare_files(anno_dir, detect_dir, list_file, *, impls: Sequence[str] = IMPLS, **options: Any) -> Comparison:
@@ -200,7 +203,7 @@ def compare_files(anno_dir, detect_dir, list_file, *, impls: Sequence[str] = IMP
             return _official.evaluate_files(anno_dir, detect_dir, list_file, **options)
         return _laneatt.evaluate_files(anno_dir, detect_dir, list_file, impl=impl, **options)
 
-    return _run_all(impls, run, {})
+    return _run_all(impls, run)
 
 
 def compare_splits(anno_dir, detect_dir, split_dir, *, impls: Sequence[str] = IMPLS, **options: Any) -> Comparison:
@@ -210,7 +213,7 @@ def compare_splits(anno_dir, detect_dir, split_dir, *, impls: Sequence[str] = IM
             return _official.evaluate_splits(anno_dir, detect_dir, split_dir, **options)
         return _laneatt.evaluate_splits(anno_dir, detect_dir, split_dir, impl=impl, **options)
 
-    return _run_all(impls, run, {})
+    return _run_all(impls, run)
 
 
 def compare(gt_frames: Iterable, pred_frames: Iterable, *, impls: Sequence[str] = IMPLS,
@@ -231,4 +234,4 @@ def compare(gt_frames: Iterable, pred_frames: Iterable, *, impls: Sequence[str] 
             return _official.evaluate(gts, preds, **options)
         return _laneatt.evaluate(gts, preds, impl=impl, **options)
 
-    return _run_all(impls, run, {})
+    return _run_all(impls, run)
