@@ -16,7 +16,7 @@ from collections.abc import Sequence
 from lanebench.errors import LaneFormatError
 
 #: Subcommands in the order ``--help`` lists them (module names in :mod:`lanebench.commands`).
-COMMANDS: tuple[str, ...] = ("synth", "convert", "info", "cache", "evaluate", "table", "show", "profile")
+COMMANDS: tuple[str, ...] = ("synth", "convert", "info", "cache", "train", "predict", "evaluate", "table", "show", "profile", "demo")
 
 
 def build_parser() -> argparse.ArgumentParser:
