@@ -27,6 +27,7 @@ no ``demo.json`` is never written into.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import importlib.util
 import json
@@ -35,7 +36,7 @@ import os
 import shutil
 import sys
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -76,6 +77,7 @@ IOU_THRESHOLDS = "0.5:0.95:0.05"
 STAGES: tuple[str, ...] = ("dataset", "index", "cache", "train", "predict", "evaluate", "table", "pictures")
 SPLITS: tuple[str, ...] = ("train", "val", "test")
 STATE_NAME = "demo.json"
+LOCK_NAME = ".demo.lock"
 STATE_VERSION = 1
 METHOD = "LaneAF ENet-small (lanebench demo)"
 #: Frames of the full and the quick demo, and their training epochs (None: the config's).
@@ -702,36 +704,65 @@ def _remove(path: Path) -> None:
         path.unlink()
 
 
+def _check_workdir(layout: DemoLayout, plan: DemoPlan, force: bool) -> dict[str, Any] | None:
+    """The state in the work folder (None for a new or empty one), or :class:`DemoError`; writes nothing."""
+    wd = layout.workdir
+    if wd.exists() and not wd.is_dir():
+        raise DemoError(f"{wd} exists and is not a folder")
+    state = _read_state(layout) if wd.is_dir() else None
+    if state is None and wd.is_dir() and any(p.name != LOCK_NAME for p in wd.iterdir()):
+        raise DemoError(f"{wd} is not empty and holds no {STATE_NAME}, so it is not a demo folder; refusing to "
+                        "write into it (choose a new or empty folder with --workdir)")
+    if state is not None and not force:
+        diff = plan.differences(state.get("plan", {}))
+        if diff:
+            raise DemoError(f"{wd} holds a demo made with other options ({'; '.join(diff)}); add --force to delete "
+                            "it and start over, or choose another --workdir")
+    return state
+
+
 def open_workdir(layout: DemoLayout, plan: DemoPlan, *, force: bool = False) -> dict[str, Any]:
-    """Check the work folder can take ``plan``; return its state (finished stages to reuse, or none).
+    """Check the work folder can take ``plan`` and record the plan in it; return its state (the finished stages
+    to reuse, or none).
 
     Raises
     ------
     DemoError
         The folder holds files and no ``demo.json`` (never written into, even with ``force``), or a demo of
-        another plan (unless ``force``, which deletes what that demo wrote).
+        another plan (unless ``force``, which deletes what the earlier demo wrote, whatever its plan).
     """
-    wd = layout.workdir
-    if wd.exists() and not wd.is_dir():
-        raise DemoError(f"{wd} exists and is not a folder")
-    state = _read_state(layout) if wd.is_dir() else None
-    if state is None and wd.is_dir() and any(wd.iterdir()):
-        raise DemoError(f"{wd} is not empty and holds no {STATE_NAME}, so it is not a demo folder; refusing to "
-                        "write into it (choose a new or empty folder with --workdir)")
-    if state is not None:
-        diff = plan.differences(state.get("plan", {}))
-        if diff and not force:
-            raise DemoError(f"{wd} holds a demo made with other options ({'; '.join(diff)}); add --force to delete "
-                            "it and start over, or choose another --workdir")
-        if force:
-            for path in layout.owned():
-                _remove(path)
-            state = None
+    state = _check_workdir(layout, plan, force)
+    if state is not None and force:
+        for path in layout.owned():
+            _remove(path)
+        state = None
     if state is None:
         state = {"version": STATE_VERSION, "plan": plan.to_dict(), "stages": {}}
-    wd.mkdir(parents=True, exist_ok=True)
+    layout.workdir.mkdir(parents=True, exist_ok=True)
     _write_state(layout, state)
     return state
+
+
+@contextlib.contextmanager
+def _locked(layout: DemoLayout) -> Iterator[None]:
+    """Hold ``.demo.lock`` in the work folder: a second demo started on the same folder is refused."""
+    layout.workdir.mkdir(parents=True, exist_ok=True)
+    path = layout.workdir / LOCK_NAME
+    with open(path, "a+b") as fh:
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - Windows: no advisory lock
+            fcntl = None
+        if fcntl is not None:
+            try:
+                fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                raise DemoError(f"another lanebench demo is running in {layout.workdir} right now; wait for it "
+                                "or choose another --workdir") from None
+        try:
+            yield
+        finally:
+            path.unlink(missing_ok=True)
 
 
 def _rel(path: str | os.PathLike[str], layout: DemoLayout) -> str:
@@ -758,6 +789,14 @@ def _shown(path: str | os.PathLike[str], layout: DemoLayout) -> str:
     return f"{_WD}/{_inside(path, layout)}"
 
 
+def _epochs_logged(run_dir: Path) -> int:
+    """The last epoch a run's ``metrics.jsonl`` records (0 when none), read without torch."""
+    path = run_dir / "metrics.jsonl"
+    lines = path.read_text(encoding="utf-8").splitlines() if path.is_file() else []
+    return max((int(r.get("epoch", 0)) for r in map(json.loads, filter(None, lines)) if r.get("event") == "epoch"),
+               default=0)
+
+
 def _plural(n: int, word: str) -> str:
     return f"{n} {word}{'' if n == 1 else 's'}"
 
@@ -778,15 +817,22 @@ def run_demo(workdir: str | os.PathLike[str], plan: DemoPlan, *, workers: int = 
     threads:
         Torch CPU threads (None: :func:`auto_threads`).
     force:
-        Delete an earlier demo of another plan in ``workdir`` and start over.
+        Delete an earlier demo in ``workdir`` (of any plan) and start over.
     progress:
         Progress bars on stderr (None: when stderr is a terminal).
     echo:
         Where the stage lines go.
     """
-    t_start = time.perf_counter()
     layout = DemoLayout(Path(workdir))
-    state = open_workdir(layout, plan, force=force)
+    _check_workdir(layout, plan, force)  # before the lock file is made: a foreign folder is left untouched
+    with _locked(layout):
+        return _run_stages(layout, plan, open_workdir(layout, plan, force=force), workers=workers, threads=threads,
+                           progress=progress, echo=echo)
+
+
+def _run_stages(layout: DemoLayout, plan: DemoPlan, state: dict[str, Any], *, workers: int, threads: int | None,
+                progress: bool | None, echo: Callable[[str], None]) -> DemoResult:
+    t_start = time.perf_counter()
     bars = sys.stderr.isatty() if progress is None else bool(progress)
     threads = auto_threads() if threads is None else max(1, int(threads))
     result = DemoResult(layout, plan)
@@ -802,14 +848,16 @@ def run_demo(workdir: str | os.PathLike[str], plan: DemoPlan, *, workers: int = 
                 "works; the detector is not trained long enough to find lanes)")
     else:
         kind = f"full run: {plan.frames} frames, {_plural(epochs, 'training epoch')}"
-    echo("lanebench demo: the whole LaneAF job on a synthetic CULane dataset made here (nothing is downloaded)")
+    echo("lanebench demo: make a synthetic CULane-style dataset, train a small LaneAF lane detector on it and score "
+         "it as the CULane benchmark does (nothing is downloaded)")
     echo(f"  work folder: {wd}; {kind}; seed {plan.seed}")
     cores = os.cpu_count() or 1
     try:
-        load = f", load {os.getloadavg()[0]:.1f}"
+        load = f" ({os.getloadavg()[0]:.1f} busy with other work, by the 1-minute load average)"
     except (OSError, AttributeError):  # pragma: no cover
         load = ""
-    echo(f"  CPU: {_plural(cores, 'core')}{load}; torch will use {_plural(threads, 'thread')} (--threads to change)")
+    echo(f"  CPU: {_plural(cores, 'core')}{load}; training and prediction use {_plural(threads, 'thread')} "
+         "(--threads N to choose)")
     if any(stages.get(s) for s in STAGES):
         echo("  reusing the finished stages of the earlier run in this folder (--force to start over)")
 
@@ -845,9 +893,10 @@ def run_demo(workdir: str | os.PathLike[str], plan: DemoPlan, *, workers: int = 
         _remove(layout.dataset)
         s = make_dataset(layout.dataset, sizes, seed=plan.seed, progress=bars)
         cats = sum(1 for v in s.test_categories.values() if v)
-        line = (f"{s.frames} synthetic CULane frames (train {s.splits['train']}, val {s.splits['val']}, test "
-                f"{s.splits['test']} covering {cats} of the 9 CULane test categories), 1640x590 images with lane "
-                f"labels in the CULane folder layout -> {_shown(layout.dataset, layout)}")
+        covering = "all 9 CULane test categories" if cats == 9 else f"{cats} of the 9 CULane test categories"
+        line = (f"drew {s.frames} synthetic road images, 1640x590, with their lane labels in the CULane folder "
+                f"layout: train {s.splits['train']}, val {s.splits['val']}, test {s.splits['test']} (covering "
+                f"{covering}) -> {_shown(layout.dataset, layout)}")
         return line, {"splits": dict(s.splits), "lanes": s.lanes, "test_categories": dict(s.test_categories)}
 
     stage(1, "dataset", do_dataset)
@@ -855,8 +904,9 @@ def run_demo(workdir: str | os.PathLike[str], plan: DemoPlan, *, workers: int = 
     # 2. index --------------------------------------------------------------------------------------------------
     def do_index(upstream_ran: bool) -> tuple[str, dict[str, Any]]:
         n = convert_dataset(layout.dataset, layout.index_dir)
-        line = (f"read the labels back with the CULane converter: annotation indexes of train {n['train']}, val "
-                f"{n['val']}, test {n['test']} frames -> {_shown(layout.index_dir, layout)}/{{train,val,test}}.jsonl")
+        line = (f"converted the labels with the CULane converter into annotation indexes (one JSON line per frame): "
+                f"train {n['train']}, val {n['val']}, test {n['test']} frames -> "
+                f"{_shown(layout.index_dir, layout)}/{{train,val,test}}.jsonl")
         return line, {"frames": n}
 
     stage(2, "index", do_index)
@@ -869,8 +919,9 @@ def run_demo(workdir: str | os.PathLike[str], plan: DemoPlan, *, workers: int = 
                                workers=workers, progress=bars)
         frames = sum(r.num_frames for r in reports.values())
         (h, w), (ho, wo) = geometry.input_size, geometry.output_size
-        line = (f"LaneAF training caches of {frames} frames: network input {w}x{h}, lane mask and affinity fields "
-                f"(HAF, VAF) {wo}x{ho} -> {_shown(layout.cache_dir, layout)}/{{train,val,test}}")
+        line = (f"built LaneAF caches of the {frames} frames: network-input images {w}x{h} and training targets "
+                f"{wo}x{ho} (lane mask, horizontal and vertical affinity fields) -> "
+                f"{_shown(layout.cache_dir, layout)}/{{train,val,test}}")
         return line, {"frames": frames, "geometry": geometry.name}
 
     stage(3, "cache", do_cache)
@@ -881,7 +932,12 @@ def run_demo(workdir: str | os.PathLike[str], plan: DemoPlan, *, workers: int = 
         if not resume:
             _remove(layout.run)
         else:
-            echo("      continuing the interrupted training from its last checkpoint")
+            echo(f"      continuing the interrupted training from its last checkpoint (after epoch "
+                 f"{_epochs_logged(layout.run)} of {epochs})")
+        batch = int(_config_value(config, "optim", "batch_size", 8))
+        steps = -(-sizes["train"] // batch)
+        echo(f"      training {_plural(epochs, 'epoch')} of {steps} steps ({batch} frames a step) on the CPU, "
+             f"validated on the {sizes['val']} val frames; a line after each epoch:")
         s = train_detector(config, root=layout.dataset, index={s: layout.index(s) for s in SPLITS},
                            cache={s: layout.cache(s) for s in SPLITS}, run_dir=layout.run, epochs=plan.epochs,
                            seed=plan.seed, threads=threads, progress=bars, resume=resume, geometry=geometry,
@@ -922,7 +978,8 @@ def run_demo(workdir: str | os.PathLike[str], plan: DemoPlan, *, workers: int = 
         c = res.get("total", 0.5)
         f1, mf1, f75 = res.f1("total", 0.5), res.mf1("total"), res.f1("total", 0.75)
         line = (f"CULane evaluator (official C++ rules) on {len(res.frames)} test images in the 9 category lists: "
-                f"F1 {_score(f1)} at IoU 0.5 (TP {c.tp}, FP {c.fp}, FN {c.fn}), F1 {_score(f75)} at 0.75, mF1 "
+                f"F1 {_score(f1)} at IoU 0.5 (found {c.tp} of {c.tp + c.fn} labelled lanes, {c.fp} false "
+                f"detections), F1 {_score(f75)} at IoU 0.75, mF1 "
                 f"{mf1:.3f} over IoU 0.50:0.95 -> {_shown(layout.results_json, layout)}")
         return line, {"f1": _finite(f1), "f1_75": _finite(f75), "mf1": mf1, "tp": c.tp, "fp": c.fp, "fn": c.fn,
                       "images": len(res.frames)}

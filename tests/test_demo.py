@@ -177,3 +177,30 @@ def test_bad_options_end_in_one_error_line(tmp_path):
     rc, out, err = run_cli(["--workdir", str(tmp_path / "w"), "--frames", "20"])
     assert rc == 2 and err.startswith("lanebench demo: error: --frames 20 is too few")
     assert not (tmp_path / "w").exists()
+
+
+def test_pictures_without_matplotlib_keep_the_lane_overlays_and_say_what_was_skipped(quick, tmp_path, monkeypatch):
+    from lanebench import pictures
+
+    def missing(what):
+        raise pictures.MissingPlotDependency(f"{what} needs matplotlib, which is not installed")
+
+    monkeypatch.setattr(pictures, "_require_matplotlib", missing)
+    wd, _ = quick
+    info = json.loads((wd / "demo.json").read_text())["stages"]["predict"]["info"]
+    r = demo.draw_pictures(wd / "dataset", wd / "predictions", wd / "results" / "per_frame.jsonl", tmp_path / "pics",
+                           fields_npz=wd / info["fields_npz"], cache=wd / "cache" / "test",
+                           fields_image=info["fields_image"], worst=2)
+    assert len(r.worst) == 2 and r.grid is not None and r.fields == ()
+    assert len(r.skipped) == 1 and "matplotlib" in r.skipped[0]
+    assert sorted(p.name for p in (tmp_path / "pics").iterdir()) == ["worst", "worst_frames.png"]
+
+
+def test_a_second_demo_on_a_busy_folder_is_refused(tmp_path):
+    fcntl = pytest.importorskip("fcntl")
+    demo.open_workdir(demo.DemoLayout(tmp_path), demo.DemoPlan.make(quick=True))
+    with open(tmp_path / demo.LOCK_NAME, "a+b") as fh:  # what a running demo holds
+        fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        rc, out, err = run_cli(["--workdir", str(tmp_path), "--quick"])
+    assert rc == 1 and "another lanebench demo is running" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == [demo.LOCK_NAME, "demo.json"]

@@ -29,8 +29,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "(6) score them with the CULane evaluator (official C++ rules, each category and the total, F1 at IoU 0.5 "
         "and mF1 over 0.50:0.95), (7) print the paper-style CULane table and (8) draw pictures (the worst "
         "frames with lanes coloured by match; the predicted HAF/VAF fields, which need matplotlib: "
-        "pip install 'lanebench[plot]'). The full run takes a few minutes on 2 CPU cores and gives a detector "
-        "that finds the synthetic lanes; --quick runs every stage in about a minute, without a useful detector. "
+        "pip install 'lanebench[plot]'). The full run takes a few minutes (about 5 on 2 otherwise idle CPU cores) "
+        "and gives a detector that finds most synthetic lanes; --quick runs every stage in well under a minute, "
+        "without a useful detector. "
         "Running it again on the same --workdir reuses every finished stage (an interrupted training continues "
         "from its last checkpoint) when the options are the same; other --quick/--frames/--epochs/--seed "
         "values are refused unless --force, which deletes the earlier demo and starts over. A folder that is "
@@ -45,14 +46,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="synthetic frames in all (default 560, quick 72; at least 42): 20%% test (at least 18), "
                    "10%% val (at least 8), the rest train")
     p.add_argument("--epochs", type=_positive, default=None,
-                   help="training epochs (default: the config's 8; quick 1)")
+                   help="training epochs (default: the training config's; quick 1)")
     p.add_argument("--seed", type=int, default=0, help="seed of the synthetic data and of the training (default 0)")
     p.add_argument("--workers", type=_positive, default=1,
                    help="processes for the cache build and the evaluator (default 1)")
     p.add_argument("--threads", type=_positive, default=None,
                    help="CPU threads for torch (default: the cores the machine's load leaves free, at least 1)")
     p.add_argument("--force", action="store_true",
-                   help="delete an earlier demo in --workdir made with other options, and start over")
+                   help="delete the earlier demo in --workdir (whatever its options) and start over")
     p.add_argument("--no-progress", action="store_true", help="no progress bars (they are shown on a terminal)")
     p.set_defaults(func=run)
 
