@@ -1041,14 +1041,17 @@ class Rasteriser:
         at = 2 * r + out_off[gl] + (y[g] - ymin[gl])
         g_lo[at] = gx0
         g_hi[at] = gx1
-        lo = np.full(total, big, dtype=np.int32)
-        hi = np.full(total, -big, dtype=np.int32)
+        # the disc is symmetric: offsets o and -o share their half-width
+        lo = g_lo[r : r + total] - np.int32(hw[r])
+        hi = g_hi[r : r + total] + np.int32(hw[r])
         tmp = np.empty(total, dtype=np.int32)
-        for o in range(-r, r + 1):
-            window = slice(r - o, r - o + total)
-            np.subtract(g_lo[window], np.int32(hw[o + r]), out=tmp)
+        for o in range(1, r + 1):
+            c = np.int32(hw[o + r])
+            np.minimum(g_lo[r - o : r - o + total], g_lo[r + o : r + o + total], out=tmp)
+            tmp -= c
             np.minimum(lo, tmp, out=lo)
-            np.add(g_hi[window], np.int32(hw[o + r]), out=tmp)
+            np.maximum(g_hi[r - o : r - o + total], g_hi[r + o : r + o + total], out=tmp)
+            tmp += c
             np.maximum(hi, tmp, out=hi)
         lo = lo.astype(np.int64)
         hi = hi.astype(np.int64)
