@@ -33,6 +33,7 @@ import importlib.util
 import json
 import math
 import os
+import shlex
 import shutil
 import sys
 import time
@@ -866,11 +867,13 @@ def _run_stages(layout: DemoLayout, plan: DemoPlan, state: dict[str, Any], *, wo
     def shown(line: str) -> str:
         return line.replace(_WD, wd)
 
-    def stage(k: int, name: str, work: Callable[[bool], tuple[str, dict[str, Any]]]) -> dict[str, Any]:
-        """Reuse stage ``name`` or run ``work(upstream_ran)``; print its line."""
+    def stage(k: int, name: str, work: Callable[[bool], tuple[str, dict[str, Any]]],
+              outputs: Sequence[Path]) -> dict[str, Any]:
+        """Reuse stage ``name`` (finished earlier, its ``outputs`` still there) or run ``work(upstream_ran)``;
+        print its line."""
         nonlocal fresh
         done = stages.get(name)
-        if done and not fresh:
+        if done and not fresh and all(p.exists() for p in outputs):
             echo(f"[{k}/{len(STAGES)}] {name:<9} {shown(done['line'])} (reused: made by an earlier run)")
             result.seconds[name] = None
             result.info[name] = done["info"]
@@ -899,7 +902,7 @@ def _run_stages(layout: DemoLayout, plan: DemoPlan, state: dict[str, Any], *, wo
                 f"{covering}) -> {_shown(layout.dataset, layout)}")
         return line, {"splits": dict(s.splits), "lanes": s.lanes, "test_categories": dict(s.test_categories)}
 
-    stage(1, "dataset", do_dataset)
+    stage(1, "dataset", do_dataset, [layout.dataset / "list" / "test.txt"])
 
     # 2. index --------------------------------------------------------------------------------------------------
     def do_index(upstream_ran: bool) -> tuple[str, dict[str, Any]]:
@@ -909,7 +912,7 @@ def _run_stages(layout: DemoLayout, plan: DemoPlan, state: dict[str, Any], *, wo
                 f"{_shown(layout.index_dir, layout)}/{{train,val,test}}.jsonl")
         return line, {"frames": n}
 
-    stage(2, "index", do_index)
+    stage(2, "index", do_index, [layout.index(s) for s in SPLITS])
 
     # 3. cache --------------------------------------------------------------------------------------------------
     def do_cache(upstream_ran: bool) -> tuple[str, dict[str, Any]]:
@@ -924,7 +927,7 @@ def _run_stages(layout: DemoLayout, plan: DemoPlan, state: dict[str, Any], *, wo
                 f"{_shown(layout.cache_dir, layout)}/{{train,val,test}}")
         return line, {"frames": frames, "geometry": geometry.name}
 
-    stage(3, "cache", do_cache)
+    stage(3, "cache", do_cache, [layout.cache(s) / "manifest.json" for s in SPLITS])
 
     # 4. train --------------------------------------------------------------------------------------------------
     def do_train(upstream_ran: bool) -> tuple[str, dict[str, Any]]:
@@ -952,7 +955,7 @@ def _run_stages(layout: DemoLayout, plan: DemoPlan, state: dict[str, Any], *, wo
         info["run_dir"] = _inside(s.run_dir, layout)
         return line, info
 
-    train_info = stage(4, "train", do_train)
+    train_info = stage(4, "train", do_train, [layout.run / "checkpoints" / "last.pt"])
 
     # 5. predict ------------------------------------------------------------------------------------------------
     def do_predict(upstream_ran: bool) -> tuple[str, dict[str, Any]]:
@@ -966,7 +969,7 @@ def _run_stages(layout: DemoLayout, plan: DemoPlan, state: dict[str, Any], *, wo
         info.update(out_dir=_inside(s.out_dir, layout), fields_npz=_inside(s.fields_npz, layout))
         return line, info
 
-    predict_info = stage(5, "predict", do_predict)
+    predict_info = stage(5, "predict", do_predict, [layout.predictions, layout.fields_npz])
 
     # 6. evaluate -----------------------------------------------------------------------------------------------
     def do_evaluate(upstream_ran: bool) -> tuple[str, dict[str, Any]]:
@@ -984,7 +987,7 @@ def _run_stages(layout: DemoLayout, plan: DemoPlan, state: dict[str, Any], *, wo
         return line, {"f1": _finite(f1), "f1_75": _finite(f75), "mf1": mf1, "tp": c.tp, "fp": c.fp, "fn": c.fn,
                       "images": len(res.frames)}
 
-    stage(6, "evaluate", do_evaluate)
+    stage(6, "evaluate", do_evaluate, [layout.results_json, layout.per_frame])
 
     # 7. table --------------------------------------------------------------------------------------------------
     def do_table(upstream_ran: bool) -> tuple[str, dict[str, Any]]:
@@ -993,7 +996,7 @@ def _run_stages(layout: DemoLayout, plan: DemoPlan, state: dict[str, Any], *, wo
                 f"count, MACs) -> {_shown(layout.table, layout)}")
         return line, {}
 
-    stage(7, "table", do_table)
+    stage(7, "table", do_table, [layout.table])
 
     # 8. pictures -----------------------------------------------------------------------------------------------
     def do_pictures(upstream_ran: bool) -> tuple[str, dict[str, Any]]:
@@ -1011,7 +1014,7 @@ def _run_stages(layout: DemoLayout, plan: DemoPlan, state: dict[str, Any], *, wo
         return line, {"worst": [_inside(p, layout) for p in r.worst], "grid": r.grid and _inside(r.grid, layout),
                       "fields": [_inside(p, layout) for p in r.fields], "skipped": list(r.skipped)}
 
-    pictures_info = stage(8, "pictures", do_pictures)
+    pictures_info = stage(8, "pictures", do_pictures, [layout.pictures])
 
     # results and where everything is ---------------------------------------------------------------------------
     result.total_seconds = time.perf_counter() - t_start
@@ -1027,7 +1030,7 @@ def _run_stages(layout: DemoLayout, plan: DemoPlan, state: dict[str, Any], *, wo
          "results; the whole evaluator output is in " + _rel(layout.evaluation_txt, layout) + ".")
     if plan.quick:
         echo("This was the quick run: the detector trained for too short a time to find lanes, so low scores are "
-             "expected. Run 'lanebench demo' without --quick for a detector that does.")
+             "expected. Run 'lanebench demo' without --quick for a detector that does (a few minutes).")
     echo("")
     echo(f"done in {format_seconds(result.total_seconds)}. Everything is in {wd}:")
     rows = [
@@ -1051,9 +1054,11 @@ def _run_stages(layout: DemoLayout, plan: DemoPlan, state: dict[str, Any], *, wo
     for name, path, what in rows:
         echo(f"  {name:<12} {path:<{width}}  {what}")
     ds, pred = _folder(_rel(layout.dataset, layout)), _folder(_rel(layout.predictions, layout))
+    q = shlex.quote
     echo("To score the predictions again, or tabulate them in LaTeX:")
-    echo(f"  lanebench evaluate culane --gt {ds} --pred {pred} --split-dir {ds}list/test_split --iou {IOU_THRESHOLDS}")
-    echo(f"  lanebench table {_rel(layout.results_json, layout)} --format latex")
+    echo(f"  lanebench evaluate culane --gt {q(ds)} --pred {q(pred)} --split-dir {q(ds + 'list/test_split')} "
+         f"--iou {IOU_THRESHOLDS}")
+    echo(f"  lanebench table {q(_rel(layout.results_json, layout))} --format latex")
     return result
 
 

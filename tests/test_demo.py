@@ -204,3 +204,25 @@ def test_a_second_demo_on_a_busy_folder_is_refused(tmp_path):
         rc, out, err = run_cli(["--workdir", str(tmp_path), "--quick"])
     assert rc == 1 and "another lanebench demo is running" in err
     assert sorted(p.name for p in tmp_path.iterdir()) == [demo.LOCK_NAME, "demo.json"]
+
+
+def test_a_stage_whose_output_was_deleted_runs_again(quick):
+    import shutil
+
+    wd, _ = quick
+    shutil.rmtree(wd / "pictures")
+    rc, out, err = run_cli(["--workdir", str(wd), "--quick", "--no-progress"])
+    assert rc == 0, err
+    stage_lines = [ln for ln in out.splitlines() if ln.startswith("[")]
+    assert [ln.endswith("(reused: made by an earlier run)") for ln in stage_lines] == [True] * 7 + [False]
+    assert len(list((wd / "pictures" / "worst").glob("*.png"))) == demo.WORST_FRAMES
+
+
+@pytest.mark.parametrize(("argv", "folder"), [([], "lanebench-demo"), (["--quick"], "lanebench-demo-quick")])
+def test_default_work_folders_keep_quick_and_full_runs_apart(argv, folder, tmp_path, monkeypatch):
+    seen = {}
+    monkeypatch.setattr(demo, "run_demo", lambda workdir, plan, **kw: seen.update(workdir=workdir, plan=plan))
+    monkeypatch.chdir(tmp_path)
+    rc, _, err = run_cli(argv)
+    assert rc == 0, err
+    assert seen["workdir"] == folder and seen["plan"] == demo.DemoPlan.make(quick=bool(argv))

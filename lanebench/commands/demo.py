@@ -5,6 +5,10 @@ from __future__ import annotations
 import argparse
 import sys
 
+#: Default work folders (the quick run has its own: its options differ, so it could not reuse the full one's).
+WORKDIR = "lanebench-demo"
+QUICK_WORKDIR = "lanebench-demo-quick"
+
 
 def _positive(text: str) -> int:
     try:
@@ -37,8 +41,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "values are refused unless --force, which deletes the earlier demo and starts over. A folder that is "
         "not empty and was not made by the demo is never written into.",
     )
-    p.add_argument("--workdir", default="lanebench-demo",
-                   help="work folder for everything the demo writes (default ./lanebench-demo)")
+    p.add_argument("--workdir", default=None,
+                   help=f"work folder for everything the demo writes (default ./{WORKDIR}; ./{QUICK_WORKDIR} with "
+                   "--quick, so that a quick run and a full run never share a folder)")
     p.add_argument("--quick", action="store_true",
                    help="a reduced run (72 frames, 1 training epoch) that checks every stage in about a minute; "
                    "its detector is not trained enough to find lanes")
@@ -68,7 +73,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"lanebench demo: error: {exc}", file=sys.stderr)
         return 2
     try:
-        run_demo(args.workdir, plan, workers=args.workers, threads=args.threads, force=args.force,
+        workdir = args.workdir or (QUICK_WORKDIR if args.quick else WORKDIR)
+        run_demo(workdir, plan, workers=args.workers, threads=args.threads, force=args.force,
                  progress=False if args.no_progress else None, echo=lambda line: print(line, flush=True))
     except DemoError as exc:
         print(f"lanebench demo: error: {exc}", file=sys.stderr)
