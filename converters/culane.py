@@ -511,8 +511,8 @@ def read_dataset(
             try:
                 text = _read_text(label_file)
             except FileNotFoundError:
-                raise LaneFormatError(str(label_file), None, f"label file not found (listed at {spath}:{lineno})"
-                                      ) from None
+                raise LaneFormatError(str(label_file), None, f"label file not found (listed at {spath}:{lineno})",
+                                      kind="label file not found") from None
             except UnicodeDecodeError as exc:
                 raise LaneFormatError(str(label_file), None, f"not UTF-8 text: {exc.reason}") from None
             yield record_to_frame(entry, text, label_path=str(label_file), list_path=spath,

@@ -16,7 +16,9 @@ from collections.abc import Sequence
 from lanebench.errors import LaneFormatError
 
 #: Subcommands in the order ``--help`` lists them (module names in :mod:`lanebench.commands`).
-COMMANDS: tuple[str, ...] = ("synth", "convert", "info", "cache", "train", "predict", "evaluate", "table", "show", "profile", "demo")
+COMMANDS: tuple[str, ...] = (
+    "demo", "synth", "convert", "info", "cache", "train", "predict", "evaluate", "table", "show", "profile",
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -26,6 +26,9 @@ class LaneFormatError(ValueError):
         1-based line number, or ``None`` when the problem concerns the whole file.
     reason:
         What is wrong, in words a user can act on.
+    kind:
+        A short, location-free name of the problem used to group skipped frames in :meth:`SkipLog.summary`
+        (default: the reason itself).  Set it when the reason names a particular file or value.
 
     Examples
     --------
@@ -33,15 +36,22 @@ class LaneFormatError(ValueError):
     'labels.json:3: lane 2 has 47 x values but h_samples has 48'
     """
 
-    def __init__(self, path: str, line: int | None, reason: str) -> None:
+    def __init__(self, path: str, line: int | None, reason: str, *, kind: str | None = None) -> None:
         self.path = str(path)
         self.line = line
         self.reason = reason
+        self.kind = kind or reason
         where = f"{self.path}:{line}" if line is not None else self.path
         super().__init__(f"{where}: {reason}")
 
     def __reduce__(self):  # keep the fields when the error crosses a process boundary (joblib)
-        return (type(self), (self.path, self.line, self.reason))
+        return (_rebuild_error, (type(self), self.path, self.line, self.reason, self.kind))
+
+
+def _rebuild_error(cls: type, path: str, line: int | None, reason: str, kind: str) -> LaneFormatError:
+    err = cls.__new__(cls)
+    LaneFormatError.__init__(err, path, line, reason, kind=kind)
+    return err
 
 
 @dataclass
@@ -65,12 +75,15 @@ class SkipLog:
         """Number of skipped frames."""
         return len(self.errors)
 
-    def summary(self) -> str:
-        """One line: how many frames were skipped, grouped by reason."""
+    def summary(self, *, most: int = 8) -> str:
+        """One line: how many frames were skipped, grouped by the kind of problem (the ``most`` commonest)."""
         if not self.errors:
             return "skipped 0 frames"
-        reasons = Counter(e.reason for e in self.errors)
-        parts = ", ".join(f"{n} x {r}" for r, n in reasons.most_common())
+        kinds = Counter(e.kind for e in self.errors).most_common()
+        parts = ", ".join(f"{n} x {k}" for k, n in kinds[:most])
+        if len(kinds) > most:
+            rest = sum(n for _, n in kinds[most:])
+            parts += f", {rest} x {len(kinds) - most} other kinds of problem"
         return f"skipped {self.count} frame(s): {parts}"
 
 

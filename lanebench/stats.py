@@ -1,8 +1,9 @@
 """Summary statistics of a set of frames (what ``lanebench info`` prints).
 
-Converters that drop something because the official tool drops it (LLAMAS lanes under 20 px tall, ...) record the
-count in the frame attribute ``dropped`` (a mapping ``reason -> count``); the summary adds those up so that
-nothing disappears unnoticed.
+Frames whose attribute ``labelled`` is ``False`` (the LLAMAS test split, whose labels are not public) are
+counted apart.  Converters that drop something because the official tool drops it (LLAMAS lanes under 20 px
+tall, ...) record the count in the frame attribute ``dropped`` (a mapping ``reason -> count``); the summary adds
+those up so that nothing disappears unnoticed.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ class IndexSummary:
     splits: Counter = field(default_factory=Counter)
     categories: Counter = field(default_factory=Counter)
     dropped: Counter = field(default_factory=Counter)
+    unlabelled: int = 0
 
     def format(self) -> str:
         """A readable multi-line report."""
@@ -35,11 +37,13 @@ class IndexSummary:
         lpf = ", ".join(f"{k}: {v}" for k, v in sorted(self.lanes_per_frame.items()))
         sizes = ", ".join(f"{h}x{w} (HxW): {n}" for (h, w), n in self.image_sizes.most_common())
         mn, med, mean, mx = self.points_per_lane
+        ppl = f"min {mn}, median {med}, mean {mean:.1f}, max {mx}" if lanes else "-"
+        frames = f"{self.frames}" + (f" ({self.unlabelled} without labels)" if self.unlabelled else "")
         lines = [
-            f"frames:            {self.frames}",
+            f"frames:            {frames}",
             f"lanes:             {lanes} ({self.empty_lanes} with no points)",
             f"lanes per frame:   {lpf or '-'}",
-            f"points per lane:   min {mn}, median {med}, mean {mean:.1f}, max {mx}",
+            f"points per lane:   {ppl}",
             f"image sizes:       {sizes or '-'}",
         ]
         if self.splits:
@@ -66,8 +70,10 @@ def summarize(frames: Iterable[Frame]) -> IndexSummary:
     cats: Counter = Counter()
     dropped: Counter = Counter()
     points: list[int] = []
+    unlabelled = 0
     for f in frames:
         n += 1
+        unlabelled += f.attrs.get("labelled", True) is False
         lpf[f.num_lanes] += 1
         sizes[f.image_size] += 1
         points.extend(len(lane) for lane in f.lanes)
@@ -79,4 +85,4 @@ def summarize(frames: Iterable[Frame]) -> IndexSummary:
             dropped[reason] += int(count)
     pts = np.asarray(points, dtype=np.int64)
     ppl = (int(pts.min()), int(np.median(pts)), float(pts.mean()), int(pts.max())) if pts.size else (0, 0, 0.0, 0)
-    return IndexSummary(n, lpf, ppl, int((pts == 0).sum()), sizes, splits, cats, dropped)
+    return IndexSummary(n, lpf, ppl, int((pts == 0).sum()), sizes, splits, cats, dropped, unlabelled)

@@ -91,6 +91,20 @@ def test_error_pickles_with_fields():
                                                           "f.txt:7: odd coordinate count")
 
 
+def test_skip_summary_groups_by_kind_and_stays_short():
+    log = SkipLog()
+    for i in range(1000):
+        log.add(LaneFormatError(f"{i}.lines.txt", None, f"label file not found (listed at l.txt:{i})",
+                                kind="label file not found"))
+    for i in range(12):
+        log.add(LaneFormatError("a.json", i, f"odd problem {i}"))
+    text = log.summary()
+    assert text.startswith("skipped 1012 frame(s): 1000 x label file not found, 1 x odd problem 0")
+    assert text.endswith("5 x 5 other kinds of problem")
+    err = pickle.loads(pickle.dumps(log.errors[0]))
+    assert (err.kind, err.line) == ("label file not found", None)
+
+
 def test_skip_log_and_handle():
     log = SkipLog()
     handle(LaneFormatError("a", 1, "r1"), "skip", log)
@@ -127,3 +141,10 @@ def test_cli_reports_bad_options_without_traceback(capsys, tmp_path):
     assert rc == 1
     err = capsys.readouterr().err
     assert err.startswith("lanebench convert: error:") and "Traceback" not in err
+
+
+def test_summary_of_frames_without_lanes_or_labels():
+    s = summarize([Frame.empty("a.png", (717, 1276), labelled=False), Frame.empty("b.png", (717, 1276))])
+    text = s.format()
+    assert "frames:            2 (1 without labels)" in text
+    assert "points per lane:   -" in text
