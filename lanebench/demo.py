@@ -83,7 +83,7 @@ STATE_VERSION = 1
 METHOD = "LaneAF ENet-small (lanebench demo)"
 #: Frames of the full and the quick demo, and their training epochs (None: the config's).
 FULL_FRAMES, QUICK_FRAMES = 560, 72
-QUICK_EPOCHS = 1
+QUICK_EPOCHS = 4  # enough for a few predicted lanes, so every stage has lanes to handle
 #: The smallest test split that holds every CULane test category twice.
 MIN_TEST, MIN_VAL, MIN_TRAIN = 18, 8, 16
 WORST_FRAMES = 6
@@ -138,7 +138,7 @@ class DemoPlan:
         """The plan of the full or the quick demo, with any of its defaults replaced.
 
         >>> DemoPlan.make(quick=True)
-        DemoPlan(quick=True, frames=72, epochs=1, seed=0)
+        DemoPlan(quick=True, frames=72, epochs=4, seed=0)
         """
         if frames is None:
             frames = QUICK_FRAMES if quick else FULL_FRAMES
@@ -846,7 +846,7 @@ def _run_stages(layout: DemoLayout, plan: DemoPlan, state: dict[str, Any], *, wo
     epochs = plan.epochs or int(_config_value(config, "optim", "epochs", 1))
     if plan.quick:
         kind = (f"quick run: {plan.frames} frames, {_plural(epochs, 'training epoch')} (checks that every stage "
-                "works; the detector is not trained long enough to find lanes)")
+                "works; the detector trains too briefly to find more than a few lanes)")
     else:
         kind = f"full run: {plan.frames} frames, {_plural(epochs, 'training epoch')}"
     echo("lanebench demo: make a synthetic CULane-style dataset, train a small LaneAF lane detector on it and score "
@@ -1029,8 +1029,8 @@ def _run_stages(layout: DemoLayout, plan: DemoPlan, state: dict[str, Any], *, wo
          f"{min(v for v in result.info['dataset']['test_categories'].values())}), not comparable with CULane "
          "results; the whole evaluator output is in " + _rel(layout.evaluation_txt, layout) + ".")
     if plan.quick:
-        echo("This was the quick run: the detector trained for too short a time to find lanes, so low scores are "
-             "expected. Run 'lanebench demo' without --quick for a detector that does (a few minutes).")
+        echo("This was the quick run: the detector trained too briefly to find more than a few lanes, so low scores "
+             "are expected. Run 'lanebench demo' without --quick for a detector that does (a few minutes).")
     echo("")
     echo(f"done in {format_seconds(result.total_seconds)}. Everything is in {wd}:")
     rows = [

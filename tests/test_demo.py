@@ -55,7 +55,7 @@ def test_quick_demo_writes_every_artefact(quick):
         assert (run / name).is_file(), name
     assert json.loads((run / "config.json").read_text())["optim"]["epochs"] == demo.QUICK_EPOCHS
     epochs = [json.loads(r) for r in (run / "metrics.jsonl").read_text().splitlines()]
-    assert [r["epoch"] for r in epochs if r["event"] == "epoch"] == [1]
+    assert [r["epoch"] for r in epochs if r["event"] == "epoch"] == list(range(1, demo.QUICK_EPOCHS + 1))
     test_images = [f.image_path for f in iter_index(wd / "index" / "test.jsonl")]
     predicted = sorted(p.relative_to(wd / "predictions").as_posix() for p in (wd / "predictions").rglob("*.lines.txt"))
     assert predicted == sorted(p[: -len(".jpg")] + ".lines.txt" for p in test_images)
@@ -122,7 +122,8 @@ def test_quick_demo_output_says_what_each_stage_did_and_where(quick):
         hits = [ln for ln in lines if ln.startswith(f"[{k}/8] {name} ")]
         assert len(hits) == 1, name
         assert hits[0].endswith(" s)") and str(wd) in hits[0], hits[0]
-    assert any(ln.startswith("      epoch 1/1: training loss ") for ln in lines)
+    for epoch in range(1, demo.QUICK_EPOCHS + 1):
+        assert sum(ln.startswith(f"      epoch {epoch}/{demo.QUICK_EPOCHS}: training loss ") for ln in lines) == 1
     assert "{WORKDIR}" not in out
     for folder in ("dataset/", "index/", "cache/", "run/", "predictions/", "results/culane.json", "results/table.md",
                    "pictures/"):

@@ -45,13 +45,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help=f"work folder for everything the demo writes (default ./{WORKDIR}; ./{QUICK_WORKDIR} with "
                    "--quick, so that a quick run and a full run never share a folder)")
     p.add_argument("--quick", action="store_true",
-                   help="a reduced run (72 frames, 1 training epoch) that checks every stage in about a minute; "
-                   "its detector is not trained enough to find lanes")
+                   help="a reduced run (72 frames, 4 training epochs) that checks every stage in well under a minute; "
+                   "its detector finds only a few lanes")
     p.add_argument("--frames", type=_positive, default=None,
                    help="synthetic frames in all (default 560, quick 72; at least 42): 20%% test (at least 18), "
                    "10%% val (at least 8), the rest train")
     p.add_argument("--epochs", type=_positive, default=None,
-                   help="training epochs (default: the training config's; quick 1)")
+                   help="training epochs (default: the training config's; quick 4)")
     p.add_argument("--seed", type=int, default=0, help="seed of the synthetic data and of the training (default 0)")
     p.add_argument("--workers", type=_positive, default=1,
                    help="processes for the cache build and the evaluator (default 1)")
