@@ -266,15 +266,17 @@ def test_verify_names_the_shard_with_a_flipped_byte(baseline, tmp_path):
     assert "shard 00001" not in text and "shard 00003" not in text
 
 
-def test_missing_or_wrong_size_image_names_the_file(dataset, tmp_path):
+def test_missing_or_wrong_size_image_names_the_file(dataset, tmp_path, capfd):
     import shutil
 
     root = tmp_path / "data"
     shutil.copytree(dataset.parent, root)
     (root / "imgs/004.png").unlink()
+    capfd.readouterr()
     with pytest.raises(LaneFormatError, match=r"imgs/004\.png: image file not found \(needed by frame 4 of") as exc:
         build(root / "index.jsonl", tmp_path / "c1", root=root)
     assert exc.value.path == str(root / "imgs/004.png")
+    assert capfd.readouterr().err == ""  # our error only: cv2.imread is not asked (it prints a WARN line)
     cv2.imwrite(str(root / "imgs/004.png"), np.zeros((10, 10, 3), np.uint8))
     with pytest.raises(LaneFormatError, match=r"004\.png: image is 10x10 \(HxW\) but the index says 32x64"):
         build(root / "index.jsonl", tmp_path / "c2", root=root)

@@ -113,10 +113,11 @@ def load_image(root: str | os.PathLike[str], frame: Frame, *, where: str = "") -
 
     path = Path(root) / frame.image_path
     suffix = f" (needed by {where})" if where else ""
+    if not path.is_file():  # checked first: cv2.imread would print its own WARN line to stderr
+        raise LaneFormatError(str(path), None, "image file not found" + suffix)
     img = cv2.imread(str(path), cv2.IMREAD_COLOR)
     if img is None:
-        reason = "image file not found" if not path.is_file() else "cv2 cannot decode this image"
-        raise LaneFormatError(str(path), None, reason + suffix)
+        raise LaneFormatError(str(path), None, "cv2 cannot decode this image" + suffix)
     if img.shape[:2] != tuple(frame.image_size):
         raise LaneFormatError(str(path), None, f"image is {img.shape[0]}x{img.shape[1]} (HxW) but the index says "
                                                f"{frame.image_size[0]}x{frame.image_size[1]}{suffix}")
