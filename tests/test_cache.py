@@ -248,6 +248,47 @@ def test_rebuilding_a_complete_cache_does_nothing(dataset, baseline):
     assert tree(baseline) == before
 
 
+def test_rebuilding_a_complete_cache_repairs_shards_whose_files_are_missing_or_resized(dataset, baseline, tmp_path):
+    import shutil
+
+    out = tmp_path / "cache"
+    shutil.copytree(baseline, out)
+    (out / "shards/00000/instance.npy").unlink()
+    vaf = out / "shards/00002/vaf.npy"
+    vaf.write_bytes(vaf.read_bytes()[:-8])
+    (out / "shards/00003/shard.json").unlink()
+    haf = out / "shards/00001/haf.npy"  # same size, one byte flipped: only a re-hash ('cache verify') sees it
+    flipped = bytearray(haf.read_bytes())
+    flipped[-3] ^= 0x01
+    haf.write_bytes(bytes(flipped))
+    assert verify_cache(out).bad_shards == (0, 1, 2, 3)
+    report = build(dataset, out)
+    assert (report.shards_built, report.shards_reused, report.frames_built) == (3, 1, 7)
+    assert report.repaired == ("shard 00000 (frames 0-2): instance.npy: missing",
+                               f"shard 00002 (frames 6-8): vaf.npy: {vaf.stat().st_size - 8} bytes, the record says "
+                               f"{vaf.stat().st_size}",
+                               "shard 00003 (frames 9-9): shard.json: missing or unreadable")
+    text = report.format()  # what 'lanebench cache build' prints
+    assert "rebuilt 3 finished shard(s)" in text and "nothing to do" not in text
+    assert "  shard 00000 (frames 0-2): instance.npy: missing" in text.splitlines()
+    assert verify_cache(out).bad_shards == (1,)  # the cheap check leaves the same-size corruption to verify
+    haf.write_bytes((baseline / "shards/00001/haf.npy").read_bytes())
+    assert_same_tree(out, baseline)  # the manifest is rewritten byte for byte
+    again = build(dataset, out)
+    assert (again.shards_built, again.repaired) == (0, ()) and "nothing to do" in again.format()
+
+
+def test_resume_of_an_unfinished_build_names_the_finished_shard_it_rebuilds(dataset, unfinished, baseline):
+    path = unfinished / "shards/00000/haf.npy"
+    data = bytearray(path.read_bytes())
+    data[-1] ^= 0x01
+    path.write_bytes(bytes(data))
+    report = build(dataset, unfinished)
+    assert (report.shards_reused, report.shards_built) == (0, 4)
+    assert len(report.repaired) == 1 and report.repaired[0].startswith("shard 00000 (frames 0-2): haf.npy: sha256")
+    assert_same_tree(unfinished, baseline)
+
+
 def test_verify_names_the_shard_with_a_flipped_byte(baseline, tmp_path):
     import shutil
 

@@ -11,8 +11,12 @@ Parallelism is a joblib backend switch: ``loky`` (processes, the default), ``thr
 
 Resume: the build writes ``manifest.json`` first (``complete: false``), every shard atomically, and the final
 manifest last.  A build started on a directory that holds an unfinished cache of the same config keeps every
-finished shard whose files still match their record and builds the rest; the directory then ends byte-identical
-to one built without interruption.  A directory built with another config is refused.
+finished shard whose files still match their record (re-hashed) and builds the rest; the directory then ends
+byte-identical to one built without interruption.  A build started on a complete cache of the same config makes
+the cheap check of every shard (its record and its files exist, each file of the recorded size: no hashing, that
+is ``lanebench cache verify``'s job) and rebuilds the shards that fail it, saying which and why
+(:attr:`BuildReport.repaired`); with nothing to rebuild it does nothing.  A directory built with another config
+is refused.
 """
 
 from __future__ import annotations
@@ -48,6 +52,7 @@ from lanebench.cache.shards import (
     hash_file,
     read_shard_record,
     remove_stale_temps,
+    shard_files_present,
     shard_record_ok,
     write_shard,
 )
@@ -73,7 +78,12 @@ class BackendError(RuntimeError):
 
 @dataclass(frozen=True)
 class BuildReport:
-    """What a build did: shards built now and shards kept from an earlier, interrupted build."""
+    """What a build did: shards built now and shards kept from an earlier build.
+
+    ``repaired`` names the shards an earlier build had finished that were rebuilt because their files were not
+    as recorded, one ``"shard 00003 (frames 9-11): haf.npy: missing"`` line each (they count in
+    ``shards_built``).
+    """
 
     out_dir: str
     num_frames: int
@@ -82,6 +92,7 @@ class BuildReport:
     shards_reused: int
     frames_built: int
     seconds: float
+    repaired: tuple[str, ...] = ()
 
     @property
     def frames_per_second(self) -> float:
@@ -94,9 +105,14 @@ class BuildReport:
             return (f"cache {self.out_dir}: {self.num_frames} frames in {self.num_shards} shard(s), all already "
                     "built: nothing to do")
         kept = f", kept {self.shards_reused} finished shard(s)" if self.shards_reused else ""
-        return (f"cache {self.out_dir}: {self.num_frames} frames in {self.num_shards} shard(s); built "
+        line = (f"cache {self.out_dir}: {self.num_frames} frames in {self.num_shards} shard(s); built "
                 f"{self.shards_built} shard(s) ({self.frames_built} frames) in {self.seconds:.1f} s "
                 f"({self.frames_per_second:.1f} frames/s){kept}")
+        if not self.repaired:
+            return line
+        head = (f"rebuilt {len(self.repaired)} finished shard(s) whose files were not as recorded "
+                "(missing, another size or another hash):")
+        return "\n".join([line, head, *(f"  {r}" for r in self.repaired)])
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -384,7 +400,8 @@ def build_cache(
     index_path:
         Annotation index (``.jsonl``) whose frames are cached, in index order.
     out_dir:
-        Cache directory: new, empty, or holding an unfinished build of the same config (which is resumed).
+        Cache directory: new, empty, or holding a build of the same config: an unfinished one is resumed, a
+        complete one has the shards that fail the cheap check (a file missing or of another size) rebuilt.
     sample_fn:
         ``(frame, image) -> {name: ndarray}``; ``image`` is ``cv2.imread``'s uint8 H x W x 3 BGR array.  The
         same names, dtypes and shapes for every frame.  Must be picklable for process backends.
@@ -461,16 +478,29 @@ def build_cache(
 
     with _locked(out):
         old = _open_dir(out, fresh)
-        if old is not None and old.complete:
-            return BuildReport(str(out), len(frames), len(ranges), 0, len(ranges), 0,
-                               time.perf_counter() - t0)
-        remove_stale_temps(out)
         records: dict[int, ShardRecord] = {}
-        for k, (start, stop) in enumerate(ranges):
-            rec = read_shard_record(out, k)
-            if (rec is not None and rec.config_sha256 == cfg_sha and (rec.start, rec.stop) == (start, stop)
-                    and not shard_record_ok(out, rec)):
-                records[k] = rec
+        repaired: list[str] = []
+        if old is not None and old.complete:  # the cheap check only: a full re-hash is 'cache verify'
+            for k, rec in enumerate(old.shards):
+                problems = shard_files_present(out, rec)
+                if problems:
+                    repaired.append(_repair_line(k, ranges[k], problems))
+                else:
+                    records[k] = rec
+            if not repaired:
+                return BuildReport(str(out), len(frames), len(ranges), 0, len(ranges), 0,
+                                   time.perf_counter() - t0)
+        remove_stale_temps(out)
+        if old is None or not old.complete:
+            for k, (start, stop) in enumerate(ranges):
+                rec = read_shard_record(out, k)
+                if rec is None or rec.config_sha256 != cfg_sha or (rec.start, rec.stop) != (start, stop):
+                    continue
+                problems = shard_record_ok(out, rec)
+                if problems:
+                    repaired.append(_repair_line(k, ranges[k], problems))
+                else:
+                    records[k] = rec
         reused = len(records)
         todo_frames = sum(stop - start for k, (start, stop) in enumerate(ranges) if k not in records)
 
@@ -496,7 +526,7 @@ def build_cache(
             from joblib import Parallel
 
             with _backend(backend, workers, scheduler) as n_jobs:  # reach the cluster before writing anything
-                if old is None:
+                if old is None or old.complete:  # a complete cache under repair reads as unfinished until done
                     atomic_write_bytes(out / MANIFEST_NAME, fresh.to_bytes(), fsync=fsync)
                 with tqdm(total=len(frames), initial=len(frames) - todo_frames, unit="frame", desc="cache build",
                           disable=None if progress else True, file=sys.stderr) as bar:
@@ -514,4 +544,9 @@ def build_cache(
         final = Manifest(config, frames, int(shard_size), True, ordered, arrays)
         atomic_write_bytes(out / MANIFEST_NAME, final.to_bytes(), fsync=fsync)
     built = len(ranges) - reused
-    return BuildReport(str(out), len(frames), len(ranges), built, reused, todo_frames, time.perf_counter() - t0)
+    return BuildReport(str(out), len(frames), len(ranges), built, reused, todo_frames, time.perf_counter() - t0,
+                       tuple(repaired))
+
+
+def _repair_line(k: int, frame_range: tuple[int, int], problems: list[str]) -> str:
+    return f"shard {k:05d} (frames {frame_range[0]}-{frame_range[1] - 1}): {'; '.join(problems)}"

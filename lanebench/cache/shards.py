@@ -20,7 +20,7 @@ import numpy as np
 from lanebench.cache.manifest import SHARD_RECORD_NAME, ArraySpec, CacheError, FileRecord, ShardRecord, shard_dirname
 
 __all__ = ["TMP_SUFFIX", "atomic_write", "atomic_write_bytes", "hash_file", "open_shard_arrays", "read_shard_record",
-           "remove_stale_temps", "shard_record_ok", "write_shard"]
+           "remove_stale_temps", "shard_files_present", "shard_record_ok", "write_shard"]
 
 #: Temporary files end with this; a build removes leftovers of an interrupted run before it starts.
 TMP_SUFFIX = ".tmp"
@@ -169,6 +169,32 @@ def shard_record_ok(cache_dir: Path, record: ShardRecord) -> list[str]:
             problems.append(f"{frec.file}: {nbytes} bytes, the record says {frec.nbytes}")
         elif digest != frec.sha256:
             problems.append(f"{frec.file}: sha256 mismatch (file {digest[:12]}..., record {frec.sha256[:12]}...)")
+    return problems
+
+
+def shard_files_present(cache_dir: Path, record: ShardRecord) -> list[str]:
+    """The cheap check of a finished shard: no hashing, only what the file system says.
+
+    ``record`` is the shard's record as the manifest gives it.  The shard's own ``shard.json`` must exist and
+    equal it, and every array file must exist with the size the record gives.  Returns the problems found (empty
+    when all is there); :func:`shard_record_ok` re-hashes the files (``lanebench cache verify``).
+    """
+    problems = []
+    on_disk = read_shard_record(cache_dir, record.index)
+    if on_disk is None:
+        problems.append(f"{SHARD_RECORD_NAME}: missing or unreadable")
+    elif on_disk.to_dict() != record.to_dict():
+        problems.append(f"{SHARD_RECORD_NAME}: differs from the manifest")
+    folder = cache_dir / record.dirname
+    for name in sorted(record.files):
+        frec = record.files[name]
+        try:
+            nbytes = (folder / frec.file).stat().st_size
+        except OSError:  # absent (or a folder on its path is not one)
+            problems.append(f"{frec.file}: missing")
+            continue
+        if nbytes != frec.nbytes:
+            problems.append(f"{frec.file}: {nbytes} bytes, the record says {frec.nbytes}")
     return problems
 
 
