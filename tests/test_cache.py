@@ -462,7 +462,53 @@ def test_cli_missing_image_and_frame_of_another_size_are_named(culane_like, tmp_
                 str(tmp_path / "c2"), "--no-progress")
     assert run_cli("build", str(culane_like / "train.jsonl"), "--out", str(tmp_path / "c3"), "--geometry", "nope",
                    "--no-progress") == 1
-    assert "unknown geometry 'nope'" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "unknown geometry 'nope'" in err and "or a .json / .toml geometry file" in err
+
+
+def test_cli_geometry_may_be_a_json_or_toml_file(culane_like, tmp_path):
+    from lanebench.geometry import Geometry
+    from lanebench.targets import laneaf_sample
+
+    index = culane_like / "train.jsonl"
+    custom = Geometry("culane-w32", (590, 1640), 14, (576, 1664), line_width=32, label_style="culane")
+    (tmp_path / "w32.json").write_text(json.dumps(custom.to_dict(), indent=1))
+    (tmp_path / "quarter.toml").write_text('name = "culane-quarter"\nimage_size = [590, 1640]\ncrop_top = 14\n'
+                                           'input_scale = 0.25\nlabel_style = "culane"\n')  # no resize_to: none
+    quarter = Geometry("culane-quarter", (590, 1640), 14, None, input_scale=0.25, label_style="culane")
+    frame = next(iter(iter_index(index)))
+    image = cv2.imread(str(culane_like / frame.image_path))
+    for name, geometry, out_size in (("w32.json", custom, (72, 208)), ("quarter.toml", quarter, (36, 102))):
+        out = tmp_path / f"cache-{name}"
+        assert run_cli("build", str(index), "--geometry", str(tmp_path / name), "--out", str(out), "--shard-size",
+                       "3", "--no-progress") == 0
+        reader = CacheReader(out)
+        assert reader.config["sample"]["geometry"] == geometry.to_dict()
+        want = laneaf_sample(frame, image, geometry)
+        assert reader[0]["instance"].shape == out_size
+        assert all(np.array_equal(reader[0][k], want[k]) for k in want)
+    preset = laneaf_sample(frame, image, "laneaf-culane")["instance"]
+    assert not np.array_equal(CacheReader(tmp_path / "cache-w32.json")[0]["instance"], preset)  # lines 32 px wide
+
+
+@pytest.mark.parametrize("name, text, match", [
+    ("bad.json", '{\n "name": "x",\n "crop_top": 14,,\n}', r"bad\.json:3: not valid JSON"),
+    ("bad.toml", 'name = "x"\ncrop_top = \n', r"bad\.toml: not valid TOML"),
+    ("list.json", "[590, 1640]", "expected one object of geometry fields, got list"),
+    ("extra.json", '{"name": "x", "image_size": [590, 1640], "crop_top": 14, "crop": 2}',
+     r"unknown geometry field\(s\) 'crop'; known: name, image_size"),
+    ("short.json", '{"name": "x", "image_size": [590, 1640]}', r"missing geometry field\(s\) 'crop_top'"),
+    ("value.toml", 'name = "x"\nimage_size = [590, 1640]\ncrop_top = 600\n',
+     r"value\.toml: Geometry 'x': crop_top must be in \[0, 590\)"),
+    ("absent.json", None, r"absent\.json: geometry file not found"),
+])
+def test_cli_bad_geometry_file_is_named(culane_like, tmp_path, name, text, match):
+    if text is not None:
+        (tmp_path / name).write_text(text)
+    with pytest.raises(LaneFormatError, match=match):
+        run_cli("build", str(culane_like / "train.jsonl"), "--geometry", str(tmp_path / name), "--out",
+                str(tmp_path / "cache"), "--no-progress")
+    assert not (tmp_path / "cache").exists()
 
 
 def test_cache_modules_do_not_import_torch():

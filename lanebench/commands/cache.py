@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
+from typing import Any
 
 _BACKENDS = ("loky", "threading", "dask", "ray")  # = lanebench.cache.BACKENDS (not imported: start-up stays light)
 
@@ -27,8 +29,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                         "and names them ('cache verify' re-hashes every file). "
                         "A directory holding a cache of another config is refused.")
     b.add_argument("index", help="annotation index (.jsonl) written by 'lanebench convert'")
-    b.add_argument("--geometry", required=True,
-                   help="label geometry preset: laneaf-culane, laneaf-tusimple or laneaf-llamas")
+    b.add_argument("--geometry", required=True, metavar="PRESET|FILE",
+                   help="label geometry: a preset (laneaf-culane, laneaf-tusimple or laneaf-llamas) or a .json / "
+                   ".toml file holding one object of lanebench.geometry.Geometry fields: name, image_size [H, W], "
+                   "crop_top, resize_to [H, W] (left out or null: no resize), and optionally input_scale, "
+                   "output_stride, line_width, label_style, x_truncation (the form a cache's manifest.json "
+                   "records under config.sample.geometry)")
     b.add_argument("--root", help="dataset root the images are read from (default: the index header's source_root)")
     b.add_argument("--out", required=True, help="cache directory to create (or to resume)")
     b.add_argument("--workers", type=_positive, default=None,
@@ -80,10 +86,78 @@ def run(args: argparse.Namespace) -> int:
         return 1
 
 
+_GEOMETRY_FILE_SUFFIXES = (".json", ".toml")
+
+
+def load_geometry_file(path: str | Path) -> Any:
+    """The :class:`lanebench.geometry.Geometry` of a ``.json`` or ``.toml`` file (one object of its fields).
+
+    ``resize_to`` may be left out (TOML has no null): no resize.  A missing or malformed file, unknown or missing
+    fields and values the geometry refuses raise :class:`~lanebench.errors.LaneFormatError` naming the file.
+    """
+    import dataclasses
+    import json
+
+    from lanebench.errors import LaneFormatError
+    from lanebench.geometry import Geometry
+
+    path = Path(path)
+    where = str(path)
+    suffix = path.suffix.lower()
+    if suffix not in _GEOMETRY_FILE_SUFFIXES:
+        raise LaneFormatError(where, None, "a geometry file must end in .json or .toml")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise LaneFormatError(where, None, "geometry file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise LaneFormatError(where, None, f"cannot read the geometry file: {exc}") from None
+    if suffix == ".json":
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise LaneFormatError(where, exc.lineno, f"not valid JSON: {exc.msg}") from None
+    else:
+        try:
+            import tomllib
+        except ModuleNotFoundError:  # Python 3.10
+            raise LaneFormatError(where, None, "reading TOML needs Python >= 3.11; use a .json file") from None
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise LaneFormatError(where, None, f"not valid TOML: {exc}") from None
+    if not isinstance(data, dict):
+        raise LaneFormatError(where, None, f"expected one object of geometry fields, got {type(data).__name__}")
+    fields = [f.name for f in dataclasses.fields(Geometry)]
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        raise LaneFormatError(where, None, f"unknown geometry field(s) {', '.join(map(repr, unknown))}; known: "
+                              f"{', '.join(fields)}")
+    missing = [k for k in ("name", "image_size", "crop_top") if k not in data]
+    if missing:
+        raise LaneFormatError(where, None, f"missing geometry field(s) {', '.join(map(repr, missing))}")
+    try:
+        return Geometry.from_dict({"resize_to": None, **data})
+    except (TypeError, ValueError) as exc:
+        raise LaneFormatError(where, None, str(exc)) from None
+
+
+def _geometry(text: str) -> Any:
+    """``--geometry``: a preset name, or a geometry file (a path ending in .json or .toml)."""
+    from lanebench.geometry import GEOMETRIES
+
+    if text in GEOMETRIES:
+        return text
+    if Path(text).suffix.lower() in _GEOMETRY_FILE_SUFFIXES:
+        return load_geometry_file(text)
+    raise ValueError(f"unknown geometry {text!r}: give a preset ({', '.join(GEOMETRIES)}) or a .json / .toml "
+                     "geometry file")
+
+
 def _build(args: argparse.Namespace) -> int:
     from lanebench.cache.laneaf import build_laneaf_cache
 
-    report = build_laneaf_cache(args.index, args.out, geometry=args.geometry, root=args.root,
+    report = build_laneaf_cache(args.index, args.out, geometry=_geometry(args.geometry), root=args.root,
                                 shard_size=args.shard_size, float16=args.float16, workers=args.workers,
                                 backend=args.backend, scheduler=args.scheduler, progress=not args.no_progress)
     print(report.format())
