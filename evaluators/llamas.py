@@ -28,6 +28,7 @@ from typing import Any
 
 from lanebench.converters.llamas_lanes import OfficialToolError
 from lanebench.evaluators.llamas_f1 import (
+    DEFAULT_WIDTH,
     IMPLS,
     F1Counts,
     F1Result,
@@ -50,13 +51,26 @@ from lanebench.evaluators.llamas_segmentation import (
 
 __all__ = [
     "IMPLS", "METRICS", "VERSION", "F1Counts", "F1Result", "ImageF1", "OfficialToolError", "RegressionResult",
-    "SegmentationResult", "add_arguments", "add_cli_arguments", "evaluate", "evaluate_files",
+    "SegmentationResult", "add_arguments", "add_cli_arguments", "check_metric_options", "evaluate", "evaluate_files",
     "evaluate_regression", "evaluate_regression_files", "evaluate_segmentation", "evaluate_segmentation_files",
     "label_folder", "run_cli", "score_image",
 ]
 
 VERSION = "1"
 METRICS = ("f1", "regression", "segmentation")
+
+# The options of one metric only (dest -> (option, the metrics it applies to)).  Their defaults are None / False so
+# that an option given with a metric it does not apply to is refused instead of silently ignored.
+_METRIC_OPTIONS: dict[str, tuple[str, tuple[str, ...]]] = {
+    "iou": ("--iou", ("f1",)),
+    "width": ("--width", ("f1",)),
+    "impl": ("--impl", ("f1",)),
+    "workers": ("--workers", ("f1", "segmentation")),
+    "multi_class": ("--multi-class", ("segmentation",)),
+    "official_output": ("--official-output", ("f1", "regression")),
+}
+_DEFAULT_IOU = "0.5"
+_DEFAULT_IMPL = "official"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -69,17 +83,41 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--metric", choices=METRICS, default="f1", help="lane F1 (culane_metric/evaluate.py, "
                         "default), lane regression (lane_regression/evaluate.py) or segmentation "
                         "(evaluation/evaluate_segmentation.py)")
-    parser.add_argument("--iou", default="0.5", help="f1: IoU threshold(s): 0.5, a list 0.5,0.75 or a range "
+    parser.add_argument("--iou", default=None, help="f1: IoU threshold(s): 0.5, a list 0.5,0.75 or a range "
                          "0.5:0.95:0.05 (all in one pass; default 0.5)")
-    parser.add_argument("--width", type=int, default=30, help="f1: lane width in pixels (default 30, as the original)")
-    parser.add_argument("--impl", choices=IMPLS, default="official", help="f1: official (raster IoU, default), "
+    parser.add_argument("--width", type=int, default=None, help="f1: lane width in pixels (default 30, as the "
+                        "original)")
+    parser.add_argument("--impl", choices=IMPLS, default=None, help="f1: official (raster IoU, default), "
                         "laneatt (LaneATT's copy: no duplicate-point removal) or continuous (the original's "
                         "--unofficial shapely IoU)")
     parser.add_argument("--multi-class", action="store_true", help="segmentation: classes 0..4 (background, l1, l0, "
                         "r0, r1) instead of class 1")
-    parser.add_argument("--workers", type=int, default=1, help="processes (f1 and segmentation; default 1)")
-    parser.add_argument("--official-output", action="store_true", help="print what the original script prints "
-                        "(f1 and regression) instead of the table")
+    parser.add_argument("--workers", type=int, default=None, help="f1 and segmentation: processes (default 1)")
+    parser.add_argument("--official-output", action="store_true", help="f1 and regression: print what the original "
+                        "script prints instead of the table")
+    parser.set_defaults(llamas_usage_error=parser.error)  # run_cli refuses options of another metric with it
+
+
+def _given(args: argparse.Namespace, dest: str) -> bool:
+    value = getattr(args, dest, None)
+    return value is not None and value is not False
+
+
+def check_metric_options(args: argparse.Namespace) -> str | None:
+    """The usage error of ``args`` if it sets an option that ``--metric`` does not use, else None.
+
+    >>> check_metric_options(argparse.Namespace(metric="regression", iou="0.5", workers=None))
+    '--iou applies to --metric f1 only, not to --metric regression'
+    >>> check_metric_options(argparse.Namespace(metric="f1", iou="0.5", workers=2)) is None
+    True
+    """
+    metric = getattr(args, "metric", "f1")
+    given = [(option, metrics) for dest, (option, metrics) in _METRIC_OPTIONS.items()
+             if metric not in metrics and _given(args, dest)]
+    if not given:
+        return None
+    return "; ".join(f"{option} applies to --metric {' and '.join(metrics)} only, not to --metric {metric}"
+                     for option, metrics in given)
 
 
 add_cli_arguments = add_arguments  # the name docs/architecture.md uses
@@ -97,16 +135,24 @@ def run_cli(args: argparse.Namespace) -> Any:
     """Evaluate as ``args`` say; returns a :class:`lanebench.commands.evaluate.Evaluation`."""
     from lanebench.commands.evaluate import Evaluation
 
+    problem = check_metric_options(args)
+    if problem is not None:
+        report = getattr(args, "llamas_usage_error", None)
+        if report is not None:
+            report(problem)  # argparse: the usage line and the message on stderr, exit code 2
+        raise ValueError(problem)
     labels = label_folder(args.gt, getattr(args, "split", None))
     metric = getattr(args, "metric", "f1")
-    workers = max(1, int(getattr(args, "workers", 1) or 1))
+    workers = max(1, int(getattr(args, "workers", None) or 1))
     params: dict[str, Any] = {"metric": metric, "labels": str(labels)}
     stdout = None
     if metric == "f1":
-        thresholds = parse_thresholds(getattr(args, "iou", "0.5"))
-        result: Any = evaluate_files(labels, args.pred, iou_threshold=thresholds, width=args.width,
-                                     impl=args.impl, workers=workers)
-        params.update(iou_thresholds=list(thresholds), width=args.width, impl=args.impl)
+        thresholds = parse_thresholds(getattr(args, "iou", None) or _DEFAULT_IOU)
+        width = DEFAULT_WIDTH if getattr(args, "width", None) is None else args.width
+        impl = getattr(args, "impl", None) or _DEFAULT_IMPL
+        result: Any = evaluate_files(labels, args.pred, iou_threshold=thresholds, width=width, impl=impl,
+                                     workers=workers)
+        params.update(iou_thresholds=list(thresholds), width=width, impl=impl)
         if getattr(args, "official_output", False):
             stdout = result.official_text()
     elif metric == "regression":
@@ -114,6 +160,7 @@ def run_cli(args: argparse.Namespace) -> Any:
         if getattr(args, "official_output", False):
             stdout = result.official_text()
     else:
-        result = evaluate_segmentation_files(labels, args.pred, multi_class=args.multi_class, workers=workers)
-        params.update(multi_class=args.multi_class)
+        multi_class = bool(getattr(args, "multi_class", False))
+        result = evaluate_segmentation_files(labels, args.pred, multi_class=multi_class, workers=workers)
+        params.update(multi_class=multi_class)
     return Evaluation(result, params, {"gt": str(labels), "pred": str(args.pred)}, stdout)

@@ -332,3 +332,31 @@ def test_cli_reports_input_the_original_cannot_score(shared_fixtures):
               "--pred", str(cases / "pred_special" / "upper_only_lane" / "gt_exact")])
     with pytest.raises(FileNotFoundError):
         _run(["evaluate", "llamas", "--gt", str(cases), "--split", "nope", "--pred", str(cases)])
+
+
+@pytest.mark.parametrize("metric, extra, option", [
+    ("regression", ["--iou", "0.5"], "--iou"),
+    ("regression", ["--width", "30"], "--width"),  # the default value, given explicitly, is refused too
+    ("regression", ["--impl", "official"], "--impl"),
+    ("regression", ["--workers", "2"], "--workers"),
+    ("f1", ["--multi-class"], "--multi-class"),
+    ("regression", ["--multi-class"], "--multi-class"),
+    ("segmentation", ["--official-output"], "--official-output"),
+    ("segmentation", ["--iou", "0.75"], "--iou"),
+])
+def test_cli_refuses_an_option_the_metric_does_not_use(tmp_path, capsys, metric, extra, option):
+    with pytest.raises(SystemExit) as info:
+        _run(["evaluate", "llamas", "--metric", metric, "--gt", str(tmp_path), "--pred", str(tmp_path), *extra])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith("usage: lanebench evaluate llamas")
+    assert f"error: {option} applies to --metric" in err and f"only, not to --metric {metric}" in err
+
+
+def test_cli_names_every_option_the_metric_does_not_use(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        _run(["evaluate", "llamas", "--metric", "regression", "--gt", str(tmp_path), "--pred", str(tmp_path),
+              "--impl", "laneatt", "--workers", "2"])
+    err = capsys.readouterr().err
+    assert ("--impl applies to --metric f1 only, not to --metric regression; "
+            "--workers applies to --metric f1 and segmentation only, not to --metric regression") in err
