@@ -213,9 +213,10 @@ def _f1_of(checkpoint: str, synth: Path, split: str = "val") -> float:
 
 
 #: Overrides that bound the CI run of synth_small.toml (benchmarks/bench_train_small.py runs it in full): 72 steps
-#: of batch 4 from a cache, without augmentation (it slows the first hundred steps down), one thread, no validation.
-CI_SMALL = ["--epochs", "12", "--batch_size", "4", "--augment", "false", "--val_every", "0", "--threads", "1",
-            "--deterministic", "true"]
+#: of batch 4 from a cache, the learning-rate drop after 60 of them, without augmentation (it slows the first hundred
+#: steps down), one thread, no validation.
+CI_SMALL = ["--epochs", "12", "--lr_step", "10", "--batch_size", "4", "--augment", "false", "--val_every", "0",
+            "--threads", "1", "--deterministic", "true"]
 
 
 @pytest.mark.slow
@@ -240,4 +241,4 @@ def test_small_config_learns(synth, tmp_path):
     first, last = sum(losses[:16]) / 16, sum(losses[-16:]) / 16
     assert last < 0.7 * first, (first, last)
     f1 = _f1_of(result.last_checkpoint, synth)
-    assert f1 > f1_untrained + 0.3, (f1, f1_untrained)  # 0.52 vs 0.0 here (CULane evaluator, 8 frames)
+    assert f1 > f1_untrained + 0.3, (f1, f1_untrained)  # 0.50 vs 0.0 here (CULane evaluator, 8 frames)
