@@ -5,10 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pytest
-from scipy.optimize import linear_sum_assignment
 
 from lanebench.affinity import affinity_fields
 from lanebench.decode import decode
@@ -122,58 +120,16 @@ def test_llamas_lanes_refuses_unmatched_maps():
 
 
 # --------------------------------------------------------------------------------------------------------------
-# Round trip: synthetic frames -> instance masks -> ideal fields -> decode -> writer -> lane comparison.
-# lanebench.evaluators.culane is not there yet, so the comparison is a simple CULane-style one: lanes drawn
-# 30 px wide on the 1640x590 image (cv2.polylines), IoU between every GT and predicted lane, one-to-one
-# matching (Hungarian), a match counts when IoU > 0.5.
+# Round trip: lanebench.synth CULane frames -> instance masks -> ideal fields -> decode -> writer -> the CULane
+# evaluator (lanebench.evaluators.culane.evaluate: the official C++ rules, 30 px lanes, IoU > 0.5).
 
-
-def _synthetic_culane_frame(rng: np.random.Generator, i: int) -> Frame:
-    vx, vy = 820 + rng.uniform(-80, 80), 250 + rng.uniform(-10, 20)
-    bottoms = np.array([-250.0, 420.0, 1220.0, 1890.0]) + rng.uniform(-60, 60, 4)
-    lanes, attrs = [], []
-    for slot, xb in enumerate(bottoms):
-        ys = np.arange(589.0, vy + rng.uniform(8, 40), -10.0)
-        t = (ys - vy) / (589 - vy)
-        xs = vx + (xb - vx) * t + rng.uniform(-60, 60) * t * (1 - t)
-        ok = (xs >= 0) & (xs < 1640)
-        if ok.sum() >= 2:
-            lanes.append(np.stack([xs[ok], ys[ok]], axis=1))
-            attrs.append({"slot": slot})
-    return Frame(f"synth/{i:04d}.jpg", (590, 1640), lanes, lane_attrs=attrs)
-
-
-def _raster(lane: np.ndarray, size: tuple[int, int]) -> tuple[int, int, np.ndarray]:
-    """The lane drawn 30 px wide, as (top, left, bitmap of its bounding box)."""
-    p = np.rint(lane).astype(np.int32)
-    y0, x0 = max(int(p[:, 1].min()) - 16, 0), max(int(p[:, 0].min()) - 16, 0)
-    y1, x1 = min(int(p[:, 1].max()) + 17, size[0]), min(int(p[:, 0].max()) + 17, size[1])
-    img = np.zeros((max(y1 - y0, 1), max(x1 - x0, 1)), np.uint8)
-    cv2.polylines(img, [p - [x0, y0]], False, 1, 30)  # same pixels as on the full image, clipped to it
-    return y0, x0, img.astype(bool)
-
-
-def _overlap(a: tuple[int, int, np.ndarray], b: tuple[int, int, np.ndarray]) -> int:
-    (ay, ax, am), (by, bx, bm) = a, b
-    y0, x0 = max(ay, by), max(ax, bx)
-    y1, x1 = min(ay + am.shape[0], by + bm.shape[0]), min(ax + am.shape[1], bx + bm.shape[1])
-    if y1 <= y0 or x1 <= x0:
-        return 0
-    return int(np.count_nonzero(am[y0 - ay:y1 - ay, x0 - ax:x1 - ax] & bm[y0 - by:y1 - by, x0 - bx:x1 - bx]))
-
-
-def _match(gt: list[np.ndarray], pred: list[np.ndarray], size: tuple[int, int]) -> tuple[int, int, int]:
-    g = [_raster(lane, size) for lane in gt if len(lane) >= 2]
-    p = [_raster(lane, size) for lane in pred if len(lane) >= 2]
-    if not g or not p:
-        return 0, len(p), len(g)
-    inter = np.array([[_overlap(a, b) for b in p] for a in g])
-    area_g = np.array([a[2].sum() for a in g])[:, None]
-    area_p = np.array([b[2].sum() for b in p])[None, :]
-    iou = inter / (area_g + area_p - inter)
-    r, c = linear_sum_assignment(-iou)
-    tp = int((iou[r, c] > 0.5).sum())
-    return tp, len(p) - tp, len(g) - tp
+#: Frames whose decoded map gives every GT lane back (>= 99 % of its mask pixels under one id), for
+#: ``iter_samples("culane", frames=200, seed=2024, splits=["train"])``, with compat=True and compat=False.  The
+#: count is deterministic for this seed; it changes only when the synthetic data, the targets or the decoder
+#: change (then look at the frames before updating it).  The losses are rows near the vanishing point, where
+#: lanes come within err_thresh of each other (the original LaneAF: 483/500 on its synthetic set, spec 7a).
+EXACT_DECODES = {True: 195, False: 195}
+MIN_ROWS = 20  # culane_lanes(min_rows=20), LaneAF's get_lanes_culane: shorter lanes are not written
 
 
 def _exact(mask: np.ndarray, decoded: np.ndarray) -> bool:
@@ -185,39 +141,50 @@ def _exact(mask: np.ndarray, decoded: np.ndarray) -> bool:
     return True
 
 
-def test_round_trip_culane_synthetic():
-    """200 synthetic 4-lane CULane frames (w16 labels): every frame gives its lanes back through the writer.
+def _short_lanes(frame: Frame, mask: np.ndarray) -> int:
+    """GT lanes the writer drops by design: fewer than MIN_ROWS output rows in the label mask."""
+    rows = [int(np.any(mask == slot + 1, axis=1).sum()) for slot in (a["slot"] for a in frame.lane_attrs)]
+    return sum(r < MIN_ROWS for r in rows)
 
-    Decoder-level exact recovery is recorded (original LaneAF: 483/500 on its synthetic set, spec section 7a);
-    the losses are rows near the vanishing point where lanes come within err_thresh.
-    """
+
+def test_round_trip_culane_synthetic():
+    """200 lanebench.synth CULane frames (w16 labels) through decode and the writer, scored by the CULane
+    evaluator: every lane the writer can write (MIN_ROWS output rows) is a TP, nothing else is predicted."""
+    from lanebench.evaluators import culane
+    from lanebench.synth import iter_samples
+
     g = get_geometry("laneaf-culane")
-    rng = np.random.default_rng(2024)
     n = 200
+    gt = [s.frame for s in iter_samples("culane", frames=n, seed=2024, splits=["train"])]
+    assert len(gt) == n
     exact = {True: 0, False: 0}
-    recovered = {True: 0, False: 0}
-    for i in range(n):
-        frame = _synthetic_culane_frame(rng, i)
+    preds: dict[bool, list[Frame]] = {True: [], False: []}
+    short = {}
+    for frame in gt:
         mask = instance_mask(frame, g)
+        short[frame.image_path] = _short_lanes(frame, mask)
         haf, vaf = affinity_fields(mask)
         bw = np.where(mask > 0, 255, 0).astype(np.uint8)
-        matched: dict[str, tuple[int, int, int]] = {}
         for compat in (True, False):
             decoded = decode(bw, haf, vaf, compat=compat)
             exact[compat] += _exact(mask, decoded)
             pred = culane_lanes(decoded)
             assert all(len(p) == 0 or set(p[:, 1].tolist()) <= set(CULANE_SAMPLE_YS) for p in pred)
-            key = culane_lines(pred)
-            if key not in matched:  # compat and fixed decoders usually write the same lanes
-                matched[key] = _match(list(frame.lanes), pred, g.image_size)
-            tp, fp, fn = matched[key]
-            recovered[compat] += fp == 0 and fn == 0
-    report = (f"CULane round trip: {recovered[True]}/{n} frames recovered through the writer "
-              f"({recovered[False]}/{n} with compat=False); decoder exact recovery {exact[True]}/{n} "
-              f"(compat=False: {exact[False]}/{n})")
-    print(report)  # shown with pytest -rP
-    assert recovered[True] == recovered[False] == n, report
-    assert exact[True] >= 0.9 * n and exact[False] >= exact[True], report
+            preds[compat].append(Frame(frame.image_path, frame.image_size, pred))
+    lanes, dropped = sum(len(f.lanes) for f in gt), sum(short.values())
+    assert dropped > 0  # the synthetic set has lanes too short for the writer: the test covers them
+    for compat in (True, False):
+        result = culane.evaluate(gt, preds[compat])
+        total = result.get("total", 0.5)
+        recovered = sum(fr.counts(0.5).fp == 0 and fr.counts(0.5).fn == 0 for fr in result.frames)
+        report = (f"CULane round trip (compat={compat}): {recovered}/{n} frames recovered through the writer, "
+                  f"{total.tp}/{lanes} lanes (the {dropped} others are shorter than {MIN_ROWS} output rows); "
+                  f"decoder exact recovery {exact[compat]}/{n}")
+        print(report)  # shown with pytest -rP
+        assert (total.tp, total.fp, total.fn) == (lanes - dropped, 0, dropped), report
+        assert {fr.image_path: fr.counts(0.5).fn for fr in result.frames} == short, report
+        assert recovered == sum(v == 0 for v in short.values()), report
+    assert exact == EXACT_DECODES
 
 
 def test_round_trip_tusimple_synthetic():
