@@ -4,9 +4,11 @@ Run: ``.venv/bin/python benchmarks/bench_evaluator_culane.py [--images N] [--rep
 section of ``benchmarks/bench_evaluators.py``).
 
 The data: N images (default 2,000) of 1640 x 590, each with 4 ground-truth lanes of CULane's shape (points every
-10 rows from row 590 up to a random top, straight-to-curved, some leaving the image at the sides), predictions =
-GT + a per-lane offset and per-point noise (some lanes shifted by 12-18 px, 10 % dropped, 15 % of images with an
-extra lane), written as ``.lines.txt`` with ``list/test.txt`` and the nine ``list/test_split`` lists.  The official
+10 rows from row 590 up towards a vanishing point near row 285, the outer lanes flat and leaving the image at the
+sides: about 28 points and 700 drawn vertices per lane, as the real labels in ``../shared/fixtures/real/culane``),
+predictions = GT + a per-lane offset and per-point noise (some lanes shifted by 12-18 px, 10 % dropped, 15 % of
+images with an extra lane), written as ``.lines.txt`` with ``list/test.txt`` and the nine ``list/test_split``
+lists.  The official
 C++ takes 15-20 ms per image for ONE threshold on one core here (``../shared/specs/evaluators.md``); the target is
 1.5 ms per image per core for 10 thresholds and all categories.
 """
@@ -54,12 +56,14 @@ def write_test_set(root: Path, n: int = 2000, *, seed: int = 0) -> Path:
         test.append(f"/{rel}.jpg\n")
         split[CATEGORIES[k % 9]].append(f"{rel}.jpg\n")
         gt, pred = [], []
-        for j in range(4):
-            top = rng.uniform(250, 340)
-            ys = np.arange(590.0, top, -10.0)
-            t = 590.0 - ys
-            x0 = 160 + 440 * j + rng.uniform(-60, 60)
-            xs = x0 + (j - 1.5) * rng.uniform(-1.4, -0.6) * t + rng.uniform(-1.5e-3, 1.5e-3) * t * t
+        # lanes converge to a vanishing point near (820, 285) like CULane's (whose labels have a median |dx/dy|
+        # of 2.2, up to 4.4, a median length of 700 px, and leave the image at the sides)
+        vx, vy = 820 + rng.uniform(-80, 80), rng.uniform(265, 300)
+        for x_bottom in (-650.0, 280.0, 1360.0, 2290.0):
+            xb = x_bottom + rng.uniform(-120, 120)
+            ys = np.arange(590.0, vy + 8, -10.0)
+            t = (590.0 - ys) / (590.0 - vy)  # 0 at the bottom row, 1 at the vanishing point
+            xs = xb + (vx - xb) * t + rng.uniform(-60, 60) * t * (1 - t)
             keep = (xs > -40) & (xs < 1680)
             xs, ys = xs[keep], ys[keep]
             if len(xs) < 2:

@@ -1081,13 +1081,17 @@ class Rasteriser:
         order = cand[np.argsort(group, kind="stable")]
         gs = dk[order] * 16 + mask[order]
         cut = np.flatnonzero(np.diff(gs)) + 1
+        slow: list[int] = []  # border segments whose partial template is not one interval per row
         for part in np.split(order, cut):
             if not part.size:
                 continue
             kk = int(dk[part[0]])
             rows_rel, e_lo, e_hi, ok = self.variant(keys[kk], int(mask[part[0]]))
             if not ok:
-                lane_ok[np.unique(sl[part])] = False
+                if mask[part[0]] == 15:
+                    lane_ok[np.unique(sl[part])] = False
+                else:
+                    slow.extend(part.tolist())
                 continue
             if not rows_rel.size:
                 continue
@@ -1096,7 +1100,7 @@ class Rasteriser:
             np.minimum.at(lo, ridx.ravel(), (sx[part][:, None] + e_lo[None, :]).ravel())
             np.maximum.at(hi, ridx.ravel(), (sx[part][:, None] + e_hi[None, :]).ravel())
         extra_by_lane: dict[int, list[int]] = {}
-        ex = ey = np.empty(0, np.int64)
+        ex = ey = px_seg = np.empty(0, np.int64)
         si, ei_ = np.nonzero(e_cross)
         if si.size:
             a_pts = q[si, (ei_ - 1) % 4]
@@ -1105,7 +1109,42 @@ class Rasteriser:
             # within 12.8 px of that point, inside its disc, so only the ends are computed
             ex, ey, idx = _line2_batch(a_pts[:, 0], a_pts[:, 1], b_pts[:, 0], b_pts[:, 1], self.size,
                                        with_index=True, ends_only=(ei_ % 2 == 1), keep_ends=4)
-            el = sl[near[si[idx]]]
+            px_seg = near[si[idx]]
+        for s_ in slow:
+            # the whole clipped capsule of this segment, exactly: discs, fill, template edges, crossing edges
+            t = self.template(keys[int(dk[s_])])
+            x0, y0, c = int(sx[s_]), int(sy[s_]), int(sl[s_])
+            rows = t.span_rows + y0
+            a_ = np.maximum(t.span_lo + x0, 0)
+            b_ = np.minimum(t.span_hi + x0, w - 1)
+            keep = (rows >= 0) & (rows < h) & (a_ <= b_)
+            cx_, cy_ = _span_pixels(rows[keep], a_[keep], b_[keep])
+            parts_x, parts_y = [cx_], [cy_]
+            for i_e in range(4):
+                if mask[s_] >> i_e & 1:
+                    parts_x.append(t.edges[i_e][0] + x0)
+                    parts_y.append(t.edges[i_e][1] + y0)
+            own = px_seg == s_
+            parts_x.append(ex[own])
+            parts_y.append(ey[own])
+            px_all, py_all = np.concatenate(parts_x), np.concatenate(parts_y)
+            in_img = (px_all >= 0) & (px_all < w) & (py_all >= 0) & (py_all < h)
+            key = np.unique((py_all[in_img] << 32) + px_all[in_img])
+            if not key.size:
+                continue
+            ry, rx = key >> 32, key & 0xFFFFFFFF
+            r_rows, r_lo, r_hi = _row_hull(rx, ry)
+            n_px = np.bincount(ry - r_rows[0])[r_rows - r_rows[0]]
+            e_y = y0 + int(sdy[s_])
+            rows_ok = bool(np.all((np.abs(r_rows - y0) <= r) | (np.abs(r_rows - e_y) <= r)))
+            if not (rows_ok and np.all(n_px == r_hi - r_lo + 1)):
+                lane_ok[c] = False  # not one interval per row: the one-lane path
+                continue
+            ridx_s = out_off[c] + (r_rows - lane_row0[c])
+            np.minimum.at(lo, ridx_s, r_lo)
+            np.maximum.at(hi, ridx_s, r_hi)
+        if ex.size:
+            el = sl[px_seg]
             ridx = out_off[el] + (ey - lane_row0[el])
             outside = (ex < np.maximum(lo[ridx], 0)) | (ex > np.minimum(hi[ridx], w - 1))
             for i in np.flatnonzero(outside).tolist():
