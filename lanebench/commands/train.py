@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 
 
@@ -88,6 +89,8 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"lanebench train: error: {exc}", file=sys.stderr)
         return 2
+    if os.environ.get("RANK", "0") != "0":  # under torchrun every rank gets here; rank 0 reports
+        return 0
     best = "n/a" if result.best_value is None else f"{result.best_value:.4f} (epoch {result.best_epoch})"
     print(f"trained {result.epochs_done} epochs, {result.step} steps; best validation F1 {best}")
     print(f"run folder: {result.out_dir}")
