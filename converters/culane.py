@@ -54,7 +54,7 @@ from lanebench.errors import LaneFormatError, OnError, SkipLog, handle
 from lanebench.frame import Frame
 
 __all__ = [
-    "CATEGORIES", "DATASET", "IMAGE_SIZE", "SPLIT_LISTS", "VERSION", "ListEntry", "NativeRecord",
+    "CATEGORIES", "DATASET", "IMAGE_SIZE", "SPLITS", "SPLIT_LISTS", "VERSION", "ListEntry", "NativeRecord",
     "assign_slots", "format_lane", "format_lines_txt", "format_list_line", "frame_to_record", "label_path_for",
     "parse_lines_txt", "parse_list", "parse_list_line", "read_categories", "read_dataset", "record_to_frame",
     "write_dataset", "write_predictions",
@@ -86,6 +86,8 @@ SPLIT_LISTS: Mapping[str, tuple[str, ...]] = {
     "val": ("list/val_gt.txt", "list/val.txt"),
     "test": ("list/test.txt",),
 }
+#: Every split name ``read_dataset(split=...)`` accepts.
+SPLITS: tuple[str, ...] = tuple(SPLIT_LISTS)
 
 # List file stem -> split, for lists read through ``list_path``.
 _STEM_SPLITS = {"train_gt": "train", "train": "train", "val_gt": "val", "val": "val", "test": "test", "test_gt": "test",
@@ -441,9 +443,9 @@ def _resolve_list(root: Path, list_path: str | os.PathLike[str] | None, split: s
         path = Path(list_path)
         return path if path.is_absolute() else root / path
     if split is None:
-        raise ValueError("give list_path or split (one of: " + ", ".join(SPLIT_LISTS) + ")")
-    if split not in SPLIT_LISTS:
-        raise ValueError(f"unknown CULane split {split!r}; choose one of: {', '.join(SPLIT_LISTS)}")
+        raise ValueError("give list_path or split (one of: " + ", ".join(SPLITS) + ")")
+    if split not in SPLITS:
+        raise ValueError(f"unknown CULane split {split!r}; choose one of: {', '.join(SPLITS)}")
     candidates = [root / rel for rel in SPLIT_LISTS[split]]
     for path in candidates:
         if path.is_file():

@@ -85,7 +85,8 @@ from lanebench.errors import LaneFormatError, OnError, SkipLog, handle
 from lanebench.frame import Frame
 
 __all__ = [
-    "DATASET", "IMAGE_SIZE", "SPLITS", "VERSION", "LabelLane", "ParsedLabel", "format_lines_txt", "frame_key",
+    "DATASET", "IMAGE_SIZE", "SPLITS", "SPLIT_FOLDERS", "VERSION", "LabelLane", "ParsedLabel", "format_lines_txt",
+    "frame_key",
     "frame_to_record", "image_path_for_label", "label_key", "label_markers", "label_path_for_image",
     "parse_label", "parse_lines_txt", "read_dataset", "read_label", "read_lines_txt", "read_predictions",
     "read_regression_json", "record_to_frame", "regression_record", "write_dataset", "write_predictions",
@@ -95,7 +96,11 @@ __all__ = [
 DATASET = "llamas"
 VERSION = "1"
 IMAGE_SIZE = (IMAGE_HEIGHT, IMAGE_WIDTH)  # (H, W)
-SPLITS = ("train", "valid", "test")
+#: The split folders of the LLAMAS layout (``labels/<split>``, ``color_images/<split>``).
+SPLIT_FOLDERS: tuple[str, ...] = ("train", "valid", "test")
+#: Every split name ``read_dataset(split=...)`` accepts: the split folders, and ``val`` for ``valid`` (the name
+#: ``lanebench synth llamas --splits`` also takes).  Another name is read when ``ROOT/labels/<name>`` exists.
+SPLITS: tuple[str, ...] = ("train", "valid", "val", "test")
 
 _PIXEL_KEYS = ("x", "y")
 _WORLD_KEYS = ("x", "y", "z")
@@ -162,7 +167,7 @@ def frame_key(frame: Frame) -> str:
 
 def _split_of(label_path: str | os.PathLike[str]) -> str | None:
     parts = [p for p in str(label_path).replace("\\", "/").split("/") if p]
-    return parts[-3] if len(parts) >= 3 and parts[-3] in SPLITS else None
+    return parts[-3] if len(parts) >= 3 and parts[-3] in SPLIT_FOLDERS else None
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -589,10 +594,13 @@ def read_dataset(
     if split is not None:
         if split == "val" and not (root / "labels" / "val").is_dir():
             split = "valid"  # LLAMAS names its validation split "valid"
+        if split not in SPLITS and not (root / "labels" / split).is_dir():
+            raise ValueError(f"unknown LLAMAS split {split!r}; choose one of: {', '.join(SPLITS)} (or a folder "
+                             f"of {root / 'labels'})")
         folders = [(root / "labels" / split, split)]
     elif (root / "labels").is_dir():
         names = sorted(p.name for p in (root / "labels").iterdir() if p.is_dir())
-        ordered = [s for s in SPLITS if s in names] + [n for n in names if n not in SPLITS]
+        ordered = [s for s in SPLIT_FOLDERS if s in names] + [n for n in names if n not in SPLIT_FOLDERS]
         folders = [(root / "labels" / name, name) for name in ordered]
     else:
         folders = [(root, None)]

@@ -49,7 +49,9 @@ __all__ = [
     "DATASET",
     "IMAGE_SIZE",
     "SPLITS",
+    "SPLIT_ALIASES",
     "SPLIT_ATTR",
+    "SPLIT_FILES",
     "VERSION",
     "frame_to_record",
     "lanes_at_rows",
@@ -73,13 +75,17 @@ NO_POINT = -2
 #: Named splits: the standard label files of each (looked up in the root, then in ``train_set/`` and
 #: ``test_set/``).  ``train`` is the official train set; ``train_0313_0601`` / ``val_0531`` is the train/val split
 #: most papers (RESA, LaneATT, CLRNet) use.
-SPLITS: dict[str, tuple[str, ...]] = {
+SPLIT_FILES: dict[str, tuple[str, ...]] = {
     "train": ("label_data_0313.json", "label_data_0531.json", "label_data_0601.json"),
     "train_0313_0601": ("label_data_0313.json", "label_data_0601.json"),
     "val_0531": ("label_data_0531.json",),
     "test": ("test_label.json",),
     "test_tasks": ("test_tasks_0627.json",),
 }
+#: Other names of a split: ``val`` is ``val_0531`` (the name ``lanebench synth tusimple`` gives that split).
+SPLIT_ALIASES: dict[str, str] = {"val": "val_0531"}
+#: Every split name ``read_dataset(split=...)`` accepts.
+SPLITS: tuple[str, ...] = ("train", "train_0313_0601", "val", "val_0531", "test", "test_tasks")
 #: The ``split`` frame attribute each named split gives its frames.
 SPLIT_ATTR: dict[str, str] = {"train": "train", "train_0313_0601": "train", "val_0531": "val", "test": "test",
                               "test_tasks": "test"}
@@ -406,8 +412,9 @@ def read_dataset(
     list_path:
         A label file or a list of them (relative paths are taken from ``root``).
     split:
-        A name in :data:`SPLITS` (``train``, ``test``, ``test_tasks``, ...); its files are looked up in ``root``,
-        ``root/train_set`` and ``root/test_set``.  Default (neither given): ``train``.
+        A name in :data:`SPLITS` (``train``, ``val`` = ``val_0531``, ``test``, ``test_tasks``, ...); its files
+        (:data:`SPLIT_FILES`) are looked up in ``root``, ``root/train_set`` and ``root/test_set``.  Default
+        (neither given): ``train``.
     on_error, log:
         ``"raise"`` (default) or ``"skip"`` bad frames, recording them in ``log``.
 
@@ -422,7 +429,8 @@ def read_dataset(
         split = split or "train"
         if split not in SPLITS:
             raise ValueError(f"unknown TuSimple split {split!r}; choose one of: {', '.join(SPLITS)}")
-        files = [_find(root, name) for name in SPLITS[split]]
+        split = SPLIT_ALIASES.get(split, split)
+        files = [_find(root, name) for name in SPLIT_FILES[split]]
     else:
         items = [list_path] if isinstance(list_path, (str, os.PathLike)) else list(list_path)
         files = [p if p.is_absolute() else root / p for p in map(Path, items)]

@@ -415,3 +415,9 @@ def test_predictions_land_where_the_cpp_evaluator_looks(shared_fixtures, tmp_pat
 def test_importing_the_converter_does_not_import_torch():
     code = "import sys, lanebench.converters.culane; sys.exit('torch' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
+
+
+def test_splits_tuple_names_the_accepted_splits(tmp_path):
+    assert culane.SPLITS == ("train", "val", "test") == tuple(culane.SPLIT_LISTS)
+    with pytest.raises(ValueError, match=r"unknown CULane split 'valid'; choose one of: train, val, test$"):
+        next(culane.read_dataset(tmp_path, split="valid"))

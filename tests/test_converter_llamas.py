@@ -473,3 +473,11 @@ def test_synthetic_labels_round_trip(seed):
         assert llamas.frame_to_record(frame) == label
         assert Counter(a["lane_id"][0] for a in frame.lane_attrs) <= Counter(
             lane["lane_id"][0] for lane in label["lanes"])
+
+
+def test_splits_tuple_names_the_accepted_splits(tmp_path):
+    assert llamas.SPLITS == ("train", "valid", "val", "test") and llamas.SPLIT_FOLDERS == ("train", "valid", "test")
+    with pytest.raises(ValueError, match=r"unknown LLAMAS split 'dev'; choose one of: train, valid, val, test \("):
+        next(llamas.read_dataset(tmp_path, split="dev"))
+    (tmp_path / "labels" / "dev").mkdir(parents=True)  # a folder of the layout is read under its own name
+    assert list(llamas.read_dataset(tmp_path, split="dev")) == []

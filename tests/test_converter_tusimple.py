@@ -286,3 +286,15 @@ def test_random_files_round_trip(tmp_path_factory, recs):
     again = tmp_path_factory.mktemp("rt2") / "labels.json"
     tusimple.write_label_file(frames, again)
     assert list(tusimple.read_label_file(again)) == frames
+
+
+def test_val_is_val_0531_so_the_synthetic_val_split_converts(tmp_path):
+    from lanebench.synth import generate
+
+    generate("tusimple", tmp_path, frames=None, splits={"val": 2, "test": 1}, seed=1)  # writes label_data_0531
+    assert isinstance(tusimple.SPLITS, tuple) and {"val", "val_0531"} <= set(tusimple.SPLITS)
+    val = list(tusimple.read_dataset(tmp_path, split="val"))
+    assert len(val) == 2 and {f.attrs["split"] for f in val} == {"val"}
+    assert [f.image_path for f in tusimple.read_dataset(tmp_path, split="val_0531")] == [f.image_path for f in val]
+    with pytest.raises(ValueError, match=r"choose one of: train, train_0313_0601, val, val_0531, test, test_tasks$"):
+        next(tusimple.read_dataset(tmp_path, split="valid"))
