@@ -165,6 +165,14 @@ class Frame:
 
     __hash__ = None  # type: ignore[assignment]
 
+    def __reduce__(self):
+        # The attribute mappings are read-only proxies, which pickle cannot copy: rebuild from plain dicts so that
+        # frames cross process boundaries (joblib workers, DDP gathers).
+        return (
+            Frame,
+            (self.image_path, self.image_size, self.lanes, [dict(a) for a in self.lane_attrs], dict(self.attrs)),
+        )
+
     def __repr__(self) -> str:
         pts = [len(lane) for lane in self.lanes]
         return f"Frame({self.image_path!r}, size={self.image_size}, lanes={len(self.lanes)}, points={pts})"

@@ -148,3 +148,10 @@ def test_summary_of_frames_without_lanes_or_labels():
     text = s.format()
     assert "frames:            2 (1 without labels)" in text
     assert "points per lane:   -" in text
+
+
+def test_frame_pickles():
+    f = _frame()
+    g = pickle.loads(pickle.dumps(f))
+    assert g == f and g is not f
+    assert not g.lanes[0].flags.writeable
