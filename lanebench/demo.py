@@ -835,6 +835,7 @@ def _run_stages(layout: DemoLayout, plan: DemoPlan, state: dict[str, Any], *, wo
                 progress: bool | None, echo: Callable[[str], None]) -> DemoResult:
     t_start = time.perf_counter()
     bars = sys.stderr.isatty() if progress is None else bool(progress)
+    chosen_threads = threads is not None
     threads = auto_threads() if threads is None else max(1, int(threads))
     result = DemoResult(layout, plan)
     sizes = plan.splits
@@ -854,11 +855,11 @@ def _run_stages(layout: DemoLayout, plan: DemoPlan, state: dict[str, Any], *, wo
     echo(f"  work folder: {wd}; {kind}; seed {plan.seed}")
     cores = os.cpu_count() or 1
     try:
-        load = f" ({os.getloadavg()[0]:.1f} busy with other work, by the 1-minute load average)"
+        load = f", 1-minute load average {os.getloadavg()[0]:.1f} (work already running on the machine)"
     except (OSError, AttributeError):  # pragma: no cover
         load = ""
     echo(f"  CPU: {_plural(cores, 'core')}{load}; training and prediction use {_plural(threads, 'thread')} "
-         "(--threads N to choose)")
+         f"({'chosen with --threads' if chosen_threads else 'the cores left free; --threads N to choose'})")
     if any(stages.get(s) for s in STAGES):
         echo("  reusing the finished stages of the earlier run in this folder (--force to start over)")
 
