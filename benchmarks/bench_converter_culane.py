@@ -11,11 +11,10 @@ from __future__ import annotations
 
 import argparse
 import tempfile
-import time
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+from _timing import best_wall
 
 from lanebench.converters import culane
 from lanebench.frame import Frame
@@ -36,40 +35,31 @@ def make_frames(n: int, *, seed: int = 0) -> list[Frame]:
     return frames
 
 
-def _best(fn: Callable[[], object], repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
-
-
 def bench(n_frames: int = 2000, repeat: int = 3) -> list[tuple[str, int, float]]:
     """Rows ``(what, frames, seconds)``, one per measured step."""
     frames = make_frames(n_frames)
     texts = [culane.format_lines_txt(f.lanes) for f in frames]
     rows = [
         ("parse .lines.txt text (pure)", n_frames,
-         _best(lambda: [culane.parse_lines_txt(t) for t in texts], repeat)),
+         best_wall(lambda: [culane.parse_lines_txt(t) for t in texts], repeat)),
         ("format .lines.txt text (pure)", n_frames,
-         _best(lambda: [culane.format_lines_txt(f.lanes) for f in frames], repeat)),
+         best_wall(lambda: [culane.format_lines_txt(f.lanes) for f in frames], repeat)),
     ]
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp) / "culane"
-        rows.append(("write_dataset (native layout)", n_frames, _best(lambda: culane.write_dataset(frames, root),
-                                                                      repeat)))
+        rows.append(("write_dataset (native layout)", n_frames,
+                     best_wall(lambda: culane.write_dataset(frames, root), repeat)))
         rows.append(("read_dataset (list + labels -> Frames)", n_frames,
-                     _best(lambda: sum(1 for _ in culane.read_dataset(root, split="train")), repeat)))
+                     best_wall(lambda: sum(1 for _ in culane.read_dataset(root, split="train")), repeat)))
         index = Path(tmp) / "culane.jsonl"
         header = IndexHeader(culane.DATASET, "train", culane.VERSION, str(root))
         rows.append(("native -> index (lanebench convert)", n_frames,
-                     _best(lambda: write_index(index, header, culane.read_dataset(root, split="train")), repeat)))
+                     best_wall(lambda: write_index(index, header, culane.read_dataset(root, split="train")), repeat)))
         out = Path(tmp) / "back"
         rows.append(("index -> native", n_frames,
-                     _best(lambda: culane.write_dataset(iter_index(index), out), repeat)))
+                     best_wall(lambda: culane.write_dataset(iter_index(index), out), repeat)))
         preds = Path(tmp) / "pred"
-        rows.append(("write_predictions", n_frames, _best(lambda: culane.write_predictions(frames, preds), repeat)))
+        rows.append(("write_predictions", n_frames, best_wall(lambda: culane.write_predictions(frames, preds), repeat)))
     return rows
 
 

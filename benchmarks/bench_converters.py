@@ -15,11 +15,11 @@ import argparse
 import json
 import sys
 import tempfile
-import time
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+from _timing import best_wall
 
 from lanebench.frame import Frame
 from lanebench.index import IndexHeader, iter_index, write_index
@@ -27,15 +27,6 @@ from lanebench.index import IndexHeader, iter_index, write_index
 Row = tuple[str, int, float]
 REPO = Path(__file__).resolve().parents[1]
 TUSIMPLE_REAL = REPO.parent / "shared" / "fixtures" / "real" / "tusimple" / "train_set"
-
-
-def _best(fn: Callable[[], object], repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
 
 
 def tusimple_frames(n: int, *, seed: int = 0) -> list[Frame]:
@@ -79,24 +70,33 @@ def bench_tusimple(n_frames: int, repeat: int) -> list[Row]:
         n = len(frames)
         records = [json.loads(line) for name in files for line in (root / name).read_text().splitlines()]
         rows: list[Row] = [
-            (f"record_to_frame (pure; {source})", n, _best(lambda: [tusimple.record_to_frame(r) for r in records],
-                                                           repeat)),
-            ("frame_to_record (pure)", n, _best(lambda: [tusimple.frame_to_record(f) for f in frames], repeat)),
-            ("read_dataset (JSON lines -> Frames)", n, _best(read, repeat)),
-            ("write_dataset (Frames -> JSON lines)", n, _best(lambda: tusimple.write_dataset(frames, tmp_path / "out"),
-                                                              repeat)),
+            (f"record_to_frame (pure; {source})", n,
+             best_wall(lambda: [tusimple.record_to_frame(r) for r in records], repeat)),
+            ("frame_to_record (pure)", n, best_wall(lambda: [tusimple.frame_to_record(f) for f in frames], repeat)),
+            ("read_dataset (JSON lines -> Frames)", n, best_wall(read, repeat)),
+            ("write_dataset (Frames -> JSON lines)", n,
+             best_wall(lambda: tusimple.write_dataset(frames, tmp_path / "out"), repeat)),
         ]
         index = tmp_path / "tusimple.jsonl"
         header = IndexHeader(tusimple.DATASET, "train", tusimple.VERSION, str(root))
-        rows.append(("native -> index (lanebench convert)", n, _best(lambda: write_index(index, header, read()),
-                                                                     repeat)))
-        rows.append(("index -> native", n, _best(lambda: tusimple.write_dataset(iter_index(index), tmp_path / "back"),
-                                                 repeat)))
+        rows.append(("native -> index (lanebench convert)", n,
+                     best_wall(lambda: write_index(index, header, read()), repeat)))
+        rows.append(("index -> native", n,
+                     best_wall(lambda: tusimple.write_dataset(iter_index(index), tmp_path / "back"), repeat)))
         gt_rows = {f.image_path: f.attrs["h_samples"] for f in frames}
         preds = [f.replace(attrs={"run_time": 10.0}) for f in frames]
         rows.append(("write_predictions (at the GT rows)", n,
-                     _best(lambda: tusimple.write_predictions(preds, tmp_path / "pred.json", gt_rows), repeat)))
+                     best_wall(lambda: tusimple.write_predictions(preds, tmp_path / "pred.json", gt_rows), repeat)))
     return rows
+
+
+def bench_culane(n_frames: int, repeat: int) -> list[Row]:
+    """CULane converter steps on CULane-like frames written to a temporary folder (see
+    ``bench_converter_culane.py``)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import bench_converter_culane as culane_bench
+
+    return culane_bench.bench(n_frames, repeat)
 
 
 def bench_llamas(n_frames: int, repeat: int) -> list[Row]:
@@ -110,6 +110,7 @@ def bench_llamas(n_frames: int, repeat: int) -> list[Row]:
 #: One entry per converter: (name, function (frames, repeat) -> rows).
 BENCHES: list[tuple[str, Callable[[int, int], list[Row]]]] = [
     ("tusimple", bench_tusimple),
+    ("culane", bench_culane),
     ("llamas", bench_llamas),
 ]
 

@@ -20,35 +20,18 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import resource
 import subprocess
 import sys
 import tempfile
-import time
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+from _timing import best_of
 
 Row = tuple[str, int, tuple[float, float], "float | None"]
 REPO = Path(__file__).resolve().parents[1]
 TUSIMPLE_TEMPLATE = REPO.parent / "shared" / "fixtures" / "real" / "tusimple" / "test_set" / "test_tasks_0627.json"
-
-
-def _cpu() -> float:
-    """CPU seconds used so far by this process and its finished children."""
-    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
-    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
-
-
-def _best(fn: Callable[[], object], repeat: int) -> tuple[float, float]:
-    """Best wall-clock seconds of ``repeat`` runs, and the CPU seconds of that run (robust on a busy machine)."""
-    best = (float("inf"), float("inf"))
-    for _ in range(repeat):
-        c0, t0 = _cpu(), time.perf_counter()
-        fn()
-        best = min(best, (time.perf_counter() - t0, _cpu() - c0))
-    return best
 
 
 # ---------------------------------------------------------------------------------------------------- TuSimple
@@ -118,11 +101,11 @@ def bench_tusimple(repeat: int) -> list[Row]:
         subprocess.run(cmd, check=True, capture_output=True, env=env)  # warm the page cache
         rows: list[Row] = [
             ("evaluate_files (read both files + score)", n,
-             _best(lambda: tusimple.evaluate_files(pred_file, gt_file), repeat), 0.3),
-            ("evaluate (frames already read)", n, _best(lambda: tusimple.evaluate(gt_frames, pred_frames), repeat),
+             best_of(lambda: tusimple.evaluate_files(pred_file, gt_file), repeat), 0.3),
+            ("evaluate (frames already read)", n, best_of(lambda: tusimple.evaluate(gt_frames, pred_frames), repeat),
              None),
             ("lanebench evaluate tusimple (incl. start-up)", n,
-             _best(lambda: subprocess.run(cmd, check=True, capture_output=True, env=env), repeat), 1.5),
+             best_of(lambda: subprocess.run(cmd, check=True, capture_output=True, env=env), repeat), 1.5),
         ]
     print(f"TuSimple test set: {n} frames, Accuracy {a.accuracy:.4f}, FP {a.fp:.4f}, FN {a.fn:.4f}; "
           f"official lane.py: ~6.9 s on this machine's 2 cores (specs/evaluators.md)")
@@ -222,20 +205,20 @@ def bench_culane_impls(repeat: int, n: int = 400) -> list[Row]:
         original = 0.034 * n
         rows: list[Row] = [
             ("official (C++ semantics): evaluate_files", n,
-             _best(lambda: culane.evaluate_files(f"{data}/", f"{pred}/", lst), repeat), None),
+             best_of(lambda: culane.evaluate_files(f"{data}/", f"{pred}/", lst), repeat), None),
             ("laneatt (raster IoU): evaluate_files", n,
-             _best(lambda: culane_laneatt.evaluate_files(data, pred, lst, impl="laneatt"), repeat), original),
+             best_of(lambda: culane_laneatt.evaluate_files(data, pred, lst, impl="laneatt"), repeat), original),
             ("continuous (shapely IoU): evaluate_files", n,
-             _best(lambda: culane_laneatt.evaluate_files(data, pred, lst, impl="continuous"), repeat), original),
+             best_of(lambda: culane_laneatt.evaluate_files(data, pred, lst, impl="continuous"), repeat), original),
         ]
-        loop_shp = _best(lambda: _laneatt_shapely_loop(images), max(1, repeat // 2))
-        loop_ras = _best(lambda: _laneatt_raster_loop(few), 1)
+        loop_shp = best_of(lambda: _laneatt_shapely_loop(images), max(1, repeat // 2))
+        loop_ras = best_of(lambda: _laneatt_raster_loop(few), 1)
         rows += [
             ("  IoU step: shapely array functions (lanebench)", len(images),
-             _best(lambda: continuous_ious_many(images), repeat), loop_shp[0]),
+             best_of(lambda: continuous_ious_many(images), repeat), loop_shp[0]),
             ("  IoU step: shapely per-pair loop (the original's)", len(images), loop_shp, None),
             ("  IoU step: cropped cv2 masks (lanebench)", len(few),
-             _best(lambda: [culane_laneatt.raster_ious(p, g) for p, g in few], repeat), loop_ras[0]),
+             best_of(lambda: [culane_laneatt.raster_ious(p, g) for p, g in few], repeat), loop_ras[0]),
             ("  IoU step: full-image draw_lane (the original's)", len(few), loop_ras, None),
         ]
     print(f"CULane-like test set: {n} images x 4 GT lanes, IoU > 0.5: " + ", ".join(

@@ -25,15 +25,13 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
-import resource
 import shutil
 import sys
 import tempfile
-import time
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+from _timing import best_of
 
 REPO = Path(__file__).resolve().parents[1]
 CASES = REPO.parent / "shared" / "fixtures" / "official" / "cases" / "llamas"
@@ -43,21 +41,6 @@ OFFICIAL_F1 = {"gt_exact": 37.4, "mixed": 32.9}  # s for 2,000 labels, timing.ts
 OFFICIAL_REGRESSION = 5.7
 
 Row = tuple[str, int, tuple[float, float], "float | None"]
-
-
-def _cpu() -> float:
-    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
-    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
-
-
-def _best(fn: Callable[[], object], repeat: int) -> tuple[float, float]:
-    """Best wall-clock seconds of ``repeat`` runs and the CPU seconds of that run."""
-    best = (float("inf"), float("inf"))
-    for _ in range(repeat):
-        c0, t0 = _cpu(), time.perf_counter()
-        fn()
-        best = min(best, (time.perf_counter() - t0, _cpu() - c0))
-    return best
 
 
 # ---------------------------------------------------------------------------------------------------------- data
@@ -226,24 +209,24 @@ def bench_evaluators(repeat: int, n: int = 2000) -> list[Row]:
                   f"culane_metric/evaluate.py --sequential: {OFFICIAL_F1[variant]} s here (timing.tsv)")
             target = OFFICIAL_F1[variant] * n / 2000 / 10
             rows.append((f"F1 evaluate_files, {variant} (read labels + predictions, score)", n,
-                         _best(lambda labels=labels, pred=pred: llamas_f1.evaluate_files(labels, pred), repeat),
+                         best_of(lambda labels=labels, pred=pred: llamas_f1.evaluate_files(labels, pred), repeat),
                          target))
             llamas_f1.evaluate_files(labels, pred, workers=2)  # start the worker processes once
             rows.append((f"F1 evaluate_files, {variant}, 2 workers", n,
-                         _best(lambda labels=labels, pred=pred: llamas_f1.evaluate_files(labels, pred, workers=2),
-                               repeat), target))
+                         best_of(lambda labels=labels, pred=pred: llamas_f1.evaluate_files(labels, pred, workers=2),
+                                 repeat), target))
             if variant == "mixed":
                 gt_frames = list(conv.read_dataset(labels))
                 pred_frames = list(conv.read_predictions(pred))
                 rows.append(("F1 evaluate (frames already read)", n,
-                             _best(lambda g=gt_frames, q=pred_frames: llamas_f1.evaluate(g, q), repeat), None))
+                             best_of(lambda g=gt_frames, q=pred_frames: llamas_f1.evaluate(g, q), repeat), None))
                 rows.append(("F1 evaluate_files at 10 IoU thresholds 0.5:0.95", n,
-                             _best(lambda labels=labels, pred=pred: llamas_f1.evaluate_files(
+                             best_of(lambda labels=labels, pred=pred: llamas_f1.evaluate_files(
                                  labels, pred, iou_threshold="0.5:0.95:0.05"), repeat), target))
                 sub = root / "submission.json"
                 conv.write_regression_json(gt_frames, sub, rows=717)
                 rows.append(("regression evaluate_files (717 values per lane)", n,
-                             _best(lambda labels=labels, sub=sub: llamas_regression.evaluate_regression_files(
+                             best_of(lambda labels=labels, sub=sub: llamas_regression.evaluate_regression_files(
                                  labels, sub), repeat), None))
                 print(f"official lane_regression/evaluate.py: {OFFICIAL_REGRESSION} s for 2,000 labels here "
                       "(timing.tsv; no speed target)")
@@ -256,8 +239,8 @@ def bench_evaluators(repeat: int, n: int = 2000) -> list[Row]:
             # interleaved, so that both see the same load on a shared machine
             times_lit, times_lb = [], []
             for _ in range(max(repeat, 2)):
-                times_lit.append(_best(lambda: literal_f1(lab, prd), 1))
-                times_lb.append(_best(lambda: llamas_f1.evaluate_files(lab, prd), 1))
+                times_lit.append(best_of(lambda: literal_f1(lab, prd), 1))
+                times_lb.append(best_of(lambda: llamas_f1.evaluate_files(lab, prd), 1))
             a, b = min(times_lit), min(times_lb)
             rows.append(("F1: the original's steps written out (same 200 labels)", 200, a, None))
             rows.append(("F1: lanebench evaluate_files (same 200 labels)", 200, b, a[1] / 10))
@@ -269,7 +252,7 @@ def bench_evaluators(repeat: int, n: int = 2000) -> list[Row]:
         c = llamas_f1.evaluate_files(labels, pred).counts()
         print(f"synthetic: {m} lanebench.synth labels, TP {c.tp} FP {c.fp} FN {c.fn}")
         rows.append(("F1 evaluate_files, synthetic labels", m,
-                     _best(lambda: llamas_f1.evaluate_files(labels, pred), repeat), None))
+                     best_of(lambda: llamas_f1.evaluate_files(labels, pred), repeat), None))
         seg = root / "seg"
         k = 20
         for f in frames[:k]:
@@ -283,7 +266,7 @@ def bench_evaluators(repeat: int, n: int = 2000) -> list[Row]:
             dst.parent.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(root / conv.label_path_for_image(f.image_path), dst)
         rows.append(("segmentation binary evaluate_files (PNG read + target + AUC)", k,
-                     _best(lambda: llamas_segmentation.evaluate_segmentation_files(few, seg), repeat), None))
+                     best_of(lambda: llamas_segmentation.evaluate_segmentation_files(few, seg), repeat), None))
     return rows
 
 
@@ -306,24 +289,24 @@ def bench_converter(n_frames: int, repeat: int) -> list[tuple[str, int, float]]:
         paths = conv.walk_labels(root / "labels" / "valid")
         records = [(json.loads(p.read_text()), str(p)) for p in paths]
         out.append(("record_to_frame (pure; synthetic labels)", n,
-                    _best(lambda: [conv.record_to_frame(r, label_path=p) for r, p in records], repeat)[0]))
-        out.append(("frame_to_record (pure)", n, _best(lambda: [conv.frame_to_record(f) for f in frames], repeat)[0]))
-        out.append(("read_dataset (label JSON -> Frames)", n, _best(read, repeat)[0]))
+                    best_of(lambda: [conv.record_to_frame(r, label_path=p) for r, p in records], repeat)[0]))
+        out.append(("frame_to_record (pure)", n, best_of(lambda: [conv.frame_to_record(f) for f in frames], repeat)[0]))
+        out.append(("read_dataset (label JSON -> Frames)", n, best_of(read, repeat)[0]))
         out.append(("write_dataset (Frames -> label JSON)", n,
-                    _best(lambda: conv.write_dataset(frames, Path(tmp) / "out"), repeat)[0]))
+                    best_of(lambda: conv.write_dataset(frames, Path(tmp) / "out"), repeat)[0]))
         index = Path(tmp) / "llamas.jsonl"
         header = IndexHeader(conv.DATASET, "valid", conv.VERSION, str(root))
         out.append(("native -> index (lanebench convert)", n,
-                    _best(lambda: write_index(index, header, read()), repeat)[0]))
-        out.append(("index -> native", n, _best(lambda: conv.write_dataset(iter_index(index), Path(tmp) / "back"),
-                                                repeat)[0]))
+                    best_of(lambda: write_index(index, header, read()), repeat)[0]))
+        out.append(("index -> native", n, best_of(lambda: conv.write_dataset(iter_index(index), Path(tmp) / "back"),
+                                                  repeat)[0]))
         out.append(("write_predictions (.lines.txt)", n,
-                    _best(lambda: conv.write_predictions(frames, Path(tmp) / "pred"), repeat)[0]))
+                    best_of(lambda: conv.write_predictions(frames, Path(tmp) / "pred"), repeat)[0]))
         if REAL_LABEL.is_file():
             real = json.loads(REAL_LABEL.read_text())
             out.append(("record_to_frame (the real 195-marker label)", 200,
-                        _best(lambda: [conv.record_to_frame(real, label_path="labels/valid/s/x.json")
-                                       for _ in range(200)], repeat)[0]))
+                        best_of(lambda: [conv.record_to_frame(real, label_path="labels/valid/s/x.json")
+                                         for _ in range(200)], repeat)[0]))
     return out
 
 
