@@ -115,11 +115,15 @@ def lane_vertices(points: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray, 
     n = len(pts)
     start = np.zeros(n, dtype=bool)
     start[offsets[:-1][offsets[:-1] < n]] = True
-    if np.isfinite(pts).all() and float(np.abs(pts).max(initial=0.0)) < 2.0**31 - 256:
-        r = np.rint(pts)
-        keep = start.copy()
-        keep[1:] |= (r[1:, 0] != r[:-1, 0]) | (r[1:, 1] != r[:-1, 1])
-        verts = r[keep].astype(np.int64)
+    rx, ry = np.rint(pts[:, 0]), np.rint(pts[:, 1])
+    keep = start.copy()
+    keep[1:] |= (rx[1:] != rx[:-1]) | (ry[1:] != ry[:-1])  # NaN is never equal: NaN points are all kept
+    kx, ky = rx[keep], ry[keep]
+    if np.isfinite(kx).all() and np.isfinite(ky).all() and \
+            max(float(np.abs(kx).max(initial=0.0)), float(np.abs(ky).max(initial=0.0))) < 2.0**31 - 256:
+        verts = np.empty((len(kx), 2), dtype=np.int64, order="F")
+        verts[:, 0] = kx
+        verts[:, 1] = ky
     else:
         ir = cv_round(pts)
         keep = start.copy()
@@ -995,7 +999,7 @@ class Rasteriser:
             pos = np.zeros(len(fast), dtype=np.int64)
             pos[lanes] = np.arange(len(lanes))
             vp = pos[lane_of[sel_v]]
-        x, y = np.ascontiguousarray(v[:, 0]), np.ascontiguousarray(v[:, 1])
+        x, y = np.ascontiguousarray(v[:, 0]), np.ascontiguousarray(v[:, 1])  # free for Fortran-ordered input
         # segments and their step vectors, coded as small integers
         same = vp[1:] == vp[:-1]
         seg = np.flatnonzero(same)

@@ -311,7 +311,13 @@ def interpolate_lanes(lanes: list[np.ndarray], times: int = _TIMES) -> tuple[np.
         p2 = t * t
         p3 = p2 * t
         hh = coef[:, 8:9]
-        samples = np.empty((len(coef), times, 2), dtype=np.float32)
+        # lane-major: each lane's segments' samples, then its last point; stored column by column (Fortran
+        # order) so that x and y are contiguous for what follows
+        seg_count = nseg * times
+        ends = np.cumsum(seg_count + 1) - 1  # where each lane's last point goes
+        good_out = np.empty((int(ends[-1]) + 1, 2), dtype=np.float32, order="F")
+        is_sample = np.ones(len(good_out), dtype=bool)
+        is_sample[ends] = False
         for axis in (0, 1):
             a, b, c, d = (coef[:, 4 * axis + j : 4 * axis + j + 1] for j in range(4))
             v = _eval_axis(a, b, c, d, t, p2, p3)
@@ -324,15 +330,9 @@ def interpolate_lanes(lanes: list[np.ndarray], times: int = _TIMES) -> tuple[np.
                 tu = t[ui, uj]
                 f[ui, uj] = _eval_axis(a[ui, 0], b[ui, 0], c[ui, 0], d[ui, 0], tu, np.float_power(tu, 2.0),
                                        np.float_power(tu, 3.0)).astype(np.float32)
-            samples[:, :, axis] = f
-        # lane-major: each lane's segments' samples, then its last point
-        seg_count = nseg * times
-        ends = np.cumsum(seg_count + 1) - 1  # where each lane's last point goes
-        good_out = np.empty((int(ends[-1]) + 1, 2), dtype=np.float32)
-        is_last = np.zeros(len(good_out), dtype=bool)
-        is_last[ends] = True
-        good_out[~is_last] = samples.reshape(-1, 2)
-        good_out[ends] = last_pts
+            col = good_out[:, axis]
+            col[is_sample] = f.ravel()
+            col[ends] = last_pts[:, axis]
         lane_of = np.asarray(spline_idx)[rows]
         if len(lane_of) == len(lanes):
             return good_out, offsets  # every lane was a regular spline lane: already in place
