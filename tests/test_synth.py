@@ -461,7 +461,11 @@ def test_cli_writes_a_dataset_and_says_what(tmp_path, capsys):
     assert f"synthetic llamas dataset to {out}" in text and "valid 1, test 1" in text
     assert len(list((out / "labels" / "valid").rglob("*.json"))) == 1
     assert args.func(args) == 1  # not empty any more
-    assert "not empty" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "not empty; choose an empty or new folder, or pass --force" in err and "overwrite=True" not in err
+    forced = _parser().parse_args(["synth", "llamas", str(out), "--splits", "val=1,test=1", "--seed", "3",
+                                   "--no-progress", "--force"])
+    assert forced.func(forced) == 0
 
 
 def test_cli_checks_its_options(capsys):
@@ -473,3 +477,13 @@ def test_cli_checks_its_options(capsys):
     with pytest.raises(SystemExit):
         parser.parse_args(["synth", "culane", "x", "--splits", "train=1,test"])
     assert synth_cmd.parse_splits("train=5,valid=2") == {"train": 5, "valid": 2}
+
+
+def test_cli_refuses_zero_frames_and_writes_nothing(tmp_path, capsys):
+    parser = _parser()
+    with pytest.raises(SystemExit) as info:
+        parser.parse_args(["synth", "culane", str(tmp_path / "a"), "--frames", "0"])
+    assert info.value.code == 2 and "--frames: must be at least 1, got 0" in capsys.readouterr().err
+    args = parser.parse_args(["synth", "culane", str(tmp_path / "b"), "--splits", "train=0,test=0", "--no-progress"])
+    assert args.func(args) == 2 and "add up to 0 frames" in capsys.readouterr().err
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()

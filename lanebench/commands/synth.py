@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from lanebench.converters import CONVERTERS
 
@@ -45,8 +46,8 @@ def _frames(text: str) -> int:
         n = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if n < 0:
-        raise argparse.ArgumentTypeError("must be >= 0")
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {n}")
     return n
 
 
@@ -84,6 +85,14 @@ def run(args: argparse.Namespace) -> int:
     if args.frames is None and not isinstance(args.splits, dict):
         print("lanebench synth: error: give --frames N, or sizes in --splits (train=60,test=20)", file=sys.stderr)
         return 2
+    if isinstance(args.splits, dict) and sum(args.splits.values()) < 1:
+        print("lanebench synth: error: the --splits sizes add up to 0 frames; give at least one", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    if not args.force and out.is_dir() and any(out.iterdir()):
+        print(f"lanebench synth: error: {out} is not empty; choose an empty or new folder, or pass --force to write "
+              "into it (files of the same name are replaced, others are left alone)", file=sys.stderr)
+        return 1
     try:
         summary = generate(args.dataset, args.out, frames=args.frames, seed=args.seed, splits=args.splits,
                            jpeg_quality=args.jpeg_quality, overwrite=args.force,

@@ -113,7 +113,7 @@ def _check_out_dir(out: Path, overwrite: bool) -> None:
     if out.exists() and not out.is_dir():
         raise NotADirectoryError(f"{out} exists and is not a folder")
     if out.is_dir() and any(out.iterdir()) and not overwrite:
-        raise FileExistsError(f"{out} is not empty; choose an empty folder or pass overwrite=True (--force)")
+        raise FileExistsError(f"{out} is not empty; choose an empty folder or pass overwrite=True")
 
 
 def generate(dataset: str, out_dir: str | os.PathLike[str], *, frames: int | None, seed: int = 0,
