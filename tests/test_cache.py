@@ -511,6 +511,37 @@ def test_cli_bad_geometry_file_is_named(culane_like, tmp_path, name, text, match
     assert not (tmp_path / "cache").exists()
 
 
+def _all_actions(parser):
+    import argparse
+
+    for action in parser._actions:
+        yield action
+        if isinstance(action, argparse._SubParsersAction):
+            for child in action.choices.values():
+                yield from _all_actions(child)
+
+
+def test_cli_cache_and_demo_counts_take_the_one_positive_integer_type(capsys):
+    import argparse
+
+    from lanebench.commands import _args
+    from lanebench.commands import cache as cache_command
+    from lanebench.commands import demo as demo_command
+
+    parser = argparse.ArgumentParser(prog="lanebench")
+    sub = parser.add_subparsers(dest="command")
+    cache_command.add_parser(sub)
+    demo_command.add_parser(sub)
+    counts = [a for a in _all_actions(parser) if a.dest in ("workers", "shard_size", "frames", "epochs", "threads")]
+    assert len(counts) == 6 and all(a.type is _args.positive_int for a in counts)
+    build_argv = ["cache", "build", "i.jsonl", "--geometry", "laneaf-culane", "--out", "o"]
+    for argv, got in ((build_argv + ["--workers", "0"], "0"), (build_argv + ["--shard-size", "x"], "'x'"),
+                      (["demo", "--frames", "0"], "0"), (["demo", "--threads", "-1"], "-1")):
+        with pytest.raises(SystemExit) as info:
+            parser.parse_args(argv)
+        assert info.value.code == 2 and f"expected a positive integer, got {got}" in capsys.readouterr().err
+
+
 def test_cache_modules_do_not_import_torch():
     code = ("import sys, lanebench.cache, lanebench.cache.laneaf, lanebench.commands.cache; "
             "assert 'torch' not in sys.modules, 'torch imported'")

@@ -7,6 +7,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from lanebench.commands._args import positive_int
+
 _BACKENDS = ("loky", "threading", "dask", "ray")  # = lanebench.cache.BACKENDS (not imported: start-up stays light)
 
 
@@ -37,7 +39,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    "records under config.sample.geometry)")
     b.add_argument("--root", help="dataset root the images are read from (default: the index header's source_root)")
     b.add_argument("--out", required=True, help="cache directory to create (or to resume)")
-    b.add_argument("--workers", type=_positive, default=None,
+    b.add_argument("--workers", type=positive_int, default=None,
                    help="parallel workers: processes (loky) or threads (default 1); with dask/ray the size of "
                    "the local cluster started when no --scheduler is given (default: all cores)")
     b.add_argument("--backend", choices=_BACKENDS, default="loky",
@@ -45,7 +47,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    "system for --out")
     b.add_argument("--scheduler", help="address of a Dask scheduler or Ray cluster (default: "
                    "$DASK_SCHEDULER_ADDRESS / $RAY_ADDRESS; without one a local cluster is started)")
-    b.add_argument("--shard-size", type=_positive, default=256, help="frames per shard (default 256)")
+    b.add_argument("--shard-size", type=positive_int, default=256, help="frames per shard (default 256)")
     b.add_argument("--float16", action="store_true", help="store the affinity fields (HAF, VAF) as float16")
     b.add_argument("--no-progress", action="store_true", help="do not show a progress bar")
     b.set_defaults(func=run)
@@ -58,16 +60,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     i = csub.add_parser("info", help="describe a cache: config, geometry, arrays, shards, size")
     i.add_argument("dir", help="cache directory")
     i.set_defaults(func=run)
-
-
-def _positive(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
-    return value
 
 
 def run(args: argparse.Namespace) -> int:

@@ -5,19 +5,11 @@ from __future__ import annotations
 import argparse
 import sys
 
+from lanebench.commands._args import positive_int
+
 #: Default work folders (the quick run has its own: its options differ, so it could not reuse the full one's).
 WORKDIR = "lanebench-demo"
 QUICK_WORKDIR = "lanebench-demo-quick"
-
-
-def _positive(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
-    return value
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -47,15 +39,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--quick", action="store_true",
                    help="a reduced run (72 frames, 4 training epochs) that checks every stage in well under a minute; "
                    "its detector finds only a few lanes")
-    p.add_argument("--frames", type=_positive, default=None,
+    p.add_argument("--frames", type=positive_int, default=None,
                    help="synthetic frames in all (default 560, quick 72; at least 42): 20%% test (at least 18), "
                    "10%% val (at least 8), the rest train")
-    p.add_argument("--epochs", type=_positive, default=None,
+    p.add_argument("--epochs", type=positive_int, default=None,
                    help="training epochs (default: the training config's; quick 4)")
     p.add_argument("--seed", type=int, default=0, help="seed of the synthetic data and of the training (default 0)")
-    p.add_argument("--workers", type=_positive, default=1,
+    p.add_argument("--workers", type=positive_int, default=1,
                    help="processes for the cache build and the evaluator (default 1)")
-    p.add_argument("--threads", type=_positive, default=None,
+    p.add_argument("--threads", type=positive_int, default=None,
                    help="CPU threads for torch (default: the cores the machine's load leaves free, at least 1)")
     p.add_argument("--force", action="store_true",
                    help="delete the earlier demo in --workdir (whatever its options) and start over")
