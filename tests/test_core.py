@@ -155,3 +155,12 @@ def test_frame_pickles():
     g = pickle.loads(pickle.dumps(f))
     assert g == f and g is not f
     assert not g.lanes[0].flags.writeable
+
+
+def test_laneaf_package_and_config_import_without_torch():
+    import subprocess
+    import sys
+
+    code = ("import sys, lanebench.baselines.laneaf as m, lanebench.baselines.laneaf.config; "
+            "assert 'torch' not in sys.modules, 'torch imported'; m.build_model; assert 'torch' in sys.modules")
+    subprocess.run([sys.executable, "-c", code], check=True)
