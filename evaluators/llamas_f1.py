@@ -46,10 +46,7 @@ from scipy.optimize import linear_sum_assignment
 
 from lanebench.converters.llamas import (
     frame_key,
-    kept_lanes,
     label_key,
-    load_label,
-    parse_label,
     read_lines_txt,
     walk_labels,
 )
@@ -57,14 +54,12 @@ from lanebench.converters.llamas_lanes import (
     FOUR_LANES,
     IMAGE_HEIGHT,
     IMAGE_WIDTH,
-    DerivationError,
     OfficialToolError,
-    four_lane_values,
-    lanes_row_values,
     points_to_row_values,
 )
 from lanebench.errors import LaneFormatError
 from lanebench.evaluators.llamas_raster import BitmapMask, intersection_area
+from lanebench.evaluators.llamas_regression import label_lane_values
 from lanebench.frame import Frame
 
 __all__ = [
@@ -582,18 +577,7 @@ def evaluate(
 
 def _gt_of_label(path: Path) -> tuple[list[np.ndarray], list[str]]:
     """Ground-truth polylines of a label file, straight from the official derivation (no Frame is built)."""
-    record, text = load_label(path)
-    label = parse_label(record, path=str(path), text=text, raw=False)
-    kept, ids, _ = kept_lanes(label, path=str(path), text=text)
-    try:
-        values = lanes_row_values([label.lanes[i].parsed for i in kept])
-    except DerivationError as exc:
-        lane = label.lanes[kept[exc.lane or 0]]
-        reason = f"lane {lane.lane_id!r}: {exc.reason}"
-        if exc.original is None:
-            raise LaneFormatError(str(path), None, reason) from None
-        raise OfficialToolError(str(path), None, reason, original=exc.original) from None
-    return gt_polylines_from_values(four_lane_values(ids, values), path=str(path))
+    return gt_polylines_from_values(label_lane_values(path), path=str(path))
 
 
 def prediction_path(pred_dir: str | os.PathLike[str], label_path: str | os.PathLike[str]) -> Path:

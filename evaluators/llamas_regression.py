@@ -51,7 +51,7 @@ from lanebench.errors import LaneFormatError
 from lanebench.frame import Frame
 
 __all__ = ["CUTOFF", "ImageRegression", "RegressionResult", "compare_lane", "evaluate_regression",
-           "evaluate_regression_files", "nanmean"]
+           "evaluate_regression_files", "label_lane_values", "nanmean"]
 
 CUTOFF = 300  # compare_lane(vertical_cutoff=300)
 ROWS = IMAGE_HEIGHT - CUTOFF  # 417
@@ -217,7 +217,15 @@ def evaluate_regression(gt_frames: Iterable[Frame], submission: Mapping[str, Any
     return RegressionResult(images, {"cutoff": CUTOFF})
 
 
-def _reference(path: Path) -> np.ndarray:
+def label_lane_values(path: str | os.PathLike[str]) -> np.ndarray:
+    """The official per-row x of a label file's lanes ``[l1, l0, r0, r1]``, shape ``(4, 717)``, -1 = no value.
+
+    The derivation both scripts read their ground truth with (``read_json``'s lane cleaning, then
+    ``get_horizontal_values_for_four_lanes``): the regression's reference, and the lane F1's GT polylines
+    (:func:`lanebench.evaluators.llamas_f1.gt_polylines_from_values`).  No :class:`~lanebench.frame.Frame` is
+    built.  Where the original crashes, :class:`OfficialToolError`; malformed input, :class:`LaneFormatError`.
+    """
+    path = Path(path)
     record, text = load_label(path)
     label = parse_label(record, path=str(path), text=text, raw=False)
     kept, ids, _ = kept_lanes(label, path=str(path), text=text)
@@ -241,5 +249,5 @@ def evaluate_regression_files(label_dir: str | os.PathLike[str],
     data = read_regression_json(submission)
     images = []
     for path in walk_labels(label_dir, sort=False):
-        images.append(_score(label_key(path), _reference(path), data, str(submission)))
+        images.append(_score(label_key(path), label_lane_values(path), data, str(submission)))
     return RegressionResult(images, {"cutoff": CUTOFF})

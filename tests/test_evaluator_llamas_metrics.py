@@ -360,3 +360,30 @@ def test_cli_names_every_option_the_metric_does_not_use(tmp_path, capsys):
     err = capsys.readouterr().err
     assert ("--impl applies to --metric f1 only, not to --metric regression; "
             "--workers applies to --metric f1 and segmentation only, not to --metric regression") in err
+
+
+def test_lane_f1_and_regression_read_their_ground_truth_through_one_derivation(shared_fixtures):
+    from lanebench.evaluators import llamas_f1 as f1
+
+    root = shared_fixtures.joinpath(*LLAMAS)
+    paths = sorted((root / "labels").rglob("*.json")) + sorted((root / "labels_special").rglob("*.json"))
+    derived = 0
+    for path in paths:
+        try:
+            values = reg.label_lane_values(path)
+        except OfficialToolError as exc:  # empty_marker_list, vertical_markers: the original crashes on them
+            with pytest.raises(OfficialToolError, match=re.escape(exc.reason)):
+                f1._gt_of_label(path)
+            continue
+        frame = conv.read_label(path)
+        assert values.shape == (4, 717) and np.array_equal(values, reg._frame_values(frame)), path
+        derived += 1
+        try:
+            want_lanes, want_ids = f1.gt_polylines(frame)
+        except OfficialToolError as exc:  # upper_only_lane: lane F1's add_ys fails where the regression has values
+            with pytest.raises(OfficialToolError, match=re.escape(exc.reason)):
+                f1._gt_of_label(path)
+            continue
+        lanes, ids = f1._gt_of_label(path)
+        assert ids == want_ids and all(np.array_equal(a, b) for a, b in zip(lanes, want_lanes, strict=True)), path
+    assert derived == len(paths) - 2 > 0
