@@ -275,7 +275,7 @@ def demo_geometry(path: str | os.PathLike[str]) -> Any:
     from lanebench.geometry import get_geometry
 
     try:
-        import tomllib
+        from lanebench import _toml as tomllib
     except ModuleNotFoundError as exc:  # Python 3.10
         raise ValueError(f"{path}: reading TOML needs Python >= 3.11") from exc
     data = tomllib.loads(Path(path).read_text(encoding="utf-8")).get("data", {})
@@ -1065,7 +1065,7 @@ def _run_stages(layout: DemoLayout, plan: DemoPlan, state: dict[str, Any], *, wo
 
 def _config_value(path: Path, section: str, key: str, default: Any) -> Any:
     """One value of a TOML training config (read without torch)."""
-    import tomllib
+    from lanebench import _toml as tomllib
 
     return tomllib.loads(path.read_text(encoding="utf-8")).get(section, {}).get(key, default)
 

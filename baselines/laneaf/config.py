@@ -302,7 +302,7 @@ def _parse_text(text: str) -> Any:
     except ValueError:
         pass
     try:
-        import tomllib
+        from lanebench import _toml as tomllib
     except ModuleNotFoundError:  # Python 3.10
         return text
     try:
@@ -435,7 +435,7 @@ def load_config(path: str | os.PathLike[str] | None, overrides: Iterable[str] = 
                 raise ValueError(f"{p}:{exc.lineno}: not valid JSON: {exc.msg}") from None
         else:
             try:
-                import tomllib
+                from lanebench import _toml as tomllib
             except ModuleNotFoundError as exc:  # Python 3.10
                 raise ValueError(f"{p}: reading TOML needs Python >= 3.11 (use a .json config)") from exc
             try:

@@ -111,7 +111,7 @@ def load_geometry_file(path: str | Path) -> Any:
             raise LaneFormatError(where, exc.lineno, f"not valid JSON: {exc.msg}") from None
     else:
         try:
-            import tomllib
+            from lanebench import _toml as tomllib
         except ModuleNotFoundError:  # Python 3.10
             raise LaneFormatError(where, None, "reading TOML needs Python >= 3.11; use a .json file") from None
         try:
