@@ -23,9 +23,10 @@ Entry points:
 
 All of them return a :class:`Result` (frozen) whose per-image :class:`FrameResult` items merge, so the work can be
 split over processes (``workers=N`` uses joblib; the result does not depend on the worker count or the order of
-the frames).  The per-image scorer is one function (:func:`score_lanes`) behind which other CULane scorers (the
-LaneATT Python metric, the shapely IoU) can later be selected by an ``impl`` parameter; ``params["impl"]`` is
-``"official"``.
+the frames).  ``impl`` selects the scorer: ``"official"`` (this module, the default), ``"laneatt"`` or
+``"continuous"`` (LaneATT's Python ``utils/culane_metric.py`` with its raster or shapely IoU, its own reading
+rules and crashes: :mod:`.culane_laneatt`, imported only then); ``params["impl"]`` records it.
+:mod:`.culane_compare` scores with all of them side by side (``--impl all``).
 """
 
 from __future__ import annotations
@@ -47,6 +48,7 @@ from lanebench.evaluators.culane_spline import interpolate_lanes
 
 __all__ = [
     "CATEGORIES",
+    "IMPLS",
     "SPLIT_LISTS",
     "VERSION",
     "Counts",
@@ -74,6 +76,8 @@ TOTAL = "total"
 DEFAULT_THRESHOLDS: tuple[float, ...] = (0.5,)
 DEFAULT_SIZE: tuple[int, int] = (590, 1640)
 DEFAULT_WIDTH = 30
+#: The CULane scorers ``impl`` selects: the official C++ (this module), LaneATT's raster IoU, its shapely IoU.
+IMPLS: tuple[str, ...] = ("official", "laneatt", "continuous")
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -541,8 +545,18 @@ def _params(thresholds, width, size) -> dict[str, Any]:
     return {"impl": "official", "iou_thresholds": list(thresholds), "width": width, "image_size": list(size)}
 
 
+def _other_impl(impl: str):
+    """The module scoring a non-official ``impl`` (imported only when asked for: it needs cv2 and shapely)."""
+    if impl not in IMPLS:
+        raise ValueError(f"impl must be one of {', '.join(IMPLS)}, not {impl!r}")
+    from lanebench.evaluators import culane_laneatt
+
+    return culane_laneatt
+
+
 def evaluate(gt_frames: Iterable, pred_frames: Iterable, *, iou_thresholds: str | float | Sequence[float] = (0.5,),
-             width: int = DEFAULT_WIDTH, image_size: Sequence[int] = DEFAULT_SIZE, workers: int = 1) -> Result:
+             width: int = DEFAULT_WIDTH, image_size: Sequence[int] = DEFAULT_SIZE, workers: int = 1,
+             impl: str = "official") -> Result:
     """Score predicted frames against ground-truth frames as the CULane C++ evaluator does.
 
     Parameters
@@ -561,6 +575,9 @@ def evaluate(gt_frames: Iterable, pred_frames: Iterable, *, iou_thresholds: str 
         ``(H, W)`` of the drawing canvas (``-r``, ``-c``); every lane is drawn on it whatever the frame's size.
     workers:
         Processes for the per-image work (joblib); the result does not depend on it.
+    impl:
+        ``"official"`` (the C++), or ``"laneatt"`` / ``"continuous"``: LaneATT's Python metric, which returns a
+        :class:`lanebench.evaluators.culane_laneatt.Result` (see that module).
 
     Returns
     -------
@@ -577,6 +594,9 @@ def evaluate(gt_frames: Iterable, pred_frames: Iterable, *, iou_thresholds: str 
     >>> (c.tp, c.fp, c.fn), format_cpp(c.f1)
     ((1, 1, 0), '0.666667')
     """
+    if impl != "official":
+        return _other_impl(impl).evaluate(gt_frames, pred_frames, impl=impl, iou_thresholds=iou_thresholds,
+                                          width=width, image_size=image_size, workers=workers)
     thresholds = parse_iou_thresholds(iou_thresholds)
     width, size = _check_params(width, image_size)
     gts = list(gt_frames)
@@ -642,14 +662,19 @@ def _score_entries(groups: Sequence[tuple[str | None, list[str]]], anno_dir: str
 
 def evaluate_files(anno_dir: str | os.PathLike, detect_dir: str | os.PathLike, list_file: str | os.PathLike, *,
                    iou_thresholds: str | float | Sequence[float] = (0.5,), width: int = DEFAULT_WIDTH,
-                   image_size: Sequence[int] = DEFAULT_SIZE, workers: int = 1, category: str | None = None) -> Result:
+                   image_size: Sequence[int] = DEFAULT_SIZE, workers: int = 1, category: str | None = None,
+                   impl: str = "official") -> Result:
     """The C++ ``evaluate -a ANNO -d DETECT -l LIST`` over the native files, for many thresholds at once.
 
     File names are ``anno_dir + entry`` and ``detect_dir + entry`` (cut at the entry's last ``.`` plus
     ``.lines.txt``) by plain string concatenation, as the C++ builds them: pass the directories with their
     trailing ``/`` when the list entries have no leading one.  ``category`` labels every image (the ``total``
-    group is always there).
+    group is always there).  ``impl="laneatt"`` / ``"continuous"``: LaneATT's metric, with its own file rules.
     """
+    if impl != "official":
+        return _other_impl(impl).evaluate_files(anno_dir, detect_dir, list_file, impl=impl, workers=workers,
+                                                iou_thresholds=iou_thresholds, width=width, image_size=image_size,
+                                                category=category)
     thresholds = parse_iou_thresholds(iou_thresholds)
     width, size = _check_params(width, image_size)
     entries = _read_list_checked(os.fspath(list_file))
@@ -659,12 +684,16 @@ def evaluate_files(anno_dir: str | os.PathLike, detect_dir: str | os.PathLike, l
 
 def evaluate_splits(anno_dir: str | os.PathLike, detect_dir: str | os.PathLike, split_dir: str | os.PathLike, *,
                     iou_thresholds: str | float | Sequence[float] = (0.5,), width: int = DEFAULT_WIDTH,
-                    image_size: Sequence[int] = DEFAULT_SIZE, workers: int = 1) -> Result:
+                    image_size: Sequence[int] = DEFAULT_SIZE, workers: int = 1, impl: str = "official") -> Result:
     """The nine category lists of ``split_dir`` (``test0_normal.txt`` ... ``test8_night.txt``, as ``Run.sh``).
 
     Each category is a group of the result; ``total`` is their sum (``calTotal.m``).  An image listed in two
-    lists counts in both, as two runs of the C++ would count it; it is read and scored once.
+    lists counts in both, as two runs of the C++ would count it; it is read and scored once.  ``impl``: as
+    :func:`evaluate_files`.
     """
+    if impl != "official":
+        return _other_impl(impl).evaluate_splits(anno_dir, detect_dir, split_dir, impl=impl, workers=workers,
+                                                 iou_thresholds=iou_thresholds, width=width, image_size=image_size)
     thresholds = parse_iou_thresholds(iou_thresholds)
     width, size = _check_params(width, image_size)
     groups = []
@@ -694,6 +723,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--size", default="1640x590", help="drawing canvas WxH (the C++ -c and -r, default "
                         "1640x590)")
     parser.add_argument("--workers", type=int, default=1, help="processes (default 1)")
+    parser.add_argument("--impl", choices=(*IMPLS, "all"), default="official", help="scorer: official (the SCNN "
+                        "C++ tool, default), laneatt (LaneATT's utils/culane_metric.py, raster IoU), continuous (the "
+                        "same script's shapely IoU), all (one row per scorer and its difference from official)")
 
 
 #: the name the docs use for the hook
@@ -715,13 +747,21 @@ def run_cli(args):
     thresholds = parse_iou_thresholds(args.iou)
     size = _parse_size(args.size)
     common = {"iou_thresholds": thresholds, "width": args.width, "image_size": size, "workers": args.workers}
+    impl = getattr(args, "impl", "official")
+    runners = (evaluate_splits, evaluate_files)
+    if impl == "all":
+        from lanebench.evaluators import culane_compare
+
+        runners = (culane_compare.compare_splits, culane_compare.compare_files)
+    else:
+        common["impl"] = impl
     inputs = {"gt": args.gt, "pred": args.pred}
     if args.split_dir:
-        result = evaluate_splits(args.gt, args.pred, args.split_dir, **common)
+        result = runners[0](args.gt, args.pred, args.split_dir, **common)
         inputs["split_dir"] = args.split_dir
     else:
         list_file = args.list_file or os.path.join(args.gt, "list", "test.txt")
-        result = evaluate_files(args.gt, args.pred, list_file, **common)
+        result = runners[1](args.gt, args.pred, list_file, **common)
         inputs["list"] = list_file
     if not os.path.exists(args.pred):
         inputs.pop("pred")  # a missing detection folder is allowed (every image has no detections)

@@ -170,6 +170,14 @@ class Comparison:
                  + (f"{row['dF1']:>+10.6f}" if row["dF1"] is not None else f"{'n/a':>10}"))
             lines.append(f"{impl:<11} {row['TP']:>7} {row['FP']:>7} {row['FN']:>7} {_num(row['precision'], 10)} "
                          f"{_num(row['recall'], 10)} {_num(row['F1'], 10)}{d or ' ' * 32}  {_WHAT.get(impl, '')}")
+        if len(self.thresholds) > 1:
+            ref = self.results.get("official")
+            ref_m = None if ref is None or isinstance(ref, Exception) else ref.mf1("total")
+            lines += ["", f"mF1 = mean F1 over the {len(self.thresholds)} IoU thresholds (the C++'s -nan counted as 0)"]
+            for impl, r in self.scored.items():
+                m = r.mf1("total")
+                d = "" if ref_m is None else f"  d {m - ref_m:+.6f}"
+                lines.append(f"{impl:<11} {m:>10.6f}{d}")
         cats = [g for g in self.groups if g != "total"]
         if cats:
             lines += ["", f"F1 per category (IoU > {t:g})",

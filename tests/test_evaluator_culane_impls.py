@@ -466,3 +466,60 @@ def test_scorer_modules_do_not_import_torch():
     code = ("import sys, lanebench.evaluators.culane_laneatt, lanebench.evaluators.culane_continuous, "
             "lanebench.evaluators.culane_compare; assert 'torch' not in sys.modules, 'torch imported'")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+# ---------------------------------------------------------------------------------------- the official API and CLI
+def test_official_evaluators_take_impl(shared_fixtures):
+    data = _data(shared_fixtures)
+    pred = _pred(shared_fixtures, "shift_15")
+    for impl in IMPLS:
+        r = official.evaluate_files(f"{data}/", f"{pred}/", data / "list" / "test.txt", impl=impl)
+        assert isinstance(r, la.Result) and r.params["impl"] == impl
+        assert r.images == _scored(shared_fixtures, "shift_15", impl).images
+    assert official.evaluate_files(f"{data}/", f"{pred}/", data / "list" / "test.txt").params["impl"] == "official"
+    assert official.evaluate([_frame([LANE])], [_frame([LANE])], impl="continuous").get() == la.F1Counts(1, 0, 0)
+    with pytest.raises(la.LaneATTMetricError, match="IndexError"):
+        official.evaluate_splits(f"{data}/", f"{_pred(shared_fixtures, 'odd_coord_count')}/",
+                                 data / "list" / "test_split", impl="laneatt")
+    with pytest.raises(ValueError, match="impl must be one of official, laneatt, continuous"):
+        official.evaluate([], [], impl="scnn")
+    assert official.IMPLS == ("official", *IMPLS) == cmp.IMPLS
+
+
+def test_cli_impl(shared_fixtures, tmp_path, capsys):
+    from lanebench.cli import main
+
+    data, pred = f"{_data(shared_fixtures)}/", f"{_pred(shared_fixtures, 'shift_15')}/"
+    exp = json.loads((shared_fixtures / "official" / "expected" / "culane" / "shift_15.json").read_text())
+    want = {"official": exp["cpp"]["test"], **{impl: exp[key]["test"] for impl, key in FIXTURE_KEY.items()}}
+    out = tmp_path / "la.json"
+    assert main(["evaluate", "culane", "--gt", data, "--pred", pred, "--impl", "laneatt", "--json", str(out)]) == 0
+    assert "raster IoU" in capsys.readouterr().out
+    doc = json.loads(out.read_text())
+    assert doc["parameters"]["impl"] == "laneatt" and doc["metrics"]["impl"] == "laneatt"
+    assert doc["metrics"]["groups"]["total"]["0.5"]["tp"] == want["laneatt"]["TP"]
+    # --impl all: one table, a row per scorer with its difference from the C++; the JSON names each figure's scorer
+    out = tmp_path / "all.json"
+    assert main(["evaluate", "culane", "--gt", data, "--pred", pred, "--impl", "all", "--json", str(out),
+                 "--per-frame", str(tmp_path / "f.jsonl")]) == 0
+    table = capsys.readouterr().out.splitlines()
+    assert [line.split()[0] for line in table[2:5]] == ["official", "laneatt", "continuous"]
+    for line in table[2:5]:
+        impl, tp, fp, fn = line.split()[:4]
+        assert (int(tp), int(fp), int(fn)) == (want[impl]["TP"], want[impl]["FP"], want[impl]["FN"])
+        assert int(line.split()[7]) == want[impl]["TP"] - want["official"]["TP"]
+    doc = json.loads(out.read_text())
+    assert doc["parameters"]["impl"] == "all" and doc["parameters"]["impls"] == list(cmp.IMPLS)
+    for impl, e in want.items():
+        assert doc["metrics"]["impls"][impl]["impl"] == impl
+        assert doc["metrics"]["impls"][impl]["groups"]["total"]["0.5"]["tp"] == e["TP"]
+    assert {(row["impl"], row["TP"], row["dFN"]) for row in doc["summary"]} == {
+        (impl, e["TP"], e["FN"] - want["official"]["FN"]) for impl, e in want.items()}
+    frames = [json.loads(line) for line in (tmp_path / "f.jsonl").read_text().splitlines()]
+    assert len(frames) == 270 and {f["impl"] for f in frames} == set(cmp.IMPLS)
+    # where LaneATT's script crashes, --impl laneatt is an error naming the file; --impl all still has the C++ row
+    missing = f"{_pred(shared_fixtures, 'missing_half_files')}/"
+    assert main(["evaluate", "culane", "--gt", data, "--pred", missing, "--impl", "continuous"]) == 1
+    assert "fails here with FileNotFoundError" in capsys.readouterr().err
+    assert main(["evaluate", "culane", "--gt", data, "--pred", missing, "--impl", "all"]) == 0
+    assert capsys.readouterr().out.count("cannot score these inputs") == 2
