@@ -738,10 +738,6 @@ def _file_chunk(jobs: Sequence[tuple[str, str]], impl: str, width: int, size: tu
     return out
 
 
-def _norm(path: str) -> str:
-    return os.path.normpath(path)
-
-
 _ListLines = "list[str] | LaneATTMetricError"
 
 
@@ -758,7 +754,7 @@ def _score_lists(groups: Sequence[tuple[str | None, str, _ListLines]], anno_dir:
         preds, annos = lane_file_paths(detect_dir, lines), lane_file_paths(anno_dir, lines)
         entries = []
         for line, p, a in zip(lines, preds, annos, strict=True):
-            key = (_norm(p), _norm(a))
+            key = (p, a)  # the names as opened (normalising 'x/../y' could hide a missing 'x')
             if key not in jobs:
                 jobs[key] = len(jobs)
             entries.append((line.rstrip("\r\n"), jobs[key]))
