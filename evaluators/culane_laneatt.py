@@ -75,6 +75,8 @@ TOTAL = "total"
 SAMPLES_PER_SEGMENT = 5  # culane_metric: interp(lane, n=5)
 DEFAULT_WIDTH = 30
 DEFAULT_SIZE: tuple[int, int] = (590, 1640)
+#: Images read, interpolated and scored together (bounds the memory on the 34,680-image test set).
+BATCH = 64
 _SCRIPT = "LaneATT's utils/culane_metric.py"
 _TITLES = {"laneatt": "raster IoU, official=True", "continuous": "shapely IoU, official=False"}
 
@@ -397,8 +399,17 @@ def score_image(gt: Sequence[np.ndarray], pred: Sequence[np.ndarray], *, impl: s
 def _score_items(items: Sequence[tuple], impl: str, width: int, size: tuple[int, int]
                  ) -> list[tuple[LaneATTMetricError | None, ImageScore | None]]:
     """Score ``(gt, pred, gt_index, pred_index, key, gt_path, pred_path, category)`` items; per item either
-    ``(None, score)`` or ``(error, None)`` with the error the original raises on that image."""
+    ``(None, score)`` or ``(error, None)`` with the error the original raises on that image.  Images are
+    interpolated and scored :data:`BATCH` at a time (bounded memory; the shapely calls still see many lanes)."""
     _check_impl(impl)
+    out: list[tuple[LaneATTMetricError | None, ImageScore | None]] = []
+    for a in range(0, len(items), BATCH):
+        out += _score_block(items[a:a + BATCH], impl, width, size)
+    return out
+
+
+def _score_block(items: Sequence[tuple], impl: str, width: int, size: tuple[int, int]
+                 ) -> list[tuple[LaneATTMetricError | None, ImageScore | None]]:
     out: list[tuple[LaneATTMetricError | None, ImageScore | None]] = [(None, None)] * len(items)
     work = []  # (item number, interpolated preds, interpolated gts) of the images that need an IoU matrix
     for k, (gt, pred, gi, pi, key, gpath, ppath, cat) in enumerate(items):
@@ -717,7 +728,12 @@ def _collect(scored: Sequence[tuple], dropped: Sequence[tuple[int, int]]) -> lis
 
 def _file_chunk(jobs: Sequence[tuple[str, str]], impl: str, width: int, size: tuple[int, int]) -> list:
     """Read and score ``(pred file, annotation file)`` pairs; per pair ``(phase, error or None, score, dropped)``
-    with phase 0 (reading the prediction), 1 (reading the annotation) or 2 (scoring) for an error."""
+    with phase 0 (reading the prediction), 1 (reading the annotation) or 2 (scoring) for an error.  The phase,
+    not the order of the work, decides which error is reported, so the pairs go :data:`BATCH` at a time."""
+    return [r for a in range(0, len(jobs), BATCH) for r in _file_block(jobs[a:a + BATCH], impl, width, size)]
+
+
+def _file_block(jobs: Sequence[tuple[str, str]], impl: str, width: int, size: tuple[int, int]) -> list:
     out: list = [None] * len(jobs)
     items, where = [], []
     for k, (pred_path, anno_path) in enumerate(jobs):

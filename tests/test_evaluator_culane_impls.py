@@ -239,6 +239,23 @@ def test_quirk_predictions_are_read_before_annotations(tmp_path):
     assert e.value.original == "FileNotFoundError"
 
 
+def test_reading_errors_win_over_scoring_errors_whatever_the_batches(tmp_path, monkeypatch):
+    # the original reads everything before it scores: a crash while scoring image 1 is never reached when the
+    # prediction of image 3 is missing, even though lanebench reads and scores BATCH images at a time
+    monkeypatch.setattr(la, "BATCH", 1)
+    for name in "abc":
+        _write(tmp_path / "gt" / f"{name}.lines.txt", _line(LANE))
+    _write(tmp_path / "pred" / "a.lines.txt", _line([LANE[0], *LANE]))
+    _write(tmp_path / "pred" / "b.lines.txt", _line(LANE))
+    _write(tmp_path / "list.txt", "a.jpg\nb.jpg\nc.jpg\n")
+    with pytest.raises(la.LaneATTMetricError, match="c.lines.txt") as e:
+        la.evaluate_files(tmp_path / "gt", tmp_path / "pred", tmp_path / "list.txt")
+    assert e.value.original == "FileNotFoundError"
+    _write(tmp_path / "pred" / "c.lines.txt", _line(LANE))
+    with pytest.raises(la.LaneATTMetricError, match="a.lines.txt:1: splprep") as e:
+        la.evaluate_files(tmp_path / "gt", tmp_path / "pred", tmp_path / "list.txt")
+
+
 @pytest.mark.parametrize("impl", IMPLS)
 def test_quirk_consecutive_duplicate_points_crash_splprep(tmp_path, impl):
     # splprep: "ValueError: Invalid inputs." (dup_consecutive_points); the C++ scores such a lane 0
