@@ -33,6 +33,7 @@ from lanebench.synth.scene import (
     dash_intervals,
     lane_rows,
     lateral,
+    line_visible_intervals,
     sample_scene,
 )
 
@@ -122,24 +123,33 @@ def test_scene_categories_change_what_they_should():
     assert min(crowd) >= 4 and np.mean(crowd) > np.mean([len(sample_scene(rng(s), PROFILES["culane"]).vehicles)
                                                          for s in range(20)])
     assert not sample_scene(rng(0), PROFILES["culane"], "cross").label_lanes
-    assert all(ln.wear < 0.2 for ln in sample_scene(rng(0), PROFILES["culane"], "noline").lines)
+    for seed in range(10):
+        worn = sample_scene(rng(seed), PROFILES["culane"], "noline")
+        assert all(0.15 <= ln.wear <= 0.3 and ln.worn for ln in worn.lines)  # faint and partly gone, still there
+        assert all(ln.wear >= 0.7 and not ln.worn for ln in sample_scene(rng(seed), PROFILES["culane"]).lines)
     with pytest.raises(ValueError, match="unknown scene category"):
         sample_scene(rng(0), PROFILES["culane"], "snow")
 
 
 # ---------------------------------------------------------------------------------------------------- pictures
-def _paint_contrast(scene: Scene, img: np.ndarray) -> float:
-    """Mean grey level on the labelled lane points minus that 0.5 m beside them, lower image half."""
+def _paint_contrast(scene: Scene, img: np.ndarray, painted: bool | None = None) -> float:
+    """Mean grey level on the labelled lane points minus that 0.5 m beside them, lower image half; with
+    ``painted`` True (False) only at the points 0.3 m or more inside (outside) the line's painted stretches."""
     gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY).astype(np.float64)
     cam = scene.camera
     rows = np.arange(cam.height - 5, (cam.height + cam.cy) / 2, -4.0)
+    z = cam.row_to_z(rows)
     on, off = [], []
     for ln in scene.lines:
         beside = dataclasses.replace(ln, offset=ln.offset + 0.5)
+        ivals = line_visible_intervals(scene, ln)
+        inside = ((z[:, None] > ivals[None, :, 0] + 0.3) & (z[:, None] < ivals[None, :, 1] - 0.3)).any(axis=1)
+        outside = ~((z[:, None] > ivals[None, :, 0] - 0.3) & (z[:, None] < ivals[None, :, 1] + 0.3)).any(axis=1)
+        where = {None: np.ones_like(inside), True: inside, False: outside}[painted]
         for lane, acc in ((ln, on), (beside, off)):
-            x = lane_rows(scene, lane, rows)
-            ok = np.isfinite(x) & (x >= 0) & (x < cam.width)
-            acc.extend(gray[rows[ok].astype(int), np.rint(x[ok]).astype(int)])
+            x = np.rint(lane_rows(scene, lane, rows))
+            ok = np.isfinite(x) & (x >= 0) & (x < cam.width) & where
+            acc.extend(gray[rows[ok].astype(int), x[ok].astype(int)])
     return float(np.mean(on) - np.mean(off))
 
 
@@ -150,9 +160,29 @@ def test_rendered_paint_lies_on_the_labels():
     assert _paint_contrast(scene, img) > 60  # white paint on grey asphalt, where the labels say
 
 
-def test_worn_paint_is_faint_and_crossroads_have_no_lane_paint():
-    noline = _straight_scene("noline")
-    assert _paint_contrast(noline, render(noline, np.random.default_rng(0))) < 25
+def test_worn_lines_lose_stretches_of_paint():
+    for seed in range(5):
+        scene = _straight_scene("noline", seed)
+        for ln in scene.lines:
+            painted = line_visible_intervals(scene, ln)
+            fraction = np.diff(painted, axis=1).sum() / (scene.z_far - scene.z_near)
+            assert len(painted) > 3 and 0.3 < fraction < 0.9  # fragments of paint, bare stretches between them
+            for a, b in ln.worn:  # no paint where it is worn away
+                assert not ((painted[:, 0] < b - 1e-9) & (painted[:, 1] > a + 1e-9)).any()
+
+
+def test_worn_paint_is_faint_but_present_and_crossroads_have_no_lane_paint():
+    for seed in range(3):
+        noline = _straight_scene("noline", seed)
+        fresh = dataclasses.replace(noline, lines=tuple(dataclasses.replace(ln, wear=1.0, worn=())
+                                                         for ln in noline.lines))
+        worn_img, fresh_img = render(noline, np.random.default_rng(0)), render(fresh, np.random.default_rng(0))
+        fresh_contrast = _paint_contrast(fresh, fresh_img)
+        # on the labelled lane pixels: overall much fainter than fresh paint; where paint is left it is there at
+        # low contrast (15-30 % of fresh), where it is worn away nothing is left
+        assert _paint_contrast(noline, worn_img) < 0.35 * fresh_contrast
+        assert 0.12 * fresh_contrast < _paint_contrast(noline, worn_img, painted=True) < 0.4 * fresh_contrast
+        assert abs(_paint_contrast(noline, worn_img, painted=False)) < 0.1 * fresh_contrast
     cross = _straight_scene("cross")
     assert abs(_paint_contrast(cross, render(cross, np.random.default_rng(0)))) < 25
 

@@ -17,7 +17,7 @@ ego lane (a 5th or 6th painted line is not), its points run from row 590 (one be
 rows, x has 6 significant digits (C++ stream output) and may be a little below 0 or at/after 1640 where the lane
 leaves the image; a lane line is "x y " pairs ending in a space; a ``test_split`` row of driver_37_30frame ends in
 a space (every such row of the real lists does); crossroad frames (``cross``) have an empty ``.lines.txt`` and
-exist flags 0 0 0 0; ``noline`` frames are labelled though their paint is worn off.
+exist flags 0 0 0 0; ``noline`` frames are labelled though their paint is worn (faint, partly missing).
 """
 
 from __future__ import annotations

@@ -17,13 +17,13 @@ vanishing point.  Everything here is a pure function of its arguments; randomnes
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 __all__ = [
     "CATEGORIES", "PROFILES", "Camera", "LaneLine", "Profile", "Scene", "Style", "Vehicle", "dash_intervals",
-    "lane_rows", "lateral", "line_visible_intervals", "sample_scene",
+    "lane_rows", "lateral", "line_visible_intervals", "remove_intervals", "sample_scene",
 ]
 
 #: Scene styles, named after the CULane test categories (every dataset uses a subset).
@@ -77,7 +77,8 @@ class LaneLine:
     ``index`` says where the line is relative to the ego lane: ``-1`` is its left line, ``-2`` the next one to the
     left, ``+1`` its right line, ``+2`` the next one to the right (CULane slots 1, 0, 2, 3; LLAMAS ``l0``, ``l1``,
     ``r0``, ``r1``).  ``offset`` is the lateral position in metres.  ``wear`` scales the paint's contrast
-    (0 = invisible, 1 = fresh).
+    (0 = invisible, 1 = fresh).  ``worn`` lists depth intervals ``(start, end)`` (m, sorted, disjoint) where the
+    paint has worn away completely; the line is still there (and labelled) along them.
     """
 
     index: int
@@ -89,6 +90,7 @@ class LaneLine:
     width: float
     colour: tuple[float, float, float]
     wear: float
+    worn: tuple[tuple[float, float], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -205,9 +207,29 @@ def dash_intervals(line: LaneLine, z0: float, z1: float) -> np.ndarray:
     return ivals[ivals[:, 1] - ivals[:, 0] > 1e-6]
 
 
+def remove_intervals(ivals: np.ndarray, holes: np.ndarray) -> np.ndarray:
+    """What is left of the intervals ``ivals`` (shape ``(K, 2)``) after cutting out ``holes`` (shape ``(M, 2)``,
+    sorted and disjoint); intervals of what is left, shape ``(L, 2)``, in the order of ``ivals``.
+
+    >>> remove_intervals(np.array([[0.0, 10.0], [12.0, 20.0]]), np.array([[2.0, 3.0], [9.0, 13.0]])).tolist()
+    [[0.0, 2.0], [3.0, 9.0], [13.0, 20.0]]
+    """
+    ivals = np.asarray(ivals, dtype=np.float64).reshape(-1, 2)
+    holes = np.asarray(holes, dtype=np.float64).reshape(-1, 2)
+    if not len(holes):
+        return ivals
+    # the complement of the holes, as intervals, intersected with every interval of ivals at once
+    keep = np.stack([np.concatenate([[-np.inf], holes[:, 1]]), np.concatenate([holes[:, 0], [np.inf]])], axis=1)
+    lo = np.maximum(ivals[:, None, 0], keep[None, :, 0])
+    hi = np.minimum(ivals[:, None, 1], keep[None, :, 1])
+    ok = hi - lo > 1e-6
+    return np.stack([lo[ok], hi[ok]], axis=1)
+
+
 def line_visible_intervals(scene: Scene, line: LaneLine) -> np.ndarray:
-    """Painted intervals of ``line`` between the bottom row and ``z_far`` (see :func:`dash_intervals`)."""
-    return dash_intervals(line, scene.z_near, scene.z_far)
+    """Painted intervals of ``line`` between the bottom row and ``z_far`` (see :func:`dash_intervals`), less the
+    stretches where its paint is worn away (``line.worn``)."""
+    return remove_intervals(dash_intervals(line, scene.z_near, scene.z_far), np.asarray(line.worn).reshape(-1, 2))
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -287,6 +309,27 @@ def _line_counts(rng: np.random.Generator, profile: Profile, max_lines: int) -> 
             return n_left, n_right
 
 
+#: Worn paint (``noline``): contrast as a fraction of fresh paint, and the lengths (m) of the stretches of paint
+#: left and of paint gone, drawn alternately along the line out to ``_WORN_RANGE`` m.
+_WORN_WEAR = (0.15, 0.3)
+_WORN_KEPT = (1.5, 8.0)
+_WORN_GONE = (1.0, 5.0)
+_WORN_RANGE = 300.0
+
+
+def _worn_gaps(rng: np.random.Generator) -> tuple[tuple[float, float], ...]:
+    """Depth intervals where a worn line's paint is gone: paint and gaps alternate with random lengths, so about
+    40 % of the line is bare (real CULane "No line" frames: faint, worn, partly missing markings)."""
+    n = int(np.ceil(_WORN_RANGE / (_WORN_KEPT[0] + _WORN_GONE[0])))
+    kept = rng.uniform(*_WORN_KEPT, size=n)
+    gone = rng.uniform(*_WORN_GONE, size=n)
+    start = -float(rng.uniform(0.0, _WORN_KEPT[1] + _WORN_GONE[1]))  # random phase, the first gap may start below 0
+    gap_start = start + np.cumsum(kept) + np.concatenate([[0.0], np.cumsum(gone)[:-1]])
+    gap_end = gap_start + gone
+    ok = (gap_end > 0.0) & (gap_start < _WORN_RANGE)
+    return tuple((float(a), float(b)) for a, b in zip(gap_start[ok], gap_end[ok], strict=True))
+
+
 def _lines(rng: np.random.Generator, profile: Profile, n_left: int, n_right: int, lane_w: float,
            category: str) -> tuple[LaneLine, ...]:
     ego_centre = -float(rng.uniform(-0.35, 0.35)) * lane_w
@@ -301,11 +344,14 @@ def _lines(rng: np.random.Generator, profile: Profile, n_left: int, n_right: int
         dashed = bool(rng.random() < (0.2 if outer else 0.85))
         yellow = idx == -n_left and rng.random() < profile.yellow_left
         colour = (0.15, 0.75, 0.9) if yellow else (0.93, 0.94, 0.95)
-        wear = float(rng.uniform(0.0, 0.12)) if category == "noline" else float(rng.uniform(0.7, 1.0))
-        lines.append(LaneLine(
+        wear = float(rng.uniform(*_WORN_WEAR)) if category == "noline" else float(rng.uniform(0.7, 1.0))
+        line = LaneLine(
             index=idx, offset=float(offset), dashed=dashed, dash_length=dash, gap_length=gap,
             phase=float(rng.uniform(0, dash + gap)), width=float(rng.uniform(0.12, 0.2)), colour=colour, wear=wear,
-        ))
+        )
+        if category == "noline":  # drawn after the line so that the other styles draw exactly what they did
+            line = replace(line, worn=_worn_gaps(rng))
+        lines.append(line)
     return tuple(lines)
 
 
@@ -387,8 +433,9 @@ def sample_scene(rng: np.random.Generator, profile: Profile, category: str = "no
     profile:
         Camera and road statistics (see :data:`PROFILES`).
     category:
-        Scene style: ``curve`` bends the road strongly, ``noline`` wears the paint off (the lanes are still there),
-        ``cross`` is a crossroad whose lanes are not labelled, the others change light, traffic and road marks.
+        Scene style: ``curve`` bends the road strongly, ``noline`` wears the paint (faint, with stretches gone;
+        the lanes are still there), ``cross`` is a crossroad whose lanes are not labelled, the others change light,
+        traffic and road marks.
     max_lines:
         Cap on the number of lane lines (2 to 6); defaults to the profile's.
 
