@@ -46,6 +46,7 @@ from scipy.optimize import linear_sum_assignment
 from lanebench.converters.llamas_lanes import OfficialToolError
 from lanebench.errors import LaneFormatError
 from lanebench.evaluators.llamas_f1 import F1Counts, interpolate_lane
+from lanebench.parallel import run_chunked
 
 __all__ = [
     "CATEGORIES",
@@ -637,25 +638,6 @@ def _params(impl: str, thresholds: Sequence[float], width: int, size: tuple[int,
     return {"impl": impl, "iou_thresholds": list(thresholds), "width": width, "image_size": list(size)}
 
 
-def _chunks(n: int, workers: int) -> list[tuple[int, int]]:
-    k = max(1, min(n, workers * 4 if workers > 1 else 1))
-    bounds = np.linspace(0, n, k + 1).round().astype(int)
-    return [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:], strict=True) if b > a]
-
-
-def _run(fn, items: Sequence[Any], workers: int, *args: Any) -> list[Any]:
-    """``fn(chunk, *args)`` over chunks of ``items``, in-process or with joblib; results in item order."""
-    if workers < 1:
-        raise ValueError(f"workers must be at least 1, got {workers}")
-    spans = _chunks(len(items), workers)
-    if workers == 1 or len(spans) <= 1:
-        return [r for a, b in spans for r in fn(items[a:b], *args)]
-    from joblib import Parallel, delayed
-
-    parts = Parallel(n_jobs=workers)(delayed(fn)(items[a:b], *args) for a, b in spans)
-    return [r for part in parts for r in part]
-
-
 def _frame_chunk(items: Sequence[tuple], impl: str, width: int, size: tuple[int, int]) -> list:
     return _score_items(items, impl, width, size)
 
@@ -712,7 +694,7 @@ def evaluate(gt_frames: Iterable, pred_frames: Iterable, *, impl: str = "laneatt
         cat = g.attrs.get("category")
         items.append((gl, pl, gi, pi, g.image_path, None, None, None if cat is None else str(cat)))
         dropped.append((gd, pd_))
-    scored = _run(_frame_chunk, items, workers, impl, width, size)
+    scored = run_chunked(_frame_chunk, items, workers, impl, width, size)
     return Result(thresholds, _collect(scored, dropped), _params(impl, thresholds, width, size))
 
 
@@ -776,7 +758,7 @@ def _score_lists(groups: Sequence[tuple[str | None, str, _ListLines]], anno_dir:
             entries.append((line.rstrip("\r\n"), jobs[key]))
         plan.append((cat, list_file, entries))
     pairs = list(jobs)
-    done = _run(_file_chunk, pairs, workers, impl, width, size)
+    done = run_chunked(_file_chunk, pairs, workers, impl, width, size)
     images = []
     for cat, _, entries in plan:
         if isinstance(entries, LaneATTMetricError):

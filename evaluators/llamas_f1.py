@@ -61,6 +61,7 @@ from lanebench.errors import LaneFormatError
 from lanebench.evaluators.llamas_raster import BitmapMask, intersection_area
 from lanebench.evaluators.llamas_regression import label_lane_values
 from lanebench.frame import Frame
+from lanebench.parallel import map_chunks, run_chunked
 
 __all__ = [
     "IMPLS", "F1Counts", "F1Result", "ImageF1", "continuous_ious", "evaluate", "evaluate_files", "gt_polylines",
@@ -516,16 +517,7 @@ def _score_chunk(items: list[tuple[str, list[np.ndarray], list[str], list[np.nda
 
 def run_chunks(items: list, *, thresholds: tuple[float, ...], width: int, impl: str, workers: int) -> list[ImageF1]:
     """Score prepared ``(key, gt, gt_ids, pred)`` items, in order, on ``workers`` processes (joblib)."""
-    if workers <= 1 or len(items) < 2:
-        return _score_chunk(items, thresholds, width, impl)
-    from joblib import Parallel, delayed
-
-    n_chunks = min(len(items), workers * 4)
-    bounds = np.linspace(0, len(items), n_chunks + 1).astype(int)
-    parts = Parallel(n_jobs=workers)(
-        delayed(_score_chunk)(items[a:b], thresholds, width, impl) for a, b in zip(bounds[:-1], bounds[1:],
-                                                                                   strict=True) if b > a)
-    return [im for part in parts for im in part]
+    return run_chunked(_score_chunk, items, max(workers, 1), thresholds, width, impl)  # workers < 1: in-process
 
 
 def evaluate(
@@ -634,16 +626,7 @@ def evaluate_files(
     if impl not in IMPLS:
         raise ValueError(f"impl must be one of {', '.join(IMPLS)}, not {impl!r}")
     labels = [str(p) for p in walk_labels(label_dir, sort=False)]
-    if workers <= 1 or len(labels) < 2:
-        parts = [_file_chunk(labels, str(pred_dir), thresholds, width, impl)]
-    else:
-        from joblib import Parallel, delayed
-
-        n_chunks = min(len(labels), workers * 4)
-        bounds = np.linspace(0, len(labels), n_chunks + 1).astype(int)
-        parts = Parallel(n_jobs=workers)(
-            delayed(_file_chunk)(labels[a:b], str(pred_dir), thresholds, width, impl)
-            for a, b in zip(bounds[:-1], bounds[1:], strict=True) if b > a)
+    parts = map_chunks(_file_chunk, labels, max(workers, 1), str(pred_dir), thresholds, width, impl)
     errors = [(err[0], c, err[1], err[2]) for c, (_, err) in enumerate(parts) if err is not None]
     if errors:
         raise min(errors, key=lambda e: e[:3])[3]

@@ -47,6 +47,7 @@ from lanebench.converters.llamas import (
 )
 from lanebench.converters.llamas_lanes import IMAGE_HEIGHT, IMAGE_WIDTH, OfficialToolError
 from lanebench.frame import Frame
+from lanebench.parallel import run_chunked
 
 __all__ = [
     "CLASSES", "DICT_COLORS", "METRICS", "ImageSegmentation", "SegmentationResult", "auc_from_counts",
@@ -393,14 +394,5 @@ def evaluate_segmentation_files(label_dir: str | os.PathLike[str], seg_dir: str 
     if not Path(seg_dir).is_dir():
         raise FileNotFoundError(f"Could not find segmentation folder at {seg_dir}")
     labels = [str(p) for p in walk_labels(label_dir, sort=False)]
-    if workers <= 1 or len(labels) < 2:
-        images = _file_chunk(labels, str(seg_dir), multi_class)
-    else:
-        from joblib import Parallel, delayed
-
-        n_chunks = min(len(labels), workers * 4)
-        bounds = np.linspace(0, len(labels), n_chunks + 1).astype(int)
-        parts = Parallel(n_jobs=workers)(delayed(_file_chunk)(labels[a:b], str(seg_dir), multi_class)
-                                         for a, b in zip(bounds[:-1], bounds[1:], strict=True) if b > a)
-        images = [im for part in parts for im in part]
+    images = run_chunked(_file_chunk, labels, max(workers, 1), str(seg_dir), multi_class)  # workers < 1: in-process
     return SegmentationResult(images, {"multi_class": multi_class})
