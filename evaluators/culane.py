@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from decimal import Decimal, InvalidOperation
@@ -41,7 +42,7 @@ from typing import Any
 import numpy as np
 
 from lanebench.errors import LaneFormatError
-from lanebench.evaluators.culane_io import annotation_name, read_lane_file, read_list
+from lanebench.evaluators.culane_io import annotation_name, read_lane_file_or_none, read_list
 from lanebench.evaluators.culane_km import km_match
 from lanebench.evaluators.culane_raster import Rasteriser, iou_matrix, lane_vertices
 from lanebench.evaluators.culane_spline import interpolate_lanes
@@ -221,7 +222,9 @@ class FrameResult:
     """One image: the IoU matrix (annotations x detections), the KM match, and the category.
 
     ``match[i]`` is the detection matched to annotation ``i`` (or -1); it does not depend on the threshold.
-    A pair counts as TP at threshold ``t`` when ``iou[i][match[i]] > t``.
+    A pair counts as TP at threshold ``t`` when ``iou[i][match[i]] > t``.  ``gt_missing`` / ``pred_missing``:
+    the annotation / detection file could not be opened (scored as no lanes, as the C++ does; set by the
+    file-level runners only).
     """
 
     image_path: str
@@ -230,6 +233,8 @@ class FrameResult:
     num_pred: int
     iou: tuple[tuple[float, ...], ...]
     match: tuple[int, ...]
+    gt_missing: bool = False
+    pred_missing: bool = False
 
     def tp_at(self, threshold: float) -> int:
         """True positives at one IoU threshold."""
@@ -247,6 +252,7 @@ class FrameResult:
             c = self.counts(t)
             key = _tkey(t)
             row[f"tp@{key}"], row[f"fp@{key}"], row[f"fn@{key}"] = c.tp, c.fp, c.fn
+        row["gt_file_missing"], row["pred_file_missing"] = self.gt_missing, self.pred_missing
         row["matches"] = [[i, j, _json_float(self.iou[i][j])] for i, j in enumerate(self.match) if j >= 0]
         row["iou"] = [[_json_float(v) for v in r] for r in self.iou]
         return row
@@ -271,7 +277,10 @@ class Result:
 
     ``counts[group][threshold]`` is a :class:`Counts`.  ``frames`` holds the per-image results (in input order);
     :meth:`merge` adds two results over disjoint images.  ``total`` is the sum over the images, which equals the
-    sum over the categories (``calTotal.m``) when every image has one category.
+    sum over the categories (``calTotal.m``) when every image has one category.  :attr:`missing_annotations` /
+    :attr:`missing_predictions` count the images (list entries) whose file could not be opened: the C++ scores
+    them as images without lanes, and so do the counts here, but a folder named without its trailing ``/``
+    makes every file missing, so they are reported.
     """
 
     thresholds: tuple[float, ...]
@@ -320,6 +329,25 @@ class Result:
                              f"{other.thresholds}")
         return Result.from_frames(self.frames + other.frames, self.thresholds, self.params)
 
+    @property
+    def missing_annotations(self) -> int:
+        """Images whose annotation file could not be opened (counted as no lanes, as the C++ does)."""
+        return sum(1 for f in self.frames if f.gt_missing)
+
+    @property
+    def missing_predictions(self) -> int:
+        """Images whose detection file could not be opened (counted as no detections, as the C++ does)."""
+        return sum(1 for f in self.frames if f.pred_missing)
+
+    def missing_note(self) -> str:
+        """One line on the missing files ('' when none): the numbers count them as images without lanes."""
+        parts = [f"{n} of {len(self.frames)} {what} files" for n, what in
+                 ((self.missing_annotations, "annotation"), (self.missing_predictions, "prediction")) if n]
+        if not parts:
+            return ""
+        return (f"note: {' and '.join(parts)} could not be opened; counted as images without lanes, as the "
+                f"official tool does")
+
     # -- lookups ----------------------------------------------------------------------------------------------
     def get(self, group: str = TOTAL, threshold: float = 0.5) -> Counts:
         """Counts of one group at one threshold (``KeyError`` naming what exists otherwise)."""
@@ -359,7 +387,8 @@ class Result:
         """Every metric, the parameters and the thresholds (JSON-serialisable except NaN, which callers map)."""
         groups = {g: {_tkey(t): by_t[t].as_dict() for t in self.thresholds} for g, by_t in self.counts.items()}
         out: dict[str, Any] = {"params": dict(self.params), "thresholds": list(self.thresholds), "groups": groups,
-                               "images": len(self.frames)}
+                               "images": len(self.frames), "missing_annotations": self.missing_annotations,
+                               "missing_predictions": self.missing_predictions}
         if len(self.thresholds) > 1:
             out["mF1"] = {g: self.mf1(g) for g in self.counts}
         for t in (0.5, 0.75):
@@ -405,6 +434,9 @@ class Result:
             for g, by_t in self.counts.items():
                 vals = " ".join(f"{format_cpp(by_t[t].f1):>8}" for t in self.thresholds)
                 lines.append(f"{g:<10} {vals} {format_cpp(self.mf1(g)):>8}")
+        note = self.missing_note()
+        if note:
+            lines.append(note)
         return "\n".join(lines)
 
 
@@ -503,9 +535,12 @@ def _score_file_batch(pairs: Sequence[tuple[str, str]], width: int, size: tuple[
     ras = Rasteriser(size, width)
     out = []
     for a in range(0, len(pairs), _GROUP):
-        items = [(read_lane_file(anno), read_lane_file(det)) for anno, det in pairs[a : a + _GROUP]]
+        read = [(read_lane_file_or_none(anno), read_lane_file_or_none(det)) for anno, det in pairs[a : a + _GROUP]]
+        # evaluate.cpp read_lane_file: a file that cannot be opened is an image without lanes (silently)
+        items = [(g or [], p or []) for g, p in read]
         scored = _score_many(items, ras)
-        out += [(len(g), len(p), iou, match) for (g, p), (iou, match) in zip(items, scored, strict=True)]
+        out += [(len(g), len(p), iou, match, rg is None, rp is None)
+                for (g, p), (rg, rp), (iou, match) in zip(items, read, scored, strict=True)]
     return out
 
 
@@ -655,8 +690,8 @@ def _score_entries(groups: Sequence[tuple[str | None, list[str]]], anno_dir: str
     scored = _run(_score_file_batch, pairs, workers, width, size)
     frames = []
     for entry, cat, k in plan:
-        n_gt, n_pred, iou, match = scored[k]
-        frames.append(FrameResult(entry, cat, n_gt, n_pred, iou, match))
+        n_gt, n_pred, iou, match, gt_missing, pred_missing = scored[k]
+        frames.append(FrameResult(entry, cat, n_gt, n_pred, iou, match, gt_missing, pred_missing))
     return Result.from_frames(frames, thresholds, _params(thresholds, width, size))
 
 
@@ -668,8 +703,10 @@ def evaluate_files(anno_dir: str | os.PathLike, detect_dir: str | os.PathLike, l
 
     File names are ``anno_dir + entry`` and ``detect_dir + entry`` (cut at the entry's last ``.`` plus
     ``.lines.txt``) by plain string concatenation, as the C++ builds them: pass the directories with their
-    trailing ``/`` when the list entries have no leading one.  ``category`` labels every image (the ``total``
-    group is always there).  ``impl="laneatt"`` / ``"continuous"``: LaneATT's metric, with its own file rules.
+    trailing ``/`` when the list entries have no leading one.  A file that cannot be opened is an image without
+    lanes, as in the C++; the result counts them (:attr:`Result.missing_annotations`,
+    :attr:`Result.missing_predictions`).  ``category`` labels every image (the ``total`` group is always there).
+    ``impl="laneatt"`` / ``"continuous"``: LaneATT's metric, with its own file rules.
     """
     if impl != "official":
         return _other_impl(impl).evaluate_files(anno_dir, detect_dir, list_file, impl=impl, workers=workers,
@@ -709,9 +746,14 @@ def evaluate_splits(anno_dir: str | os.PathLike, detect_dir: str | os.PathLike, 
 
 def add_arguments(parser) -> None:
     """Options of ``lanebench evaluate culane``."""
-    parser.add_argument("--gt", required=True, help="annotation directory (the C++ -a): ANNO + list entry is "
-                        "the annotation file; keep its trailing '/' if the entries lack a leading one")
-    parser.add_argument("--pred", required=True, help="detection directory (the C++ -d), laid out like --gt")
+    parser.add_argument("--gt", required=True, help="annotation directory (the C++ -a). As in the C++, the "
+                        "annotation file is GT + list entry by plain string concatenation, so GT needs its "
+                        "trailing '/' when the entries have no leading one (the category lists of --split-dir have "
+                        "none: --gt DATA/, not --gt DATA); a file not found counts as an image without lanes and "
+                        "is reported")
+    parser.add_argument("--pred", required=True, help="detection directory (the C++ -d), laid out like --gt and "
+                        "joined to the list entries the same way (trailing '/' needed when the entries have no "
+                        "leading one); a missing prediction file counts as no detections (all FN) and is reported")
     which = parser.add_mutually_exclusive_group()
     which.add_argument("--list", dest="list_file", help="image list (the C++ -l; default: GT/list/test.txt)")
     which.add_argument("--split-dir", help="folder with the nine category lists test0_normal.txt ... "
@@ -740,12 +782,44 @@ def _parse_size(text: str) -> tuple[int, int]:
     return h, w
 
 
+def _check_dir(path: str, option: str, what: str) -> None:
+    """Refuse a ``--gt`` / ``--pred`` that is not a folder: the C++ would score every file as missing."""
+    if not os.path.isdir(path):
+        reason = "does not exist" if not os.path.exists(path) else "is not a directory"
+        score = "every detection a FP" if option == "--gt" else "every annotated lane a FN"
+        raise LaneFormatError(path, None, f"{option} {reason}; the official tool would silently read no {what} "
+                              f"and count {score}")
+
+
+def _missing_warning(result: Result, folder: str, option: str, missing: str, what: str) -> str | None:
+    """The stderr line for files that could not be opened under ``folder`` (None when none), suggesting the
+    trailing ``/`` exactly when it would make some of those files exist."""
+    lost = [f.image_path for f in result.frames if getattr(f, missing)]
+    if not lost:
+        return None
+    text = (f"warning: {len(lost)} of {len(result.frames)} {what} files were not found under {folder} (the official "
+            f"tool counts them as images without {'lanes' if what == 'annotation' else 'detections'})")
+    if not folder.endswith("/"):
+        # evaluate.cpp builds DIR + entry by string concatenation: an entry without a leading '/' needs DIR/
+        fixed = sum(1 for e in lost if not e.startswith("/") and os.path.isfile(folder + "/" + annotation_name(e)))
+        if fixed:
+            text += (f"; the list entries have no leading '/' and {fixed} of these exist with one: did you mean "
+                     f"{option} {folder}/ ?")
+    return text
+
+
 def run_cli(args):
-    """Evaluate the files named by ``args`` (see :func:`add_arguments`)."""
+    """Evaluate the files named by ``args`` (see :func:`add_arguments`).
+
+    ``--gt`` and ``--pred`` must be existing folders; files that cannot be opened are counted as the C++ counts
+    them (no lanes), with a warning on stderr.
+    """
     from lanebench.commands.evaluate import Evaluation
 
     thresholds = parse_iou_thresholds(args.iou)
     size = _parse_size(args.size)
+    _check_dir(args.gt, "--gt", "annotation file")
+    _check_dir(args.pred, "--pred", "prediction file")
     common = {"iou_thresholds": thresholds, "width": args.width, "image_size": size, "workers": args.workers}
     impl = getattr(args, "impl", "official")
     runners = (evaluate_splits, evaluate_files)
@@ -763,6 +837,12 @@ def run_cli(args):
         list_file = args.list_file or os.path.join(args.gt, "list", "test.txt")
         result = runners[1](args.gt, args.pred, list_file, **common)
         inputs["list"] = list_file
-    if not os.path.exists(args.pred):
-        inputs.pop("pred")  # a missing detection folder is allowed (every image has no detections)
+    # the official scorer's result (also inside --impl all); LaneATT's scorer fails on a missing file instead
+    official = result if isinstance(result, Result) else getattr(result, "results", {}).get("official")
+    if isinstance(official, Result):
+        for folder, option, missing, what in ((args.gt, "--gt", "gt_missing", "annotation"),
+                                              (args.pred, "--pred", "pred_missing", "prediction")):
+            warning = _missing_warning(official, folder, option, missing, what)
+            if warning:
+                print(warning, file=sys.stderr)
     return Evaluation(result=result, parameters=dict(result.params), inputs=inputs)

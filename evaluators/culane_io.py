@@ -5,11 +5,13 @@
 * Each entry is cut at its **last** ``.`` (the whole entry when there is none) and ``.lines.txt`` is appended; the
   annotation and detection files are ``anno_dir + name`` and ``detect_dir + name``: plain string concatenation,
   so the directories need their trailing ``/`` when the entries have no leading one.
-* A lane file that cannot be opened has no lanes (silently).  Each of its lines is one lane, an empty line
-  included (a lane with 0 points); the numbers are read as doubles by ``while (ss >> x >> y)``, so reading stops
-  at the first token that is not a number (as libstdc++ parses it: ``nan``, ``inf``, ``1e`` and overflowing
-  values fail) and an odd trailing number is dropped.  The C++ then stores them as ``Point2f`` (float32); the
-  float64 values are returned here and rounded to float32 by the evaluator.
+* A lane file that cannot be opened has no lanes (silently; :func:`read_lane_file_or_none` tells it apart from an
+  empty file, so that lanebench can say how many files were missing while counting them as the C++ does).
+  Each of its lines is one lane, an empty line included (a lane with 0 points); the numbers are read as doubles
+  by ``while (ss >> x >> y)``, so reading stops at the first token that is not a number (as libstdc++ parses it:
+  ``nan``, ``inf``, ``1e`` and overflowing values fail) and an odd trailing number is dropped.  The C++ then
+  stores them as ``Point2f`` (float32); the float64 values are returned here and rounded to float32 by the
+  evaluator.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import re
 
 import numpy as np
 
-__all__ = ["annotation_name", "parse_lane_line", "read_lane_file", "read_list"]
+__all__ = ["annotation_name", "parse_lane_line", "read_lane_file", "read_lane_file_or_none", "read_list"]
 
 # libstdc++ num_get<char>::_M_extract_float in the "C" locale: optional sign, digits with at most one '.', and an
 # exponent only after at least one mantissa digit ('e', optional sign, digits).
@@ -77,11 +79,22 @@ def read_lane_file(path: str) -> list[np.ndarray]:
     -------
     list of float64 arrays of shape (N, 2); N may be 0 (an empty line).
     """
+    lanes = read_lane_file_or_none(path)
+    return [] if lanes is None else lanes
+
+
+def read_lane_file_or_none(path: str) -> list[np.ndarray] | None:
+    """As :func:`read_lane_file`, but None when the file cannot be opened (the C++ ``ifstream`` fails: missing,
+    a folder, unreadable), where the C++ silently scores no lanes.
+
+    >>> read_lane_file_or_none("/nonexistent/00000.lines.txt") is None
+    True
+    """
     try:
         with open(path, "rb") as fh:
             data = fh.read()
     except OSError:
-        return []
+        return None
     text = data.decode("latin-1")
     lines = text.split("\n")
     if lines and lines[-1] == "":

@@ -347,6 +347,128 @@ def test_cli_hook(shared_fixtures, tmp_path, capsys):
     assert "0.825832" in capsys.readouterr().out
 
 
+def test_missing_files_are_counted_and_reported(tmp_path):
+    # evaluate.cpp read_lane_file: a file that cannot be opened is an image without lanes; the counts stay so
+    _write(tmp_path / "gt" / "a.lines.txt", _line(LANE) + _line(OTHER))
+    _write(tmp_path / "gt" / "b.lines.txt", _line(LANE))
+    _write(tmp_path / "pred" / "a.lines.txt", _line(LANE))
+    _write(tmp_path / "pred" / "c.lines.txt", _line(LANE))
+    _write(tmp_path / "list.txt", "a.jpg\nb.jpg\nc.jpg\n")
+    r = ev.evaluate_files(f"{tmp_path}/gt/", f"{tmp_path}/pred/", tmp_path / "list.txt")
+    assert (r.get().tp, r.get().fp, r.get().fn) == (1, 1, 2)
+    assert (r.missing_annotations, r.missing_predictions) == (1, 1)
+    d = r.to_dict()
+    assert (d["missing_annotations"], d["missing_predictions"]) == (1, 1)
+    rec = r.per_frame_records()
+    assert [(x["gt_file_missing"], x["pred_file_missing"]) for x in rec] == [(False, False), (False, True),
+                                                                           (True, False)]
+    assert r.format().splitlines()[-1].startswith("note: 1 of 3 annotation files and 1 of 3 prediction files")
+    # an empty file is not a missing one
+    _write(tmp_path / "pred" / "b.lines.txt", "")
+    r = ev.evaluate_files(f"{tmp_path}/gt/", f"{tmp_path}/pred/", tmp_path / "list.txt")
+    assert (r.missing_annotations, r.missing_predictions) == (1, 0)
+    both = ev.evaluate_files(f"{tmp_path}/gt/", f"{tmp_path}/pred/", tmp_path / "list.txt").merge(r)
+    assert both.missing_annotations == 2
+    _write(tmp_path / "ab.txt", "a.jpg\nb.jpg\n")
+    none = ev.evaluate_files(f"{tmp_path}/gt/", f"{tmp_path}/pred/", tmp_path / "ab.txt")
+    assert (none.missing_annotations, none.missing_predictions) == (0, 0) and "note:" not in none.format()
+
+
+def _lane_lines(folder: Path, entries: list[str]) -> int:
+    """Lanes the C++ reads from the files of ``entries`` under ``folder``: one per line (blank lines too)."""
+    total = 0
+    for e in entries:
+        f = folder / (e.rsplit(".", 1)[0] + ".lines.txt")
+        if f.is_file():
+            text = f.read_text()
+            total += text.count("\n") + (not text.endswith("\n") and text != "")
+    return total
+
+
+def test_cli_folder_without_trailing_slash_warns_and_suggests(shared_fixtures, tmp_path, capsys):
+    from lanebench.cli import main
+
+    data = shared_fixtures / "official" / "cases" / "culane" / "data"
+    pred = shared_fixtures / "official" / "cases" / "culane" / "pred" / "mixed"
+    split = data / "list" / "test_split"
+    entries = [e for name in ev.SPLIT_LISTS for e in (split / name).read_text().splitlines()]
+    assert len(entries) == 90 and not any(e.startswith("/") for e in entries)
+    exp = json.loads((shared_fixtures / "official" / "expected" / "culane" / "mixed.json").read_text())["cpp"]
+    exp = exp["total_9_splits"]
+    out = tmp_path / "m.json"
+    # --gt DATA: the C++ opens DATAdriver_..., no annotation at all, every detection a FP
+    assert main(["evaluate", "culane", "--gt", str(data), "--pred", f"{pred}/", "--split-dir", str(split),
+                 "--json", str(out)]) == 0
+    cap = capsys.readouterr()
+    assert cap.err.strip() == (f"warning: 90 of 90 annotation files were not found under {data} (the official tool "
+                               f"counts them as images without lanes); the list entries have no leading '/' and 90 "
+                               f"of these exist with one: did you mean --gt {data}/ ?")
+    assert "note: 90 of 90 annotation files" in cap.out
+    doc = json.loads(out.read_text())["metrics"]
+    total = doc["groups"]["total"]["0.5"]
+    assert (total["tp"], total["fp"], total["fn"]) == (0, exp["TP"] + exp["FP"], 0)
+    assert total["fp"] == _lane_lines(pred, entries)
+    assert (doc["missing_annotations"], doc["missing_predictions"]) == (90, 0)
+    # --pred PRED: no detection at all, every annotated lane a FN
+    assert main(["evaluate", "culane", "--gt", f"{data}/", "--pred", str(pred), "--split-dir", str(split),
+                 "--json", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert err.startswith(f"warning: 90 of 90 prediction files were not found under {pred} (the official tool counts "
+                          f"them as images without detections)") and f"did you mean --pred {pred}/ ?" in err
+    assert "annotation" not in err
+    doc = json.loads(out.read_text())["metrics"]
+    total = doc["groups"]["total"]["0.5"]
+    assert (total["tp"], total["fp"], total["fn"]) == (0, 0, exp["TP"] + exp["FN"])
+    assert (doc["missing_annotations"], doc["missing_predictions"]) == (0, 90)
+    # test.txt entries have a leading '/': no slash needed, nothing missing, nothing printed
+    assert main(["evaluate", "culane", "--gt", str(data), "--pred", str(pred), "--list",
+                 str(data / "list" / "test.txt")]) == 0
+    cap = capsys.readouterr()
+    assert cap.err == "" and "0.825832" in cap.out and "note:" not in cap.out
+
+
+def test_cli_missing_prediction_files_counted_without_a_wrong_suggestion(shared_fixtures, tmp_path, capsys):
+    from lanebench.cli import main
+
+    data = shared_fixtures / "official" / "cases" / "culane" / "data"
+    pred = shared_fixtures / "official" / "cases" / "culane" / "pred" / "missing_half_files"
+    entries = (data / "list" / "test.txt").read_text().splitlines()
+    absent = sum(not (pred / e.lstrip("/")).with_suffix(".lines.txt").is_file() for e in entries)
+    assert 0 < absent < len(entries)
+    exp = json.loads((shared_fixtures / "official" / "expected" / "culane" / "missing_half_files.json").read_text())
+    out = tmp_path / "m.json"
+    assert main(["evaluate", "culane", "--gt", f"{data}/", "--pred", f"{pred}/", "--json", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert err.strip() == (f"warning: {absent} of 90 prediction files were not found under {pred}/ (the official "
+                           f"tool counts them as images without detections)")
+    doc = json.loads(out.read_text())["metrics"]
+    total = doc["groups"]["total"]["0.5"]
+    assert (total["tp"], total["fp"], total["fn"]) == tuple(exp["cpp"]["test"][k] for k in ("TP", "FP", "FN"))
+    assert (doc["missing_annotations"], doc["missing_predictions"]) == (0, absent)
+    # a folder without its '/' whose files do not exist with one either: warned, no suggestion
+    (tmp_path / "empty").mkdir()
+    split = data / "list" / "test_split"
+    assert main(["evaluate", "culane", "--gt", f"{data}/", "--pred", str(tmp_path / "empty"), "--split-dir",
+                 str(split)]) == 0
+    err = capsys.readouterr().err
+    assert "90 of 90 prediction files" in err and "did you mean" not in err
+
+
+def test_cli_gt_or_pred_not_a_folder_is_an_error(shared_fixtures, tmp_path, capsys):
+    from lanebench.cli import main
+
+    data = f"{shared_fixtures / 'official' / 'cases' / 'culane' / 'data'}/"
+    pred = f"{shared_fixtures / 'official' / 'cases' / 'culane' / 'pred' / 'mixed'}/"
+    nowhere = str(tmp_path / "nowhere")
+    assert main(["evaluate", "culane", "--gt", data, "--pred", nowhere]) == 1
+    err = capsys.readouterr().err
+    assert f"{nowhere}: --pred does not exist" in err and "every annotated lane a FN" in err
+    _write(tmp_path / "file.txt", "x\n")
+    assert main(["evaluate", "culane", "--gt", str(tmp_path / "file.txt"), "--pred", pred]) == 1
+    err = capsys.readouterr().err
+    assert "--gt is not a directory" in err and "every detection a FP" in err
+
+
 # ---------------------------------------------------------------------------------------- hypothesis
 def _lane_strategy(inside: bool):
     coord = st.floats(min_value=20, max_value=570) if inside else st.floats(min_value=-400, max_value=2000)
