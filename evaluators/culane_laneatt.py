@@ -39,13 +39,13 @@ from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
 
-import cv2
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from lanebench.converters.llamas_lanes import OfficialToolError
 from lanebench.errors import LaneFormatError
 from lanebench.evaluators.llamas_f1 import F1Counts, interpolate_lane
+from lanebench.evaluators.llamas_raster import BitmapMask
 from lanebench.parallel import run_chunked
 
 __all__ = [
@@ -208,55 +208,8 @@ def interpolate(points: np.ndarray, *, path: str = "<lane>", line: int | None = 
         raise LaneATTMetricError(path, line, reason, original=exc.original) from None
 
 
-_FAR = 1 << 24
-
-
-class LaneMask:
-    """A lane drawn as ``draw_lane`` draws it, on a canvas cropped to its bounding box (origin ``x0, y0``).
-
-    ``pts`` are the int32 ``(x, y)`` points (already truncated), ``size`` the image ``(H, W)``.  The lane is drawn
-    with one ``cv2.polylines`` call, which makes the same ``ThickLine`` calls as ``cv2.line`` segment by segment
-    (a quadrilateral and a round cap per segment); the crop keeps a margin beyond the line's reach, so every edge
-    a primitive is clipped at is an image edge, and the pixels are those of the full image.  Lanes with
-    coordinates beyond 2**24 are drawn on the full image.  (The LLAMAS evaluator's ``BitmapMask`` is the same idea
-    for its fixed 717 x 1276 image.)
-    """
-
-    __slots__ = ("area", "bits", "x0", "x1", "y0", "y1")
-
-    def __init__(self, pts: np.ndarray, thickness: int, size: tuple[int, int]) -> None:
-        h, w = size
-        p64 = pts.astype(np.int64)
-        margin = thickness // 2 + 3
-        if len(pts) and np.abs(p64).max() > _FAR:
-            x0, y0, x1, y1 = 0, 0, w, h
-        elif len(pts):
-            x0, y0 = int(max(p64[:, 0].min() - margin, 0)), int(max(p64[:, 1].min() - margin, 0))
-            x1, y1 = int(min(p64[:, 0].max() + margin + 1, w)), int(min(p64[:, 1].max() + margin + 1, h))
-        else:
-            x0 = y0 = x1 = y1 = 0
-        self.x0, self.y0, self.x1, self.y1 = x0, y0, x1, y1
-        if x1 <= x0 or y1 <= y0 or len(pts) < 2:
-            self.bits = np.zeros((0, 0), dtype=np.uint8)
-            self.area = 0
-            return
-        canvas = np.zeros((y1 - y0, x1 - x0), dtype=np.uint8)
-        local = pts if (x0 == 0 and y0 == 0) else np.ascontiguousarray((p64 - (x0, y0)).astype(np.int32))
-        cv2.polylines(canvas, [local.reshape(-1, 1, 2)], False, 1, thickness=thickness)
-        self.bits = canvas
-        self.area = int(cv2.countNonZero(canvas))
-
-    def intersection(self, other: LaneMask) -> int:
-        """Pixels set in both masks."""
-        if not self.area or not other.area:
-            return 0
-        y0, y1 = max(self.y0, other.y0), min(self.y1, other.y1)
-        x0, x1 = max(self.x0, other.x0), min(self.x1, other.x1)
-        if y1 <= y0 or x1 <= x0:
-            return 0
-        a = self.bits[y0 - self.y0:y1 - self.y0, x0 - self.x0:x1 - self.x0]
-        b = other.bits[y0 - other.y0:y1 - other.y0, x0 - other.x0:x1 - other.x0]
-        return int(cv2.countNonZero(cv2.bitwise_and(a, b)))
+# draw_lane's masks are the LLAMAS evaluator's cropped bitmaps, drawn at this image size; the old public name stays
+LaneMask = BitmapMask
 
 
 def _int32(lane: np.ndarray) -> np.ndarray:
@@ -274,8 +227,8 @@ def raster_ious(pred: Sequence[np.ndarray], gt: Sequence[np.ndarray], *, width: 
     original's IoU NaN, which ``linear_sum_assignment`` then rejects; ``ious`` holds 0 there).
     """
     size = (int(image_size[0]), int(image_size[1]))
-    pm = [LaneMask(_int32(p), width, size) for p in pred]
-    gm = [LaneMask(_int32(g), width, size) for g in gt]
+    pm = [BitmapMask(_int32(p), width, size) for p in pred]
+    gm = [BitmapMask(_int32(g), width, size) for g in gt]
     inter = np.zeros((len(pm), len(gm)), dtype=np.int64)
     for i, a in enumerate(pm):
         for j, b in enumerate(gm):

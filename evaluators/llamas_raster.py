@@ -27,21 +27,23 @@ _FAR = 1 << 24
 class BitmapMask:
     """A lane drawn with thickness ``thickness`` on a canvas cropped to its bounding box (origin ``y0, x0``).
 
-    ``pts`` are int32 ``(x, y)`` points; ``area`` is the number of pixels drawn.
+    ``pts`` are int32 ``(x, y)`` points (already truncated), ``size`` the image ``(H, W)`` (LLAMAS: 717 x 1276;
+    the LaneATT CULane scorer passes its own); ``area`` is the number of pixels drawn.
     """
 
     __slots__ = ("area", "bits", "x0", "x1", "y0", "y1")
 
-    def __init__(self, pts: np.ndarray, thickness: int) -> None:
+    def __init__(self, pts: np.ndarray, thickness: int, size: tuple[int, int] = (IMAGE_HEIGHT, IMAGE_WIDTH)) -> None:
+        h, w = size
         margin = thickness // 2 + 3
         p64 = pts.astype(np.int64)
         if len(pts) and np.abs(p64).max() > _FAR:  # huge coordinates: the whole image, exactly as the original
-            x0, y0, x1, y1 = 0, 0, IMAGE_WIDTH, IMAGE_HEIGHT
+            x0, y0, x1, y1 = 0, 0, w, h
         elif len(pts):
             x0 = int(max(p64[:, 0].min() - margin, 0))
             y0 = int(max(p64[:, 1].min() - margin, 0))
-            x1 = int(min(p64[:, 0].max() + margin + 1, IMAGE_WIDTH))
-            y1 = int(min(p64[:, 1].max() + margin + 1, IMAGE_HEIGHT))
+            x1 = int(min(p64[:, 0].max() + margin + 1, w))
+            y1 = int(min(p64[:, 1].max() + margin + 1, h))
         else:
             x0 = y0 = x1 = y1 = 0
         self.x0, self.y0, self.x1, self.y1 = x0, y0, x1, y1
@@ -55,15 +57,19 @@ class BitmapMask:
         self.bits = canvas
         self.area = int(cv2.countNonZero(canvas))
 
+    def intersection(self, other: BitmapMask) -> int:
+        """Pixels set in both masks (counted where their boxes overlap)."""
+        if not self.area or not other.area:
+            return 0
+        y0, y1 = max(self.y0, other.y0), min(self.y1, other.y1)
+        x0, x1 = max(self.x0, other.x0), min(self.x1, other.x1)
+        if y1 <= y0 or x1 <= x0:
+            return 0
+        sa = self.bits[y0 - self.y0:y1 - self.y0, x0 - self.x0:x1 - self.x0]
+        sb = other.bits[y0 - other.y0:y1 - other.y0, x0 - other.x0:x1 - other.x0]
+        return int(cv2.countNonZero(cv2.bitwise_and(sa, sb)))
+
 
 def intersection_area(a: BitmapMask, b: BitmapMask) -> int:
-    """Pixels in both masks (counted where their boxes overlap)."""
-    if not a.area or not b.area:
-        return 0
-    y0, y1 = max(a.y0, b.y0), min(a.y1, b.y1)
-    x0, x1 = max(a.x0, b.x0), min(a.x1, b.x1)
-    if y1 <= y0 or x1 <= x0:
-        return 0
-    sa = a.bits[y0 - a.y0:y1 - a.y0, x0 - a.x0:x1 - a.x0]
-    sb = b.bits[y0 - b.y0:y1 - b.y0, x0 - b.x0:x1 - b.x0]
-    return int(cv2.countNonZero(cv2.bitwise_and(sa, sb)))
+    """Pixels in both masks (counted where their boxes overlap): ``a.intersection(b)``."""
+    return a.intersection(b)
