@@ -42,6 +42,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from lanebench.locks import exclusive_lock
+
 __all__ = [
     "CONFIG_NAME",
     "IOU_THRESHOLDS",
@@ -748,22 +750,10 @@ def open_workdir(layout: DemoLayout, plan: DemoPlan, *, force: bool = False) -> 
 def _locked(layout: DemoLayout) -> Iterator[None]:
     """Hold ``.demo.lock`` in the work folder: a second demo started on the same folder is refused."""
     layout.workdir.mkdir(parents=True, exist_ok=True)
-    path = layout.workdir / LOCK_NAME
-    with open(path, "a+b") as fh:
-        try:
-            import fcntl
-        except ImportError:  # pragma: no cover - Windows: no advisory lock
-            fcntl = None
-        if fcntl is not None:
-            try:
-                fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                raise DemoError(f"another lanebench demo is running in {layout.workdir} right now; wait for it "
-                                "or choose another --workdir") from None
-        try:
-            yield
-        finally:
-            path.unlink(missing_ok=True)
+    busy = DemoError(f"another lanebench demo is running in {layout.workdir} right now; wait for it or choose "
+                     "another --workdir")
+    with exclusive_lock(layout.workdir / LOCK_NAME, busy, chain=False):
+        yield
 
 
 def _rel(path: str | os.PathLike[str], layout: DemoLayout) -> str:

@@ -59,6 +59,7 @@ from lanebench.cache.shards import (
 from lanebench.errors import LaneFormatError
 from lanebench.frame import Frame
 from lanebench.index import frame_from_record, frame_to_record, iter_index, read_header
+from lanebench.locks import exclusive_lock
 
 __all__ = ["BACKENDS", "BackendError", "BuildReport", "SampleFn", "build_cache", "load_image"]
 
@@ -339,22 +340,9 @@ def _config_difference(old: Mapping[str, Any], new: Mapping[str, Any]) -> str:
 
 @contextlib.contextmanager
 def _locked(out: Path) -> Iterator[None]:
-    path = out / _LOCK_NAME
-    with open(path, "a+b") as fh:
-        try:
-            import fcntl
-        except ImportError:  # pragma: no cover - Windows: no advisory lock
-            fcntl = None
-        if fcntl is not None:
-            try:
-                fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError as exc:
-                raise CacheError(str(out), None, "another build is writing this cache right now "
-                                                 f"(it holds {_LOCK_NAME})") from exc
-        try:
-            yield
-        finally:
-            path.unlink(missing_ok=True)
+    busy = CacheError(str(out), None, f"another build is writing this cache right now (it holds {_LOCK_NAME})")
+    with exclusive_lock(out / _LOCK_NAME, busy):
+        yield
 
 
 def _open_dir(out: Path, fresh: Manifest) -> Manifest | None:
