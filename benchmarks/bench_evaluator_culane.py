@@ -16,31 +16,15 @@ C++ takes 15-20 ms per image for ONE threshold on one core here (``../shared/spe
 from __future__ import annotations
 
 import argparse
-import resource
 import sys
 import tempfile
-import time
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+from _timing import best_of
 
 CATEGORIES = ("normal", "crowd", "hlight", "shadow", "noline", "arrow", "curve", "cross", "night")
 TARGET_MS = 1.5
-
-
-def _cpu() -> float:
-    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
-    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
-
-
-def _best(fn: Callable[[], object], repeat: int) -> tuple[float, float]:
-    best = (float("inf"), float("inf"))
-    for _ in range(repeat):
-        c0, t0 = _cpu(), time.perf_counter()
-        fn()
-        best = min(best, (time.perf_counter() - t0, _cpu() - c0))
-    return best
 
 
 def _line(xs: np.ndarray, ys: np.ndarray) -> str:
@@ -108,15 +92,15 @@ def bench_evaluators(repeat: int = 3, n: int = 2000) -> list[tuple[str, int, tup
         target = TARGET_MS * n / 1000
         rows = [
             ("evaluate_files, 1 threshold (the C++'s job)", n,
-             _best(lambda: culane.evaluate_files(data, pred, lst), repeat), None),
+             best_of(lambda: culane.evaluate_files(data, pred, lst), repeat), None),
             ("evaluate_files, 10 thresholds", n,
-             _best(lambda: culane.evaluate_files(data, pred, lst, iou_thresholds=t10), repeat), target),
+             best_of(lambda: culane.evaluate_files(data, pred, lst, iou_thresholds=t10), repeat), target),
             ("evaluate_splits, 9 lists + total, 10 thresholds", n,
-             _best(lambda: culane.evaluate_splits(data, pred, split_dir, iou_thresholds=t10), repeat), target),
+             best_of(lambda: culane.evaluate_splits(data, pred, split_dir, iou_thresholds=t10), repeat), target),
             ("evaluate (frames in memory), 10 thresholds", n,
-             _best(lambda: culane.evaluate(gt_frames, pred_frames, iou_thresholds=t10), repeat), target),
+             best_of(lambda: culane.evaluate(gt_frames, pred_frames, iou_thresholds=t10), repeat), target),
             ("evaluate_splits, 10 thresholds, workers=2 (wall)", n,
-             _best(lambda: culane.evaluate_splits(data, pred, split_dir, iou_thresholds=t10, workers=2), repeat),
+             best_of(lambda: culane.evaluate_splits(data, pred, split_dir, iou_thresholds=t10, workers=2), repeat),
              target / 2),
         ]
     c = r.get("total", 0.5)

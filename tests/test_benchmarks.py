@@ -23,7 +23,8 @@ def test_bench_converters_reports_every_registered_converter(benchmarks_path):
     assert sorted(name for name, _ in bench_converters.BENCHES) == sorted(CONVERTERS)
 
 
-@pytest.mark.parametrize("script", ["bench_converters", "bench_converter_culane", "bench_evaluators", "bench_llamas"])
+@pytest.mark.parametrize("script", ["bench_converters", "bench_converter_culane", "bench_evaluator_culane",
+                                    "bench_evaluators", "bench_llamas"])
 def test_scripts_time_with_the_shared_helper(benchmarks_path, script):
     module = importlib.import_module(script)
     timing = importlib.import_module("_timing")
