@@ -46,6 +46,7 @@ from lanebench.evaluators.culane_io import annotation_name, read_lane_file_or_no
 from lanebench.evaluators.culane_km import km_match
 from lanebench.evaluators.culane_raster import Rasteriser, iou_matrix, lane_vertices
 from lanebench.evaluators.culane_spline import interpolate_lanes
+from lanebench.parallel import run_chunked
 
 __all__ = [
     "CATEGORIES",
@@ -544,27 +545,6 @@ def _score_file_batch(pairs: Sequence[tuple[str, str]], width: int, size: tuple[
     return out
 
 
-def _chunks(n: int, workers: int) -> list[tuple[int, int]]:
-    if n == 0:
-        return []
-    k = max(1, min(n, workers * 4 if workers > 1 else 1))
-    bounds = np.linspace(0, n, k + 1).round().astype(int)
-    return [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:], strict=True) if b > a]
-
-
-def _run(fn, items: Sequence[Any], workers: int, *args: Any) -> list[Any]:
-    """``fn(chunk, *args)`` over chunks of ``items``, in-process or with joblib; results in item order."""
-    if workers < 1:
-        raise ValueError(f"workers must be at least 1, got {workers}")
-    spans = _chunks(len(items), workers)
-    if workers == 1 or len(spans) <= 1:
-        return [r for a, b in spans for r in fn(items[a:b], *args)]
-    from joblib import Parallel, delayed
-
-    parts = Parallel(n_jobs=workers)(delayed(fn)(items[a:b], *args) for a, b in spans)
-    return [r for part in parts for r in part]
-
-
 def _check_params(width: int, image_size: Sequence[int]) -> tuple[int, tuple[int, int]]:
     if int(width) < 1:
         raise ValueError("width_lane must be positive")  # the C++ message (evaluate.cpp)
@@ -644,7 +624,7 @@ def evaluate(gt_frames: Iterable, pred_frames: Iterable, *, iou_thresholds: str 
     for g in gts:
         p = preds.get(g.image_path)
         items.append((list(g.lanes), list(p.lanes) if p is not None else []))
-    scored = _run(_score_batch, items, workers, width, size)
+    scored = run_chunked(_score_batch, items, workers, width, size)
     frames = []
     for g, (gl, pl), (iou, match) in zip(gts, items, scored, strict=True):
         cat = g.attrs.get("category")
@@ -687,7 +667,7 @@ def _score_entries(groups: Sequence[tuple[str | None, list[str]]], anno_dir: str
                 jobs[key] = len(jobs)
             plan.append((e, cat, jobs[key]))
     pairs = list(jobs)
-    scored = _run(_score_file_batch, pairs, workers, width, size)
+    scored = run_chunked(_score_file_batch, pairs, workers, width, size)
     frames = []
     for entry, cat, k in plan:
         n_gt, n_pred, iou, match, gt_missing, pred_missing = scored[k]
