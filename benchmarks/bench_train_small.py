@@ -6,8 +6,8 @@ Steps: write a synthetic CULane dataset (``lanebench.synth``: train / val / test
 build training caches with the config's geometry (``lanebench.cache.laneaf``), train
 ``baselines/laneaf/configs/synth_small.toml`` (ENet at half width, 416x88 input) with the caches, then decode the
 test split with the best checkpoint and score it with the lanebench CULane evaluator (IoU 0.5, width 30), per
-category too.  An F1 of 0.9 or more is expected on the synthetic test split; ``noline`` frames (paint worn off, lanes
-still labelled) are the hard ones.
+category too.  An F1 of 0.9 or more is expected on the synthetic test split; ``noline`` frames (worn paint: faint and
+partly missing, lanes fully labelled) are the hard ones.
 """
 
 from __future__ import annotations
