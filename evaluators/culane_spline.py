@@ -54,11 +54,11 @@ def spline_coefficients(points: np.ndarray) -> tuple[np.ndarray, ...]:
     h = np.sqrt(dxf * dxf + dyf * dyf)
     if np.all(h > 0) and np.all(np.isfinite(h)):
         try:
-            mx, my = _moments_float(h.tolist(), dxf.tolist(), dyf.tolist())
+            mx, my = _moments(h.tolist(), dxf.tolist(), dyf.tolist())
         except (ZeroDivisionError, OverflowError):
-            mx, my = _moments_numpy(h, dxf, dyf)
+            mx, my = _moments(h, dxf, dyf, np.float64)
     else:
-        mx, my = _moments_numpy(h, dxf, dyf)
+        mx, my = _moments(h, dxf, dyf, np.float64)
     with np.errstate(all="ignore"):
         ax = p[:-1, 0].astype(np.float64)
         ay = p[:-1, 1].astype(np.float64)
@@ -71,46 +71,21 @@ def spline_coefficients(points: np.ndarray) -> tuple[np.ndarray, ...]:
     return ax, bx, cx, dx, ay, by, cy, dy, h
 
 
-def _moments_float(h: list[float], dxf: list[float], dyf: list[float]) -> tuple[np.ndarray, np.ndarray]:
-    """Second derivatives M (natural spline) by the C++ TDMA, in Python floats (same IEEE doubles)."""
+def _moments(h, dxf, dyf, f: type = float) -> tuple[np.ndarray, np.ndarray]:
+    """Second derivatives M (natural spline) by the C++ TDMA, one pass down and one back up.
+
+    With ``f=float`` it runs on Python floats (the same IEEE doubles, and fast for short lanes; a zero chord raises
+    ``ZeroDivisionError``); with ``f=np.float64`` division by zero gives inf / NaN as the C++ gets for a zero chord.
+    """
+    if f is not float:
+        h, dxf, dyf = ([f(v) for v in seq] for seq in (h, dxf, dyf))
     m = len(h) - 1  # n - 2 unknowns
-    a = h[:m]
-    b = [2 * (h[i] + h[i + 1]) for i in range(m)]
-    c = h[1 : m + 1]
-    c = list(c)
-    ddx = [6 * (dxf[i + 1] / h[i + 1] - dxf[i] / h[i]) for i in range(m)]
-    ddy = [6 * (dyf[i + 1] / h[i + 1] - dyf[i] / h[i]) for i in range(m)]
-    c[0] = c[0] / b[0]
-    ddx[0] = ddx[0] / b[0]
-    ddy[0] = ddy[0] / b[0]
-    for i in range(1, m):
-        tmp = b[i] - a[i] * c[i - 1]
-        c[i] = c[i] / tmp
-        ddx[i] = (ddx[i] - a[i] * ddx[i - 1]) / tmp
-        ddy[i] = (ddy[i] - a[i] * ddy[i - 1]) / tmp
-    n = m + 2
-    mx = [0.0] * n
-    my = [0.0] * n
-    mx[n - 2] = ddx[m - 1]
-    my[n - 2] = ddy[m - 1]
-    for i in range(n - 4, -1, -1):
-        mx[i + 1] = ddx[i] - c[i] * mx[i + 2]
-        my[i + 1] = ddy[i] - c[i] * my[i + 2]
-    mx[0] = mx[n - 1] = 0.0
-    my[0] = my[n - 1] = 0.0
-    return np.array(mx), np.array(my)
-
-
-def _moments_numpy(h: np.ndarray, dxf: np.ndarray, dyf: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The same TDMA with IEEE semantics for division by zero (inf / NaN), as the C++ gets for a zero chord."""
-    f = np.float64
-    m = len(h) - 1
     with np.errstate(all="ignore"):
-        a = [f(v) for v in h[:m]]
-        b = [f(2) * (f(h[i]) + f(h[i + 1])) for i in range(m)]
-        c = [f(v) for v in h[1 : m + 1]]
-        ddx = [f(6) * (f(dxf[i + 1]) / f(h[i + 1]) - f(dxf[i]) / f(h[i])) for i in range(m)]
-        ddy = [f(6) * (f(dyf[i + 1]) / f(h[i + 1]) - f(dyf[i]) / f(h[i])) for i in range(m)]
+        a = h[:m]
+        b = [f(2) * (h[i] + h[i + 1]) for i in range(m)]
+        c = list(h[1 : m + 1])
+        ddx = [f(6) * (dxf[i + 1] / h[i + 1] - dxf[i] / h[i]) for i in range(m)]
+        ddy = [f(6) * (dyf[i + 1] / h[i + 1] - dyf[i] / h[i]) for i in range(m)]
         c[0] = c[0] / b[0]
         ddx[0] = ddx[0] / b[0]
         ddy[0] = ddy[0] / b[0]
