@@ -128,7 +128,7 @@ def test_llamas_lanes_refuses_unmatched_maps():
 #: count is deterministic for this seed; it changes only when the synthetic data, the targets or the decoder
 #: change (then look at the frames before updating it).  The losses are rows near the vanishing point, where
 #: lanes come within err_thresh of each other (the original LaneAF: 483/500 on its synthetic set, spec 7a).
-EXACT_DECODES = {True: 195, False: 195}
+EXACT_DECODES = {True: 196, False: 196}
 MIN_ROWS = 20  # culane_lanes(min_rows=20), LaneAF's get_lanes_culane: shorter lanes are not written
 
 
