@@ -46,6 +46,7 @@ from lanebench.evaluators.culane_io import annotation_name, read_lane_file_or_no
 from lanebench.evaluators.culane_km import km_match
 from lanebench.evaluators.culane_raster import Rasteriser, iou_matrix, lane_vertices
 from lanebench.evaluators.culane_spline import interpolate_lanes
+from lanebench.frame import frames_by_path
 from lanebench.parallel import run_chunked
 
 __all__ = [
@@ -615,11 +616,7 @@ def evaluate(gt_frames: Iterable, pred_frames: Iterable, *, iou_thresholds: str 
     thresholds = parse_iou_thresholds(iou_thresholds)
     width, size = _check_params(width, image_size)
     gts = list(gt_frames)
-    preds: dict[str, Any] = {}
-    for f in pred_frames:
-        if f.image_path in preds:
-            raise ValueError(f"two predicted frames for {f.image_path!r}")
-        preds[f.image_path] = f
+    preds = frames_by_path(pred_frames)
     items = []
     for g in gts:
         p = preds.get(g.image_path)

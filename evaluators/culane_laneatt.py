@@ -46,6 +46,7 @@ from lanebench.converters.llamas_lanes import OfficialToolError
 from lanebench.errors import LaneFormatError
 from lanebench.evaluators.llamas_f1 import F1Counts, interpolate_lane
 from lanebench.evaluators.llamas_raster import BitmapMask
+from lanebench.frame import frames_by_path
 from lanebench.parallel import run_chunked
 
 __all__ = [
@@ -631,11 +632,7 @@ def evaluate(gt_frames: Iterable, pred_frames: Iterable, *, impl: str = "laneatt
     thresholds = _parse_thresholds(iou_thresholds)
     width, size = _check_params(width, image_size)
     gts = list(gt_frames)
-    preds: dict[str, Any] = {}
-    for f in pred_frames:
-        if f.image_path in preds:
-            raise ValueError(f"two predicted frames for {f.image_path!r}")
-        preds[f.image_path] = f
+    preds = frames_by_path(pred_frames)
     for g in gts:  # the original loads every prediction before anything else
         if g.image_path not in preds:
             raise LaneATTMetricError(g.image_path, None, "no predicted frame for this image: the original opens "

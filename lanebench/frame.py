@@ -17,14 +17,14 @@ Attribute values must be JSON-serialisable (they are written to the annotation i
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
 
 import numpy as np
 
-__all__ = ["Frame", "as_lane"]
+__all__ = ["Frame", "as_lane", "frames_by_path"]
 
 
 def as_lane(points: Any, *, what: str = "lane") -> np.ndarray:
@@ -176,6 +176,26 @@ class Frame:
     def __repr__(self) -> str:
         pts = [len(lane) for lane in self.lanes]
         return f"Frame({self.image_path!r}, size={self.image_size}, lanes={len(self.lanes)}, points={pts})"
+
+
+def frames_by_path(frames: Iterable[Frame], *, what: str = "predicted") -> dict[str, Frame]:
+    """Frames keyed by ``image_path``, as evaluators match predictions to the ground truth.
+
+    An image given twice is ambiguous and raises ``ValueError`` naming it.
+
+    >>> sorted(frames_by_path([Frame.empty("b.jpg", (2, 2)), Frame.empty("a.jpg", (2, 2))]))
+    ['a.jpg', 'b.jpg']
+    >>> frames_by_path([Frame.empty("a.jpg", (2, 2))] * 2)
+    Traceback (most recent call last):
+    ...
+    ValueError: two predicted frames for 'a.jpg'
+    """
+    out: dict[str, Frame] = {}
+    for f in frames:
+        if f.image_path in out:
+            raise ValueError(f"two {what} frames for {f.image_path!r}")
+        out[f.image_path] = f
+    return out
 
 
 def finite_float(text: str) -> float:
