@@ -409,6 +409,13 @@ def run_cli(args: argparse.Namespace) -> Any:
     from lanebench.commands.evaluate import Evaluation
 
     params = Params(max_run_time=float(args.max_run_time))
-    result = evaluate_files(args.pred, args.gt, params=params)
+    try:
+        result = evaluate_files(args.pred, args.gt, params=params)
+    except OfficialCheckError as exc:
+        if not args.official_output:
+            raise
+        # lane.py's __main__: print the message, then sys.exit(message) (stderr, exit status 1).
+        print(exc.message, flush=True)
+        raise SystemExit(exc.message) from None
     return Evaluation(result=result, parameters=params.to_dict(), inputs={"gt": args.gt, "pred": args.pred},
                       stdout=result.official_output() if args.official_output else None)

@@ -90,6 +90,16 @@ def test_rejected_submission_raises_the_official_message(shared_fixtures):
               "--pred", str(root / "pred_errors" / "run_time_null.json")])
 
 
+def test_official_output_on_a_rejected_submission_behaves_like_lane_py(shared_fixtures, capsys):
+    """lane.py prints the message, then sys.exit(message): the bare message on stdout, again on stderr, status 1."""
+    root = shared_fixtures.joinpath(*CASE)
+    with pytest.raises(SystemExit) as info:
+        _run(["evaluate", "tusimple", "--gt", str(root / "gt.json"),
+              "--pred", str(root / "pred_errors" / "run_time_null.json"), "--official-output"])
+    assert info.value.code == "Format of lanes error."
+    assert capsys.readouterr().out == "Format of lanes error.\n"
+
+
 def test_help_lists_benchmark_and_shared_options(capsys):
     with pytest.raises(SystemExit):
         _run(["evaluate", "tusimple", "--help"])
