@@ -1,0 +1,140 @@
+"""The evaluator contract: what an evaluator module provides and what its result offers.
+
+This module is evaluator-neutral library code (standard library only): the evaluators import
+:class:`Evaluation` from here, and the CLI (``lanebench evaluate``) only parses arguments, calls the hooks and
+prints.  ``docs/architecture.md`` ("Adding a benchmark, step by step") walks through a new evaluator.
+
+The module-level hooks of an evaluator module (``spec.evaluator`` of :mod:`lanebench.benchmarks`)
+-----------------------------------------------------------------------------------------------------
+``VERSION: str``
+    Bumped whenever a number it reports could change; written to ``--json``.
+``evaluate(gt_frames, pred_frames, *, iou_thresholds=..., **params) -> Result``
+    Pure: frames in, :class:`Result` out, frames matched by ``image_path``; no printing, no mutation of inputs.
+    Benchmarks scored at IoU thresholds take them as ``iou_thresholds`` (a float or a sequence of floats); others
+    (TuSimple) do not take that keyword.
+``evaluate_files(gt, pred, **params) -> Result``
+    The same over the native files, ground truth first, reading them as the official tool does.
+``add_arguments(parser) -> None``
+    The benchmark's own ``lanebench evaluate NAME`` options (``--gt``, ``--pred``, ``--iou``, ...).  The shared
+    output options (``--json``, ``--csv``, ``--markdown``, ``--per-frame``) are added by the command.
+``run_cli(args) -> Evaluation``
+    Reads the inputs ``args`` names, evaluates and returns an :class:`Evaluation`.  It neither prints nor raises
+    ``SystemExit``: bad input raises :class:`~lanebench.errors.LaneFormatError` or ``ValueError`` (one line on
+    stderr, exit code 1); text the official tool would print goes in :attr:`Evaluation.stdout`.
+``table_metrics(metrics, *, iou=0.5, **options) -> dict | None``
+    The ``lanebench table`` numbers (keys of ``spec.table_columns``, in the units papers print) of a
+    ``metrics()`` mapping as ``--json`` wrote it, or None when ``metrics`` is not this evaluator's shape.
+    ``options`` holds the values of every benchmark's ``spec.table_options``; take yours, ignore the rest.
+``validation_metrics(gt_frames, pred_frames, *, iou_thresholds=(0.5,)) -> dict[str, float]``
+    A few plain floats (``f1`` first) for a training loop's validation log.
+``show_matches(args) -> (list[(FrameMatches, image_path)], description)``
+    For ``lanebench show lanes``: each image's ground-truth and predicted lanes with which ones matched
+    (:class:`lanebench.matches.FrameMatches`), read from ``args.gt`` / ``args.pred`` as ``run_cli`` does.
+
+The :class:`Result` protocol
+----------------------------
+Every evaluator's result is a frozen dataclass with the methods of :class:`Result`.  ``to_frame()`` means the same
+for every benchmark: the summary rows as a pandas DataFrame (per-image rows are ``per_frame_rows()``).
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+
+if TYPE_CHECKING:  # pragma: no cover
+    import pandas
+
+__all__ = ["Evaluation", "EvaluatorModule", "Result", "summary_frame"]
+
+
+@runtime_checkable
+class Result(Protocol):
+    """What every evaluator's result provides (a frozen dataclass; see the module docstring)."""
+
+    def metrics(self) -> dict[str, Any]:
+        """Every metric by name, JSON-serialisable (nesting allowed; NaN and infinities become ``null``)."""
+        ...
+
+    def summary_rows(self) -> list[dict[str, Any]]:
+        """The summary table as rows of scalars (``--csv``, ``--markdown``)."""
+        ...
+
+    def per_frame_rows(self) -> Iterable[dict[str, Any]]:
+        """One JSON-serialisable row per image, keyed ``image_path`` first (``--per-frame``)."""
+        ...
+
+    def to_frame(self) -> pandas.DataFrame:
+        """:meth:`summary_rows` as a pandas DataFrame (pandas imported inside the method)."""
+        ...
+
+    def merge(self, other: Any) -> Any:
+        """The result of both results' images together (per-image partial results add up)."""
+        ...
+
+    def format(self) -> str:
+        """The readable table printed on stdout."""
+        ...
+
+    def official_text(self) -> str:
+        """What the official tool prints for these numbers, as it prints it."""
+        ...
+
+
+@runtime_checkable
+class EvaluatorModule(Protocol):
+    """The module-level hooks of an evaluator module (a module satisfies this protocol structurally)."""
+
+    VERSION: str
+
+    def evaluate(self, gt_frames: Iterable[Any], pred_frames: Iterable[Any], **params: Any) -> Result: ...
+
+    def evaluate_files(self, gt: Any, pred: Any, **params: Any) -> Result: ...
+
+    def add_arguments(self, parser: argparse.ArgumentParser) -> None: ...
+
+    def run_cli(self, args: argparse.Namespace) -> Evaluation: ...
+
+    def table_metrics(self, metrics: Mapping[str, Any], *, iou: float = 0.5,
+                      **options: Any) -> dict[str, float | None] | None: ...
+
+
+#: The hooks every evaluator module must have (a test checks each registered evaluator).
+REQUIRED_HOOKS: tuple[str, ...] = ("VERSION", "evaluate", "evaluate_files", "add_arguments", "run_cli",
+                                   "table_metrics", "validation_metrics", "show_matches")
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """What an evaluator's ``run_cli`` returns.
+
+    Parameters
+    ----------
+    result:
+        The evaluator's :class:`Result`.
+    parameters:
+        Every parameter that shaped the numbers (thresholds, limits, ...), JSON-serialisable.
+    inputs:
+        Inputs by role (``{"gt": ..., "pred": ...}``): a file, a folder (hashed over all its files: slow for a
+        folder that also holds images), or a list of the files actually read (hashed in that order, cheap);
+        written with their sha256 to ``--json``.
+    stdout:
+        Text to print instead of ``result.format()`` (e.g. the official tool's own output), or None.
+    input_sha256:
+        Digests the evaluator already has, by role; they replace hashing that role's input.
+    """
+
+    result: Any
+    parameters: Mapping[str, Any] = field(default_factory=dict)
+    inputs: Mapping[str, str | Sequence[str]] = field(default_factory=dict)
+    stdout: str | None = None
+    input_sha256: Mapping[str, str] = field(default_factory=dict)
+
+
+def summary_frame(result: Result) -> pandas.DataFrame:
+    """``result.summary_rows()`` as a pandas DataFrame: what every ``Result.to_frame()`` returns."""
+    import pandas
+
+    return pandas.DataFrame(result.summary_rows())
