@@ -55,10 +55,37 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"lanebench {args.command}: error: {exc}", file=sys.stderr)
         return 1
     except BrokenPipeError:
-        # stdout closed early (e.g. piped into `head`): stop quietly, as Unix tools do.
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-        return 141
+        return _quiet_broken_pipe()
+    except OSError as exc:
+        # Disk full, permission denied, a link refused, ...: one line naming the file and the cause.
+        if os.environ.get("LANEBENCH_DEBUG"):
+            raise
+        print(f"lanebench {args.command}: error: {_os_error_line(exc)}", file=sys.stderr)
+        return 1
+    except MemoryError as exc:
+        if os.environ.get("LANEBENCH_DEBUG"):
+            raise
+        detail = f" ({exc})" if str(exc) else ""
+        print(f"lanebench {args.command}: error: out of memory{detail}; see 'Resource bounds' in the README "
+              "(LANEBENCH_DEBUG=1 shows the traceback)", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print(f"lanebench {args.command}: interrupted", file=sys.stderr)
         return 130
+
+
+def _os_error_line(exc: OSError) -> str:
+    """``'<file>: <cause>'`` for an ``OSError`` (the cause in words: 'disk full (no space left on device)', ...)."""
+    from lanebench.outputs import OutputError, describe_os_error
+
+    if isinstance(exc, OutputError):
+        return str(exc)
+    cause = describe_os_error(exc)
+    return f"{exc.filename}: {cause}" if exc.filename is not None else cause
+
+
+def _quiet_broken_pipe() -> int:
+    # stdout closed early (e.g. piped into `head`): stop quietly, as Unix tools do.
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    return 141
