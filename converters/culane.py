@@ -524,10 +524,12 @@ def read_dataset(
             handle(exc, on_error, log)
 
 
-def _write_text(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", encoding="utf-8", newline="\n") as fh:
-        fh.write(text)
+def _write_text(root: Path, path: Path, text: str) -> None:
+    # Every output through lanebench.outputs: atomic, never through a link planted below root.
+    from lanebench.outputs import make_dirs, write_text
+
+    make_dirs(root, path.parent)
+    write_text(path, text)
 
 
 def write_predictions(frames: Iterable[Frame], out_root: str | os.PathLike[str]) -> int:
@@ -541,7 +543,7 @@ def write_predictions(frames: Iterable[Frame], out_root: str | os.PathLike[str])
     count = 0
     for frame in frames:
         _check_writable(frame)
-        _write_text(out_root / label_path_for(frame.image_path), format_lines_txt(frame.lanes))
+        _write_text(out_root, out_root / label_path_for(frame.image_path), format_lines_txt(frame.lanes))
         count += 1
     return count
 
@@ -574,7 +576,7 @@ def write_dataset(frames: Iterable[Frame], out_root: str | os.PathLike[str]) -> 
     count = 0
     for frame in frames:
         rec = frame_to_record(frame)
-        _write_text(out_root / rec.label_path, rec.lines_text)
+        _write_text(out_root, out_root / rec.label_path, rec.lines_text)
         by_split[frame.attrs.get("split")].append(rec.entry)
         category = frame.attrs.get("category")
         if category is not None:
@@ -584,7 +586,7 @@ def write_dataset(frames: Iterable[Frame], out_root: str | os.PathLike[str]) -> 
         count += 1
     for split, entries in by_split.items():
         for rel, rows in _list_files(split, entries).items():
-            _write_text(out_root / rel, "".join(row + "\n" for row in rows))
+            _write_text(out_root, out_root / rel, "".join(row + "\n" for row in rows))
     for stem, images in by_category.items():
-        _write_text(out_root / "list" / "test_split" / f"{stem}.txt", "".join(image + "\n" for image in images))
+        _write_text(out_root, out_root / "list" / "test_split" / f"{stem}.txt", "".join(image + "\n" for image in images))
     return count

@@ -637,15 +637,27 @@ def write_dataset(frames: Iterable[Frame], out_root: str | os.PathLike[str]) -> 
     count = 0
     for frame in frames:
         rec = frame_to_record(frame)
-        _write_text(out_root / label_path_for_image(frame.image_path), json.dumps(rec) + "\n")
+        _write_text(out_root, _output_path(out_root, frame, label_path_for_image(frame.image_path)),
+                    json.dumps(rec) + "\n")
         count += 1
     return count
 
 
-def _write_text(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", encoding="utf-8", newline="\n") as fh:
-        fh.write(text)
+def _output_path(out_root: Path, frame: Frame, relative: str) -> Path:
+    """``out_root / relative`` for a file named after ``frame``; an image path with an absolute or ``..``
+    component is refused (as the CULane writer does), so nothing is written outside ``out_root``."""
+    from lanebench.outputs import safe_join
+
+    safe_join(out_root, frame.image_path, source=frame.image_path)  # the image path itself must stay inside
+    return safe_join(out_root, relative, source=frame.image_path)
+
+
+def _write_text(root: Path, path: Path, text: str) -> None:
+    # Every output through lanebench.outputs: atomic, never through a link planted below root.
+    from lanebench.outputs import make_dirs, write_text
+
+    make_dirs(root, path.parent)
+    write_text(path, text)
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -716,7 +728,8 @@ def write_predictions(frames: Iterable[Frame], pred_dir: str | os.PathLike[str])
     pred_dir = Path(pred_dir)
     count = 0
     for frame in frames:
-        _write_text(pred_dir / (frame_key(frame) + ".lines.txt"), format_lines_txt(frame.lanes))
+        _write_text(pred_dir, _output_path(pred_dir, frame, frame_key(frame) + ".lines.txt"),
+                    format_lines_txt(frame.lanes))
         count += 1
     return count
 
@@ -780,7 +793,7 @@ def write_regression_json(frames: Iterable[Frame], path: str | os.PathLike[str],
     """Write the lane-regression submission JSON for ``frames`` (see :func:`regression_record`); return the count."""
     sub = {frame_key(f) + ".json": regression_record(f, rows=rows, fill=fill) for f in frames}
     path = Path(path)
-    _write_text(path, json.dumps(sub) + "\n")
+    _write_text(path.parent, path, json.dumps(sub) + "\n")
     return len(sub)
 
 

@@ -454,19 +454,17 @@ def _dump(rec: Mapping[str, Any]) -> str:
 
 
 def _write_lines(path: str | os.PathLike[str], records: Iterable[Mapping[str, Any]]) -> int:
-    """Write records as JSON lines atomically (temp file, then rename; no temp file is left on error)."""
+    """Write records as JSON lines atomically (:mod:`lanebench.outputs`: temp file, then rename; nothing left
+    on error, never through a link)."""
+    from lanebench.outputs import open_output
+
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
     n = 0
-    try:
-        with open(tmp, "w", encoding="utf-8") as fh:
-            for rec in records:
-                fh.write(_dump(rec) + "\n")
-                n += 1
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    with open_output(path, "w", encoding="utf-8") as fh:
+        for rec in records:
+            fh.write(_dump(rec) + "\n")
+            n += 1
     return n
 
 
@@ -487,7 +485,15 @@ def write_dataset(frames: Iterable[Frame], out_root: str | os.PathLike[str], *,
     groups: dict[str, list[Frame]] = {}
     for frame in frames:
         groups.setdefault(str(frame.attrs.get("label_file", label_file)), []).append(frame)
-    return sum(write_label_file(group, out_root / name) for name, group in groups.items())
+    from lanebench.outputs import make_dirs, safe_join
+
+    written = 0
+    for name, group in groups.items():
+        # label_file comes from the input (attrs): refuse one that would leave out_root
+        path = safe_join(out_root, name, source=group[0].image_path)
+        make_dirs(out_root, path.parent)
+        written += write_label_file(group, path)
+    return written
 
 
 def write_predictions(

@@ -78,21 +78,21 @@ def frame_from_record(rec: Any, *, path: str = "<record>", line: int | None = No
 
 
 def write_index(path: str | os.PathLike[str], header: IndexHeader, frames: Iterable[Frame]) -> int:
-    """Write an index file atomically (temp file, then rename) and return the number of frames written."""
+    """Write an index file atomically and return the number of frames written.
+
+    Through :func:`lanebench.outputs.open_output`: a failed conversion (bad input, disk full) leaves neither a
+    partial index nor a temporary file, and a link at ``path`` is replaced, not written through.
+    """
+    from lanebench.outputs import open_output
+
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
     count = 0
-    try:
-        with open(tmp, "w", encoding="utf-8") as fh:
-            fh.write(json.dumps(header.to_record(), separators=(",", ":")) + "\n")
-            for frame in frames:
-                fh.write(json.dumps(frame_to_record(frame), separators=(",", ":"), allow_nan=False) + "\n")
-                count += 1
-    except BaseException:
-        tmp.unlink(missing_ok=True)  # a failed conversion leaves neither a partial index nor a temp file
-        raise
-    os.replace(tmp, path)
+    with open_output(path, "w", encoding="utf-8") as fh:
+        fh.write(json.dumps(header.to_record(), separators=(",", ":")) + "\n")
+        for frame in frames:
+            fh.write(json.dumps(frame_to_record(frame), separators=(",", ":"), allow_nan=False) + "\n")
+            count += 1
     return count
 
 
