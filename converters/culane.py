@@ -588,5 +588,6 @@ def write_dataset(frames: Iterable[Frame], out_root: str | os.PathLike[str]) -> 
         for rel, rows in _list_files(split, entries).items():
             _write_text(out_root, out_root / rel, "".join(row + "\n" for row in rows))
     for stem, images in by_category.items():
-        _write_text(out_root, out_root / "list" / "test_split" / f"{stem}.txt", "".join(image + "\n" for image in images))
+        _write_text(out_root, out_root / "list" / "test_split" / f"{stem}.txt",
+                    "".join(image + "\n" for image in images))
     return count

@@ -72,7 +72,8 @@ def test_new_file_gets_readable_permissions_and_replaced_file_keeps_its_own(tmp_
     assert old.stat().st_mode & 0o777 == 0o600
 
 
-@pytest.mark.parametrize("bad", ["../evil.txt", "a/../../evil.txt", "/etc/passwd", "C:\\x", "\\\\srv\\x", "a\x00b", "."])
+@pytest.mark.parametrize("bad", ["../evil.txt", "a/../../evil.txt", "/etc/passwd", "C:\\x", "\\\\srv\\x",
+                                 "a\x00b", "."])
 def test_safe_join_refuses_paths_leaving_the_folder(tmp_path, bad):
     with pytest.raises(LaneFormatError, match="list.txt:7:"):
         safe_join(tmp_path, bad, source="list.txt", line=7)
