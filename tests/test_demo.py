@@ -13,7 +13,7 @@ import math
 import cv2
 import pytest
 
-from lanebench import demo
+from lanebench.app import demo
 from lanebench.commands import demo as demo_command
 from lanebench.evaluators.culane import CATEGORIES
 from lanebench.index import iter_index
@@ -181,7 +181,7 @@ def test_bad_options_end_in_one_error_line(tmp_path):
 
 
 def test_pictures_without_matplotlib_keep_the_lane_overlays_and_say_what_was_skipped(quick, tmp_path, monkeypatch):
-    from lanebench import pictures
+    from lanebench.app import pictures
 
     def missing(what):
         raise pictures.MissingPlotDependency(f"{what} needs matplotlib, which is not installed")

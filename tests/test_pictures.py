@@ -1,4 +1,4 @@
-"""lanebench.pictures and ``lanebench show``: lanes coloured by the evaluator's matches, the worst-frames grid and
+"""lanebench.app.pictures and ``lanebench show``: lanes coloured by the evaluator's matches, the worst-frames grid and
 the HAF / VAF picture, rendered for synthetic frames and checked pixel by pixel where the lanes are."""
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 import pytest
 
-from lanebench import pictures
+from lanebench.app import pictures
 from lanebench.commands import show
 from lanebench.converters import culane as culane_conv
 from lanebench.evaluators import culane as culane_ev
@@ -285,7 +285,7 @@ def test_show_fields_from_npz_and_from_an_index(sample, tmp_path, capsys):
 
 
 def test_no_torch_or_matplotlib_at_import():
-    code = ("import sys; import lanebench.pictures, lanebench.tables, lanebench.commands.show, "
+    code = ("import sys; import lanebench.app.pictures, lanebench.app.tables, lanebench.commands.show, "
             "lanebench.commands.table; bad = [m for m in ('torch', 'matplotlib') if m in sys.modules]; "
             "print(bad); sys.exit(1 if bad else 0)")
     done = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=120)

@@ -1,4 +1,4 @@
-"""lanebench.tables and ``lanebench table``: the LaneAF paper's Tables (TuSimple, CULane, LLAMAS) reproduced from its
+"""lanebench.app.tables and ``lanebench table``: the LaneAF paper's Tables (TuSimple, CULane, LLAMAS) reproduced from its
 own numbers, seeds aggregated, best values marked, evaluator JSON read."""
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from lanebench import tables
+from lanebench.app import tables
 from lanebench.commands import table as table_cmd
 from lanebench.errors import LaneFormatError
 from lanebench.frame import Frame

@@ -57,7 +57,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the demo; a work folder that cannot take it, or bad options, end in one error line."""
-    from lanebench.demo import DemoError, DemoPlan, run_demo
+    from lanebench.app.demo import DemoError, DemoPlan, run_demo
 
     try:
         plan = DemoPlan.make(quick=args.quick, frames=args.frames, epochs=args.epochs, seed=args.seed)

@@ -117,7 +117,7 @@ def _load_culane(args: argparse.Namespace):
 
     from lanebench.evaluators import culane as ev
     from lanebench.evaluators.culane_io import annotation_name, read_lane_file
-    from lanebench.pictures import culane_matches
+    from lanebench.app.pictures import culane_matches
 
     # the C++ joins folder + list entry as strings; a '/' between them makes both list styles work
     gt, pred = _dir(args.gt), _dir(args.pred)
@@ -140,7 +140,7 @@ def _load_tusimple(args: argparse.Namespace):
     import os
 
     from lanebench.evaluators import tusimple as ev
-    from lanebench.pictures import tusimple_matches
+    from lanebench.app.pictures import tusimple_matches
 
     result = ev.evaluate_files(args.pred, args.gt)  # checks both files as lane.py does
 
@@ -170,7 +170,7 @@ def _load_llamas(args: argparse.Namespace):
     from lanebench.converters.llamas import image_path_for_label, label_key, read_label, read_lines_txt, walk_labels
     from lanebench.evaluators.llamas import label_folder
     from lanebench.evaluators.llamas_f1 import evaluate_files, gt_polylines, prediction_path
-    from lanebench.pictures import llamas_matches
+    from lanebench.app.pictures import llamas_matches
 
     labels = label_folder(args.gt, args.split)
     result = evaluate_files(labels, args.pred, iou_threshold=args.iou, workers=args.workers)
@@ -206,7 +206,7 @@ def _safe_name(image_path: str) -> str:
 def _read_image(path: str, size: tuple[int, int]):
     import cv2
 
-    from lanebench.pictures import blank_image
+    from lanebench.app.pictures import blank_image
 
     img = cv2.imread(path, cv2.IMREAD_COLOR)
     return (img, True) if img is not None else (blank_image(size, f"image not found: {path}"), False)
@@ -216,7 +216,7 @@ def run_lanes(args: argparse.Namespace) -> int:
     """Evaluate, pick the frames, draw and write them."""
     import os
 
-    from lanebench.pictures import draw_lanes, draw_tile, grid, worst_frames, write_png
+    from lanebench.app.pictures import draw_lanes, draw_tile, grid, worst_frames, write_png
 
     if args.worst is not None and args.worst < 1:
         print("lanebench show lanes: error: --worst must be at least 1", file=sys.stderr)
@@ -366,7 +366,7 @@ def _fields_from_index(args: argparse.Namespace) -> dict:
 
 def run_fields(args: argparse.Namespace) -> int:
     """Load or compute the fields, draw them, write the PNG."""
-    from lanebench.pictures import MissingPlotDependency, fields_picture, write_png
+    from lanebench.app.pictures import MissingPlotDependency, fields_picture, write_png
 
     try:
         zoom = parse_zoom(args.zoom)

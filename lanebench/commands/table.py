@@ -2,7 +2,7 @@
 
 Each positional argument is a results file, optionally prefixed with the method name: ``NAME=FILE``.  A file is
 either what ``lanebench evaluate BENCHMARK --json FILE`` writes, or the simple schema of
-:mod:`lanebench.tables` (numbers copied from a paper; one method or several).  Several files under one name are
+:mod:`lanebench.app.tables` (numbers copied from a paper; one method or several).  Several files under one name are
 several runs (seeds) of that method and are printed as mean ± std.  ``FILE`` may be a glob pattern, expanded
 here (``laneaf='runs/seed*/culane.json'``), because the shell does not expand a pattern behind ``NAME=``.
 
@@ -117,7 +117,7 @@ def load_runs(args: argparse.Namespace) -> list:
     """Every run named on the command line, in order (reads the files; names and MACs applied)."""
     import os
 
-    from lanebench.tables import Run, runs_from_document
+    from lanebench.app.tables import Run, runs_from_document
 
     macs = _name_values(args.macs, "--macs")
     ours = set(args.ours)
@@ -151,7 +151,7 @@ def run(args: argparse.Namespace) -> int:
     import os
 
     from lanebench.errors import LaneFormatError
-    from lanebench.tables import build_table, render
+    from lanebench.app.tables import build_table, render
 
     try:
         runs = load_runs(args)

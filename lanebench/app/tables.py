@@ -237,7 +237,7 @@ def _one_run(doc: Mapping[str, Any], benchmark: str, *, method: str | None, defa
     """One run of a document; ``ValueError`` with the reason (the caller adds the file)."""
     metrics = doc.get("metrics")
     if not isinstance(metrics, Mapping):
-        raise ValueError("no 'metrics' object (see lanebench.tables for the results schema)")
+        raise ValueError("no 'metrics' object (see lanebench.app.tables for the results schema)")
     values = evaluator_metrics(benchmark, metrics, iou=iou, tusimple_f1=tusimple_f1)
     if values is None:
         values = dict(metrics)

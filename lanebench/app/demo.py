@@ -12,9 +12,9 @@
    plus the predicted affinity fields of one test frame saved for the pictures;
 6. :func:`evaluate_test` and :func:`write_results` -- the CULane evaluator over the native files (official C++
    rules, the nine category lists, IoU 0.5 to 0.95), written as ``lanebench evaluate --json`` writes it;
-7. :func:`paper_table` -- the paper-style CULane table (:mod:`lanebench.tables`);
+7. :func:`paper_table` -- the paper-style CULane table (:mod:`lanebench.app.tables`);
 8. :func:`draw_pictures` -- the worst test frames with lanes coloured by match and the HAF / VAF pictures
-   (:mod:`lanebench.pictures`; the fields pictures need matplotlib and are skipped, with a note, without it).
+   (:mod:`lanebench.app.pictures`; the fields pictures need matplotlib and are skipped, with a note, without it).
 
 Only :func:`train_detector` and :func:`predict_test` import torch.
 
@@ -414,7 +414,7 @@ def train_detector(config: str | os.PathLike[str], *, root: str | os.PathLike[st
         theirs = {k: v for k, v in geometry.to_dict().items() if k != "name"}
         if mine != theirs:
             raise ValueError(f"{config}: the config's geometry differs from the one the caches were built with "
-                             f"(lanebench.demo.demo_geometry is out of date): {mine} != {theirs}")
+                             f"(lanebench.app.demo.demo_geometry is out of date): {mine} != {theirs}")
     last = Path(run_dir) / "checkpoints" / "last.pt"
     resume = bool(resume and last.is_file())
     clock = [time.perf_counter()]
@@ -574,7 +574,7 @@ def paper_table(results_json: str | os.PathLike[str], out: str | os.PathLike[str
                 fmt: str = "markdown") -> str:
     """Stage 7: the paper-style CULane table (Total, the nine categories with Cross as an FP count, MACs) of a
     results file, rendered as ``fmt`` (``markdown``, ``csv``, ``latex``) and written to ``out`` if given."""
-    from lanebench.tables import build_table, render, runs_from_document
+    from lanebench.app.tables import build_table, render, runs_from_document
 
     doc = json.loads(Path(results_json).read_text(encoding="utf-8"))
     runs = runs_from_document(doc, source=str(results_json))
@@ -618,7 +618,7 @@ def draw_pictures(root: str | os.PathLike[str], predictions: str | os.PathLike[s
     import cv2
     import numpy as np
 
-    from lanebench import pictures as pic
+    from lanebench.app import pictures as pic
     from lanebench.evaluators.culane_io import annotation_name, read_lane_file
 
     out = Path(out_dir)
