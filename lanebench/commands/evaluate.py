@@ -48,6 +48,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from lanebench.evaluators import EVALUATORS
+from lanebench.outputs import open_output  # every output file: atomic, never through a link
 
 _TITLES = {"tusimple": "TuSimple", "culane": "CULane", "llamas": "LLAMAS"}
 
@@ -225,7 +226,7 @@ def _write_csv(path: str, rows: Iterable[Mapping[str, Any]]) -> None:
     rows = [{k: (json.dumps(_finite(v)) if isinstance(v, (list, tuple, dict)) else v) for k, v in r.items()}
             for r in rows]
     cols = list(dict.fromkeys(k for row in rows for k in row))
-    with open(path, "w", newline="", encoding="utf-8") as fh:
+    with open_output(path, "w", newline="", encoding="utf-8") as fh:
         w = csv.DictWriter(fh, fieldnames=cols)
         w.writeheader()
         w.writerows(rows)
@@ -258,7 +259,7 @@ def run(args: argparse.Namespace) -> int:
             "metrics": result.metrics(),
             "summary": result.summary_rows(),
         }
-        with open(args.json, "w", encoding="utf-8") as fh:
+        with open_output(args.json, "w", encoding="utf-8") as fh:
             json.dump(_finite(doc), fh, indent=1, allow_nan=False)
             fh.write("\n")
     if args.csv:
@@ -267,7 +268,7 @@ def run(args: argparse.Namespace) -> int:
         if args.per_frame.lower().endswith(".csv"):
             _write_csv(args.per_frame, result.per_frame_rows())
         else:
-            with open(args.per_frame, "w", encoding="utf-8") as fh:
+            with open_output(args.per_frame, "w", encoding="utf-8") as fh:
                 for row in result.per_frame_rows():
                     fh.write(json.dumps(_finite(row), allow_nan=False) + "\n")
     return 0

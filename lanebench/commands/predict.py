@@ -92,6 +92,8 @@ def run(args: argparse.Namespace) -> int:
     print(report.format())
     print(f"wrote {predictor.dataset} predictions for {len(preds)} frames to {args.out}")
     if args.timing_json:
-        with open(args.timing_json, "w", encoding="utf-8") as fh:
+        from lanebench.outputs import open_output
+
+        with open_output(args.timing_json, "w", encoding="utf-8") as fh:
             json.dump(report.to_dict(), fh, indent=2)
     return 0

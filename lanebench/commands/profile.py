@@ -77,6 +77,8 @@ def run(args: argparse.Namespace) -> int:
         return 0
     print(result.format())
     if args.json_path:
-        with open(args.json_path, "w", encoding="utf-8") as f:
+        from lanebench.outputs import open_output
+
+        with open_output(args.json_path, "w", encoding="utf-8") as f:
             json.dump(result.to_dict(), f, indent=1)
     return 0
