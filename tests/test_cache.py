@@ -248,7 +248,8 @@ def test_rebuilding_a_complete_cache_does_nothing(dataset, baseline):
     assert tree(baseline) == before
 
 
-def test_rebuilding_a_complete_cache_repairs_shards_whose_files_are_missing_or_resized(dataset, baseline, tmp_path):
+def test_rebuilding_a_complete_cache_repairs_shards_whose_files_are_missing_resized_or_flipped(dataset, baseline,
+                                                                                                tmp_path):
     import shutil
 
     out = tmp_path / "cache"
@@ -257,25 +258,48 @@ def test_rebuilding_a_complete_cache_repairs_shards_whose_files_are_missing_or_r
     vaf = out / "shards/00002/vaf.npy"
     vaf.write_bytes(vaf.read_bytes()[:-8])
     (out / "shards/00003/shard.json").unlink()
-    haf = out / "shards/00001/haf.npy"  # same size, one byte flipped: only a re-hash ('cache verify') sees it
+    haf = out / "shards/00001/haf.npy"  # same size, one byte flipped: the manifest's sha256 catches it (issue 11.10)
     flipped = bytearray(haf.read_bytes())
     flipped[-3] ^= 0x01
     haf.write_bytes(bytes(flipped))
     assert verify_cache(out).bad_shards == (0, 1, 2, 3)
     report = build(dataset, out)
-    assert (report.shards_built, report.shards_reused, report.frames_built) == (3, 1, 7)
-    assert report.repaired == ("shard 00000 (frames 0-2): instance.npy: missing",
-                               f"shard 00002 (frames 6-8): vaf.npy: {vaf.stat().st_size - 8} bytes, the record says "
-                               f"{vaf.stat().st_size}",
-                               "shard 00003 (frames 9-9): shard.json: missing or unreadable")
+    assert (report.shards_built, report.shards_reused, report.frames_built) == (4, 0, 10)
+    assert report.repaired[0] == "shard 00000 (frames 0-2): instance.npy: missing"
+    assert report.repaired[1].startswith("shard 00001 (frames 3-5): haf.npy: sha256 mismatch")
+    assert report.repaired[2:] == (f"shard 00002 (frames 6-8): vaf.npy: {vaf.stat().st_size - 8} bytes, the record "
+                                   f"says {vaf.stat().st_size}",
+                                   "shard 00003 (frames 9-9): shard.json: missing or unreadable")
     text = report.format()  # what 'lanebench cache build' prints
-    assert "rebuilt 3 finished shard(s)" in text and "nothing to do" not in text
+    assert "rebuilt 4 finished shard(s)" in text and "nothing to do" not in text
     assert "  shard 00000 (frames 0-2): instance.npy: missing" in text.splitlines()
-    assert verify_cache(out).bad_shards == (1,)  # the cheap check leaves the same-size corruption to verify
-    haf.write_bytes((baseline / "shards/00001/haf.npy").read_bytes())
+    assert verify_cache(out).bad_shards == ()
     assert_same_tree(out, baseline)  # the manifest is rewritten byte for byte
     again = build(dataset, out)
     assert (again.shards_built, again.repaired) == (0, ()) and "nothing to do" in again.format()
+
+
+def test_a_planted_shard_link_is_replaced_never_written_through(dataset, baseline, unfinished, tmp_path):
+    """Issue 11.9: shards/NNNNN as a symbolic link (a valid copy of the shard elsewhere, or an empty folder)."""
+    import shutil
+
+    out = tmp_path / "cache"
+    shutil.copytree(baseline, out)
+    elsewhere = tmp_path / "elsewhere"
+    shutil.move(out / "shards/00003", elsewhere)
+    (out / "shards/00003").symlink_to(elsewhere, target_is_directory=True)
+    before = tree(elsewhere)
+    report = build(dataset, out)
+    assert report.shards_built == 1 and report.repaired == ("shard 00003 (frames 9-9): shards/00003: a symbolic link",)
+    assert not (out / "shards/00003").is_symlink() and tree(elsewhere) == before
+    assert_same_tree(out, baseline)
+
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    (unfinished / "shards/00003").symlink_to(empty, target_is_directory=True)
+    build(dataset, unfinished)
+    assert list(empty.iterdir()) == [] and not (unfinished / "shards/00003").is_symlink()
+    assert_same_tree(unfinished, baseline)
 
 
 def test_resume_of_an_unfinished_build_names_the_finished_shard_it_rebuilds(dataset, unfinished, baseline):

@@ -52,8 +52,7 @@ from lanebench.cache.shards import (
     hash_file,
     read_shard_record,
     remove_stale_temps,
-    shard_files_present,
-    shard_record_ok,
+    shard_kept_problems,
     write_shard,
 )
 from lanebench.errors import LaneFormatError
@@ -389,7 +388,8 @@ def build_cache(
         Annotation index (``.jsonl``) whose frames are cached, in index order.
     out_dir:
         Cache directory: new, empty, or holding a build of the same config: an unfinished one is resumed, a
-        complete one has the shards that fail the cheap check (a file missing or of another size) rebuilt.
+        complete one has the shards that fail the check of a kept shard rebuilt (a file missing, a link, another
+        size or a sha256 that differs from the manifest's: :func:`~lanebench.cache.shards.shard_kept_problems`).
     sample_fn:
         ``(frame, image) -> {name: ndarray}``; ``image`` is ``cv2.imread``'s uint8 H x W x 3 BGR array.  The
         same names, dtypes and shapes for every frame.  Must be picklable for process backends.
@@ -468,9 +468,9 @@ def build_cache(
         old = _open_dir(out, fresh)
         records: dict[int, ShardRecord] = {}
         repaired: list[str] = []
-        if old is not None and old.complete:  # the cheap check only: a full re-hash is 'cache verify'
+        if old is not None and old.complete:  # sizes, then each file's sha256 against the manifest (one read)
             for k, rec in enumerate(old.shards):
-                problems = shard_files_present(out, rec)
+                problems = shard_kept_problems(out, rec)
                 if problems:
                     repaired.append(_repair_line(k, ranges[k], problems))
                 else:
@@ -484,7 +484,7 @@ def build_cache(
                 rec = read_shard_record(out, k)
                 if rec is None or rec.config_sha256 != cfg_sha or (rec.start, rec.stop) != (start, stop):
                     continue
-                problems = shard_record_ok(out, rec)
+                problems = shard_kept_problems(out, rec)
                 if problems:
                     repaired.append(_repair_line(k, ranges[k], problems))
                 else:

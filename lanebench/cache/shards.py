@@ -10,7 +10,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import uuid
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import IO, Any
@@ -18,12 +17,15 @@ from typing import IO, Any
 import numpy as np
 
 from lanebench.cache.manifest import SHARD_RECORD_NAME, ArraySpec, CacheError, FileRecord, ShardRecord, shard_dirname
+from lanebench.outputs import TMP_SUFFIX as _OUTPUT_TMP_SUFFIX
+from lanebench.outputs import open_output
 
 __all__ = ["TMP_SUFFIX", "atomic_write", "atomic_write_bytes", "hash_file", "open_shard_arrays", "read_shard_record",
-           "remove_stale_temps", "shard_files_present", "shard_record_ok", "write_shard"]
+           "remove_stale_temps", "shard_files_present", "shard_folder", "shard_kept_problems", "shard_links",
+           "shard_record_ok", "write_shard"]
 
 #: Temporary files end with this; a build removes leftovers of an interrupted run before it starts.
-TMP_SUFFIX = ".tmp"
+TMP_SUFFIX = _OUTPUT_TMP_SUFFIX
 _CHUNK = 1 << 22
 
 
@@ -50,18 +52,11 @@ def atomic_write(path: Path, write: Callable[[IO[bytes]], None], *, fsync: bool 
     ``write(fh)`` receives a binary file object.  Returns ``(nbytes, sha256 hex)`` of what was written.  On any
     exception the temporary file is removed and ``path`` is left as it was.
     """
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:12]}{TMP_SUFFIX}")
-    try:
-        with open(tmp, "wb") as fh:
-            hw = _HashingWriter(fh)
-            write(hw)  # type: ignore[arg-type]
-            fh.flush()
-            if fsync:
-                os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    # lanebench.outputs: temp file in the same folder, fsync, os.replace (a link at ``path`` is replaced, never
+    # written through), the temp file removed on failure, an OSError re-raised as OutputError naming ``path``.
+    with open_output(path, "wb", fsync=fsync) as fh:
+        hw = _HashingWriter(fh)
+        write(hw)  # type: ignore[arg-type]
     return hw.nbytes, hw.hash.hexdigest()
 
 
@@ -76,7 +71,7 @@ def remove_stale_temps(cache_dir: Path) -> int:
     folders = [cache_dir]
     shards = cache_dir / "shards"
     if shards.is_dir():
-        folders += [p for p in shards.iterdir() if p.is_dir()]
+        folders += [p for p in shards.iterdir() if p.is_dir() and not p.is_symlink()]  # never clean a link's target
     for folder in folders:
         for p in folder.glob(f".*{TMP_SUFFIX}"):
             p.unlink(missing_ok=True)
@@ -116,8 +111,7 @@ def write_shard(cache_dir: Path, index: int, start: int, arrays: Mapping[str, np
     Each array is written as ``DIR/shards/NNNNN/<name>.npy`` (``np.save``, no pickles) through a temporary file;
     the record ``shard.json`` is written last, so a shard without a record is unfinished.
     """
-    folder = cache_dir / shard_dirname(index)
-    folder.mkdir(parents=True, exist_ok=True)
+    folder = shard_folder(cache_dir, index)
     lengths = {len(a) for a in arrays.values()}
     if len(lengths) != 1:
         raise ValueError(f"shard {index}: arrays have different frame counts {sorted(lengths)}")
@@ -138,6 +132,53 @@ def write_shard(cache_dir: Path, index: int, start: int, arrays: Mapping[str, np
                          {k: ArraySpec.of(v, per_frame=True) for k, v in arrays.items()})
     atomic_write_bytes(folder / SHARD_RECORD_NAME, _record_bytes(record), fsync=fsync)
     return record
+
+
+def shard_folder(cache_dir: Path, index: int) -> Path:
+    """``DIR/shards/NNNNN``, made a real folder: a symbolic link at ``shards`` or at the shard's own folder (planted
+    there, or left by a copy) is removed, never written through, so a shard is always written inside ``DIR``."""
+    cache_dir = Path(cache_dir)
+    folder = cache_dir / shard_dirname(index)
+    here = cache_dir
+    for part in folder.relative_to(cache_dir).parts:
+        here = here / part
+        if here.is_symlink():
+            here.unlink()  # the link only; its target is left alone
+        here.mkdir(exist_ok=True)
+    return folder
+
+
+def shard_links(cache_dir: Path, record: ShardRecord) -> list[str]:
+    """The symbolic links on the way to a shard's files (``shards``, the shard folder, its files): a kept shard
+    must have none (a link would make a later rebuild write outside the cache)."""
+    problems = []
+    here = Path(cache_dir)
+    for part in Path(record.dirname).parts:
+        here = here / part
+        if here.is_symlink():
+            problems.append(f"{here.relative_to(cache_dir)}: a symbolic link")
+            return problems
+    for name in [SHARD_RECORD_NAME, *(record.files[k].file for k in sorted(record.files))]:
+        if (here / name).is_symlink():
+            problems.append(f"{name}: a symbolic link")
+    return problems
+
+
+def shard_kept_problems(cache_dir: Path, record: ShardRecord) -> list[str]:
+    """What a resumed build checks before keeping a finished shard (empty list: keep it).
+
+    No links on the way (:func:`shard_links`), the record and every file present with the size the manifest
+    records (:func:`shard_files_present`), then every file's sha256 against the manifest's
+    (:func:`shard_record_ok`): one sequential read of the shard, far cheaper than building it, and it catches
+    a flipped byte that leaves the size as it was.
+    """
+    problems = shard_links(cache_dir, record)
+    if problems:
+        return problems
+    problems = shard_files_present(cache_dir, record)
+    if problems:
+        return problems
+    return shard_record_ok(cache_dir, record)
 
 
 def _record_bytes(record: ShardRecord) -> bytes:
