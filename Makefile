@@ -10,11 +10,19 @@ STAMP := $(VENV)/.lanebench-installed
 
 .PHONY: demo test lint bench clean
 
-$(STAMP): pyproject.toml
+# The editable install is "strict" (a tree of links under build/ on sys.path) rather than setuptools' default
+# import hook: with the hook, Python started in the folder that contains the clone (a clone named lanebench)
+# imports that folder as an empty namespace package lanebench ("cannot import name 'Frame' from 'lanebench'
+# (unknown location)"), because path entries win over the hook; a real package on sys.path wins over a
+# namespace folder.  A strict tree does not see new files: the stamp depends on the package folders, whose
+# modification time changes when a file is added or removed, so `make` reinstalls then.
+PKG_DIRS := $(wildcard lanebench lanebench/*/ converters evaluators baselines baselines/*/ baselines/*/configs)
+
+$(STAMP): pyproject.toml $(PKG_DIRS)
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check --upgrade pip
 	$(if $(strip $(TORCH_SPEC)),$(PY) -m pip install --quiet --disable-pip-version-check $(TORCH_SPEC))
-	$(PY) -m pip install --quiet --disable-pip-version-check -e ".[dev,plot]"
+	$(PY) -m pip install --quiet --disable-pip-version-check -e ".[dev,plot]" --config-settings editable_mode=strict
 	touch $(STAMP)
 
 demo: $(STAMP)
