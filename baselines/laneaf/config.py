@@ -43,7 +43,7 @@ from typing import Any
 
 __all__ = ["DATASETS", "LOSS_TYPES", "SECTIONS", "DataConfig", "EvalConfig", "ModelConfig", "OptimConfig",
            "RunConfig", "TrainConfig", "apply_overrides", "config_keys", "load_config", "parse_overrides",
-           "resolve_geometry"]
+           "describe_config", "resolve_config", "resolve_geometry", "shipped_configs"]
 
 #: Benchmarks whose writer and evaluator validate a run (``data.dataset``).
 DATASETS: tuple[str, ...] = ("culane", "tusimple", "llamas")
@@ -444,3 +444,61 @@ def load_config(path: str | os.PathLike[str] | None, overrides: Iterable[str] = 
                 raise ValueError(f"{p}: not valid TOML: {exc}") from None
         cfg = TrainConfig.from_dict(data, source=str(p))
     return apply_overrides(cfg, overrides)
+
+
+def shipped_configs() -> dict[str, Path]:
+    """The training configs shipped inside the package (``lanebench/baselines/laneaf/configs``), by name.
+
+    The name is the file's stem (``synth_small``, ``culane_dla34``, ...); the files travel in the wheel, so
+    ``lanebench train synth_small`` works from any install, not only from a clone.
+
+    >>> "synth_small" in shipped_configs()
+    True
+    """
+    folder = Path(__file__).with_name("configs")
+    return {p.stem: p for p in sorted(folder.glob("*.toml"))}
+
+
+def resolve_config(name_or_path: str | os.PathLike[str]) -> Path:
+    """The config file that ``lanebench train CONFIG`` means: an existing file as given, else a shipped config by
+    name (``synth_small`` or ``synth_small.toml``, see :func:`shipped_configs`).
+
+    Raises ``FileNotFoundError`` naming the argument and the shipped names when it is neither.
+
+    >>> resolve_config("synth_small").name
+    'synth_small.toml'
+    >>> resolve_config("no_such_config")
+    Traceback (most recent call last):
+    ...
+    FileNotFoundError: no config file 'no_such_config' and no shipped config of that name (shipped: culane_dla34, \
+llamas_dla34, synth_small, tusimple_dla34; lanebench train --list-configs)
+    """
+    path = Path(name_or_path)
+    if path.is_file():
+        return path
+    shipped = shipped_configs()
+    text = os.fspath(name_or_path)
+    if os.sep not in text and "/" not in text:  # a bare name: never swap a path the user typed for a shipped file
+        name = path.stem if path.suffix.lower() == ".toml" else text
+        if name in shipped:
+            return shipped[name]
+    raise FileNotFoundError(f"no config file {text!r} and no shipped config of that name (shipped: "
+                            f"{', '.join(shipped)}; lanebench train --list-configs)")
+
+
+def describe_config(path: str | os.PathLike[str]) -> str:
+    """The first sentence of a config file's leading comment (what ``lanebench train --list-configs`` shows)."""
+    lines = []
+    for line in Path(path).read_text(encoding="utf-8").splitlines():
+        if not line.startswith("#"):
+            break
+        text = line.lstrip("#").strip()
+        if not text:
+            break
+        lines.append(text)
+    summary = " ".join(lines)
+    for end in (": ", "; ", ". "):
+        cut = summary.find(end)
+        if cut > 0:
+            summary = summary[:cut]
+    return summary.rstrip(".:;")

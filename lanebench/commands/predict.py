@@ -6,6 +6,8 @@ import argparse
 import json
 import sys
 
+from lanebench.commands._args import positive_int
+
 DATASETS = ("culane", "tusimple", "llamas")
 
 
@@ -37,7 +39,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--amp", action="store_true", help="float16 autocast on CUDA")
     p.add_argument("--batch-size", type=int, default=8, help="frames per forward pass (default 8)")
     p.add_argument("--workers", type=int, default=0, help="DataLoader worker processes (default 0)")
-    p.add_argument("--threads", type=int, default=None, help="CPU threads for torch")
+    p.add_argument("--threads", type=positive_int, default=None,
+                   help="CPU threads for torch (default: the cores the machine's load leaves free, at least 1)")
     p.add_argument("--fg-thresh", type=float, default=None, help="decoder foreground threshold (default 128)")
     p.add_argument("--err-thresh", type=float, default=None, help="decoder cost threshold (default 5)")
     p.add_argument("--min-rows", type=int, default=None, help="writer row minimum (default: the benchmark's)")
@@ -55,9 +58,11 @@ def run(args: argparse.Namespace) -> int:
     from lanebench.baselines.laneaf.data import CacheDataset, FrameDataset
     from lanebench.baselines.laneaf.inference import Predictor, frames_for_prediction, predict
     from lanebench.baselines.laneaf.trainer import resolve_device
+    from lanebench.threads import choose_threads
 
-    if args.threads:
-        torch.set_num_threads(args.threads)
+    threads, why = choose_threads(args.threads)
+    torch.set_num_threads(threads)
+    print(f"lanebench predict: {threads} torch thread{'s' if threads > 1 else ''} ({why})", file=sys.stderr)
     kwargs = {k: v for k, v in (("fg_thresh", args.fg_thresh), ("err_thresh", args.err_thresh),
                                 ("min_rows", args.min_rows)) if v is not None}
     try:

@@ -7,6 +7,8 @@ import json
 import os
 import sys
 
+from lanebench.commands._args import positive_int
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     """Register ``train``."""
@@ -14,14 +16,20 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "train",
         help="train the LaneAF baseline (CPU, one GPU, or torchrun / DDP)",
         description="Train a LaneAF model from a TOML or JSON config (defaults: the paper's Adam 1e-4, weight decay "
-        "1e-3, StepLR x0.2 every 10 epochs, 40 epochs, batch 8; shipped configs in baselines/laneaf/configs/). "
+        "1e-3, StepLR x0.2 every 10 epochs, 40 epochs, batch 8). CONFIG is a file or the name of a shipped config "
+        "(--list-configs lists them: synth_small, culane_dla34, ...). "
         "Any config key can be overridden after CONFIG as '--set optim.lr=3e-4', '--optim.lr 3e-4' or "
         "'--lr 3e-4' (a bare key when it is unique). For several GPUs or processes start it with "
         "'torchrun --nproc_per_node N -m lanebench train CONFIG', or use --nproc N on one machine.",
-        epilog="Example: lanebench train baselines/laneaf/configs/synth_small.toml --data.root /tmp/synth "
+        epilog="Example: lanebench train synth_small --data.root /tmp/synth "
         "--epochs 4 --run.out_dir runs/small",
     )
-    p.add_argument("config", help="config file (.toml or .json); 'defaults' for the built-in defaults")
+    p.add_argument("config", nargs="?", help="config file (.toml or .json), the name of a shipped config "
+                   "(synth_small, ...; see --list-configs), or 'defaults' for the built-in defaults")
+    p.add_argument("--list-configs", action="store_true", help="list the shipped configs and exit")
+    p.add_argument("--threads", type=positive_int, default=None,
+                   help="CPU threads for torch per process (default: run.threads when the config sets it, else "
+                   "the cores the machine's load leaves free, split over --nproc)")
     p.add_argument("--resume", action="store_true",
                    help="continue the run in run.out_dir from its checkpoints/last.pt, exactly where it stopped")
     p.add_argument("--resume-from", metavar="CKPT", help="continue from this checkpoint file instead")
@@ -30,7 +38,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--print-config", action="store_true", help="print the resolved config as JSON and exit")
     p.add_argument("overrides", nargs=argparse.REMAINDER, metavar="...",
                    help="config overrides: --set key=value, --key value or --key=value")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, help_text=p.format_help)
 
 
 def _split_own_options(words: list[str], args: argparse.Namespace) -> list[str]:
@@ -43,7 +51,10 @@ def _split_own_options(words: list[str], args: argparse.Namespace) -> list[str]:
             args.resume = True
         elif w == "--print-config":
             args.print_config = True
-        elif w in ("--resume-from", "--nproc") or w.startswith(("--resume-from=", "--nproc=")):
+        elif w == "--list-configs":
+            args.list_configs = True
+        elif w in ("--resume-from", "--nproc", "--threads") or w.startswith(("--resume-from=", "--nproc=",
+                                                                              "--threads=")):
             key, _, value = w.partition("=")
             if not value:
                 if i + 1 >= len(words):
@@ -52,6 +63,8 @@ def _split_own_options(words: list[str], args: argparse.Namespace) -> list[str]:
                 value = words[i]
             if key == "--nproc":
                 args.nproc = int(value)
+            elif key == "--threads":
+                args.threads = positive_int(value)
             else:
                 args.resume_from = value
         else:
@@ -62,12 +75,45 @@ def _split_own_options(words: list[str], args: argparse.Namespace) -> list[str]:
 
 def run(args: argparse.Namespace) -> int:
     """Resolve the config, then train (or print it)."""
-    from lanebench.baselines.laneaf.config import load_config, parse_overrides
+    from lanebench.baselines.laneaf.config import (
+        apply_overrides,
+        describe_config,
+        load_config,
+        parse_overrides,
+        resolve_config,
+        shipped_configs,
+    )
+    from lanebench.threads import choose_threads
 
+    if any(w in ("-h", "--help") for w in args.overrides or []):  # after CONFIG, REMAINDER swallowed it
+        print(args.help_text(), end="")
+        return 0
     try:
         words = _split_own_options(list(args.overrides or []), args)
+    except (ValueError, argparse.ArgumentTypeError) as exc:
+        print(f"lanebench train: error: {exc}", file=sys.stderr)
+        return 2
+    if args.list_configs:
+        for name, path in shipped_configs().items():
+            print(f"{name:16s} {describe_config(path)}")
+            print(f"{'':16s} {path}")
+        return 0
+    if args.config is None:
+        print("lanebench train: error: give CONFIG (a config file or a shipped config's name; --list-configs "
+              "lists them)", file=sys.stderr)
+        return 2
+    try:
         overrides = parse_overrides(words)
-        cfg = load_config(None if args.config == "defaults" else args.config, overrides)
+        cfg = load_config(None if args.config == "defaults" else resolve_config(args.config), overrides)
+        if args.threads is not None or not cfg.run.threads:
+            # one rule for demo, train and predict (lanebench.threads); written into the config, so run folder
+            # and checkpoints record it and spawned or torchrun processes use it
+            share = max(args.nproc, int(os.environ.get("LOCAL_WORLD_SIZE", "1")))
+            threads, why = choose_threads(args.threads, share=share)
+            cfg = apply_overrides(cfg, [f"run.threads={threads}"])
+            if not args.print_config and os.environ.get("RANK", "0") == "0":
+                print(f"lanebench train: {threads} torch thread{'s' if threads > 1 else ''} per process ({why})",
+                      file=sys.stderr)
     except ValueError as exc:
         print(f"lanebench train: error: {exc}", file=sys.stderr)
         return 2
