@@ -268,20 +268,26 @@ def load_checkpoint(path: str | os.PathLike[str], *, model_name: str | None = No
     dataset and the decoder settings; an original LaneAF checkpoint records only weights, so ``model_name`` is
     required (``dla34``, ``erfnet``, ``enet``).
     """
-    from .registry import build_model, load_pretrained
+    from .registry import NOT_A_CHECKPOINT, build_model, load_pretrained, read_checkpoint
     from .trainer import CHECKPOINT_FORMAT
 
-    obj = torch.load(path, map_location="cpu", weights_only=True)
+    obj = read_checkpoint(path)  # one error line for anything that is not a checkpoint
     info: dict[str, Any] = {}
     if isinstance(obj, Mapping) and obj.get("format") == CHECKPOINT_FORMAT:
-        cfg = obj["config"]
-        name = model_name or obj["model_name"]
-        opts = dict(obj.get("model_options", {})) if model_options is None else dict(model_options)
         from lanebench.geometry import Geometry as _G
 
-        info = {"dataset": cfg["data"]["dataset"], "geometry": _G.from_dict(obj["geometry"]),
-                "fg_thresh": cfg["eval"]["fg_thresh"], "err_thresh": cfg["eval"]["err_thresh"],
-                "min_rows": cfg["eval"]["min_rows"] or None, "epoch": obj.get("epoch"), "model_name": name}
+        try:
+            cfg = obj["config"]
+            name = model_name or obj["model_name"]
+            opts = dict(obj.get("model_options", {})) if model_options is None else dict(model_options)
+            info = {"dataset": cfg["data"]["dataset"], "geometry": _G.from_dict(obj["geometry"]),
+                    "fg_thresh": cfg["eval"]["fg_thresh"], "err_thresh": cfg["eval"]["err_thresh"],
+                    "min_rows": cfg["eval"]["min_rows"] or None, "epoch": obj.get("epoch"), "model_name": name}
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            from lanebench.errors import LaneFormatError
+
+            raise LaneFormatError(str(path), None, f"{NOT_A_CHECKPOINT} (a lanebench checkpoint without a valid "
+                                  f"{exc} entry)") from None
         model = build_model(name, **opts)
         model.load_state_dict(obj["model"])
         return model, info

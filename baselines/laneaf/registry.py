@@ -27,8 +27,57 @@ from .dla import laneaf_dla34
 from .enet import laneaf_enet
 from .erfnet import laneaf_erfnet
 
-__all__ = ["MODELS", "CheckpointKeyMap", "ModelSpec", "build_model", "load_pretrained", "map_checkpoint_keys",
-           "unwrap_checkpoint"]
+__all__ = ["MODELS", "NOT_A_CHECKPOINT", "CheckpointKeyMap", "ModelSpec", "build_model", "load_pretrained",
+           "map_checkpoint_keys", "read_checkpoint", "unwrap_checkpoint"]
+
+#: The one message for a file that ``torch.load(weights_only=True)`` cannot read as a checkpoint.
+NOT_A_CHECKPOINT = "not a lanebench or LaneAF checkpoint"
+
+
+def read_checkpoint(path: str | PathLike[str], *, map_location: str | torch.device = "cpu") -> Any:
+    """``torch.load(path, weights_only=True)``, with one error for every file that is not a checkpoint.
+
+    An empty, truncated or random file, a ``torch.save`` archive that is damaged, or a pickle that holds
+    anything but tensors and plain containers raises :class:`~lanebench.errors.LaneFormatError`
+    ``'<path>: not a lanebench or LaneAF checkpoint (<what was found>)'``; torch's own message, which invites
+    ``weights_only=False`` (running the file's code), is never shown.  A missing path raises
+    ``FileNotFoundError``, a folder ``IsADirectoryError``.
+    """
+    import errno
+    import os
+    import pickle
+    import zipfile
+
+    from lanebench.errors import LaneFormatError
+
+    where = os.fspath(path)
+    if not os.path.exists(where):
+        raise FileNotFoundError(errno.ENOENT, "no such checkpoint file", where)
+    if os.path.isdir(where):
+        raise IsADirectoryError(errno.EISDIR, "a folder, not a checkpoint file", where)
+    try:
+        size = os.path.getsize(where)
+        if size == 0:
+            raise LaneFormatError(where, None, f"{NOT_A_CHECKPOINT} (empty file)")
+        return torch.load(where, map_location=map_location, weights_only=True)
+    except LaneFormatError:
+        raise
+    except (MemoryError, KeyboardInterrupt):
+        raise
+    except OSError as exc:  # unreadable (permissions, I/O): the CLI names the file and the cause
+        if exc.filename is None:
+            exc.filename = where
+        raise
+    except EOFError:
+        why = "truncated"
+    except pickle.UnpicklingError:
+        why = "not a torch.save file, or one holding more than tensors and plain containers"
+    except zipfile.BadZipFile:
+        why = "a damaged archive"
+    except Exception:  # noqa: BLE001 - torch raises RuntimeError / ValueError / ... on arbitrary bytes
+        why = "unreadable as a torch.save file"
+    raise LaneFormatError(where, None, f"{NOT_A_CHECKPOINT} ({why})")
+
 
 
 @dataclass(frozen=True)
@@ -177,8 +226,16 @@ def load_pretrained(model: nn.Module, path: str | PathLike[str], *, strict: bool
     RuntimeError
         From ``load_state_dict`` on missing / unexpected keys or shape mismatches (``strict=True``).
     """
-    obj = torch.load(path, map_location=map_location, weights_only=weights_only)
-    state = unwrap_checkpoint(obj)
+    if weights_only:
+        obj = read_checkpoint(path, map_location=map_location)
+    else:
+        obj = torch.load(path, map_location=map_location, weights_only=False)
+    try:
+        state = unwrap_checkpoint(obj)
+    except ValueError as exc:
+        from lanebench.errors import LaneFormatError
+
+        raise LaneFormatError(str(path), None, f"{NOT_A_CHECKPOINT} ({exc})") from None
     key_map = map_checkpoint_keys(list(state), list(model.state_dict()))
     model.load_state_dict({dst: state[src] for dst, src in key_map.mapping.items()}, strict=strict)
     return key_map

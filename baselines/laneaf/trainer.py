@@ -198,7 +198,9 @@ class TrainResult:
         """Summarise a run folder (its ``checkpoints/last.pt`` and ``metrics.jsonl``)."""
         out = Path(out_dir)
         last = out / "checkpoints" / "last.pt"
-        ckpt = torch.load(last, map_location="cpu", weights_only=True)
+        from .registry import read_checkpoint
+
+        ckpt = read_checkpoint(last)
         best = out / "checkpoints" / "best.pt"
         return cls(str(out), int(ckpt["epoch"]), int(ckpt["step"]), str(ckpt["best"]["metric"]),
                    ckpt["best"]["value"], ckpt["best"]["epoch"], str(last), str(best) if best.is_file() else None,
@@ -215,15 +217,24 @@ def read_metrics(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
 
 # ------------------------------------------------------------------------------------------------ helpers
 def _atomic_torch_save(obj: Any, path: Path) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
+    # lanebench.outputs: temp file, fsync, rename; on a full disk no last.pt.tmp is left and the old last.pt stays
+    from lanebench.outputs import open_output
+
+    with open_output(path, "wb") as fh:
+        torch.save(obj, fh)
 
 
 def _atomic_copy(src: Path, dst: Path) -> None:
-    tmp = dst.with_name(dst.name + ".tmp")
-    shutil.copyfile(src, tmp)
-    os.replace(tmp, dst)
+    from lanebench.outputs import open_output
+
+    with open(src, "rb") as fin, open_output(dst, "wb") as fout:
+        shutil.copyfileobj(fin, fout)
+
+
+def _write_text(path: Path, text: str) -> None:
+    from lanebench.outputs import write_text
+
+    write_text(path, text)
 
 
 def _unwrap(model: nn.Module) -> nn.Module:
@@ -375,9 +386,9 @@ class Trainer:
     # -------------------------------------------------------------------------------- run folder
     def _start_run_folder(self) -> None:
         self.ckpt_dir.mkdir(parents=True, exist_ok=True)
-        (self.out_dir / "config.json").write_text(json.dumps(self.cfg.to_dict(), indent=2) + "\n", encoding="utf-8")
+        _write_text(self.out_dir / "config.json", json.dumps(self.cfg.to_dict(), indent=2) + "\n")
         self._write_run_json({})
-        self.metrics_path.write_text("", encoding="utf-8")
+        _write_text(self.metrics_path, "")
 
     def _write_run_json(self, extra: dict[str, Any]) -> None:
         from lanebench import __version__
@@ -404,7 +415,7 @@ class Trainer:
         if isinstance(runs, dict):
             runs = [runs]
         runs.append(info)
-        path.write_text(json.dumps(runs if len(runs) > 1 else info, indent=2) + "\n", encoding="utf-8")
+        _write_text(path, json.dumps(runs if len(runs) > 1 else info, indent=2) + "\n")
 
     def _log(self, record: dict[str, Any]) -> None:
         if self.ctx.is_main:
@@ -473,8 +484,10 @@ class Trainer:
         self._barrier()
 
     def _load_checkpoint(self, path: Path) -> None:
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
-        if ckpt.get("format") != CHECKPOINT_FORMAT:
+        from .registry import read_checkpoint
+
+        ckpt = read_checkpoint(path)  # one error line for anything that is not a checkpoint
+        if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
             raise ValueError(f"{path} is not a lanebench training checkpoint (no format {CHECKPOINT_FORMAT!r}); "
                              "to start from other weights use model.pretrained")
         changed = [k for k in _diff_keys(self.cfg.to_dict(), ckpt["config"]) if k not in RESUME_FREE_KEYS]
@@ -494,7 +507,7 @@ class Trainer:
         if self.ctx.is_main:
             # drop what the interrupted run logged after its last checkpoint
             kept = [r for r in read_metrics(self.metrics_path) if int(r.get("epoch", 0)) <= self.epoch]
-            self.metrics_path.write_text("".join(json.dumps(r) + "\n" for r in kept), encoding="utf-8")
+            _write_text(self.metrics_path, "".join(json.dumps(r) + "\n" for r in kept))
             self._write_run_json({"resumed_from": str(path), "resumed_at_epoch": self.epoch,
                                   "changed_keys": changed})
 
