@@ -305,6 +305,19 @@ def _interpolated(lanes: Sequence[np.ndarray], index: Sequence[int], path: str) 
     return [interpolate(lane, path=path, line=i + 1) for lane, i in zip(lanes, index, strict=True)]
 
 
+def _check_finite(interpolated: Sequence[np.ndarray], index: Sequence[int], path: str) -> None:
+    """The shapely IoU's crash on a lane with a NaN or infinite coordinate, as an error naming its line.
+
+    ``float()`` reads ``nan`` / ``inf``, splprep then gives NaN everywhere (a finite but huge value overflows the
+    chord lengths to the same), and ``LineString(lane).buffer(...)`` hands it to GEOS, which kills the process
+    (shapely 2 / GEOS 3.11+: a segfault).  The original has no number here, so this is one of its crashes.
+    """
+    for lane, i in zip(interpolated, index, strict=True):
+        if not np.isfinite(lane).all():
+            raise LaneATTMetricError(path, i + 1, "a NaN or infinite coordinate (or one so large that the spline "
+                                     "overflows): shapely's buffer cannot take it", original="a GEOS crash")
+
+
 def _iou_matrices(work: Sequence[tuple], impl: str, width: int, size: tuple[int, int]) -> list[tuple]:
     """Per image ``(ious, invalid)``: the IoU matrix and the pairs the original cannot divide, or
     ``(None, exception)`` when GEOS fails on the image (the original's shapely call fails there too)."""
@@ -377,6 +390,9 @@ def _score_block(items: Sequence[tuple], impl: str, width: int, size: tuple[int,
         try:  # interp of every prediction, then of every annotation
             ip = _interpolated(pred, pi, key if ppath is None else ppath)
             ig = _interpolated(gt, gi, key if gpath is None else gpath)
+            if impl == "continuous":  # never hand a NaN / infinite coordinate to GEOS (issue 11.1)
+                _check_finite(ip, pi, key if ppath is None else ppath)
+                _check_finite(ig, gi, key if gpath is None else gpath)
         except LaneATTMetricError as exc:
             out[k] = (exc, None)
             continue
