@@ -56,6 +56,8 @@ def lane_shapes(lanes: Sequence[np.ndarray], *, width: int = DEFAULT_WIDTH,
     if len(lanes) == 0:
         return np.empty(0, dtype=object)
     coords = np.concatenate([np.asarray(lane, dtype=np.float64).reshape(-1, 2) for lane in lanes])
+    if not np.isfinite(coords).all():  # GEOS's buffer crashes the process on NaN / inf (shapely 2): never pass them
+        raise ValueError("a lane has a NaN or infinite coordinate: it cannot be buffered")
     index = np.repeat(np.arange(len(lanes)), [len(lane) for lane in lanes])
     lines = shapely.linestrings(coords, indices=index)
     # LineString(lane).buffer(distance=width / 2., cap_style=1, join_style=2): round caps, mitre joins
