@@ -215,6 +215,7 @@ def decode(fg: np.ndarray, haf: np.ndarray, vaf: np.ndarray, *, fg_thresh: float
 def _decode_pixels(b: np.ndarray, y: np.ndarray, x: np.ndarray, haf3: np.ndarray, vaf3: np.ndarray, h: int,
                    thresh: float, compat: bool) -> tuple[np.ndarray, np.ndarray]:
     w = haf3.shape[2]
+    nb_frames = haf3.shape[0]
     hv = haf3[b, y, x]
     nan = np.isnan(hv) if np.issubdtype(hv.dtype, np.floating) else np.zeros(len(hv), bool)
     if not compat and nan.any():
@@ -270,6 +271,11 @@ def _decode_pixels(b: np.ndarray, y: np.ndarray, x: np.ndarray, haf3: np.ndarray
     # a NaN unit VAF at any end point makes every cost of that end-point cluster NaN (the "dead" lanes of the
     # NaN quirk); other costs are finite or +inf
     dead = np.logical_or.reduceat(np.isnan(ux) | np.isnan(uy), cl_start)
+
+    if nb_frames >= _LOCKSTEP_MIN_FRAMES:
+        labels_arr = _assign_lockstep(costs, g_first, g_n, g_key, g_frame, dead, cl_start, h, nb_frames, thresh,
+                                      compat, empty_first)
+        return np.repeat(labels_arr, cl_len), (b * h + y) * w + x
 
     # costs from every live cluster to the clusters of the next non-empty row above it, in one batch
     with_next = np.flatnonzero((nxt >= 0) & ~dead)
@@ -360,3 +366,112 @@ def _assign(flat: list[float], k: int, s: int, ends: list[int], assigned: list[b
             assigned[c] = True
             labels[s + c] = r + 1
             ends[r] = s + c
+
+
+# a stack of at least this many frames is decoded row by row for all frames at once (the greedy assignment
+# vectorised across frames); fewer frames take the per-frame loop above, which has less fixed cost per row
+_LOCKSTEP_MIN_FRAMES = 4
+
+
+def _assign_lockstep(costs: _Costs, g_first: np.ndarray, g_n: np.ndarray, g_key: np.ndarray, g_frame: np.ndarray,
+                     dead: np.ndarray, cl_start: np.ndarray, h: int, nb: int, thresh: float, compat: bool,
+                     empty_first: set[int]) -> np.ndarray:
+    """The per-frame row loop of :func:`_decode_pixels` for all frames of a stack at once; the same labels.
+
+    Rows are visited bottom to top; at each row the frames with clusters there take part, as a dense
+    (frame, lane, cluster) cost array.  :func:`_assign`'s greedy pass is the same as, per cluster, the lane of the
+    smallest (cost, lane) among its costs below the threshold (each cluster is taken once, a lane may take
+    several); a lane's new end points are those of the cluster it took last in that order, the largest
+    (cost, cluster).  The NaN pass of the quirk (no cost of the row's matrix ``>= thresh``, at least one NaN, no
+    empty first cluster) gives each still free cluster the first lane with a NaN cost for it (row-major order),
+    and that lane's end the last such cluster.  Unmatched clusters start new lanes left to right.  Returns the
+    label of every cluster (uint8).
+    """
+    n_cl = len(cl_start)
+    labels = np.zeros(n_cl, dtype=np.int64)
+    g_row = g_key % h
+    order = np.argsort(-g_row, kind="stable")  # bottom row first; frames in order within a row
+    rows_sorted = g_row[order]
+    cut = (np.flatnonzero(rows_sorted[1:] != rows_sorted[:-1]) + 1).tolist()
+    bounds = list(zip([0] + cut, cut + [len(order)], strict=True))
+    has_inf = np.zeros(len(g_first), dtype=bool)
+    if empty_first:
+        has_inf = np.isin(g_key, np.fromiter(empty_first, dtype=g_key.dtype))
+    width = 16
+    ends = np.full((nb, width), -1, dtype=np.intp)  # end cluster of lane r of frame f (-1: no such lane)
+    n_lanes = np.zeros(nb, dtype=np.intp)
+    kmax_all = int(g_n.max())
+    kk = np.arange(kmax_all)
+    for a, z in bounds:
+        grp = order[a:z]
+        gf = g_frame[grp]
+        k_g = g_n[grp]
+        kmax = int(k_g.max())
+        # the clusters of this row: (frame, k), -1 past a frame's own count
+        cl = g_first[grp][:, None] + kk[None, :kmax]
+        cl_ok = kk[None, :kmax] < k_g[:, None]
+        cl = np.where(cl_ok, cl, -1)
+        taken = np.zeros(cl.shape, dtype=bool)
+        lmax = int(n_lanes[gf].max())
+        if lmax:
+            e = ends[gf, :lmax]  # (F, L)
+            pair = (e >= 0)[:, :, None] & cl_ok[:, None, :]
+            live = pair & ~dead[e][:, :, None]
+            v = np.full(pair.shape, np.nan)
+            if live.any():
+                fi, ri, ki = np.nonzero(live)
+                with np.errstate(invalid="ignore", over="ignore"):
+                    v[fi, ri, ki] = costs(e[fi, ri], cl[fi, ki])
+            with np.errstate(invalid="ignore"):
+                vp = np.where(v < thresh, v, np.inf)  # NaN and >= thresh never win the greedy pass
+            best = vp.min(axis=1)  # (F, K)
+            won = best < np.inf
+            if won.any():
+                win_r = vp.argmin(axis=1)  # first lane of the smallest cost: (cost, lane) order
+                taken |= won
+                # each lane's new end: the largest (cost, cluster) among the clusters it won
+                mine = won[:, None, :] & (win_r[:, None, :] == np.arange(lmax)[None, :, None])
+                wv = np.where(mine, v, -np.inf)
+                rev = wv[:, :, ::-1]
+                last_k = kmax - 1 - rev.argmax(axis=2)  # (F, L): last position of the max
+                got = mine.any(axis=2)
+                fsel, rsel = np.nonzero(got)
+                ends[gf[fsel], rsel] = cl[fsel, last_k[fsel, rsel]]
+                fw, kw = np.nonzero(won)
+                labels[cl[fw, kw]] = win_r[fw, kw] + 1
+            if compat:
+                nan_p = pair & np.isnan(v)
+                if nan_p.any():
+                    with np.errstate(invalid="ignore"):
+                        ge = (pair & (v >= thresh)).any(axis=(1, 2))
+                    cond = nan_p.any(axis=(1, 2)) & ~ge & ~has_inf[grp]
+                    cand = nan_p & cond[:, None, None] & ~taken[:, None, :]
+                    free = cand.any(axis=1)  # (F, K)
+                    if free.any():
+                        win_r = cand.argmax(axis=1)  # first lane with a NaN cost
+                        taken |= free
+                        mine = free[:, None, :] & (win_r[:, None, :] == np.arange(lmax)[None, :, None])
+                        last_k = kmax - 1 - mine[:, :, ::-1].argmax(axis=2)
+                        fsel, rsel = np.nonzero(mine.any(axis=2))
+                        ends[gf[fsel], rsel] = cl[fsel, last_k[fsel, rsel]]
+                        fw, kw = np.nonzero(free)
+                        labels[cl[fw, kw]] = win_r[fw, kw] + 1
+        new = cl_ok & ~taken
+        if new.any():
+            rank = np.cumsum(new, axis=1) - 1
+            local = n_lanes[gf][:, None] + rank  # new lanes left to right
+            fn, kn = np.nonzero(new)
+            lid = local[fn, kn]
+            need = int(lid.max()) + 1
+            if need > width:
+                width = max(2 * width, need)
+                ends = np.pad(ends, ((0, 0), (0, width - ends.shape[1])), constant_values=-1)
+            ends[gf[fn], lid] = cl[fn, kn]
+            labels[cl[fn, kn]] = lid + 1
+            n_lanes[gf] += new.sum(axis=1)
+    over = np.flatnonzero(n_lanes > 255)
+    if over.size:
+        f = int(over[0])
+        raise ValueError(f"decode: {int(n_lanes[f])} lanes in frame {f} do not fit the uint8 output (the original "
+                         "fails on this too)")
+    return labels.astype(np.uint8)
