@@ -1,0 +1,137 @@
+"""Reading CurveLanes labels and predictions as each de-facto scorer reads them.
+
+CondLaneNet (LaneMetricCore):
+    ``prepare_curvelanes_datasets.py::prepare_labels`` writes each lane's values with ``print(v, end=' ')``
+    (``str(v)`` and a space: strings verbatim, numbers as Python prints them) and a newline *between* lanes;
+    ``common.py::parse_anno`` reads the file back with ``readlines()``, ``strip()``, ``split(' ')`` and
+    ``float()`` on every token, pairing consecutive values (an odd last value is ignored).  So an empty lane
+    that is the last one vanishes, an empty lane anywhere else is an empty line and ``float('')`` raises, and a
+    token ``float()`` refuses (``"700,0"``) raises.  :func:`condlanenet_lanes` does exactly that on the text it
+    builds, so the lanes (and the errors, message included) are the original's.  Predictions are stored in the
+    same JSON format and read the same way (CondLaneNet has no prediction file format).
+
+UFLDv2 (C++):
+    ``make_curvelane_as_culane_test.py::read_label``: ``float(pt['x'])`` etc. on every value (so ``"700,0"``
+    raises there), scaled and sorted (:func:`lanebench.evaluators.curvelanes_ufld.to_reference_frame`); every
+    lane becomes one line, an empty lane an empty line that the C++ counts as a lane of 0 points.
+
+Both read the image size from the image (``cv2.imread`` / ``imagesize.get``); lanebench takes it from the JPEG
+header or an image-size file (:mod:`lanebench.converters.curvelanes_sizes`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+import numpy as np
+
+from lanebench.errors import LaneFormatError
+
+__all__ = ["OriginalCrash", "condlanenet_lanes", "condlanenet_text", "load_json", "ufld_lanes"]
+
+
+class OriginalCrash(LaneFormatError):
+    """Input on which the original scorer stops with an exception (the message says which and how)."""
+
+
+def load_json(path: str) -> Any:
+    """A label or prediction file as ``json.load`` reads it; malformed JSON raises ``LaneFormatError``."""
+    try:
+        with open(path, encoding="utf-8") as fh:
+            return json.load(fh)
+    except json.JSONDecodeError as exc:
+        raise LaneFormatError(path, exc.lineno, f"not valid JSON: {exc.msg}", kind="not valid JSON") from None
+    except UnicodeDecodeError as exc:
+        raise LaneFormatError(path, None, f"not UTF-8 text: {exc.reason}") from None
+
+
+def _lines_of(doc: Any, path: str, who: str) -> list:
+    if not isinstance(doc, dict) or not isinstance(doc.get("Lines"), list):
+        raise LaneFormatError(path, None, f'expected an object with a "Lines" list ({who} would fail here)',
+                              kind="no Lines list")
+    return doc["Lines"]
+
+
+def _coord(p: Any, key: str, path: str, who: str, i: int, j: int) -> Any:
+    try:
+        return p[key]
+    except (KeyError, TypeError, IndexError) as exc:
+        raise OriginalCrash(path, None, f"lane {i} point {j}: {who} raises {type(exc).__name__}: {exc} reading "
+                            f"{key!r}", kind=f"{who} crashes on a malformed point") from None
+
+
+def condlanenet_text(doc: Any, *, path: str = "<label>") -> str:
+    """The ``.lines.txt`` text ``prepare_labels`` writes for a label document."""
+    lines = _lines_of(doc, path, "prepare_labels")
+    rows = []
+    for i, lane in enumerate(lines):
+        vals = []
+        for j, p in enumerate(lane):
+            vals.append(str(_coord(p, "x", path, "prepare_labels", i, j)))
+            vals.append(str(_coord(p, "y", path, "prepare_labels", i, j)))
+        rows.append("".join(v + " " for v in vals))
+    return "\n".join(rows)
+
+
+def condlanenet_lanes(doc: Any, *, path: str = "<label>") -> list[np.ndarray]:
+    """The lanes ``parse_anno`` gives for a label document (float64 (N, 2), NaN possible, N >= 1 except for a
+    lone odd value).
+
+    Raises :class:`OriginalCrash` naming ``path`` where ``parse_anno`` raises (an empty lane that is not the last,
+    a value ``float()`` refuses).
+
+    >>> [l.tolist() for l in condlanenet_lanes({"Lines": [[{"x": "1.5", "y": 2}], []]})]
+    [[[1.5, 2.0]]]
+    >>> try:
+    ...     condlanenet_lanes({"Lines": [[], [{"x": "1.5", "y": 2}]]}, path="a.lines.json")
+    ... except LaneFormatError as exc:
+    ...     print(exc)  # doctest: +ELLIPSIS
+    a.lines.json: line 1 of the .lines.txt ...: parse_anno raises ValueError: could not convert string to float: '' ...
+    """
+    text = condlanenet_text(doc, path=path)
+    # text-mode reading: universal newlines, then readlines() (no empty last item after a final newline)
+    rows = text.replace("\r\n", "\n").replace("\r", "\n").split("\n")
+    if rows and rows[-1] == "":
+        rows.pop()
+    lanes = []
+    for k, row in enumerate(rows, start=1):
+        tokens = row.strip().split(" ")
+        try:
+            vals = [float(t) for t in tokens]
+        except ValueError as exc:
+            hint = " (an empty lane that is not the last lane)" if not row.strip() else ""
+            raise OriginalCrash(path, None, f"line {k} of the .lines.txt CondLaneNet writes for it: parse_anno raises "
+                                f"ValueError: {exc}{hint}; the original evaluation stops here",
+                                kind="CondLaneNet's parse_anno crashes") from None
+        n = len(vals) // 2
+        lanes.append(np.array(vals[: 2 * n], dtype=np.float64).reshape(n, 2))
+    return lanes
+
+
+def ufld_lanes(doc: Any, *, path: str = "<label>") -> list[np.ndarray]:
+    """The values ``read_label`` reads (``float(v)``), lane by lane, before scaling and sorting.
+
+    Raises :class:`OriginalCrash` where ``float()`` raises, and ``LaneFormatError`` for NaN or infinity (which
+    the C++ would read as the end of the lane; not reproduced).
+    """
+    lines = _lines_of(doc, path, "read_label")
+    lanes = []
+    for i, lane in enumerate(lines):
+        pts = np.empty((len(lane), 2), dtype=np.float64)
+        for j, p in enumerate(lane):
+            for k, key in enumerate(("x", "y")):
+                v = _coord(p, key, path, "read_label", i, j)
+                try:
+                    pts[j, k] = float(v)
+                except (ValueError, TypeError) as exc:
+                    raise OriginalCrash(path, None, f"lane {i} point {j}: UFLDv2's read_label raises "
+                                        f"{type(exc).__name__}: {exc}; its label conversion stops here",
+                                        kind="UFLDv2's read_label crashes") from None
+                if not math.isfinite(pts[j, k]):
+                    raise LaneFormatError(path, None, f"lane {i} point {j}: {key} is {v!r}, not a finite number "
+                                          "(the C++ would end the lane there; lanebench refuses it)",
+                                          kind="not a finite number")
+        lanes.append(pts)
+    return lanes
