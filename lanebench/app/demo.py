@@ -489,8 +489,11 @@ def predict_test(checkpoint: str | os.PathLike[str], index: str | os.PathLike[st
     fg, haf, vaf = predictor.fields(outputs)
     instance = predictor.decode(outputs)
     Path(fields_npz).parent.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(fields_npz, fg=fg[0], haf=haf[0], vaf=vaf[0], instance=instance[0],
-                        image=np.asarray(ds.reader[k]["image"]))
+    from lanebench.outputs import open_output
+
+    with open_output(fields_npz, "wb") as fh:
+        np.savez_compressed(fh, fg=fg[0], haf=haf[0], vaf=vaf[0], instance=instance[0],
+                            image=np.asarray(ds.reader[k]["image"]))
     h, w = predictor.geometry.input_size
     return PredictSummary(len(preds), report.seconds, report.fps, macs.total / 1e9, (int(h), int(w)), str(out_dir),
                           str(fields_npz), frames[k].image_path)
@@ -530,10 +533,10 @@ def _finite(value: Any) -> Any:
 
 
 def _write_text(path: Path, text: str) -> None:
+    from lanebench.outputs import write_text  # atomic, never through a link, 'disk full' named
+
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
+    write_text(path, text, newline=None)
 
 
 def write_results(result: Any, path: str | os.PathLike[str], *, inputs: Mapping[str, str], method: str = METHOD,

@@ -169,7 +169,9 @@ def run(args: argparse.Namespace) -> int:
     text = render(table, fmt, **({"label": args.label} if fmt == "latex" else {}))
     text = text if text.endswith("\n") else text + "\n"
     if args.out:
-        with open(args.out, "w", encoding="utf-8", newline="") as fh:
+        from lanebench.outputs import open_output  # atomic, never through a link
+
+        with open_output(args.out, "w", encoding="utf-8", newline="") as fh:
             fh.write(text)
         print(f"wrote the {table.benchmark} table ({len(table.rows)} methods, {len(runs)} runs, {fmt}) to "
               f"{args.out}")

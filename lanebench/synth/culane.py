@@ -170,11 +170,12 @@ def label(scene: Scene, spec: FrameSpec, rng: np.random.Generator) -> tuple[Fram
 
 
 def _write(path: Path, data: bytes | str) -> None:
+    from lanebench.outputs import write_bytes  # atomic, never through a link, 'disk full' named
+
     path.parent.mkdir(parents=True, exist_ok=True)
     if isinstance(data, str):
         data = data.encode("utf-8")
-    with open(path, "wb") as fh:
-        fh.write(data)
+    write_bytes(path, data)
 
 
 class Writer:

@@ -32,6 +32,7 @@ import numpy as np
 from lanebench.converters import llamas as conv
 from lanebench.converters import llamas_lanes
 from lanebench.frame import Frame
+from lanebench.outputs import write_bytes
 from lanebench.synth.base import FrameSpec, Sample, encode_image, plan_rng
 from lanebench.synth.scene import PROFILES, LaneLine, Scene, dash_intervals, lateral
 
@@ -184,7 +185,7 @@ class Writer:
                           (sample.native["label_path"], sample.native["text"].encode("utf-8"))):
             path = self.root / rel
             path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_bytes(data)
+            write_bytes(path, data)  # lanebench.outputs: atomic, never through a link
             self.files += 1
 
     def close(self) -> int:

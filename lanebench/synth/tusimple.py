@@ -30,6 +30,7 @@ import numpy as np
 
 from lanebench.converters import tusimple as conv
 from lanebench.frame import Frame
+from lanebench.outputs import write_bytes, write_text
 from lanebench.synth.base import FrameSpec, Sample, contiguous_run, encode_image, plan_rng
 from lanebench.synth.scene import PROFILES, Scene, lane_rows
 
@@ -176,7 +177,8 @@ class Writer:
         """Write one frame's image; remember its label line (and its test-task line)."""
         path = self.root / sample.spec.image_path
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_bytes(encode_image(sample.image, IMAGE_SUFFIX, jpeg_quality=self.jpeg_quality))
+        # lanebench.outputs: atomic, never through a link
+        write_bytes(path, encode_image(sample.image, IMAGE_SUFFIX, jpeg_quality=self.jpeg_quality))
         self.files += 1
         self.lines[sample.native["label_file"]].append(sample.native["line"])
         if sample.spec.split == "test":
@@ -185,6 +187,6 @@ class Writer:
     def close(self) -> int:
         """Write the label files; return the number of files written."""
         for name, rows in sorted(self.lines.items()):
-            (self.root / name).write_text("".join(r + "\n" for r in rows), encoding="utf-8")
+            write_text(self.root / name, "".join(r + "\n" for r in rows), newline=None)
             self.files += 1
         return self.files
