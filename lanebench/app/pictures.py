@@ -367,8 +367,9 @@ def write_png(path: str | os.PathLike[str], image: np.ndarray, *, rgb: bool = Fa
     ok, buf = cv2.imencode(".png", img[..., ::-1] if rgb else img)
     if not ok:
         raise OSError(f"could not encode {path} as PNG")
-    with open(path, "wb") as fh:
-        fh.write(buf.tobytes())
+    from lanebench.outputs import write_bytes  # atomic, never through a link, 'disk full' named
+
+    write_bytes(path, buf.tobytes())
     return path
 
 
