@@ -404,9 +404,10 @@ def read_dataset(
 
 
 def _write_text(path: Path, text: str) -> None:
+    from lanebench.outputs import write_text  # atomic, never through a link, 'disk full' named
+
     path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", encoding="utf-8", newline="\n") as fh:
-        fh.write(text)
+    write_text(path, text)
 
 
 def _check_writable(frame: Frame) -> None:

@@ -117,8 +117,10 @@ def read_image_sizes(path: str | os.PathLike[str]) -> dict[str, tuple[int, int]]
 
 def write_image_sizes(sizes: Mapping[str, tuple[int, int]], path: str | os.PathLike[str]) -> None:
     """Write ``{name: [width, height]}`` (sorted by name) as :func:`read_image_sizes` reads it."""
+    from lanebench.outputs import open_output  # atomic, never through a link, 'disk full' named
+
     Path(path).parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", encoding="utf-8", newline="\n") as fh:
+    with open_output(path, "w", encoding="utf-8", newline="\n") as fh:
         json.dump({k: [int(w), int(h)] for k, (w, h) in sorted(sizes.items())}, fh, indent=0, sort_keys=True)
 
 
