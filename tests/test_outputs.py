@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import errno
 import os
+import re
+from pathlib import Path
 
 import pytest
 
@@ -89,3 +91,47 @@ def test_make_dirs_refuses_a_planted_link(tmp_path):
         make_dirs(root, root / "driver_1" / "sub")
     assert list(outside.iterdir()) == []
     assert make_dirs(root, root / "driver_2" / "sub").is_dir()
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# the class, not the instances: no module writes an output file by any other way than lanebench.outputs
+
+_RAW_WRITES = [
+    re.compile(r"""\bopen\([^)]*,\s*(mode\s*=\s*)?["'][wax]b?\+?["']"""),  # open(path, "w"/"wb"/"a"/"x"...)
+    re.compile(r"\.write_(text|bytes)\("),  # Path.write_text / write_bytes
+    re.compile(r"\bos\.(replace|rename)\("),
+    re.compile(r"\bshutil\.(copy|copyfile|copy2|move)\("),
+    re.compile(r"\b(np|numpy)\.(save|savez|savez_compressed)\((?!fh\b)"),
+    re.compile(r"\btorch\.save\([^,]+,(?!\s*fh\b)"),
+    re.compile(r"\bcv2\.imwrite\("),
+    re.compile(r"\.savefig\((?!fh\b)"),
+    re.compile(r"\.to_(csv|json|parquet)\(\s*[\w.]+\s*[,)]"),  # pandas writing to a path
+]
+# (file, text on the line): writes that are not outputs of a command
+_ALLOWED = {
+    ("lanebench/outputs.py", "os.replace(tmp, final)"),
+    ("lanebench/locks.py", 'open(path, "a+b")'),  # the advisory lock file: opened, never written
+    ("baselines/laneaf/trainer.py", 'open(self.metrics_path, "a"'),  # one JSON line appended per step (a log)
+    ("lanebench/cache/shards.py", 'with open(tmp, "wb") as fh:'),  # the SIGKILL test hook's half-written temp
+}
+
+
+def _package_sources():
+    import lanebench
+
+    repo = Path(lanebench.__file__).resolve().parents[1]
+    for folder in ("lanebench", "converters", "evaluators", "baselines"):
+        for path in sorted((repo / folder).rglob("*.py")):
+            yield repo, path
+
+
+def test_every_output_goes_through_lanebench_outputs():
+    offenders = []
+    for repo, path in _package_sources():
+        rel = path.relative_to(repo).as_posix()
+        for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
+            code = line.split("#", 1)[0] if not line.lstrip().startswith((">>>", "...")) else ""
+            if any(p.search(code) for p in _RAW_WRITES) and not any(f == rel and t in line for f, t in _ALLOWED):
+                offenders.append(f"{rel}:{n}: {line.strip()}")
+    assert not offenders, "write through lanebench.outputs (open_output / write_text / write_bytes):\n" + \
+        "\n".join(offenders)
