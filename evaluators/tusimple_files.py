@@ -32,6 +32,7 @@ from lanebench.evaluators.tusimple_rules import (
     prediction_lanes,
     run_time_value,
 )
+from lanebench.textio import iter_lines
 
 __all__ = ["GroundTruth", "Submission", "load_ground_truth", "load_predictions", "read_submission"]
 
@@ -39,16 +40,18 @@ _KEYS = ("raw_file", "lanes", "run_time")
 
 
 def _read_lines(path: str) -> list[str]:
-    with open(path, encoding="utf-8") as fh:  # lane.py: open(f).readlines(), universal newlines
-        return fh.readlines()
+    # lane.py: open(f).readlines(), universal newlines; a byte that is not UTF-8 is a LaneFormatError at its line
+    return [line for _, line in iter_lines(path)]
 
 
 def load_predictions(path: str) -> list[Any]:
     """The parsed prediction lines; any failure (a blank line included) is lane.py's ``MSG_LOAD``."""
     try:
         lines = _read_lines(path)
-    except (OSError, UnicodeDecodeError) as exc:  # lane.py catches every exception while loading predictions
+    except OSError as exc:  # lane.py catches every exception while loading predictions
         raise OfficialCheckError(path, None, MSG_LOAD, str(exc)) from exc
+    except LaneFormatError as exc:  # not UTF-8 (lane.py's open() fails the same way: MSG_LOAD)
+        raise OfficialCheckError(path, exc.line, MSG_LOAD, exc.reason) from exc
     recs = []
     for i, text in enumerate(lines, start=1):
         try:

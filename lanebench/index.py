@@ -21,6 +21,7 @@ from typing import Any
 
 from lanebench.errors import LaneFormatError
 from lanebench.frame import Frame
+from lanebench.textio import iter_lines, loads_json
 
 __all__ = ["SCHEMA_VERSION", "IndexHeader", "frame_from_record", "frame_to_record", "iter_index", "read_header",
            "read_index", "write_index"]
@@ -101,6 +102,8 @@ def _parse_header(text: str, path: str) -> IndexHeader:
         rec = json.loads(text)
     except json.JSONDecodeError as exc:
         raise LaneFormatError(path, 1, f"header is not valid JSON: {exc.msg}") from exc
+    except RecursionError:
+        raise LaneFormatError(path, 1, "header is JSON nested too deeply") from None
     if not isinstance(rec, dict) or "lanebench_index" not in rec:
         raise LaneFormatError(path, 1, "not a lanebench index (line 1 lacks the 'lanebench_index' header)")
     version = rec["lanebench_index"]
@@ -116,8 +119,7 @@ def _parse_header(text: str, path: str) -> IndexHeader:
 
 def read_header(path: str | os.PathLike[str]) -> IndexHeader:
     """Read only the header of an index file."""
-    with open(path, encoding="utf-8") as fh:
-        first = fh.readline()
+    first = next((text for _, text in iter_lines(path)), "")
     if not first.strip():
         raise LaneFormatError(str(path), 1, "empty file: an index starts with a header line")
     return _parse_header(first, str(path))
@@ -126,19 +128,15 @@ def read_header(path: str | os.PathLike[str]) -> IndexHeader:
 def iter_index(path: str | os.PathLike[str]) -> Iterator[Frame]:
     """Stream the frames of an index file (the header is checked, then skipped)."""
     spath = str(path)
-    with open(path, encoding="utf-8") as fh:
-        first = fh.readline()
-        if not first.strip():
-            raise LaneFormatError(spath, 1, "empty file: an index starts with a header line")
-        _parse_header(first, spath)
-        for lineno, text in enumerate(fh, start=2):
-            if not text.strip():
-                continue
-            try:
-                rec = json.loads(text)
-            except json.JSONDecodeError as exc:
-                raise LaneFormatError(spath, lineno, f"invalid JSON: {exc.msg} at column {exc.colno}") from exc
-            yield frame_from_record(rec, path=spath, line=lineno)
+    lines = iter_lines(path)  # a byte that is not UTF-8: an error at its line
+    first = next(lines, (1, ""))[1]
+    if not first.strip():
+        raise LaneFormatError(spath, 1, "empty file: an index starts with a header line")
+    _parse_header(first, spath)
+    for lineno, text in lines:
+        if not text.strip():
+            continue
+        yield frame_from_record(loads_json(text, path=spath, line=lineno), path=spath, line=lineno)
 
 
 def read_index(path: str | os.PathLike[str]) -> tuple[IndexHeader, list[Frame]]:
