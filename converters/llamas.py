@@ -510,9 +510,10 @@ def _decode_error(path: str, exc: json.JSONDecodeError) -> LaneFormatError:
 
 
 def read_text(path: str | os.PathLike[str]) -> str:
-    """A file's text (UTF-8)."""
-    with open(path, encoding="utf-8") as fh:
-        return fh.read()
+    """A file's text (UTF-8); a byte that is not UTF-8 raises :class:`LaneFormatError` naming the file and line."""
+    from lanebench.textio import read_text as _read_utf8
+
+    return _read_utf8(path)
 
 
 def load_label(path: str | os.PathLike[str]) -> tuple[Any, str]:
@@ -522,6 +523,8 @@ def load_label(path: str | os.PathLike[str]) -> tuple[Any, str]:
         return json.loads(text), text
     except json.JSONDecodeError as exc:
         raise _decode_error(str(path), exc) from None
+    except RecursionError:  # e.g. 200,000 nested '[': the parser's recursion limit
+        raise LaneFormatError(str(path), None, "JSON nested too deeply", kind="JSON nested too deeply") from None
 
 
 def read_label(path: str | os.PathLike[str], *, split: str | None = None) -> Frame:
@@ -701,9 +704,7 @@ def _is_float(token: str) -> bool:
 
 def read_lines_txt(path: str | os.PathLike[str]) -> list[np.ndarray]:
     """Read a ``.lines.txt`` file with Python's universal newlines (as ``readlines()`` in the original)."""
-    with open(path, encoding="utf-8") as fh:
-        text = fh.read()
-    return parse_lines_txt(text, path=str(path))
+    return parse_lines_txt(read_text(path), path=str(path))
 
 
 def _format_number(value: float) -> str:
@@ -810,6 +811,8 @@ def read_regression_json(path: str | os.PathLike[str]) -> dict[str, Any]:
         data = json.loads(read_text(path))
     except json.JSONDecodeError as exc:
         raise _decode_error(path, exc) from None
+    except RecursionError:
+        raise LaneFormatError(path, None, "JSON nested too deeply", kind="JSON nested too deeply") from None
     if not isinstance(data, dict) or not all(isinstance(v, dict) for v in data.values()):
         raise LaneFormatError(path, None, "expected {\"<sequence>/<timestamp>.json\": {\"l1\": [...], ...}, ...}")
     return data

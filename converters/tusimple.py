@@ -358,23 +358,26 @@ def read_label_file(
     list for all, or a mapping ``raw_file -> rows`` (e.g. from the ground truth).  Bad lines raise
     :class:`LaneFormatError` naming the file and line, or with ``on_error="skip"`` are recorded in ``log``.
     """
+    from lanebench.textio import iter_lines  # a byte that is not UTF-8: an error naming the file and line
+
     spath = str(path)
-    with open(path, encoding="utf-8") as fh:
-        for lineno, text in enumerate(fh, start=1):
-            if not text.strip():
-                continue
+    for lineno, text in iter_lines(path):
+        if not text.strip():
+            continue
+        try:
             try:
-                try:
-                    rec = json.loads(text)
-                except json.JSONDecodeError as exc:
-                    raise LaneFormatError(spath, lineno, _decode_error(exc, text)) from exc
-                rows = h_samples
-                if isinstance(h_samples, Mapping):
-                    rows = h_samples.get(rec.get("raw_file")) if isinstance(rec, dict) else None
-                yield record_to_frame(rec, path=spath, line=lineno, h_samples=rows, image_prefix=image_prefix,
-                                      attrs=attrs)
-            except LaneFormatError as err:
-                handle(err, on_error, log)
+                rec = json.loads(text)
+            except json.JSONDecodeError as exc:
+                raise LaneFormatError(spath, lineno, _decode_error(exc, text)) from exc
+            except RecursionError:  # 200,000 nested '[': the parser's recursion limit
+                raise LaneFormatError(spath, lineno, "JSON nested too deeply", kind="JSON nested too deeply") from None
+            rows = h_samples
+            if isinstance(h_samples, Mapping):
+                rows = h_samples.get(rec.get("raw_file")) if isinstance(rec, dict) else None
+            yield record_to_frame(rec, path=spath, line=lineno, h_samples=rows, image_prefix=image_prefix,
+                                  attrs=attrs)
+        except LaneFormatError as err:
+            handle(err, on_error, log)
 
 
 def _split_of(name: str) -> str | None:
