@@ -54,8 +54,9 @@ from lanebench.errors import LaneFormatError, OnError, SkipLog, handle
 from lanebench.frame import Frame
 
 __all__ = [
-    "CATEGORIES", "DATASET", "IMAGE_SIZE", "SPLITS", "SPLIT_LISTS", "VERSION", "ListEntry", "NativeRecord",
-    "assign_slots", "format_lane", "format_lines_txt", "format_list_line", "frame_to_record", "label_path_for",
+    "CATEGORIES", "DATASET", "EXPORT_OPTIONS", "IMAGE_SIZE", "SEG_FOLDER", "SPLITS", "SPLIT_LISTS", "VERSION",
+    "ListEntry", "NativeRecord", "assign_slots", "export_dataset", "export_frame", "format_lane", "format_lines_txt",
+    "format_list_line", "frame_to_record", "label_path_for",
     "parse_lines_txt", "parse_list", "parse_list_line", "read_categories", "read_dataset", "record_to_frame",
     "write_dataset", "write_predictions",
 ]
@@ -591,3 +592,137 @@ def write_dataset(frames: Iterable[Frame], out_root: str | os.PathLike[str]) -> 
         _write_text(out_root, out_root / "list" / "test_split" / f"{stem}.txt",
                     "".join(image + "\n" for image in images))
     return count
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# export: frames from any source -> the CULane layout
+
+#: The folder of the instance masks (``laneseg_label_w16``: lanes drawn 16 px wide).
+SEG_FOLDER = "laneseg_label_w16"
+SEG_WIDTH = 16
+#: The ``lanebench export`` options this export takes.
+EXPORT_OPTIONS: tuple[str, ...] = ("row_step", "min_points", "masks")
+#: Ego position (:func:`lanebench.export.ego_positions`) -> CULane slot: the outer left, left, right and outer right
+#: lines of the ego lane's neighbourhood, the order of the exist flags and of the mask values 1..4.
+_SLOT_OF_POSITION = {-2: 0, -1: 1, 1: 2, 2: 3}
+_NOTE_CATEGORY = "category attributes that are not CULane test categories left out"
+
+
+def _slots_of(frame: Frame, lanes: Sequence[np.ndarray], kept: Sequence[int]) -> list[int | None]:
+    """CULane slots of the kept lanes: the frame's own (read from CULane), else by ego position."""
+    from lanebench.export import ego_positions
+
+    own = [frame.lane_attrs[i].get("slot") for i in kept]
+    if own and all(isinstance(s, int) and 0 <= s < 4 for s in own) and len(set(own)) == len(own):
+        return list(own)
+    return [_SLOT_OF_POSITION.get(p) if p is not None else None for p in ego_positions(lanes, frame.image_size)]
+
+
+def export_frame(frame: Frame, *, row_step: int | None = 10, min_points: int = 2, report: Any = None) -> Frame:
+    """A frame from any source as a CULane train/val/test frame: resampled lanes in slots, exist flags, seg path.
+
+    * ``row_step`` (default 10, the spacing of CULane's labels): each lane becomes its points at the rows
+      ``0, row_step, 2 row_step, ...`` that it reaches (:func:`lanebench.export.sample_rows`: linear
+      interpolation, never extrapolated), bottom-up as CULane writes them.  ``row_step=None`` or 0 keeps the
+      lane's own points, only turned bottom-up when drawn top-down.  x is not clipped: negative x and x beyond
+      the image are written as CULane's own labels have them;
+    * a lane left with fewer than ``min_points`` points is left out (``report``);
+    * slots (0..3: outer left, left, right, outer right): the lanes' own ``slot`` attributes when they have
+      distinct ones (a frame read from CULane), else from where each lane meets the bottom row
+      (:func:`lanebench.export.ego_positions`); lanes beyond the 4 slots are left out (``report``).  Lanes are
+      written in slot order with the exist flags and ``seg_path`` ``laneseg_label_w16/<image stem>.png``.
+
+    >>> f = Frame("a/1.jpg", (100, 200), [[(150.0, 99.0), (120.0, 40.0)], [(20.0, 60.0), (60.0, 95.0)]])
+    >>> g = export_frame(f, row_step=20)
+    >>> [a["slot"] for a in g.lane_attrs], g.attrs["exist"], g.lanes[0].tolist()
+    ([1, 2], [0, 1, 1, 0], [[42.85714285714286, 80.0], [20.0, 60.0]])
+    """
+    from lanebench.export import REASON_SHORT, REASON_SLOTS, lane_on_rows, step_rows
+
+    h, _ = frame.image_size
+    rows = step_rows(h, int(row_step)) if row_step else None
+    lanes, kept = [], []
+    for i, lane in enumerate(frame.lanes):
+        if rows is not None:
+            pts = lane_on_rows(lane, rows, bottom_up=True)
+        else:
+            pts = lane[::-1] if len(lane) and lane[0, 1] < lane[-1, 1] else lane
+        if len(pts) < min_points:
+            if report is not None:
+                report.drop(frame.image_path, i, REASON_SHORT)
+            continue
+        lanes.append(np.asarray(pts))
+        kept.append(i)
+    slots = _slots_of(frame, lanes, kept)
+    pairs = []
+    for lane, i, slot in zip(lanes, kept, slots, strict=True):
+        if slot is None:
+            if report is not None:
+                report.drop(frame.image_path, i, REASON_SLOTS)
+            continue
+        pairs.append((slot, lane))
+    pairs.sort(key=lambda p: p[0])
+    exist = [0, 0, 0, 0]
+    for slot, _ in pairs:
+        exist[slot] = 1
+    attrs: dict[str, Any] = {"exist": exist,
+                             "seg_path": f"{SEG_FOLDER}/{posixpath.splitext(frame.image_path)[0]}.png"}
+    if "split" in frame.attrs:
+        attrs["split"] = frame.attrs["split"]
+    category = frame.attrs.get("category")
+    if category is not None:
+        if category in CATEGORIES.values():
+            attrs["category"] = category
+        elif report is not None:
+            report.notes[_NOTE_CATEGORY] += 1
+    return Frame(frame.image_path, frame.image_size, [p[1] for p in pairs], [{"slot": p[0]} for p in pairs], attrs)
+
+
+def _write_png(root: Path, rel: str, image: np.ndarray) -> None:
+    import cv2
+
+    from lanebench.outputs import make_dirs, safe_join, write_bytes
+
+    path = safe_join(root, rel)
+    ok, data = cv2.imencode(".png", image)
+    if not ok:
+        raise ValueError(f"could not encode {path}")
+    make_dirs(root, path.parent)
+    write_bytes(path, data.tobytes())
+
+
+def export_dataset(frames: Iterable[Frame], out_root: str | os.PathLike[str], *, row_step: int | None = 10,
+                   min_points: int = 2, masks: bool = True) -> Any:
+    """``lanebench export --to culane``: frames from any source in the CULane layout under ``out_root``.
+
+    Each frame as :func:`export_frame` makes it, written by :func:`write_dataset`: ``<image stem>.lines.txt``,
+    ``list/<split>.txt`` and ``list/<split>_gt.txt`` (``/img /seg e1 e2 e3 e4``; frames without a split in
+    ``list/frames.txt``), ``list/test_split/`` for CULane categories; and, with ``masks``, the instance mask
+    ``laneseg_label_w16/<image stem>.png`` of the frame's size: each lane drawn 16 px wide with the value
+    slot + 1 (1..4, the order of the exist flags: what SCNN's and its successors' CULane loaders assume), 0
+    elsewhere (:func:`lanebench.masks.draw_lanes`).  Returns an :class:`lanebench.export.ExportReport`.
+    """
+    from lanebench.export import ExportReport
+    from lanebench.masks import draw_lanes
+
+    out_root = Path(out_root)
+    report = ExportReport(DATASET, str(out_root))
+    splits: set[str] = set()
+
+    def prepared() -> Iterator[Frame]:
+        for frame in frames:
+            out = export_frame(frame, row_step=row_step, min_points=min_points, report=report)
+            if masks:
+                values = [a["slot"] + 1 for a in out.lane_attrs]
+                _write_png(out_root, out.attrs["seg_path"], draw_lanes(out.image_size, out.lanes, values,
+                                                                       thickness=SEG_WIDTH))
+            report.frames += 1
+            report.lanes += out.num_lanes
+            splits.add(out.attrs.get("split") or "frames")
+            yield out
+
+    write_dataset(prepared(), out_root)
+    report.files = [f"list/{s}.txt, list/{s}_gt.txt" for s in sorted(splits)] + ["<image stem>.lines.txt"]
+    if masks:
+        report.files.append(f"{SEG_FOLDER}/<image stem>.png")
+    return report

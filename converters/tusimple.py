@@ -47,12 +47,16 @@ from lanebench.frame import Frame
 
 __all__ = [
     "DATASET",
+    "EXPORT_FILES",
+    "EXPORT_OPTIONS",
     "IMAGE_SIZE",
     "SPLITS",
     "SPLIT_ALIASES",
     "SPLIT_ATTR",
     "SPLIT_FILES",
     "VERSION",
+    "export_dataset",
+    "export_frame",
     "frame_to_record",
     "lanes_at_rows",
     "prediction_record",
@@ -154,6 +158,7 @@ def record_to_frame(
     h_samples: Sequence[float] | None = None,
     image_prefix: str = "",
     attrs: Mapping[str, Any] | None = None,
+    image_size: tuple[int, int] = IMAGE_SIZE,
 ) -> Frame:
     """One native record (a parsed JSON line) as a frame.
 
@@ -169,6 +174,9 @@ def record_to_frame(
         Folder of the label file relative to the dataset root (``""`` when the label file is in the root).
     attrs:
         Extra frame attributes (``split``, ``label_file``).
+    image_size:
+        ``(H, W)`` of the frame: TuSimple's 720 x 1280 unless the labels are of other images (a TuSimple label file
+        does not say; ``lanebench export --to tusimple`` writes such files for data of any size).
 
     Raises
     ------
@@ -212,7 +220,7 @@ def record_to_frame(
         lanes = [np.column_stack((x[k], h[k])) for x, k in zip(xs, keep, strict=True)]
         prefix = image_prefix.strip("/")
         image = f"{prefix}/{raw_file}" if prefix else raw_file
-        return Frame(image, IMAGE_SIZE, lanes, lane_attrs, fattrs)
+        return Frame(image, image_size, lanes, lane_attrs, fattrs)
     except LaneFormatError:
         raise
     except (ValueError, TypeError, OverflowError) as exc:
@@ -351,6 +359,7 @@ def read_label_file(
     attrs: Mapping[str, Any] | None = None,
     on_error: OnError = "raise",
     log: SkipLog | None = None,
+    image_size: tuple[int, int] = IMAGE_SIZE,
 ) -> Iterator[Frame]:
     """Stream the frames of one TuSimple JSON-lines file (labels, the test template or predictions).
 
@@ -375,7 +384,7 @@ def read_label_file(
             if isinstance(h_samples, Mapping):
                 rows = h_samples.get(rec.get("raw_file")) if isinstance(rec, dict) else None
             yield record_to_frame(rec, path=spath, line=lineno, h_samples=rows, image_prefix=image_prefix,
-                                  attrs=attrs)
+                                  attrs=attrs, image_size=image_size)
         except LaneFormatError as err:
             handle(err, on_error, log)
 
@@ -404,6 +413,7 @@ def read_dataset(
     split: str | None = None,
     on_error: OnError = "raise",
     log: SkipLog | None = None,
+    image_size: tuple[int, int] = IMAGE_SIZE,
 ) -> Iterator[Frame]:
     """Stream the frames of TuSimple label files under ``root``.
 
@@ -420,6 +430,8 @@ def read_dataset(
         (neither given): ``train``.
     on_error, log:
         ``"raise"`` (default) or ``"skip"`` bad frames, recording them in ``log``.
+    image_size:
+        ``(H, W)`` of every frame (TuSimple's 720 x 1280 by default; see :func:`record_to_frame`).
 
     Every frame gets ``attrs["label_file"]`` (its file relative to ``root``) and ``attrs["split"]`` (``train``,
     ``val`` or ``test`` as :data:`SPLIT_ATTR` says, or for a ``list_path`` the split of a standard file name:
@@ -448,7 +460,7 @@ def read_dataset(
             attrs["split"] = file_split
         prefix = rel.parent.as_posix()
         yield from read_label_file(file, image_prefix="" if prefix == "." else prefix, attrs=attrs,
-                                   on_error=on_error, log=log)
+                                   on_error=on_error, log=log, image_size=image_size)
 
 
 # ------------------------------------------------------------------------------------------------------- writing
@@ -497,6 +509,121 @@ def write_dataset(frames: Iterable[Frame], out_root: str | os.PathLike[str], *,
         make_dirs(out_root, path.parent)
         written += write_label_file(group, path)
     return written
+
+
+# ------------------------------------------------------------------------------------------------------- export
+#: Where ``lanebench export --to tusimple`` puts each split's frames (label files in the output root, so that
+#: ``raw_file`` is the index's image path).  ``label_data_0601.json`` is written empty beside the train and val
+#: files, so that the converter's named splits resolve on the export: ``train_0313_0601`` is the exported train
+#: split, ``val`` the exported val split and ``train`` both (as the official train set holds both).
+EXPORT_FILES: dict[str, str] = {"train": "label_data_0313.json", "val": "label_data_0531.json",
+                                "test": "test_label.json"}
+_EXPORT_EMPTY = "label_data_0601.json"
+_EXPORT_TASKS = "test_tasks_0627.json"
+#: The ``lanebench export`` options this export takes.
+EXPORT_OPTIONS: tuple[str, ...] = ("row_step", "min_points")
+_NOTE_OUTSIDE = "points outside the image written as -2 (a TuSimple label holds points in the image only)"
+_NOTE_MANY = "frames with more than 4 lanes (lane.py forgives one FN and the worst lane there: accuracy can exceed 1)"
+
+
+def export_frame(frame: Frame, *, row_step: int | None = None, min_points: int = 2,
+                 label_file: str = "label_data.json", report: Any = None) -> Frame:
+    """A frame from any source as a TuSimple label frame: each lane sampled at ``h_samples``.
+
+    ``h_samples``: the frame's own (a frame read from TuSimple) unless ``row_step`` is given; else every
+    ``row_step`` rows (default 10, TuSimple's spacing) from the first multiple of the step at or below the top of
+    the highest lane to the bottom row.  Each lane's x at a row is the linear interpolation between its points
+    (:func:`lanebench.export.sample_rows`: never extrapolated; -2 where the lane does not reach the row), rounded
+    to an integer as in TuSimple's labels; points outside the image (x < 0 or x > W - 1) become -2 (TuSimple's
+    labels hold none and lane.py ignores negative x).  A lane left with fewer than ``min_points`` points is left
+    out and recorded in ``report`` (an :class:`lanebench.export.ExportReport`).
+
+    >>> f = Frame("a.jpg", (100, 200), [[(50.0, 95.0), (60.0, 45.0)], [(5.0, 50.0)]])
+    >>> g = export_frame(f)
+    >>> g.attrs["h_samples"], g.lanes[0][:, 0].tolist(), g.num_lanes
+    ([40, 50, 60, 70, 80, 90], [59.0, 57.0, 55.0, 53.0, 51.0], 1)
+    """
+    from lanebench.export import REASON_SHORT, sample_rows, step_rows
+
+    h, w = frame.image_size
+    rows_attr = frame.attrs.get("h_samples")
+    if row_step is None and rows_attr is not None:
+        rows = np.asarray(rows_attr, dtype=np.float64)
+    else:
+        step = 10 if row_step is None else int(row_step)
+        tops = [float(lane[:, 1].min()) for lane in frame.lanes if len(lane)]
+        top = max(0.0, min(tops)) if tops else 0.0
+        rows = step_rows(h, step, start=int(top // step) * step)
+    lanes, lane_attrs = [], []
+    for i, (lane, attrs) in enumerate(zip(frame.lanes, frame.lane_attrs, strict=True)):
+        x = np.rint(sample_rows(lane, rows))
+        outside = ~np.isnan(x) & ((x < 0) | (x > w - 1))
+        if outside.any() and report is not None:
+            report.notes[_NOTE_OUTSIDE] += int(outside.sum())
+        ok = ~np.isnan(x) & ~outside
+        if ok.sum() < min_points:
+            if report is not None:
+                report.drop(frame.image_path, i, REASON_SHORT)
+            continue
+        lanes.append(np.column_stack((x[ok], rows[ok])))
+        lane_attrs.append({"tusimple_class": attrs["tusimple_class"]} if "tusimple_class" in attrs else {})
+    if len(lanes) > 4 and report is not None:
+        report.notes[_NOTE_MANY] += 1
+    if lane_attrs and not all(lane_attrs):
+        lane_attrs = [{} for _ in lane_attrs]
+    fattrs: dict[str, Any] = {"h_samples": [int(r) if float(r).is_integer() else float(r) for r in rows],
+                              "label_file": label_file}
+    for key in ("split", "extra"):
+        if key in frame.attrs:
+            fattrs[key] = frame.attrs[key]
+    return Frame(frame.image_path, frame.image_size, lanes, lane_attrs, fattrs)
+
+
+def export_dataset(frames: Iterable[Frame], out_root: str | os.PathLike[str], *, row_step: int | None = None,
+                   min_points: int = 2) -> Any:
+    """``lanebench export --to tusimple``: frames from any source as TuSimple label files under ``out_root``.
+
+    Frames go to :data:`EXPORT_FILES` by their ``split`` (train -> ``label_data_0313.json``, val ->
+    ``label_data_0531.json``, test -> ``test_label.json``; another split ``s`` -> ``label_data_s.json``, none ->
+    ``label_data.json``), all in ``out_root``, so ``raw_file`` is the frame's image path (the images belong at
+    ``out_root/<image path>``: ``lanebench export --images`` puts them there).  With train or val frames an empty
+    ``label_data_0601.json`` is written too, so that ``read_dataset(out, split="train_0313_0601")`` reads the
+    train split; with test frames the task template ``test_tasks_0627.json`` (no lanes, ``run_time`` 1000) is
+    written beside ``test_label.json``.  Lanes are sampled as :func:`export_frame` says.  TuSimple files do not
+    store an image size: frames of another size than 720 x 1280 are read back with ``read_dataset(...,
+    image_size=(H, W))``.  Returns an :class:`lanebench.export.ExportReport`.
+    """
+    from lanebench.export import ExportReport
+
+    out_root = Path(out_root)
+    report = ExportReport(DATASET, str(out_root))
+    groups: dict[str, list[Frame]] = {}
+    tasks: list[Frame] = []
+    sizes: set[tuple[int, int]] = set()
+    for frame in frames:
+        split = frame.attrs.get("split")
+        name = EXPORT_FILES.get(split) or (f"label_data_{split}.json" if split else "label_data.json")
+        out = export_frame(frame, row_step=row_step, min_points=min_points, label_file=name, report=report)
+        groups.setdefault(name, []).append(out)
+        if split == "test":
+            tasks.append(Frame(out.image_path, out.image_size, (), None,
+                               {"h_samples": out.attrs["h_samples"], "run_time": 1000, "label_file": _EXPORT_TASKS}))
+        report.frames += 1
+        report.lanes += out.num_lanes
+        sizes.add(frame.image_size)
+    if EXPORT_FILES["train"] in groups or EXPORT_FILES["val"] in groups:
+        for name in (EXPORT_FILES["train"], EXPORT_FILES["val"], _EXPORT_EMPTY):
+            groups.setdefault(name, [])
+    if tasks:
+        groups[_EXPORT_TASKS] = tasks
+    for name, group in groups.items():
+        write_label_file(group, out_root / name)
+    report.files = sorted(groups)
+    other = sorted(s for s in sizes if s != IMAGE_SIZE)
+    if other:
+        report.notes[f"frames not 720x1280 (HxW; TuSimple files hold no size: read them back with image_size=): "
+                     f"{', '.join(f'{h}x{w}' for h, w in other)}"] += 1
+    return report
 
 
 def write_predictions(

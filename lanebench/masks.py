@@ -35,7 +35,7 @@ import numpy as np
 from lanebench.frame import Frame
 from lanebench.geometry import Geometry, get_geometry
 
-__all__ = ["IGNORE", "LLAMAS_LANE_IDS", "downsample_label", "instance_mask", "label_image", "lane_ids",
+__all__ = ["IGNORE", "LLAMAS_LANE_IDS", "downsample_label", "draw_lanes", "instance_mask", "label_image", "lane_ids",
            "tusimple_slots"]
 
 #: Ignore value of instance masks (``ignore_label = 255`` in the original datasets).
@@ -139,6 +139,30 @@ def _draw_polyline(img: np.ndarray, pts: np.ndarray, value: int, thickness: int)
     p = _int_points(pts)
     for a, b in zip(p[:-1], p[1:], strict=True):
         cv2.line(img, a, b, int(value), int(thickness))
+
+
+def draw_lanes(image_size: tuple[int, int], lanes: Sequence[np.ndarray], values: Sequence[int], *,
+               thickness: int = 16) -> np.ndarray:
+    """An instance mask of any size: each lane a polyline of ``thickness`` px with its value, in ascending value
+    order (a later value wins where lanes overlap), lanes of fewer than 2 points not drawn.
+
+    The drawing of :func:`label_image` for the ``"culane"`` style (``cv2.line`` between consecutive points rounded
+    half to even), without its geometry: ``lanebench export --to culane`` writes ``laneseg_label_w16`` with it.
+
+    Returns
+    -------
+    ndarray of shape ``image_size``, uint8
+
+    >>> m = draw_lanes((8, 8), [np.array([[1.0, 7.0], [1.0, 0.0]])], [3], thickness=1)
+    >>> m[:, 1].tolist(), int(m.sum())
+    ([3, 3, 3, 3, 3, 3, 3, 3], 24)
+    """
+    img = np.zeros(tuple(int(v) for v in image_size), dtype=np.uint8)
+    for value, k in sorted((int(v), k) for k, v in enumerate(values)):
+        pts = np.asarray(lanes[k], dtype=np.float64).reshape(-1, 2)
+        if value and len(pts) >= 2:
+            _draw_polyline(img, pts, value, thickness)
+    return img
 
 
 def _per_row_x(pts: np.ndarray, height: int) -> np.ndarray:
