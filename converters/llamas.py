@@ -816,3 +816,14 @@ def read_regression_json(path: str | os.PathLike[str]) -> dict[str, Any]:
     if not isinstance(data, dict) or not all(isinstance(v, dict) for v in data.values()):
         raise LaneFormatError(path, None, "expected {\"<sequence>/<timestamp>.json\": {\"l1\": [...], ...}, ...}")
     return data
+
+
+#: The ``lanebench export`` options the LLAMAS export takes.
+EXPORT_OPTIONS: tuple[str, ...] = ("row_step", "min_points")
+
+
+def export_dataset(frames: Iterable[Frame], out_root: str | os.PathLike[str], **options: Any) -> Any:
+    """``lanebench export --to llamas``: see :mod:`lanebench.converters.llamas_export` (imported on use)."""
+    from lanebench.converters.llamas_export import export_dataset as export
+
+    return export(frames, out_root, **options)
