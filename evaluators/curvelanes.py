@@ -68,7 +68,7 @@ _TITLES = {"condlanenet": "LaneMetricCore as CondLaneNet's test_curvelanes.py ru
                           "1-point predictions dropped)",
            "clrernet": "LaneMetricCore as CLRerNet calls it (224x224, width 5, no filter)",
            "ufldv2": "UFLDv2's patched CULane C++ (-x 0.0875 -y 0.1556 -c 224 -r 224 -w 5)"}
-_CHUNK = 64  # images scored together (one batch of drawing)
+_CHUNK = 256  # images scored together (one batch of drawing)
 
 
 def _tkey(t: float) -> str:

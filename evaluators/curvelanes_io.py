@@ -62,17 +62,32 @@ def _coord(p: Any, key: str, path: str, who: str, i: int, j: int) -> Any:
                             f"{key!r}", kind=f"{who} crashes on a malformed point") from None
 
 
-def condlanenet_text(doc: Any, *, path: str = "<label>") -> str:
-    """The ``.lines.txt`` text ``prepare_labels`` writes for a label document."""
+def _lane_rows(doc: Any, path: str) -> list[str]:
+    """One text row per lane as ``prepare_labels`` prints it: ``str(v) + ' '`` for each x and y."""
     lines = _lines_of(doc, path, "prepare_labels")
     rows = []
     for i, lane in enumerate(lines):
-        vals = []
-        for j, p in enumerate(lane):
-            vals.append(str(_coord(p, "x", path, "prepare_labels", i, j)))
-            vals.append(str(_coord(p, "y", path, "prepare_labels", i, j)))
-        rows.append("".join(v + " " for v in vals))
-    return "\n".join(rows)
+        try:
+            vals = [str(v) for p in lane for v in (p["x"], p["y"])]
+        except (KeyError, TypeError, IndexError):
+            if not isinstance(lane, list):
+                raise OriginalCrash(path, None, f"lane {i} is a {type(lane).__name__}, not a list of points: "
+                                    "prepare_labels fails on it", kind="prepare_labels crashes") from None
+            vals = []
+            for j, p in enumerate(lane):  # find the point that fails and say which
+                vals.append(str(_coord(p, "x", path, "prepare_labels", i, j)))
+                vals.append(str(_coord(p, "y", path, "prepare_labels", i, j)))
+        rows.append(" ".join(vals) + " " if vals else "")
+    return rows
+
+
+def condlanenet_text(doc: Any, *, path: str = "<label>") -> str:
+    """The ``.lines.txt`` text ``prepare_labels`` writes for a label document (a newline between lanes).
+
+    >>> condlanenet_text({"Lines": [[{"x": "1.5", "y": 2}], []]})
+    '1.5 2 \\n'
+    """
+    return "\n".join(_lane_rows(doc, path))
 
 
 def condlanenet_lanes(doc: Any, *, path: str = "<label>") -> list[np.ndarray]:
@@ -90,16 +105,18 @@ def condlanenet_lanes(doc: Any, *, path: str = "<label>") -> list[np.ndarray]:
     ...     print(exc)  # doctest: +ELLIPSIS
     a.lines.json: line 1 of the .lines.txt ...: parse_anno raises ValueError: could not convert string to float: '' ...
     """
-    text = condlanenet_text(doc, path=path)
-    # text-mode reading: universal newlines, then readlines() (no empty last item after a final newline)
-    rows = text.replace("\r\n", "\n").replace("\r", "\n").split("\n")
+    rows = _lane_rows(doc, path)
+    if any("\n" in r or "\r" in r for r in rows):
+        # a value holding a line break: read the text back as text-mode readlines() splits it
+        rows = "\n".join(rows).replace("\r\n", "\n").replace("\r", "\n").split("\n")
+    # readlines(): the empty text after the last newline is no line, so a last empty lane vanishes
     if rows and rows[-1] == "":
         rows.pop()
     lanes = []
     for k, row in enumerate(rows, start=1):
         tokens = row.strip().split(" ")
         try:
-            vals = [float(t) for t in tokens]
+            vals = list(map(float, tokens))
         except ValueError as exc:
             hint = " (an empty lane that is not the last lane)" if not row.strip() else ""
             raise OriginalCrash(path, None, f"line {k} of the .lines.txt CondLaneNet writes for it: parse_anno raises "

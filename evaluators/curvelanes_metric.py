@@ -30,7 +30,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from lanebench.evaluators.culane_raster import LaneRaster, Rasteriser, intersection_area
+from lanebench.evaluators.culane_raster import LaneRaster, Rasteriser
+from lanebench.evaluators.culane_raster import iou_matrix as _iou_matrix
 
 __all__ = ["EVAL_SIZE", "LANE_WIDTH", "assign", "drawn_points", "iou_matrix", "rasterise", "resize"]
 
@@ -120,34 +121,43 @@ def drawn_points(lanes: Sequence[np.ndarray]) -> tuple[list[np.ndarray | None], 
     with np.errstate(all="ignore"):
         for n, idx in by_n.items():
             p = np.stack([np.asarray(lanes[i], dtype=np.float64) for i in idx])
-            ax, bx, cx, dx, ay, by, cy, dy, h = _params(p)
+            coef = _params(p)
+            h = coef[8]
             # samples t = 0, 1, ... while t < h: ceil(h) of them for a finite positive h, none for 0 or NaN
-            finite_h = np.where(np.isfinite(h) & (h > 0), h, 0.0)
-            counts = np.ceil(finite_h).astype(np.int64)
-            infinite = np.isinf(h).any(axis=1)
+            k = np.ceil(np.where(np.isfinite(h) & (h > 0), h, 0.0)).astype(np.int64)  # (L, n - 1)
+            # `while t < inf` never ends in the original: refuse such a lane rather than hang
+            endless = np.isinf(h).any(axis=1)
+            k[endless] = 0
+            kf = k.ravel()
+            seg = np.repeat(np.arange(kf.size), kf)
+            t = (np.arange(seg.size) - np.repeat(np.cumsum(kf) - kf, kf)).astype(np.float64)
+            m = k.sum(axis=1) + 1  # samples + the appended last point, per lane
+            ends = np.cumsum(m) - 1
+            is_sample = np.ones(int(m.sum()), dtype=bool)
+            is_sample[ends] = False
+            cols = []
+            for axis in (0, 1):
+                a, b, c, d = (v.ravel()[seg] for v in coef[4 * axis : 4 * axis + 4])
+                col = np.empty(len(is_sample))
+                # calc_x / calc_y: a + b*t + c*t*t + d*t*t*t, left to right
+                col[is_sample] = a + b * t + c * t * t + d * t * t * t
+                col[ends] = p[:, -1, axis]
+                cols.append(col)
+            finite = np.isfinite(cols[0]) & np.isfinite(cols[1])
+            starts = ends - m + 1
+            bad = np.add.reduceat(~finite, starts) > 0 if len(starts) else np.zeros(0, bool)
+            pts = np.empty((len(is_sample), 2), dtype=np.int64)
+            ok = finite
+            pts[ok, 0] = np.trunc(cols[0][ok])  # int(): toward zero
+            pts[ok, 1] = np.trunc(cols[1][ok])
             for r, i in enumerate(idx):
-                if infinite[r]:  # `while t < inf` never ends in the original; refuse rather than hang
+                if endless[r]:
                     failed[i] = True
-                    continue
-                k = counts[r]
-                tot = int(k.sum())
-                seg = np.repeat(np.arange(n - 1), k)
-                t = (np.arange(tot) - np.repeat(np.cumsum(k) - k, k)).astype(np.float64)
-                # calc_x: a + b*t + c*t*t + d*t*t*t, left to right
-                xs = ax[r, seg] + bx[r, seg] * t + cx[r, seg] * t * t + dx[r, seg] * t * t * t
-                ys = ay[r, seg] + by[r, seg] * t + cy[r, seg] * t * t + dy[r, seg] * t * t * t
-                last = p[r, -1]
-                xs = np.append(xs, last[0])
-                ys = np.append(ys, last[1])
-                if len(xs) < 2:
-                    continue  # one point: the drawing loop does not run
-                if not (np.isfinite(xs).all() and np.isfinite(ys).all()):
-                    failed[i] = True
-                    continue
-                pts = np.empty((len(xs), 2), dtype=np.int64)
-                pts[:, 0] = np.trunc(xs)  # int(): toward zero
-                pts[:, 1] = np.trunc(ys)
-                out[i] = pts
+                elif m[r] >= 2:  # one point: the drawing loop does not run
+                    if bad[r]:
+                        failed[i] = True
+                    else:
+                        out[i] = pts[starts[r] : ends[r] + 1]
     return out, failed
 
 
@@ -165,17 +175,15 @@ def rasterise(points: Sequence[np.ndarray | None], ras: Rasteriser) -> list[Lane
 
 
 def iou_matrix(gts: Sequence[LaneRaster | None], preds: Sequence[LaneRaster | None]) -> np.ndarray:
-    """``calc_iou`` for every pair: ``(sum1 + sum2 - union) / union`` of the pixel counts, 0 for an empty union."""
-    out = np.zeros((len(gts), len(preds)))
-    for i, a in enumerate(gts):
-        if a is None or a.area == 0:
-            continue
-        for j, b in enumerate(preds):
-            if b is None or b.area == 0:
-                continue
-            inter = intersection_area(a, b)
-            out[i, j] = inter / float(a.area + b.area - inter)
-    return out
+    """``calc_iou`` for every pair: ``(sum1 + sum2 - union) / union`` of the pixel counts, 0 for an empty union.
+
+    The C++ pieces' :func:`~lanebench.evaluators.culane_raster.iou_matrix` computes ``inter / (sum1 + sum2 -
+    inter)``, the same double; its NaN for two empty masks is LaneMetricCore's 0, and a lane with nothing drawn
+    (``None``) has IoU 0 there too.
+    """
+    if not gts or not preds:
+        return np.zeros((len(gts), len(preds)))
+    return np.nan_to_num(np.asarray(_iou_matrix(list(gts), list(preds)), dtype=np.float64), nan=0.0)
 
 
 def assign(iou: np.ndarray) -> tuple[tuple[int, int], ...]:
