@@ -600,7 +600,11 @@ def _outside_discs(d, hw, rows, los, his, pixels) -> tuple[np.ndarray, np.ndarra
 
 def _attach_pixels(rows: np.ndarray, lo: np.ndarray, hi: np.ndarray, ex: np.ndarray,
                    ey: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-    """Add exact pixels to per-row intervals; ``None`` when one would leave a gap (not an interval any more)."""
+    """Add exact pixels to per-row intervals; ``None`` when one would leave a gap (not an interval any more).
+
+    Vectorised: per row, the distinct pixels left of ``lo`` must fill ``[lo - n, lo - 1]`` exactly (their
+    minimum is ``lo - n``), those right of ``hi`` fill ``[hi + 1, hi + n]``; a pixel on an empty row is a gap.
+    """
     if rows.size == 0:
         return None
     r = ey - int(rows[0])
@@ -609,24 +613,33 @@ def _attach_pixels(rows: np.ndarray, lo: np.ndarray, hi: np.ndarray, ex: np.ndar
     outside = (ex < lo[r]) | (ex > hi[r])
     if not outside.any():
         return lo, hi
+    rr, xx = r[outside], ex[outside]
+    key = np.unique(rr * (1 << 32) + (xx + (1 << 31)))
+    rr = key >> 32
+    xx = (key & 0xFFFFFFFF) - (1 << 31)
+    a, b = lo[rr], hi[rr]
+    if (a > b).any():
+        return None
+    n = len(lo)
+    left = xx < a
+    cnt_l = np.bincount(rr[left], minlength=n)
+    cnt_r = np.bincount(rr[~left], minlength=n)
     lo = lo.copy()
     hi = hi.copy()
-    rr, xx = r[outside], ex[outside]
-    pending = sorted(set(zip(rr.tolist(), xx.tolist(), strict=True)))
-    while pending:
-        rest = []
-        for ri, x in pending:
-            a, b = lo[ri], hi[ri]
-            if a <= x <= b:
-                continue
-            if a <= b and (x == a - 1 or x == b + 1):
-                lo[ri] = min(a, x)
-                hi[ri] = max(b, x)
-            else:
-                rest.append((ri, x))
-        if len(rest) == len(pending):
+    if left.any():
+        new_lo = np.full(n, np.iinfo(np.int64).max, dtype=np.int64)
+        np.minimum.at(new_lo, rr[left], xx[left])
+        m = cnt_l > 0
+        if not np.array_equal(new_lo[m], lo[m] - cnt_l[m]):
             return None
-        pending = rest
+        lo[m] = new_lo[m]
+    if (~left).any():
+        new_hi = np.full(n, np.iinfo(np.int64).min, dtype=np.int64)
+        np.maximum.at(new_hi, rr[~left], xx[~left])
+        m = cnt_r > 0
+        if not np.array_equal(new_hi[m], hi[m] + cnt_r[m]):
+            return None
+        hi[m] = new_hi[m]
     return lo, hi
 
 
@@ -791,6 +804,7 @@ class Rasteriser:
         self._hw = disc_half_widths(self.radius)
         self._templates: dict[tuple[int, int], _Template] = {}
         self._variants: dict[tuple[tuple[int, int], int], tuple] = {}
+        self._capsules: dict[tuple[tuple[int, int], int], tuple] = {}
 
     def template(self, d: tuple[int, int]) -> _Template:
         t = self._templates.get(d)
@@ -825,6 +839,40 @@ class Rasteriser:
         ok = convex and bool(np.all((np.abs(oy) <= r) | (np.abs(oy - d[1]) <= r)))
         v = (*_row_hull(ox, oy), ok)
         self._variants[key] = v
+        return v
+
+    def capsule(self, d: tuple[int, int], mask: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+        """The whole segment ``(0, 0) -> d`` (both discs, the fill and the outline edges in ``mask``) as per-row
+        ``(row, lo, hi)`` hulls, and whether it is one interval on every row (computed from the spans, without
+        listing the pixels)."""
+        key = (d, mask)
+        v = self._capsules.get(key)
+        if v is not None:
+            return v
+        t = self.template(d)
+        r = self.radius
+        hw = self._hw
+        fr, flo, fhi = t.fill
+        ex = [t.edges[i][0] for i in range(len(t.edges)) if mask >> i & 1]
+        ey = [t.edges[i][1] for i in range(len(t.edges)) if mask >> i & 1]
+        px = np.concatenate(ex) if ex else np.empty(0, np.int64)
+        py = np.concatenate(ey) if ey else np.empty(0, np.int64)
+        rows = np.concatenate([np.arange(-r, r + 1), d[1] + np.arange(-r, r + 1), fr, py])
+        los = np.concatenate([-hw, d[0] - hw, flo, px])
+        his = np.concatenate([hw, d[0] + hw, fhi, px])
+        keep = los <= his
+        rows, los, his = rows[keep], los[keep], his[keep]
+        # one interval per row: sorted by (row, lo), no span starts beyond the reach of the ones before it
+        order = np.lexsort((los, rows))
+        rows, los, his = rows[order], los[order], his[order]
+        first = np.r_[True, rows[1:] != rows[:-1]]
+        big = np.int64(1) << 40
+        reach = np.maximum.accumulate(his + (rows - rows[0]) * big) - (rows - rows[0]) * big
+        convex = bool(np.all(first[1:] | (los[1:] <= reach[:-1] + 1)))
+        starts = np.flatnonzero(first)
+        ends = np.r_[starts[1:], len(rows)] - 1
+        v = (rows[starts], los[starts], reach[ends], convex)
+        self._capsules[key] = v
         return v
 
     def draw(self, points: np.ndarray) -> LaneRaster:
@@ -965,7 +1013,7 @@ class Rasteriser:
         seg_lane = lane_of[1:]
         lane_up = np.bincount(seg_lane, weights=seg_ok & (dy > 0), minlength=n_l) > 0
         lane_down = np.bincount(seg_lane, weights=seg_ok & (dy < 0), minlength=n_l) > 0
-        fast = (counts >= 3) & ~lane_far & ~(lane_up & lane_down)
+        fast = (counts >= 2) & ~lane_far & ~(lane_up & lane_down)
         out: list[LaneRaster | None] = [None] * n_l
         if fast.any():
             out_fast = self._monotone_batch(pts, lane_of, offs, fast)
@@ -1020,10 +1068,19 @@ class Rasteriser:
             udy = ((ukey & 0xFFFFFFFF) ^ 0x80000000) - 0x80000000
             keys = list(zip(udx.tolist(), udy.tolist(), strict=True))
         quad_off, has_quad = self._quads(keys)
-        full = [self.variant(k, 15) for k in keys]
-        full_ok = np.array([f[3] for f in full], dtype=bool)
-        full_ext = np.array([f[0].size > 0 for f in full], dtype=bool)
         block = np.concatenate([[0], np.cumsum(offs[lanes + 1] - offs[lanes])])
+        # a one-segment lane (two points) is its capsule alone: its per-row hull is used directly (its step is
+        # usually long and unique, so the disc-relative template of the monotone argument is not built for it)
+        single = (np.diff(block) == 2)[sl]
+        multi_key = np.zeros(len(keys), dtype=bool)
+        multi_key[dk[~single]] = True
+        full_ok = np.ones(len(keys), dtype=bool)
+        full_ext = np.zeros(len(keys), dtype=bool)
+        for i_k in np.flatnonzero(multi_key).tolist():
+            f_ = self.variant(keys[i_k], 15)
+            full_ok[i_k] = f_[3]
+            full_ext[i_k] = f_[0].size > 0
+        full_ok = full_ok[dk]
         y_first = y[block[:-1]]
         y_last = y[block[1:] - 1]
         ymin = np.minimum(y_first, y_last)
@@ -1077,10 +1134,10 @@ class Rasteriser:
         # extra pixels of each step's capsule (the edges drawn from the template), as per-row extremes; only
         # segments with a partial outline or a step whose full capsule has pixels outside its discs matter
         lane_ok = np.ones(len(lanes), dtype=bool)
-        bad_full = ~full_ok[dk] & (mask == 15)
+        bad_full = ~full_ok & (mask == 15)
         if bad_full.any():
             lane_ok[np.unique(sl[bad_full])] = False
-        cand = np.flatnonzero((mask != 15) | full_ext[dk])
+        cand = np.flatnonzero(((mask != 15) | full_ext[dk]) & ~single)
         group = dk[cand] * 16 + mask[cand]
         order = cand[np.argsort(group, kind="stable")]
         gs = dk[order] * 16 + mask[order]
@@ -1103,6 +1160,18 @@ class Rasteriser:
             ridx = (out_off[pl] - lane_row0[pl] + sy[part])[:, None] + rows_rel[None, :]
             np.minimum.at(lo, ridx.ravel(), (sx[part][:, None] + e_lo[None, :]).ravel())
             np.maximum.at(hi, ridx.ravel(), (sx[part][:, None] + e_hi[None, :]).ravel())
+        for s_ in np.flatnonzero(single).tolist():
+            rows_rel, e_lo, e_hi, convex = self.capsule(keys[int(dk[s_])], int(mask[s_]))
+            if not convex:
+                if mask[s_] == 15:
+                    lane_ok[sl[s_]] = False
+                else:
+                    slow.append(s_)
+                continue
+            c = int(sl[s_])
+            ridx = out_off[c] - lane_row0[c] + sy[s_] + rows_rel
+            np.minimum.at(lo, ridx, sx[s_] + e_lo)
+            np.maximum.at(hi, ridx, sx[s_] + e_hi)
         extra_by_lane: dict[int, list[int]] = {}
         ex = ey = px_seg = np.empty(0, np.int64)
         si, ei_ = np.nonzero(e_cross)
@@ -1140,7 +1209,7 @@ class Rasteriser:
             r_rows, r_lo, r_hi = _row_hull(rx, ry)
             n_px = np.bincount(ry - r_rows[0])[r_rows - r_rows[0]]
             e_y = y0 + int(sdy[s_])
-            rows_ok = bool(np.all((np.abs(r_rows - y0) <= r) | (np.abs(r_rows - e_y) <= r)))
+            rows_ok = bool(single[s_]) or bool(np.all((np.abs(r_rows - y0) <= r) | (np.abs(r_rows - e_y) <= r)))
             if not (rows_ok and np.all(n_px == r_hi - r_lo + 1)):
                 lane_ok[c] = False  # not one interval per row: the one-lane path
                 continue

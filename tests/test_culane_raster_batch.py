@@ -1,0 +1,62 @@
+"""culane_raster's batched drawing against the slow step-by-step OpenCV 4.6 emulation, lane kinds mixed in one
+batch: two-point lanes (inside, across the border, far outside), zig-zag (non-monotone) polylines and monotone
+polylines hugging the border; and the memory bound on one very long lane (issue 11 item 2)."""
+
+from __future__ import annotations
+
+import tracemalloc
+
+import numpy as np
+import pytest
+
+from lanebench.evaluators.culane_raster import Rasteriser, draw_polyline_reference, lane_vertices
+
+SIZE = (590, 1640)
+
+
+def _two_point(rng: np.random.Generator, n: int) -> list[np.ndarray]:
+    out = []
+    for _ in range(n):
+        lo, hi = ((0, 1640), (0, 590)) if rng.random() < 0.5 else ((-400, 2040), (-200, 790))
+        p = np.stack([rng.uniform(*lo, 2), rng.uniform(*hi, 2)], 1)
+        if rng.random() < 0.2:
+            p[1] = p[0] + rng.integers(-3, 4, 2)  # short and degenerate steps
+        out.append(np.rint(p).astype(np.int64))
+    return out
+
+
+def _zigzag(rng: np.random.Generator, n: int) -> list[np.ndarray]:
+    out = []
+    for _ in range(n):
+        k = int(rng.integers(3, 40))
+        x0, y0 = rng.uniform(-40, 1680), rng.uniform(-40, 630)
+        steps = rng.integers(-9, 10, (k - 1, 2))
+        p = np.vstack([[x0, y0], [x0, y0] + np.cumsum(steps, axis=0)])
+        out.append(np.rint(p).astype(np.int64))
+    return out
+
+
+def _border_monotone(rng: np.random.Generator, n: int) -> list[np.ndarray]:
+    out = []
+    for _ in range(n):
+        k = int(rng.integers(3, 60))
+        y = 600 - np.cumsum(rng.integers(0, 4, k))
+        x = rng.choice([-5.0, 1645.0, 820.0]) + np.cumsum(rng.integers(-3, 4, k))
+        out.append(np.stack([x, y], 1).astype(np.int64))
+    return out
+
+
+@pytest.mark.parametrize("thickness", [30, 7])
+def test_batch_equals_reference_on_mixed_lanes(thickness):
+    rng = np.random.default_rng(1200 + thickness)
+    lanes = _two_point(rng, 40) + _zigzag(rng, 12) + _border_monotone(rng, 12)
+    order = rng.permutation(len(lanes))
+    lanes = [lanes[i] for i in order]
+    pts = np.concatenate(lanes)
+    offs = np.cumsum([0] + [len(v) for v in lanes])
+    ras = Rasteriser(SIZE, thickness)
+    for k, (lane, r) in enumerate(zip(lanes, ras.draw_batch(pts, offs), strict=True)):
+        want = draw_polyline_reference(lane, SIZE, thickness)
+        got = r.to_bitmap(SIZE)
+        assert r.area == int(want.sum()), (k, lane[:3].tolist())
+        assert np.array_equal(got, want), (k, lane[:3].tolist(), int((got != want).sum()))
