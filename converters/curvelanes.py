@@ -65,7 +65,7 @@ from lanebench.frame import Frame
 __all__ = [
     "DATASET", "IMAGE_SIZES", "IMAGE_SIZES_FILE", "SPLITS", "SPLIT_LISTS", "VERSION", "format_lines_json",
     "frame_to_record", "image_name", "label_path_for", "parse_lines_json", "parse_list", "read_dataset",
-    "record_to_frame", "write_dataset", "write_predictions",
+    "record_to_frame", "write_dataset", "write_prediction_files", "write_predictions",
 ]
 
 DATASET = "curvelanes"
@@ -78,6 +78,8 @@ SPLIT_LISTS: Mapping[str, str] = {"train": "train/train.txt", "valid": "valid/va
 #: Every split name ``read_dataset(split=...)`` accepts (``val`` is taken for ``valid``).
 SPLITS: tuple[str, ...] = tuple(SPLIT_LISTS)
 _ALIASES = {"val": "valid"}
+#: ``read_dataset`` keywords ``lanebench convert`` may pass (argparse dests).
+READ_OPTIONS: tuple[str, ...] = ("image_sizes",)
 #: The image-size file ``write_dataset`` writes beside the splits (images are not copied).
 IMAGE_SIZES_FILE = "image_sizes.json"
 
@@ -465,3 +467,11 @@ def write_predictions(frames: Iterable[Frame], out_dir: str | os.PathLike[str]) 
         _write_text(out_dir / f"{image_name(frame.image_path)}.lines.json", format_lines_json(doc))
         count += 1
     return count
+
+
+def write_prediction_files(frames: Iterable[Frame], out: str | os.PathLike[str], *,
+                           gt_frames: Iterable[Frame] | None = None) -> Path:
+    """Prediction frames as ``lanebench evaluate curvelanes --pred OUT`` reads them (:func:`write_predictions`);
+    returns the folder.  ``gt_frames`` is not needed: every frame is written under its image's name."""
+    write_predictions(frames, out)
+    return Path(out)

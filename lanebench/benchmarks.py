@@ -250,3 +250,11 @@ register(BenchmarkSpec(
     table_columns=(_f1("f1", "F1 (%)"), _f1("precision", "Prec (%)"), _f1("recall", "Recall (%)")),
     source_help="LLAMAS label JSON",
 ))
+# CurveLanes (issue 15): three image sizes, no official evaluator; the scorer is chosen with --impl.
+register(BenchmarkSpec(
+    name="curvelanes", title="CurveLanes",
+    converter="lanebench.converters.curvelanes", evaluator="lanebench.evaluators.curvelanes",
+    splits=("train", "valid", "test"), image_sizes=((1440, 2560), (660, 1570), (720, 1280)),
+    table_columns=(_f1("f1", "F1 (%)"), _f1("precision", "Prec (%)"), _f1("recall", "Recall (%)")),
+    source_help="CurveLanes <split>/<split>.txt + labels/*.lines.json",
+))

@@ -403,3 +403,39 @@ def test_table_and_validation_hooks() -> None:
     assert ev.table_metrics({"groups": {}}) is None
     v = ev.validation_metrics(gt, gt)
     assert list(v)[0] == "f1" and v["tp"] == 2.0
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# the command line
+
+
+def test_cli_evaluate_and_convert(cases: Path, tmp_path: Path, capsys) -> None:
+    from lanebench.cli import main
+
+    gt, pred = cases / "cases" / "gt", cases / "cases" / "pred" / "shift_30"
+    out, per_frame = tmp_path / "m.json", tmp_path / "pf.jsonl"
+    assert main(["evaluate", "curvelanes", "--gt", str(gt), "--pred", str(pred), "--image-sizes",
+                 str(gt / "image_sizes.json"), "--iou", "0.5", "0.3", "--json", str(out), "--per-frame",
+                 str(per_frame)]) == 0
+    assert "238" in capsys.readouterr().out
+    doc = json.loads(out.read_text())
+    assert doc["benchmark"] == "curvelanes" and doc["metrics"]["iou"]["0.5"]["tp"] == 238
+    assert doc["metrics"]["iou"]["0.3"]["tp"] == 487
+    rows = [json.loads(line) for line in per_frame.read_text().splitlines()]
+    assert len(rows) == 114 and rows[0]["image_path"].startswith("valid/images/")
+    assert main(["evaluate", "curvelanes", "--gt", str(gt), "--pred", str(pred), "--impl", "ufldv2"]) == 0
+    assert " 256 " in capsys.readouterr().out  # GT/image_sizes.json stands in for the absent images
+    index = tmp_path / "cl.jsonl"
+    assert main(["convert", "curvelanes", "--root", str(gt), "--split", "valid", "--out", str(index),
+                 "--image-sizes", str(gt / "image_sizes.json"), "--no-progress"]) == 0
+    assert "wrote 114 frames" in capsys.readouterr().out
+
+
+def test_cli_reports_an_original_crash_in_one_line(cases: Path, capsys) -> None:
+    from lanebench.cli import main
+
+    gt = cases / "cases" / "gt"
+    code = main(["evaluate", "curvelanes", "--gt", str(gt), "--pred", str(cases / "cases" / "pred" / "three_points")])
+    err = capsys.readouterr().err
+    assert code == 1 and len(err.strip().splitlines()) == 1
+    assert "3cc37aeaeb65e7ec66c1de6f794122fd.lines.json" in err and "cannot convert float NaN to integer" in err
