@@ -28,7 +28,8 @@ official tool's lenient rules instead, :mod:`lanebench.evaluators.openlane2d_io`
   evaluator sorts them by v, the converter does not), lanes of 0 or 1 point included (the evaluator skips them);
 * per lane: ``category`` (the number as written) and ``category_name`` (:data:`CATEGORY_NAMES`), ``attribute``
   and ``attribute_name`` (:data:`ATTRIBUTE_NAMES`), ``track_id``, ``visibility`` and ``xyz`` when present; any other
-  key in ``extra``; ``uv_int`` when every coordinate was written as a JSON integer (so it is written back so);
+  key in ``extra``; ``uv_int`` when coordinates were written as JSON integers (True: all of them; else
+  ``[u indices, v indices]``), so that they are written back so;
 * per frame: ``file_path``, ``intrinsic``, ``extrinsic`` when present, other keys in ``extra``,
   ``lane_lines_absent`` when the file has no ``lane_lines`` key, ``split`` and ``scenario`` (the test case list
   the frame was read from, :data:`SCENARIOS`);
@@ -128,7 +129,7 @@ def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
-def _parse_uv(uv: Any, *, path: str, lane: int) -> tuple[np.ndarray, bool]:
+def _parse_uv(uv: Any, *, path: str, lane: int) -> tuple[np.ndarray, Any]:
     if not (isinstance(uv, list) and len(uv) == 2 and all(isinstance(r, list) for r in uv)):
         raise LaneFormatError(path, None, f"lane {lane}: 'uv' must be two lists [[u...], [v...]]",
                               kind="uv is not two lists")
@@ -142,8 +143,11 @@ def _parse_uv(uv: Any, *, path: str, lane: int) -> tuple[np.ndarray, bool]:
     pts = np.array([us, vs], dtype=np.float64).T.reshape(-1, 2)
     if not np.isfinite(pts).all():
         raise LaneFormatError(path, None, f"lane {lane}: 'uv' holds NaN or infinity", kind="uv not finite")
-    all_int = bool(us) and all(isinstance(v, int) for v in us) and all(isinstance(v, int) for v in vs)
-    return pts, all_int
+    iu = [i for i, v in enumerate(us) if isinstance(v, int)]
+    iv = [i for i, v in enumerate(vs) if isinstance(v, int)]
+    if us and len(iu) == len(us) and len(iv) == len(vs):
+        return pts, True
+    return pts, [iu, iv] if iu or iv else None
 
 
 def record_to_frame(record: Mapping[str, Any], *, image_path: str, path: str = "<label>",
@@ -198,7 +202,7 @@ def record_to_frame(record: Mapping[str, Any], *, image_path: str, path: str = "
             if key in lane:
                 la[key] = lane[key]
         if all_int:
-            la["uv_int"] = True
+            la["uv_int"] = all_int
         lane_extra = {k: v for k, v in lane.items() if k not in _LANE_KEYS}
         if lane_extra:
             la["extra"] = lane_extra
@@ -207,10 +211,18 @@ def record_to_frame(record: Mapping[str, Any], *, image_path: str, path: str = "
     return Frame(image_path, image_size, lanes, lane_attrs, attrs)
 
 
-def _uv_lists(lane: np.ndarray, as_int: bool) -> list[list[float]]:
-    if as_int and np.all(lane == np.round(lane)):
-        return [[int(v) for v in lane[:, 0]], [int(v) for v in lane[:, 1]]]
-    return [lane[:, 0].tolist(), lane[:, 1].tolist()]
+def _uv_lists(lane: np.ndarray, as_int: Any) -> list[list[float]]:
+    """``uv`` rows; ``as_int`` (the ``uv_int`` attribute): True (every value an integer) or ``[u indices, v
+    indices]`` of the values written as integers."""
+    rows: list[list[Any]] = [lane[:, 0].tolist(), lane[:, 1].tolist()]
+    if as_int is True:
+        as_int = [range(len(lane)), range(len(lane))]
+    if as_int:
+        for row, idx in zip(rows, as_int, strict=True):
+            for i in idx:
+                if i < len(row) and row[i] == int(row[i]):
+                    row[i] = int(row[i])
+    return rows
 
 
 def frame_to_record(frame: Frame, *, default_category: int | None = None) -> dict[str, Any]:
@@ -228,7 +240,7 @@ def frame_to_record(frame: Frame, *, default_category: int | None = None) -> dic
     rec["file_path"] = a.get("file_path", frame.image_path)
     lanes = []
     for lane, la in zip(frame.lanes, frame.lane_attrs, strict=True):
-        out: dict[str, Any] = {"uv": _uv_lists(lane, bool(la.get("uv_int")))}
+        out: dict[str, Any] = {"uv": _uv_lists(lane, la.get("uv_int"))}
         if "category" in la:
             out["category"] = la["category"]
         elif default_category is not None:

@@ -320,6 +320,13 @@ _GROUP = 32  # images whose lanes are drawn together
 
 def _rasters(lanes: Sequence[np.ndarray], ras: Rasteriser, batch: int = 64, max_samples: int = 400_000) -> list:
     """Rasters of lanes (each float32, at least 2 points) drawn as the C++ draws them, in bounded batches."""
+    # the same lane (a prediction that copies its ground truth, a lane listed twice) is drawn once
+    first: dict[bytes, int] = {}
+    alias = [first.setdefault(lane.tobytes(), i) for i, lane in enumerate(lanes)]
+    if len(first) < len(lanes):
+        uniq = sorted(first.values())
+        drawn = dict(zip(uniq, _rasters([lanes[i] for i in uniq], ras, batch, max_samples), strict=True))
+        return [drawn[a] for a in alias]
     out: list = [None] * len(lanes)
     groups: list[list[int]] = []
     size = 0
