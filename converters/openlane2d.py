@@ -66,7 +66,7 @@ from lanebench.frame import Frame
 __all__ = [
     "ATTRIBUTE_NAMES", "CATEGORY_NAMES", "DATASET", "IMAGE_SIZE", "SCENARIOS", "SCENARIO_TITLES", "SPLITS",
     "VERSION", "frame_to_record", "label_path_for", "read_dataset", "read_label", "read_list", "record_to_frame",
-    "scenario_list_names", "write_dataset", "write_predictions",
+    "scenario_list_names", "write_dataset", "write_prediction_files", "write_predictions",
 ]
 
 DATASET = "openlane2d"
@@ -326,7 +326,8 @@ def read_dataset(
     root:
         The annotation folder (``lane3d_1000/``).
     list_path:
-        A list of image entries (relative to ``root``; a relative ``list_path`` is taken from ``root``).  A
+        A list of image entries (relative to ``root``; a relative ``list_path`` is looked for under ``root``, then
+        from the working folder).  A
         scenario list (``test/1000_curve.txt`` ...) tags its frames with ``attrs["scenario"]``.
     split:
         Without ``list_path``: ``training`` / ``validation`` (every label under ``root/<split>/``, in sorted
@@ -341,7 +342,10 @@ def read_dataset(
     jobs: list[tuple[str, str, str | None, str | None]] = []  # (label file, image path, scenario, where listed)
     if list_path is not None:
         lp = Path(list_path)
-        lp = lp if lp.is_absolute() else root / lp
+        if not lp.is_absolute() and (root / lp).is_file():
+            lp = root / lp  # relative to the root first, then to the working folder
+        if not lp.is_file():
+            raise LaneFormatError(str(list_path), None, "list file not found", kind="list file not found")
         stem = lp.stem[5:] if lp.stem.startswith("1000_") else lp.stem
         scenario = stem if stem in SCENARIOS else None
         lists = [(lp, scenario)]
@@ -399,6 +403,14 @@ def write_predictions(frames: Iterable[Frame], out_root: str | os.PathLike[str],
                     frame_to_record(frame, default_category=default_category))
         n += 1
     return n
+
+
+def write_prediction_files(frames: Iterable[Frame], out: str | os.PathLike[str], *,
+                           gt_frames: Iterable[Frame] | None = None) -> Path:
+    """Prediction frames in the layout ``lanebench evaluate openlane2d --pred`` reads (:func:`write_predictions`);
+    returns the folder.  ``gt_frames`` is not needed (every prediction file stands alone)."""
+    write_predictions(frames, out)
+    return Path(out)
 
 
 def write_dataset(frames: Iterable[Frame], out_root: str | os.PathLike[str]) -> int:

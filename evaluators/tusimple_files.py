@@ -216,6 +216,11 @@ def read_submission(pred_path: str, gt_path: str, *, max_run_time: float = 200, 
     """
     recs = load_predictions(pred_path)
     gt = load_ground_truth(gt_path)
+    if gt.lines == 0:
+        # lane.py reports this as the prediction file's fault ('We do not get the predictions of all the test
+        # tasks'), or divides by zero when the predictions are empty too: the file to fix is the ground truth
+        raise LaneFormatError(gt_path, None, "the ground-truth file holds no labels (it is empty); the official "
+                              "lane.py cannot score against it (it blames the predictions, or divides by zero)")
     if gt.lines != len(recs):
         raise OfficialCheckError(pred_path, None, MSG_COUNT,
                                  f"{len(recs)} prediction lines for {gt.lines} ground-truth lines")

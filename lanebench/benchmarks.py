@@ -258,3 +258,14 @@ register(BenchmarkSpec(
     table_columns=(_f1("f1", "F1 (%)"), _f1("precision", "Prec (%)"), _f1("recall", "Recall (%)")),
     source_help="CurveLanes <split>/<split>.txt + labels/*.lines.json",
 ))
+# OpenLane 2D (issue 16): the official lane2d tool (SCNN's CULane evaluator with a JSON reader and a category
+# check); the table is F1 per test scenario, as PersFormer's 2D table.
+register(BenchmarkSpec(
+    name="openlane2d", title="OpenLane 2D",
+    converter="lanebench.converters.openlane2d", evaluator="lanebench.evaluators.openlane2d",
+    splits=("training", "validation", "test"), image_sizes=((1280, 1920),),
+    table_columns=(_f1("total_f1", "All"), _f1("up_down", "Up & Down"), _f1("curve", "Curve"),
+                   _f1("extreme_weather", "Extreme Weather"), _f1("night", "Night"),
+                   _f1("intersection", "Intersection"), _f1("merge_split", "Merge & Split")),
+    source_help="OpenLane lane3d_1000/ per-frame JSON (+ list files)",
+))

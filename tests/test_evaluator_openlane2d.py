@@ -352,3 +352,52 @@ def test_workers_do_not_change_the_result():
     b = ev.evaluate_files(f"{EXAMPLE}/annotations/", f"{EXAMPLE}/results/", EXAMPLE / "test_list.txt",
                           iou_thresholds=(0.3, 0.75), workers=2)
     assert a.counts == b.counts and [f.match for f in a.frames] == [f.match for f in b.frames]
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# command line (through the registry)
+# ---------------------------------------------------------------------------------------------------------------
+
+
+def test_cli_evaluate_openlane2d(tmp_path, capsys):
+    from lanebench.cli import main
+
+    out, per_frame = tmp_path / "r.json", tmp_path / "pf.jsonl"
+    rc = main(["evaluate", "openlane2d", "--gt", f"{EXAMPLE}/annotations/", "--pred", f"{EXAMPLE}/results/",
+               "--list", str(EXAMPLE / "test_list.txt"), "--iou", "0.3,0.75", "--json", str(out),
+               "--per-frame", str(per_frame)])
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "total             8        4        2   0.666667        0.8   0.727273" in text
+    doc = json.loads(out.read_text())
+    assert doc["benchmark"] == "openlane2d" and doc["parameters"]["category"] is True
+    assert doc["metrics"]["groups"]["total"]["0.75"]["tp"] == 3
+    rows = [json.loads(line) for line in per_frame.read_text().splitlines()]
+    assert [r["tp@0.3"] for r in rows] == [4, 4]
+    rc = main(["evaluate", "openlane2d", "--gt", f"{EXAMPLE}/annotations/", "--pred", f"{EXAMPLE}/results/",
+               "--list", str(EXAMPLE / "test_list.txt"), "--ignore-category"])
+    assert rc == 0 and "total            10        2        0   0.833333          1   0.909091" in \
+        capsys.readouterr().out
+
+
+def test_cli_warns_about_the_missing_trailing_slash(capsys):
+    from lanebench.cli import main
+
+    assert main(["evaluate", "openlane2d", "--gt", f"{EXAMPLE}/annotations", "--pred", f"{EXAMPLE}/results/",
+                 "--list", str(EXAMPLE / "test_list.txt")]) == 0
+    err = capsys.readouterr().err
+    assert "warning: 2 of 2 annotation files could not be opened" in err
+    assert "did you mean --gt" in err and "annotations/ ?" in err
+
+
+def test_cli_convert_openlane2d(tmp_path, capsys):
+    from lanebench.cli import main
+    from lanebench.index import read_index
+
+    out = tmp_path / "ex.jsonl"
+    assert main(["convert", "openlane2d", "--root", str(EXAMPLE / "annotations"), "--list",
+                 str(EXAMPLE / "test_list.txt"), "--out", str(out)]) == 0
+    assert "wrote 2 frames" in capsys.readouterr().out
+    _, frames = read_index(out)
+    frames = list(frames)
+    assert [f.num_lanes for f in frames] == [5, 5] and frames[0].lane_attrs[0]["category_name"] == "left-curbside"

@@ -6,6 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from lanebench.commands._args import positive_int
 from lanebench.converters import CONVERTERS
 
 # Split names each converter accepts (kept here, not imported, so that --help stays cheap; a test checks them
@@ -27,7 +28,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("dataset", choices=sorted(CONVERTERS), help="benchmark format of the source")
     p.add_argument("--root", required=True, help="dataset root folder (the paths in the labels are relative to it)")
-    g = p.add_mutually_exclusive_group(required=True)
+    # required unless the converter reads a whole folder by default (SPLIT_OPTIONAL: labelme, CVAT, masks); run checks
+    g = p.add_mutually_exclusive_group(required=False)
     g.add_argument("--list", dest="list_path", help="a list or label file to read (CULane list/*.txt, a TuSimple "
                    "label JSON, a LLAMAS list); relative paths are taken from --root")
     g.add_argument("--split", help="a named split of the dataset: " + "; ".join(
@@ -37,7 +39,17 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="on a malformed frame: stop with an error naming file and line (default), or skip the "
                    "frame and report what was skipped at the end")
     p.add_argument("--no-progress", action="store_true", help="do not show a progress bar")
-    p.set_defaults(func=run)
+    # Options of some annotation formats: a converter names those it takes in READ_OPTIONS (argparse dests).
+    f = p.add_argument_group("options of some formats (lane masks)")
+    f.add_argument("--mask-dir", help="the folder of the PNG masks, relative to --root (default: --root)")
+    f.add_argument("--instances", choices=("values", "connected"),
+                   help="values (default): each lane has its own mask value; connected: a binary mask, each "
+                   "8-connected component is a lane")
+    f.add_argument("--min-rows", type=positive_int, help="instances covering fewer rows are not lanes (default 10)")
+    f.add_argument("--smooth", type=positive_int, metavar="K",
+                   help="moving average of x over K (odd) consecutive rows (default 1: none)")
+    f.add_argument("--image-suffix", help="suffix of the image of a mask (default .jpg)")
+    p.set_defaults(func=run, convert_parser=p)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -49,9 +61,17 @@ def run(args: argparse.Namespace) -> int:
     from lanebench.index import IndexHeader, write_index
 
     conv = get_converter(args.dataset)
+    if args.list_path is None and args.split is None and not getattr(conv, "SPLIT_OPTIONAL", False):
+        args.convert_parser.error("one of the arguments --list --split is required")
+    options = {}
+    for name in ("mask_dir", "instances", "min_rows", "smooth", "image_suffix"):
+        if getattr(args, name) is not None:
+            if name not in getattr(conv, "READ_OPTIONS", ()):
+                raise ValueError(f"--{name.replace('_', '-')} is not an option of the {args.dataset} converter")
+            options[name] = getattr(args, name)
     log = SkipLog()
     frames = conv.read_dataset(args.root, list_path=args.list_path, split=args.split,
-                               on_error=args.on_error, log=log)
+                               on_error=args.on_error, log=log, **options)
     frames = tqdm(frames, desc=f"convert {args.dataset}", unit="frame", disable=args.no_progress or None,
                   file=sys.stderr)
     split = args.split
