@@ -254,6 +254,7 @@ register(BenchmarkSpec(
 register(BenchmarkSpec(
     name="curvelanes", title="CurveLanes",
     converter="lanebench.converters.curvelanes", evaluator="lanebench.evaluators.curvelanes",
+    synth="lanebench.synth.curvelanes",
     splits=("train", "valid", "test"), image_sizes=((1440, 2560), (660, 1570), (720, 1280)),
     table_columns=(_f1("f1", "F1 (%)"), _f1("precision", "Prec (%)"), _f1("recall", "Recall (%)")),
     source_help="CurveLanes <split>/<split>.txt + labels/*.lines.json",

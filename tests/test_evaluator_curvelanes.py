@@ -439,3 +439,26 @@ def test_cli_reports_an_original_crash_in_one_line(cases: Path, capsys) -> None:
     err = capsys.readouterr().err
     assert code == 1 and len(err.strip().splitlines()) == 1
     assert "3cc37aeaeb65e7ec66c1de6f794122fd.lines.json" in err and "cannot convert float NaN to integer" in err
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# synthetic CurveLanes end to end
+
+
+def test_synthetic_perfect_predictions_score_one_under_every_impl(tmp_path: Path) -> None:
+    from lanebench.cli import main
+    from lanebench.synth import generate
+
+    root = tmp_path / "synth"
+    summary = generate("curvelanes", root, frames=None, splits={"valid": 10}, seed=4)
+    assert summary.frames == 10 and summary.lanes > 40
+    frames = list(conv.read_dataset(root, split="valid"))  # sizes from the JPEG headers
+    assert {f.image_size for f in frames} == set(conv.IMAGE_SIZES)
+    assert max(f.num_lanes for f in frames) >= 5
+    pred = conv.write_prediction_files(frames, tmp_path / "pred")
+    for impl in ev.IMPLS:
+        c = ev.evaluate_files(root, pred, impl=impl, iou_thresholds=THRESHOLDS).get(0.75)
+        assert (c.fp, c.fn, c.f1) == (0, 0, 1.0), impl
+    shifted = [f.replace(lanes=[lane + [40.0, 0.0] for lane in f.lanes]) for f in frames]
+    assert ev.evaluate(frames, shifted).get(0.5).f1 < 1.0
+    assert main(["evaluate", "curvelanes", "--gt", str(root), "--pred", str(pred), "--impl", "ufldv2"]) == 0
