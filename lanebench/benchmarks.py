@@ -250,6 +250,21 @@ register(BenchmarkSpec(
     table_columns=(_f1("f1", "F1 (%)"), _f1("precision", "Prec (%)"), _f1("recall", "Recall (%)")),
     source_help="LLAMAS label JSON",
 ))
+
+# Annotation formats (issue 14, "bring your own data"): a converter only, no evaluator; `lanebench convert NAME`
+# reads them, and `lanebench export --to NAME` writes the formats whose converter has an `export_dataset` hook.
+register(BenchmarkSpec(
+    name="labelme", title="labelme", converter="lanebench.converters.labelme",
+    splits=("train", "val", "test"), source_help="labelme JSON, one file per image",
+))
+register(BenchmarkSpec(
+    name="cvat", title="CVAT", converter="lanebench.converters.cvat",
+    splits=("train", "val", "test"), source_help='CVAT "CVAT for images 1.1" XML',
+))
+register(BenchmarkSpec(
+    name="masks", title="lane masks", converter="lanebench.converters.masks",
+    splits=("train", "val", "test"), source_help="a folder of PNG lane masks (instance values or binary)",
+))
 # CurveLanes (issue 15): three image sizes, no official evaluator; the scorer is chosen with --impl.
 register(BenchmarkSpec(
     name="curvelanes", title="CurveLanes",
