@@ -54,7 +54,8 @@ from lanebench.evaluators.curvelanes_io import OriginalCrash, condlanenet_lanes,
 from lanebench.frame import Frame, frames_by_path
 
 __all__ = ["DEFAULT_IMPL", "IMPLS", "VERSION", "Counts", "FrameScore", "Result", "add_arguments", "evaluate",
-           "evaluate_files", "run_cli", "score_images", "show_matches", "table_metrics", "validation_metrics"]
+           "evaluate_files", "read_lanes", "run_cli", "score_images", "show_matches", "table_metrics",
+           "validation_metrics"]
 
 #: Bumped whenever a reported number could change.
 VERSION = "1"
@@ -462,6 +463,19 @@ def evaluate(gt_frames: Iterable[Frame], pred_frames: Iterable[Frame], *, impl: 
     return _run(read(), impl, thresholds, _params(impl, thresholds))
 
 
+def read_lanes(gt_file: str, pred_file: str | None, impl: str = DEFAULT_IMPL
+               ) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
+    """The ground-truth and predicted lanes of one image as scorer ``impl`` reads them from their files (in
+    original pixels, in the order its per-image IoU matrix uses); ``pred_file=None``: no predictions."""
+    gdoc = load_json(gt_file)
+    pdoc = None if pred_file is None else load_json(pred_file)
+    if impl == "ufldv2":
+        return tuple(ufld_lanes(gdoc, path=gt_file)), (() if pdoc is None else tuple(ufld_lanes(pdoc, path=pred_file)))
+    gl = _lmc_filter(condlanenet_lanes(gdoc, path=gt_file), 1)
+    pl = () if pdoc is None else _lmc_filter(condlanenet_lanes(pdoc, path=pred_file), 2 if impl == "condlanenet" else 1)
+    return gl, pl
+
+
 def _list_file(root: Path, split: str, list_path: str | os.PathLike[str] | None) -> Path:
     if list_path is not None:
         p = Path(list_path)
@@ -518,16 +532,8 @@ def evaluate_files(gt: str | os.PathLike[str], pred: str | os.PathLike[str], *, 
                 pred_file = str(pred_dir / f"{name}.lines.json")
                 if not os.path.isfile(gt_file):
                     raise LaneFormatError(gt_file, None, f"label file not found{where}", kind="label file not found")
-                gdoc = load_json(gt_file)
                 missing = not os.path.isfile(pred_file)
-                pdoc = None if missing else load_json(pred_file)
-                if impl == "ufldv2":
-                    gl = tuple(ufld_lanes(gdoc, path=gt_file))
-                    pl = () if pdoc is None else tuple(ufld_lanes(pdoc, path=pred_file))
-                else:
-                    gl = _lmc_filter(condlanenet_lanes(gdoc, path=gt_file), 1)
-                    pl = () if pdoc is None else _lmc_filter(condlanenet_lanes(pdoc, path=pred_file),
-                                                             2 if impl == "condlanenet" else 1)
+                gl, pl = read_lanes(gt_file, None if missing else pred_file, impl)
             except LaneFormatError as exc:
                 yield exc
                 return
@@ -620,24 +626,22 @@ def validation_metrics(gt_frames: Iterable[Frame], pred_frames: Iterable[Frame],
 
 
 def show_matches(args) -> tuple[list[tuple[Any, str]], str]:
-    """``lanebench show lanes``: each listed image's lanes and the LaneMetricCore pairs above ``args.iou``."""
-    from lanebench.converters.curvelanes import read_dataset
+    """``lanebench show lanes``: each listed image's lanes as the scorer read them and its pairs above
+    ``args.iou`` (``args``: ``gt``, ``pred``, ``iou``; optional ``split``, ``impl``, ``image_sizes``, ``root``)."""
+    from lanebench.converters.curvelanes import label_path_for
     from lanebench.matches import from_pairs
 
     split = getattr(args, "split", None) or "valid"
     impl = getattr(args, "impl", None) or DEFAULT_IMPL
-    sizes = getattr(args, "image_sizes", None)
     result = evaluate_files(args.gt, args.pred, split=split, impl=impl, iou_thresholds=(args.iou,),
-                            image_sizes=sizes)
-    gts = {f.image_path: f for f in read_dataset(args.gt, split=split, image_sizes=sizes)}
+                            image_sizes=getattr(args, "image_sizes", None))
     root = getattr(args, "root", None) or args.gt
     out = []
     for fs in result.frames:
-        gt_frame = gts.get(fs.image_path)
-        pred_file = Path(args.pred) / f"{Path(fs.image_path).stem}.lines.json"
-        pred_lanes = condlanenet_lanes(load_json(str(pred_file)), path=str(pred_file)) if pred_file.is_file() else []
-        gt_lanes = [lane for lane in (gt_frame.lanes if gt_frame else ()) if len(lane)]
+        gt_file = os.path.join(args.gt, label_path_for(fs.image_path))
+        pred_file = os.path.join(args.pred, f"{Path(fs.image_path).stem}.lines.json")
+        gl, pl = read_lanes(gt_file, None if fs.pred_missing else pred_file, impl)
         pairs = [(i, j, fs.iou[i][j]) for i, j in fs.pairs if fs.iou[i][j] > args.iou]
-        out.append((from_pairs(fs.image_path, gt_lanes, list(pred_lanes), pairs, note=f"IoU > {args.iou:g}"),
+        out.append((from_pairs(fs.image_path, list(gl), list(pl), pairs, note=f"IoU > {args.iou:g}"),
                     os.path.join(root, fs.image_path)))
     return out, f"the CurveLanes evaluator ({_TITLES[impl]}, IoU > {args.iou:g})"

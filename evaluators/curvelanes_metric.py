@@ -119,7 +119,7 @@ def drawn_points(lanes: Sequence[np.ndarray]) -> tuple[list[np.ndarray | None], 
         if len(lane) >= 2:
             by_n.setdefault(len(lane), []).append(i)
     with np.errstate(all="ignore"):
-        for n, idx in by_n.items():
+        for idx in by_n.values():
             p = np.stack([np.asarray(lanes[i], dtype=np.float64) for i in idx])
             coef = _params(p)
             h = coef[8]

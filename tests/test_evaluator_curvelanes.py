@@ -315,7 +315,7 @@ def test_lanemetriccore_matches_a_scalar_port_drawn_by_opencv() -> None:
         ref = _scalar_points([(float(a), float(b)) for a, b in lane])
         assert pts.tolist() == [list(p) for p in ref]
         img = np.zeros((224, 224), np.uint8)
-        for p, q in zip(ref[:-1], ref[1:]):
+        for p, q in zip(ref[:-1], ref[1:], strict=True):
             cv2.line(img, p, q, 255, 5)
         assert np.array_equal(r.to_bitmap((224, 224)) > 0, img > 0)
         masks.append(img > 0)
@@ -462,3 +462,20 @@ def test_synthetic_perfect_predictions_score_one_under_every_impl(tmp_path: Path
     shifted = [f.replace(lanes=[lane + [40.0, 0.0] for lane in f.lanes]) for f in frames]
     assert ev.evaluate(frames, shifted).get(0.5).f1 < 1.0
     assert main(["evaluate", "curvelanes", "--gt", str(root), "--pred", str(pred), "--impl", "ufldv2"]) == 0
+
+
+def test_show_matches_uses_the_lanes_the_scorer_read(cases: Path) -> None:
+    import argparse
+
+    gt = cases / "cases" / "gt"
+    for impl in ev.IMPLS:
+        args = argparse.Namespace(gt=str(gt), pred=str(cases / "cases" / "pred" / "one_point"), iou=0.5, impl=impl,
+                                  image_sizes=str(gt / "image_sizes.json"), split="valid", root=None)
+        matches, what = ev.show_matches(args)
+        assert len(matches) == 114 and "CurveLanes" in what
+        result = ev.evaluate_files(gt, args.pred, impl=impl, image_sizes=args.image_sizes)
+        for (m, image), fs in zip(matches, result.frames, strict=True):
+            # condlanenet drops the 1-point predictions before scoring, the others keep them
+            assert (len(m.gt_lanes), len(m.pred_lanes)) == (fs.num_gt, fs.num_pred)
+            assert (m.tp, m.fp, m.fn) == (fs.tp_at(0.5), fs.num_pred - fs.tp_at(0.5), fs.num_gt - fs.tp_at(0.5))
+            assert image.endswith(fs.image_path)
