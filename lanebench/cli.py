@@ -36,24 +36,36 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
     for name in COMMANDS:
         importlib.import_module(f"lanebench.commands.{name}").add_parser(sub)
+    _name_commands(parser)
     return parser
+
+
+def _name_commands(parser: argparse.ArgumentParser) -> None:
+    """Give every (sub)command's arguments its full name (``args.command_path``: 'lanebench cache build'), so that
+    every error line starts the same way whichever level printed it."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for child in dict.fromkeys(action.choices.values()):  # aliases share a parser
+                child.set_defaults(command_path=child.prog)
+                _name_commands(child)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI and return the exit code (0 on success, 1 on bad input, 2 on bad usage)."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    name = getattr(args, "command_path", f"lanebench {args.command}")
     try:
         return int(args.func(args) or 0)
     except LaneFormatError as exc:
-        print(f"lanebench {args.command}: error: {exc}", file=sys.stderr)
+        print(f"{name}: error: {exc}", file=sys.stderr)
         return 1
     except (FileNotFoundError, NotADirectoryError, IsADirectoryError, ValueError) as exc:
         # Bad input or options (unknown split, malformed range, ...): one line, no traceback.
         # LANEBENCH_DEBUG=1 shows the traceback for bug reports.
         if os.environ.get("LANEBENCH_DEBUG"):
             raise
-        print(f"lanebench {args.command}: error: {exc}", file=sys.stderr)
+        print(f"{name}: error: {exc}", file=sys.stderr)
         return 1
     except BrokenPipeError:
         return _quiet_broken_pipe()
@@ -61,17 +73,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         # Disk full, permission denied, a link refused, ...: one line naming the file and the cause.
         if os.environ.get("LANEBENCH_DEBUG"):
             raise
-        print(f"lanebench {args.command}: error: {_os_error_line(exc)}", file=sys.stderr)
+        print(f"{name}: error: {_os_error_line(exc)}", file=sys.stderr)
         return 1
     except MemoryError as exc:
         if os.environ.get("LANEBENCH_DEBUG"):
             raise
         detail = f" ({exc})" if str(exc) else ""
-        print(f"lanebench {args.command}: error: out of memory{detail}; see 'Resource bounds' in the README "
+        print(f"{name}: error: out of memory{detail}; see 'Resource bounds' in the README "
               "(LANEBENCH_DEBUG=1 shows the traceback)", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
-        print(f"lanebench {args.command}: interrupted", file=sys.stderr)
+        print(f"{name}: interrupted", file=sys.stderr)
         return 130
 
 
