@@ -216,7 +216,7 @@ def test_fields_picture_colours_instances_and_draws_arrows_in_the_window(sample)
     assert pic.image.dtype == np.uint8 and pic.image.shape[1] == 16 * 80
     assert set(pic.panels) == {"haf", "vaf", "haf_full", "vaf_full"}
     ids = [int(k) for k in np.unique(inst) if k]
-    palette = pictures.instance_colours(max(ids))
+    palette = pictures.lane_palette(inst)[1:]  # coloured by position (the same lane alike in every picture)
     for k in ids:  # a pixel of each lane instance, in both full panels: 70 % of the instance's colour on black
         ys, xs = np.nonzero(inst == k)
         j = len(ys) // 2

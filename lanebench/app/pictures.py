@@ -394,6 +394,41 @@ def instance_colours(n: int) -> np.ndarray:
     return np.concatenate([base, extra])
 
 
+def lane_palette(ids: np.ndarray) -> np.ndarray:
+    """RGB colours (uint8, shape ``(ids.max() + 1, 3)``, row 0 black) for the lanes of an instance map, chosen by
+    *where* each lane is, not by its id: the hue follows the mean x of the lane's lowest 3 rows across the width.
+
+    Decoders number lanes in the order they meet them, so the predicted and the target map of one image give the
+    same lane different ids; coloured by position, it has one colour in both pictures.
+
+    >>> a = np.zeros((4, 10), np.intp); a[:, 1], a[:, 8] = 1, 2
+    >>> b = np.where(a == 1, 2, np.where(a == 2, 1, 0))  # the same two lanes, ids swapped
+    >>> bool((lane_palette(a)[a] == lane_palette(b)[b]).all()), lane_palette(a).shape
+    (True, (3, 3))
+    """
+    ids = np.asarray(ids)
+    n = max(int(ids.max(initial=0)), 0)
+    palette = np.zeros((n + 1, 3), np.uint8)
+    if n == 0:
+        return palette
+    w = ids.shape[1]
+    rows, cols = np.nonzero(ids > 0)
+    lane = ids[rows, cols].astype(np.intp)
+    bottom = np.zeros(n + 1, np.intp)
+    np.maximum.at(bottom, lane, rows)
+    low = rows >= bottom[lane] - 2  # the lane's lowest 3 rows
+    sums = np.bincount(lane[low], weights=cols[low], minlength=n + 1)
+    counts = np.bincount(lane[low], minlength=n + 1)
+    present = counts > 0
+    x = np.where(present, sums / np.maximum(counts, 1), 0.0) / max(w - 1, 1)
+    hues = (np.clip(x, 0.0, 1.0) * 150).astype(np.uint8)  # OpenCV hue 0..150 of 180: red .. violet, no wrap
+    hsv = np.stack([hues, np.full_like(hues, 210), np.full_like(hues, 255)], axis=1)[None]
+    palette[:] = cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)[0]
+    palette[~present] = 0
+    palette[0] = 0
+    return palette
+
+
 def _require_matplotlib(what: str):
     try:
         import matplotlib
@@ -527,7 +562,7 @@ def fields_picture(fg: Any, haf: Any, vaf: Any, *, image: np.ndarray | None = No
         raise ValueError(f"fields: instance has shape {instance.shape}, the fields {(h, w)}")
     ids = np.where(mask, instance, 0).astype(np.intp)
     n_ids = len(np.unique(ids[ids > 0]))
-    palette = np.vstack([np.zeros((1, 3), np.uint8), instance_colours(max(int(ids.max()), 1))])
+    palette = lane_palette(ids)  # by where each lane is: the same lane has one colour in every picture
     up = 8  # overlay resolution: 8 image pixels per grid pixel
     if image is not None:
         _check_image(image, "image")
