@@ -93,7 +93,7 @@ def bench_tusimple(repeat: int) -> list[Row]:
         pred_file.write_text("".join(json.dumps(r) + "\n" for r in preds))
         gt_frames = list(conv.read_label_file(gt_file))
         pred_frames = list(conv.read_label_file(pred_file, h_samples={g["raw_file"]: g["h_samples"] for g in gts}))
-        a = tusimple.evaluate_files(pred_file, gt_file)
+        a = tusimple.evaluate_files(gt_file, pred_file)
         b = tusimple.evaluate(gt_frames, pred_frames)
         assert (a.accuracy, a.fp, a.fn) == (b.accuracy, b.fp, b.fn), "files and frames disagree"
         cmd = _cli_command(gt_file, pred_file)
@@ -101,7 +101,7 @@ def bench_tusimple(repeat: int) -> list[Row]:
         subprocess.run(cmd, check=True, capture_output=True, env=env)  # warm the page cache
         rows: list[Row] = [
             ("evaluate_files (read both files + score)", n,
-             best_of(lambda: tusimple.evaluate_files(pred_file, gt_file), repeat), 0.3),
+             best_of(lambda: tusimple.evaluate_files(gt_file, pred_file), repeat), 0.3),
             ("evaluate (frames already read)", n, best_of(lambda: tusimple.evaluate(gt_frames, pred_frames), repeat),
              None),
             ("lanebench evaluate tusimple (incl. start-up)", n,

@@ -222,7 +222,7 @@ def bench_evaluators(repeat: int, n: int = 2000) -> list[Row]:
                              best_of(lambda g=gt_frames, q=pred_frames: llamas_f1.evaluate(g, q), repeat), None))
                 rows.append(("F1 evaluate_files at 10 IoU thresholds 0.5:0.95", n,
                              best_of(lambda labels=labels, pred=pred: llamas_f1.evaluate_files(
-                                 labels, pred, iou_threshold="0.5:0.95:0.05"), repeat), target))
+                                 labels, pred, iou_thresholds="0.5:0.95:0.05"), repeat), target))
                 sub = root / "submission.json"
                 conv.write_regression_json(gt_frames, sub, rows=717)
                 rows.append(("regression evaluate_files (717 values per lane)", n,

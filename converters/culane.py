@@ -726,3 +726,24 @@ def export_dataset(frames: Iterable[Frame], out_root: str | os.PathLike[str], *,
     if masks:
         report.files.append(f"{SEG_FOLDER}/<image stem>.png")
     return report
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# benchmark hooks (docs/architecture.md, "Adding a benchmark, step by step")
+
+
+def write_prediction_files(frames: Iterable[Frame], out: str | os.PathLike[str], *,
+                           gt_frames: Iterable[Frame] | None = None) -> Path:
+    """Prediction frames as ``OUT/<image stem>.lines.txt`` (what ``lanebench evaluate culane --pred`` reads);
+    returns the folder.  ``gt_frames`` is not needed."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_predictions(frames, out)
+    return out
+
+
+def read_image_list(path: str | os.PathLike[str]) -> list[Frame]:
+    """The images of a list file (``list/test.txt``) as frames without lanes, to predict on (no label is read)."""
+    p = Path(path)
+    entries = parse_list(p.read_text(encoding="utf-8"), path=str(p))
+    return [Frame.empty(e.image_path, IMAGE_SIZE) for e in entries]

@@ -75,13 +75,12 @@ from lanebench.converters.llamas_lanes import (
     IMAGE_WIDTH,
     DerivationError,
     LaneMarkers,
-    OfficialToolError,
     drop_reason,
     fix_lane_names,
     lanes_row_values,
     row_values_to_points,
 )
-from lanebench.errors import LaneFormatError, OnError, SkipLog, handle
+from lanebench.errors import LaneFormatError, OfficialToolError, OnError, SkipLog, handle
 from lanebench.frame import Frame
 
 __all__ = [
@@ -827,3 +826,23 @@ def export_dataset(frames: Iterable[Frame], out_root: str | os.PathLike[str], **
     from lanebench.converters.llamas_export import export_dataset as export
 
     return export(frames, out_root, **options)
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# benchmark hooks (docs/architecture.md, "Adding a benchmark, step by step")
+
+
+def write_prediction_files(frames: Iterable[Frame], out: str | os.PathLike[str], *,
+                           gt_frames: Iterable[Frame] | None = None) -> Path:
+    """Prediction frames as ``OUT/<sequence>/<timestamp>.lines.txt`` (what ``lanebench evaluate llamas --pred``
+    reads); returns the folder.  ``gt_frames`` is not needed."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_predictions(frames, out)
+    return out
+
+
+def read_image_list(path: str | os.PathLike[str]) -> list[Frame]:
+    """The images of a list file (one image path per line, relative to the root) as frames without lanes."""
+    rows = [r.strip().lstrip("/") for r in Path(path).read_text(encoding="utf-8").splitlines()]
+    return [Frame.empty(r, IMAGE_SIZE) for r in rows if r]

@@ -42,11 +42,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lanebench.errors import LaneFormatError
-
 __all__ = [
     "IMAGE_HEIGHT", "IMAGE_WIDTH", "FOUR_LANES", "MIN_LANE_HEIGHT", "MIN_MARKERS", "REASON_FEW_MARKERS",
-    "REASON_SHORT", "DerivationError", "OfficialToolError", "LaneMarkers", "drop_reason", "extend_lane",
+    "REASON_SHORT", "DerivationError", "LaneMarkers", "drop_reason", "extend_lane",
     "fix_lane_names", "four_lane_values", "lane_row_values", "lanes_row_values", "points_to_row_values",
     "row_values_to_points", "sample_points",
 ]
@@ -77,31 +75,6 @@ class DerivationError(ValueError):
         self.marker = marker
         self.lane = lane
         super().__init__(reason)
-
-
-class OfficialToolError(LaneFormatError):
-    """Input that the official LLAMAS scripts cannot process: they crash on it, so there is no official number.
-
-    A :class:`~lanebench.errors.LaneFormatError` (file, line, reason) with one more field, ``original``: the
-    exception the original script raises on this input (e.g. ``"AssertionError"`` for a lane that lies above
-    row 300 only, ``"FileNotFoundError"`` for a missing prediction file).
-
-    >>> err = OfficialToolError("a.json", None, "no marker in lane 'l0'", original="ValueError")
-    >>> str(err), err.original
-    ("a.json: no marker in lane 'l0' (the official script fails here with ValueError)", 'ValueError')
-    """
-
-    def __init__(self, path: str, line: int | None, reason: str, *, original: str) -> None:
-        self.original = original
-        suffix = f" (the official script fails here with {original})"
-        super().__init__(path, line, reason if reason.endswith(suffix) else reason + suffix)
-
-    def __reduce__(self):  # keep every field across process boundaries (joblib workers)
-        return (_rebuild_official_error, (self.path, self.line, self.reason, self.original))
-
-
-def _rebuild_official_error(path: str, line: int | None, reason: str, original: str) -> OfficialToolError:
-    return OfficialToolError(path, line, reason, original=original)
 
 
 @dataclass(frozen=True, eq=False)

@@ -683,3 +683,24 @@ def write_predictions(
             yield prediction_record(frame, rows, run_time=run_time, interpolate=interpolate)
 
     return _write_lines(path, records())
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# benchmark hooks (docs/architecture.md, "Adding a benchmark, step by step")
+
+
+def write_prediction_files(frames: Sequence[Frame], out: str | os.PathLike[str], *,
+                           gt_frames: Sequence[Frame] | None = None) -> Path:
+    """Prediction frames as one JSON lines file in ground-truth order (``OUT`` itself, or ``OUT/predictions.json``
+    when ``OUT`` is a folder or has no suffix); returns the file.  Frames without ``run_time`` get 0."""
+    out = Path(out)
+    path = out / "predictions.json" if out.is_dir() or not out.suffix else out
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_predictions(frames, path, gt_frames if gt_frames is not None else frames, run_time=0.0)
+    return path
+
+
+def read_image_list(path: str | os.PathLike[str]) -> list[Frame]:
+    """The frames of a label file (the test template ``test_tasks_0627.json`` or a label file): they carry the rows
+    predictions are sampled at."""
+    return list(read_label_file(Path(path)))

@@ -1,31 +1,26 @@
 """Faithful reimplementations of the official lane-detection evaluators.
 
-One registry, :data:`EVALUATORS`, feeds the CLI.  Each evaluator module provides a pure
-``evaluate(gt_frames, pred_frames, *, ...) -> Result`` (a frozen dataclass with ``to_frame()`` and ``format()``),
-per-frame partial results that merge, and file-level runners over the native layouts.  None of them imports torch.
+Which evaluators exist is said once, by the benchmark registry (:mod:`lanebench.benchmarks`: a spec's ``evaluator``
+module path); :func:`get_evaluator` imports one.  Each evaluator module provides the hooks of
+:mod:`lanebench.evaluation`: a pure ``evaluate(gt_frames, pred_frames, **params) -> Result`` (a frozen dataclass
+with ``metrics()``, ``summary_rows()``, ``per_frame_rows()``, ``to_frame()``, ``merge``, ``format()``,
+``official_text()``), ``evaluate_files(gt, pred, **params)`` over the native layouts, and the CLI, table, show and
+validation hooks.  None of them imports torch.
 """
 
 from __future__ import annotations
 
-import importlib
 from types import ModuleType
-
-EVALUATORS: dict[str, str] = {
-    "tusimple": "lanebench.evaluators.tusimple",
-    "culane": "lanebench.evaluators.culane",
-    "llamas": "lanebench.evaluators.llamas",
-}
 
 
 def get_evaluator(name: str) -> ModuleType:
-    """The evaluator module registered as ``name``.
+    """The evaluator module of the registered benchmark ``name``.
 
-    >>> get_evaluator("kitti")
+    >>> get_evaluator("kitti")  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    ValueError: unknown benchmark 'kitti'; choose one of: tusimple, culane, llamas
+    ValueError: unknown benchmark 'kitti'; choose one of: tusimple, culane, llamas...
     """
-    try:
-        return importlib.import_module(EVALUATORS[name])
-    except KeyError:
-        raise ValueError(f"unknown benchmark {name!r}; choose one of: {', '.join(EVALUATORS)}") from None
+    from lanebench.benchmarks import module_of
+
+    return module_of(name, "evaluator")

@@ -21,7 +21,7 @@ Entry points:
   (:mod:`.culane_io`): one list, or the nine category lists;
 * the ``lanebench evaluate culane`` hook: :func:`add_arguments` and :func:`run_cli`.
 
-All of them return a :class:`Result` (frozen) whose per-image :class:`FrameResult` items merge, so the work can be
+All of them return a :class:`Result` (frozen) whose per-image :class:`FrameScore` items merge, so the work can be
 split over processes (``workers=N`` uses joblib; the result does not depend on the worker count or the order of
 the frames).  ``impl`` selects the scorer: ``"official"`` (this module, the default), ``"laneatt"`` or
 ``"continuous"`` (LaneATT's Python ``utils/culane_metric.py`` with its raster or shapely IoU, its own reading
@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import math
 import os
-import sys
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from decimal import Decimal, InvalidOperation
@@ -42,6 +41,7 @@ from typing import Any
 import numpy as np
 
 from lanebench.errors import LaneFormatError
+from lanebench.evaluation import Evaluation, summary_frame
 from lanebench.evaluators.culane_io import annotation_name, read_lane_file_or_none, read_list
 from lanebench.evaluators.culane_km import km_match
 from lanebench.evaluators.culane_raster import Rasteriser, iou_matrix, lane_vertices
@@ -55,10 +55,9 @@ __all__ = [
     "SPLIT_LISTS",
     "VERSION",
     "Counts",
-    "FrameResult",
+    "FrameScore",
     "Result",
     "add_arguments",
-    "add_cli_arguments",
     "evaluate",
     "evaluate_files",
     "evaluate_splits",
@@ -66,6 +65,9 @@ __all__ = [
     "parse_iou_thresholds",
     "run_cli",
     "score_lanes",
+    "show_matches",
+    "table_metrics",
+    "validation_metrics",
 ]
 
 #: Bumped whenever a reported number could change.
@@ -220,7 +222,7 @@ def _score(f: float) -> float:
 
 
 @dataclass(frozen=True)
-class FrameResult:
+class FrameScore:
     """One image: the IoU matrix (annotations x detections), the KM match, and the category.
 
     ``match[i]`` is the detection matched to annotation ``i`` (or -1); it does not depend on the threshold.
@@ -248,7 +250,7 @@ class FrameResult:
 
     def record(self, thresholds: Sequence[float]) -> dict[str, Any]:
         """A JSON-serialisable row: counts per threshold, matches with their IoU, the IoU matrix (NaN -> None)."""
-        row: dict[str, Any] = {"image": self.image_path, "category": self.category, "gt_lanes": self.num_gt,
+        row: dict[str, Any] = {"image_path": self.image_path, "category": self.category, "gt_lanes": self.num_gt,
                                "pred_lanes": self.num_pred}
         for t in thresholds:
             c = self.counts(t)
@@ -287,11 +289,11 @@ class Result:
 
     thresholds: tuple[float, ...]
     counts: Mapping[str, Mapping[float, Counts]]
-    frames: tuple[FrameResult, ...] = ()
+    frames: tuple[FrameScore, ...] = ()
     params: Mapping[str, Any] = field(default_factory=dict)
 
     @classmethod
-    def from_frames(cls, frames: Iterable[FrameResult], thresholds: Sequence[float],
+    def from_frames(cls, frames: Iterable[FrameScore], thresholds: Sequence[float],
                     params: Mapping[str, Any] | None = None) -> Result:
         """Sum per-image results into a result (groups: ``total`` and each category in :data:`CATEGORIES`
         order, then any other category by name)."""
@@ -385,7 +387,7 @@ class Result:
                              "F1_printed": format_cpp(c.f1)})
         return rows
 
-    def to_dict(self) -> dict[str, Any]:
+    def metrics(self) -> dict[str, Any]:
         """Every metric, the parameters and the thresholds (JSON-serialisable except NaN, which callers map)."""
         groups = {g: {_tkey(t): by_t[t].as_dict() for t in self.thresholds} for g, by_t in self.counts.items()}
         out: dict[str, Any] = {"params": dict(self.params), "thresholds": list(self.thresholds), "groups": groups,
@@ -398,23 +400,17 @@ class Result:
                 out[f"F1@{int(round(t * 100))}"] = {g: self.counts[g][t].f1 for g in self.counts}
         return out
 
-    def metrics(self) -> dict[str, Any]:
-        """The metrics for ``lanebench evaluate --json`` (same as :meth:`to_dict`)."""
-        return self.to_dict()
-
-    def per_frame_records(self) -> list[dict[str, Any]]:
-        """One row per image: counts per threshold, matches and IoU matrix."""
-        return [f.record(self.thresholds) for f in self.frames]
-
     def per_frame_rows(self) -> list[dict[str, Any]]:
-        """Same as :meth:`per_frame_records` (the name ``lanebench evaluate --per-frame`` uses)."""
-        return self.per_frame_records()
+        """One row per image: ``image_path``, counts per threshold, matches and IoU matrix."""
+        return [f.record(self.thresholds) for f in self.frames]
 
     def to_frame(self):
         """The summary rows as a :class:`pandas.DataFrame`."""
-        import pandas as pd
+        return summary_frame(self)
 
-        return pd.DataFrame(self.summary_rows())
+    def official_text(self, threshold: float | None = None) -> str:
+        """What the C++ prints for the ``total`` group at ``threshold`` (default: the main one)."""
+        return self.get(TOTAL, self.primary_threshold if threshold is None else threshold).cpp_text()
 
     def format(self) -> str:
         """A readable table: counts and the C++'s numbers at the main threshold, F1 per threshold if several."""
@@ -561,18 +557,33 @@ def _params(thresholds, width, size) -> dict[str, Any]:
     return {"impl": "official", "iou_thresholds": list(thresholds), "width": width, "image_size": list(size)}
 
 
-def _other_impl(impl: str):
-    """The module scoring a non-official ``impl`` (imported only when asked for: it needs cv2 and shapely)."""
-    if impl not in IMPLS:
-        raise ValueError(f"impl must be one of {', '.join(IMPLS)}, not {impl!r}")
-    from lanebench.evaluators import culane_laneatt
-
-    return culane_laneatt
+#: ``impl`` -> the module that scores it (None: this one).  The others are imported only when asked for (they need
+#: cv2 and shapely); they provide ``evaluate``, ``evaluate_files`` and ``evaluate_splits`` with the same parameters.
+IMPL_MODULES: Mapping[str, str | None] = {"official": None, "laneatt": "lanebench.evaluators.culane_laneatt",
+                                          "continuous": "lanebench.evaluators.culane_laneatt"}
 
 
+def _hands_over(function: Any) -> Any:
+    """Run ``function`` (an entry point with an ``impl`` keyword) in the module :data:`IMPL_MODULES` names for
+    ``impl``, passing ``impl`` on; ``impl="official"`` runs it here."""
+    import functools
+    import importlib
+
+    @functools.wraps(function)
+    def entry(*args: Any, impl: str = "official", **kwargs: Any) -> Any:
+        if impl not in IMPL_MODULES:
+            raise ValueError(f"impl must be one of {', '.join(IMPLS)}, not {impl!r}")
+        module = IMPL_MODULES[impl]
+        if module is None:
+            return function(*args, **kwargs)
+        return getattr(importlib.import_module(module), function.__name__)(*args, impl=impl, **kwargs)
+
+    return entry
+
+
+@_hands_over
 def evaluate(gt_frames: Iterable, pred_frames: Iterable, *, iou_thresholds: str | float | Sequence[float] = (0.5,),
-             width: int = DEFAULT_WIDTH, image_size: Sequence[int] = DEFAULT_SIZE, workers: int = 1,
-             impl: str = "official") -> Result:
+             width: int = DEFAULT_WIDTH, image_size: Sequence[int] = DEFAULT_SIZE, workers: int = 1) -> Result:
     """Score predicted frames against ground-truth frames as the CULane C++ evaluator does.
 
     Parameters
@@ -610,9 +621,6 @@ def evaluate(gt_frames: Iterable, pred_frames: Iterable, *, iou_thresholds: str 
     >>> (c.tp, c.fp, c.fn), format_cpp(c.f1)
     ((1, 1, 0), '0.666667')
     """
-    if impl != "official":
-        return _other_impl(impl).evaluate(gt_frames, pred_frames, impl=impl, iou_thresholds=iou_thresholds,
-                                          width=width, image_size=image_size, workers=workers)
     thresholds = parse_iou_thresholds(iou_thresholds)
     width, size = _check_params(width, image_size)
     gts = list(gt_frames)
@@ -625,7 +633,7 @@ def evaluate(gt_frames: Iterable, pred_frames: Iterable, *, iou_thresholds: str 
     frames = []
     for g, (gl, pl), (iou, match) in zip(gts, items, scored, strict=True):
         cat = g.attrs.get("category")
-        frames.append(FrameResult(g.image_path, None if cat is None else str(cat), len(gl), len(pl), iou, match))
+        frames.append(FrameScore(g.image_path, None if cat is None else str(cat), len(gl), len(pl), iou, match))
     return Result.from_frames(frames, thresholds, _params(thresholds, width, size))
 
 
@@ -668,15 +676,21 @@ def _score_entries(groups: Sequence[tuple[str | None, list[str]]], anno_dir: str
     frames = []
     for entry, cat, k in plan:
         n_gt, n_pred, iou, match, gt_missing, pred_missing = scored[k]
-        frames.append(FrameResult(entry, cat, n_gt, n_pred, iou, match, gt_missing, pred_missing))
+        # the per-frame image path is the entry without the line's trailing whitespace (CULane's lists have a
+        # trailing space on some lines; the C++ keeps it in the file name it builds, which annotation_name drops)
+        frames.append(FrameScore(entry.rstrip(), cat, n_gt, n_pred, iou, match, gt_missing, pred_missing))
     return Result.from_frames(frames, thresholds, _params(thresholds, width, size))
 
 
-def evaluate_files(anno_dir: str | os.PathLike, detect_dir: str | os.PathLike, list_file: str | os.PathLike, *,
+@_hands_over
+def evaluate_files(anno_dir: str | os.PathLike, detect_dir: str | os.PathLike,
+                   list_file: str | os.PathLike | None = None, *,
                    iou_thresholds: str | float | Sequence[float] = (0.5,), width: int = DEFAULT_WIDTH,
-                   image_size: Sequence[int] = DEFAULT_SIZE, workers: int = 1, category: str | None = None,
-                   impl: str = "official") -> Result:
+                   image_size: Sequence[int] = DEFAULT_SIZE, workers: int = 1, category: str | None = None) -> Result:
     """The C++ ``evaluate -a ANNO -d DETECT -l LIST`` over the native files, for many thresholds at once.
+
+    ``anno_dir`` is the ground truth, ``detect_dir`` the predictions, ``list_file`` the image list (default
+    ``anno_dir/list/test.txt``, as ``lanebench evaluate culane`` without ``--list``).
 
     File names are ``anno_dir + entry`` and ``detect_dir + entry`` (cut at the entry's last ``.`` plus
     ``.lines.txt``) by plain string concatenation, as the C++ builds them: pass the directories with their
@@ -685,29 +699,25 @@ def evaluate_files(anno_dir: str | os.PathLike, detect_dir: str | os.PathLike, l
     :attr:`Result.missing_predictions`).  ``category`` labels every image (the ``total`` group is always there).
     ``impl="laneatt"`` / ``"continuous"``: LaneATT's metric, with its own file rules.
     """
-    if impl != "official":
-        return _other_impl(impl).evaluate_files(anno_dir, detect_dir, list_file, impl=impl, workers=workers,
-                                                iou_thresholds=iou_thresholds, width=width, image_size=image_size,
-                                                category=category)
     thresholds = parse_iou_thresholds(iou_thresholds)
     width, size = _check_params(width, image_size)
+    if list_file is None:
+        list_file = os.path.join(os.fspath(anno_dir), "list", "test.txt")
     entries = _read_list_checked(os.fspath(list_file))
     return _score_entries([(category, entries)], os.fspath(anno_dir), os.fspath(detect_dir), thresholds, width,
                           size, workers)
 
 
+@_hands_over
 def evaluate_splits(anno_dir: str | os.PathLike, detect_dir: str | os.PathLike, split_dir: str | os.PathLike, *,
                     iou_thresholds: str | float | Sequence[float] = (0.5,), width: int = DEFAULT_WIDTH,
-                    image_size: Sequence[int] = DEFAULT_SIZE, workers: int = 1, impl: str = "official") -> Result:
+                    image_size: Sequence[int] = DEFAULT_SIZE, workers: int = 1) -> Result:
     """The nine category lists of ``split_dir`` (``test0_normal.txt`` ... ``test8_night.txt``, as ``Run.sh``).
 
     Each category is a group of the result; ``total`` is their sum (``calTotal.m``).  An image listed in two
     lists counts in both, as two runs of the C++ would count it; it is read and scored once.  ``impl``: as
     :func:`evaluate_files`.
     """
-    if impl != "official":
-        return _other_impl(impl).evaluate_splits(anno_dir, detect_dir, split_dir, impl=impl, workers=workers,
-                                                 iou_thresholds=iou_thresholds, width=width, image_size=image_size)
     thresholds = parse_iou_thresholds(iou_thresholds)
     width, size = _check_params(width, image_size)
     groups = []
@@ -745,10 +755,6 @@ def add_arguments(parser) -> None:
     parser.add_argument("--impl", choices=(*IMPLS, "all"), default="official", help="scorer: official (the SCNN "
                         "C++ tool, default), laneatt (LaneATT's utils/culane_metric.py, raster IoU), continuous (the "
                         "same script's shapely IoU), all (one row per scorer and its difference from official)")
-
-
-#: the name the docs use for the hook
-add_cli_arguments = add_arguments
 
 
 def _parse_size(text: str) -> tuple[int, int]:
@@ -791,8 +797,6 @@ def run_cli(args):
     ``--gt`` and ``--pred`` must be existing folders; files that cannot be opened are counted as the C++ counts
     them (no lanes), with a warning on stderr.
     """
-    from lanebench.commands.evaluate import Evaluation
-
     thresholds = parse_iou_thresholds(args.iou)
     size = _parse_size(args.size)
     _check_dir(args.gt, "--gt", "annotation file")
@@ -816,10 +820,119 @@ def run_cli(args):
         inputs["list"] = list_file
     # the official scorer's result (also inside --impl all); LaneATT's scorer fails on a missing file instead
     official = result if isinstance(result, Result) else getattr(result, "results", {}).get("official")
+    warnings: list[str] = []
     if isinstance(official, Result):
         for folder, option, missing, what in ((args.gt, "--gt", "gt_missing", "annotation"),
                                               (args.pred, "--pred", "pred_missing", "prediction")):
             warning = _missing_warning(official, folder, option, missing, what)
             if warning:
-                print(warning, file=sys.stderr)
-    return Evaluation(result=result, parameters=dict(result.params), inputs=inputs)
+                warnings.append(warning)
+    return Evaluation(result=result, parameters=dict(result.params), inputs=inputs, warnings=tuple(warnings))
+
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# the other benchmark hooks (lanebench table, lanebench show, the trainer's validation)
+# ---------------------------------------------------------------------------------------------------------------
+
+#: Evaluator group -> the paper table's column key (``cross`` is read as its FP count: the category has no lanes).
+TABLE_GROUPS: Mapping[str, str] = {"total": "total_f1", "normal": "normal", "crowd": "crowded", "hlight": "dazzle",
+                                   "shadow": "shadow", "noline": "no_line", "arrow": "arrow", "curve": "curve",
+                                   "night": "night"}
+
+
+def _table_f1(counts: Mapping[str, Any]) -> float | None:
+    """F1 in % of one group: the C++'s -nan (no TP, something to count) is 0; -1 (nothing at all) is not
+    reported."""
+    f1 = counts.get("f1")
+    if f1 is None or (isinstance(f1, float) and math.isnan(f1)):
+        return 0.0 if counts.get("tp") == 0 and (counts.get("fp", 0) or counts.get("fn", 0)) else None
+    return None if f1 < 0 else 100.0 * float(f1)
+
+
+def table_metrics(metrics: Mapping[str, Any], *, iou: float = 0.5, **options: Any) -> dict[str, float | None] | None:
+    """The ``lanebench table`` numbers (F1 in % per category, the Cross FP count) of :meth:`Result.metrics` at IoU
+    threshold ``iou``, or None when ``metrics`` is not a CULane result.
+
+    >>> m = {"groups": {"total": {"0.5": {"tp": 3, "fp": 1, "fn": 1, "f1": 0.75}},
+    ...                 "cross": {"0.5": {"tp": 0, "fp": 7, "fn": 0, "f1": float("nan")}}}}
+    >>> table_metrics(m)
+    {'total_f1': 75.0, 'cross_fp': 7}
+    """
+    groups = metrics.get("groups")
+    if not isinstance(groups, Mapping):
+        return None
+    key = _tkey(iou)
+    out: dict[str, float | None] = {}
+    for group, by_t in groups.items():
+        if key not in by_t:
+            raise ValueError(f"no CULane results at IoU {key}; the file has {', '.join(by_t)} (use --iou)")
+        counts = by_t[key]
+        if group in TABLE_GROUPS:
+            out[TABLE_GROUPS[group]] = _table_f1(counts)
+        if group == "cross":
+            out["cross_fp"] = counts.get("fp")
+    return out
+
+
+def _plain(v: float) -> float:
+    v = float(v)
+    return v if v == v and v >= 0 and v != float("inf") else 0.0
+
+
+def validation_metrics(gt_frames: Iterable, pred_frames: Iterable, *,
+                       iou_thresholds: str | float | Sequence[float] = (0.5,)) -> dict[str, float]:
+    """Plain floats for a training loop's log, at the first threshold: ``f1``, ``precision``, ``recall``, ``tp``,
+    ``fp``, ``fn`` (lane width 30; the C++'s NaN F of "no true positive" and its -1 ratios of empty sets are 0)."""
+    thresholds = parse_iou_thresholds(iou_thresholds)
+    c = evaluate(gt_frames, pred_frames, iou_thresholds=thresholds[:1]).get(TOTAL, thresholds[0])
+    return {"f1": _plain(c.f1), "precision": _plain(c.precision), "recall": _plain(c.recall), "tp": float(c.tp),
+            "fp": float(c.fp), "fn": float(c.fn)}
+
+
+def frame_matches(row: Mapping[str, Any], gt_lanes: Sequence[Any], pred_lanes: Sequence[Any], *,
+                  threshold: float = 0.5) -> Any:
+    """The :class:`lanebench.matches.FrameMatches` of one per-frame row (:meth:`Result.per_frame_rows`).
+
+    ``gt_lanes`` / ``pred_lanes`` are the image's lanes in file order, as the evaluator read them.  A pair of the
+    Kuhn-Munkres match is a true positive when its IoU is above ``threshold`` (the C++'s strict ``>``).
+
+    >>> row = {"image_path": "a.jpg", "category": "curve", "matches": [[0, 1, 0.8], [1, 0, 0.3]]}
+    >>> m = frame_matches(row, [[(0, 0), (1, 1)]] * 2, [[(0, 0), (1, 1)]] * 3)
+    >>> m.gt_matched, m.pred_matched, (m.tp, m.fp, m.fn), m.note
+    ((True, False), (False, True, False), (1, 2, 1), 'IoU > 0.5, curve')
+    """
+    from lanebench.matches import from_pairs
+
+    pairs = [(i, j, v) for i, j, v in row.get("matches", ()) if v is not None and v > threshold]
+    note = f"IoU > {_tkey(threshold)}" + (f", {row['category']}" if row.get("category") else "")
+    return from_pairs(row["image_path"], gt_lanes, pred_lanes, pairs, note=note)
+
+
+def _dir(path: str) -> str:
+    return path if path.endswith(("/", "\\")) else path + "/"
+
+
+def show_matches(args) -> tuple[list[tuple[Any, str]], str]:
+    """``lanebench show lanes``: the matches of every listed image and where its picture is.
+
+    ``args``: ``gt``, ``pred`` (folders; a ``/`` is put between folder and list entry, so both list styles work),
+    ``list_file`` or ``split_dir``, ``iou``, ``workers``, ``root`` (default ``gt``).
+    """
+    from lanebench.evaluators.culane_io import read_lane_file
+
+    # the C++ joins folder + list entry as strings; a '/' between them makes both list styles work
+    gt, pred = _dir(args.gt), _dir(args.pred)
+    opts = {"iou_thresholds": (args.iou,), "workers": args.workers}
+    if getattr(args, "split_dir", None):
+        result = evaluate_splits(gt, pred, args.split_dir, **opts)
+    else:
+        result = evaluate_files(gt, pred, getattr(args, "list_file", None) or os.path.join(args.gt, "list", "test.txt"),
+                                **opts)
+    root = args.root or args.gt
+    out = []
+    for row in result.per_frame_rows():
+        name = annotation_name(row["image_path"])
+        m = frame_matches(row, read_lane_file(gt + name), read_lane_file(pred + name), threshold=args.iou)
+        out.append((m, os.path.join(root, row["image_path"].strip().lstrip("/"))))
+    return out, f"the CULane evaluator (official C++ rules, IoU > {args.iou:g})"

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from lanebench.errors import LaneFormatError
+from lanebench.evaluation import summary_frame
 from lanebench.evaluators import culane as _official
 from lanebench.evaluators import culane_laneatt as _laneatt
 
@@ -122,18 +123,15 @@ class Comparison:
         """:meth:`rows` for every group and threshold."""
         return [row for g in self.groups for t in self.thresholds for row in self.rows(g, t)]
 
-    def to_dict(self) -> dict[str, Any]:
+    def metrics(self) -> dict[str, Any]:
         """Every implementation's metrics (or error) by name, and the comparison rows."""
         impls: dict[str, Any] = {}
         for impl, r in self.results.items():
             if isinstance(r, Exception):
                 impls[impl] = {"impl": impl, "error": str(r), "original": getattr(r, "original", None)}
             else:
-                impls[impl] = {"impl": impl, **r.to_dict()}
+                impls[impl] = {"impl": impl, **r.metrics()}
         return {"params": dict(self.params), "impls": impls, "comparison": self.summary_rows()}
-
-    def metrics(self) -> dict[str, Any]:
-        return self.to_dict()
 
     def per_frame_rows(self) -> list[dict[str, Any]]:
         """Every implementation's per-image rows, each with its ``impl``."""
@@ -142,12 +140,27 @@ class Comparison:
             out += [{"impl": impl, **row} for row in r.per_frame_rows()]
         return out
 
-    per_frame_records = per_frame_rows
-
     def to_frame(self):
-        import pandas as pd
+        """The summary rows (one per implementation, group and threshold) as a pandas DataFrame."""
+        return summary_frame(self)
 
-        return pd.DataFrame(self.summary_rows())
+    def merge(self, other: Comparison) -> Comparison:
+        """The comparison over the images of both (each implementation's results merged; an implementation that
+        failed on either part keeps the first error)."""
+        if list(self.results) != list(other.results):
+            raise ValueError("cannot merge comparisons of different implementations")
+        merged = {}
+        for impl, r in self.results.items():
+            o = other.results[impl]
+            merged[impl] = r if isinstance(r, Exception) else o if isinstance(o, Exception) else r.merge(o)
+        return Comparison(merged, {k: v for k, v in self.params.items() if k not in ("impl", "impls")})
+
+    def official_text(self) -> str:
+        """What the official C++ prints for the total (its result's :meth:`official_text`)."""
+        r = self.results.get("official")
+        if r is None or isinstance(r, Exception):
+            raise ValueError("the official scorer has no result here")
+        return r.official_text()
 
     def format(self) -> str:
         """One table, a row per implementation (total at the main threshold), then F1 per category if any."""
@@ -206,10 +219,8 @@ def _run_all(impls: Sequence[str], run: Callable[[str], Any]) -> Comparison:
 def compare_files(anno_dir, detect_dir, list_file, *, impls: Sequence[str] = IMPLS, **options: Any) -> Comparison:
     """Every implementation's ``evaluate_files`` on one list (``options``: ``iou_thresholds``, ``width``,
     ``image_size``, ``workers``, ``category``)."""
-    def run(impl: str):
-        if impl == "official":
-            return _official.evaluate_files(anno_dir, detect_dir, list_file, **options)
-        return _laneatt.evaluate_files(anno_dir, detect_dir, list_file, impl=impl, **options)
+    def run(impl: str):  # culane.IMPL_MODULES hands each impl to its module
+        return _official.evaluate_files(anno_dir, detect_dir, list_file, impl=impl, **options)
 
     return _run_all(impls, run)
 
@@ -217,9 +228,7 @@ def compare_files(anno_dir, detect_dir, list_file, *, impls: Sequence[str] = IMP
 def compare_splits(anno_dir, detect_dir, split_dir, *, impls: Sequence[str] = IMPLS, **options: Any) -> Comparison:
     """Every implementation's ``evaluate_splits`` on the nine category lists."""
     def run(impl: str):
-        if impl == "official":
-            return _official.evaluate_splits(anno_dir, detect_dir, split_dir, **options)
-        return _laneatt.evaluate_splits(anno_dir, detect_dir, split_dir, impl=impl, **options)
+        return _official.evaluate_splits(anno_dir, detect_dir, split_dir, impl=impl, **options)
 
     return _run_all(impls, run)
 
@@ -238,8 +247,6 @@ def compare(gt_frames: Iterable, pred_frames: Iterable, *, impls: Sequence[str] 
     gts, preds = list(gt_frames), list(pred_frames)
 
     def run(impl: str):
-        if impl == "official":
-            return _official.evaluate(gts, preds, **options)
-        return _laneatt.evaluate(gts, preds, impl=impl, **options)
+        return _official.evaluate(gts, preds, impl=impl, **options)
 
     return _run_all(impls, run)

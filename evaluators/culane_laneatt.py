@@ -42,10 +42,9 @@ from typing import Any
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from lanebench.converters.llamas_lanes import OfficialToolError
-from lanebench.errors import LaneFormatError
-from lanebench.evaluators.llamas_f1 import F1Counts, interpolate_lane
-from lanebench.evaluators.llamas_raster import BitmapMask
+from lanebench.errors import LaneFormatError, OfficialToolError
+from lanebench.evaluation import summary_frame
+from lanebench.evaluators.laneatt_metric import BitmapMask, F1Counts, interpolate_lane
 from lanebench.frame import frames_by_path
 from lanebench.parallel import run_chunked
 
@@ -53,7 +52,7 @@ __all__ = [
     "CATEGORIES",
     "IMPLS",
     "SPLIT_LISTS",
-    "ImageScore",
+    "FrameScore",
     "LaneATTMetricError",
     "LaneMask",
     "Result",
@@ -245,7 +244,7 @@ def raster_ious(pred: Sequence[np.ndarray], gt: Sequence[np.ndarray], *, width: 
 
 
 @dataclass(frozen=True)
-class ImageScore:
+class FrameScore:
     """One image: the lanes scored and the assignment's pairs.
 
     ``gt_index`` / ``pred_index`` are the positions (file line - 1, or frame lane index) of the lanes that were
@@ -279,7 +278,8 @@ class ImageScore:
 
     def record(self, thresholds: Sequence[float], impl: str) -> dict[str, Any]:
         """A JSON-serialisable row: counts per threshold and the matches."""
-        row: dict[str, Any] = {"image": self.image_path, "category": self.category, "impl": impl,
+        # the list entry without its trailing whitespace, as the script strips it (load_culane_data's rstrip)
+        row: dict[str, Any] = {"image_path": self.image_path.rstrip(), "category": self.category, "impl": impl,
                                "gt_lanes": self.num_gt, "pred_lanes": self.num_pred}
         for t in thresholds:
             c = self.counts(t)
@@ -348,7 +348,7 @@ def score_image(gt: Sequence[np.ndarray], pred: Sequence[np.ndarray], *, impl: s
                 width: int = DEFAULT_WIDTH, image_size: tuple[int, int] = DEFAULT_SIZE, key: str = "<image>",
                 category: str | None = None, gt_index: Sequence[int] | None = None,
                 pred_index: Sequence[int] | None = None, gt_path: str | None = None,
-                pred_path: str | None = None) -> ImageScore:
+                pred_path: str | None = None) -> FrameScore:
     """``culane_metric(pred, anno)`` for one image.
 
     ``gt`` and ``pred`` are lanes of at least 2 points (drop shorter ones first, as the loader does);
@@ -365,25 +365,25 @@ def score_image(gt: Sequence[np.ndarray], pred: Sequence[np.ndarray], *, impl: s
 
 
 def _score_items(items: Sequence[tuple], impl: str, width: int, size: tuple[int, int]
-                 ) -> list[tuple[LaneATTMetricError | None, ImageScore | None]]:
+                 ) -> list[tuple[LaneATTMetricError | None, FrameScore | None]]:
     """Score ``(gt, pred, gt_index, pred_index, key, gt_path, pred_path, category)`` items; per item either
     ``(None, score)`` or ``(error, None)`` with the error the original raises on that image.  Images are
     interpolated and scored :data:`BATCH` at a time (bounded memory; the shapely calls still see many lanes)."""
     _check_impl(impl)
-    out: list[tuple[LaneATTMetricError | None, ImageScore | None]] = []
+    out: list[tuple[LaneATTMetricError | None, FrameScore | None]] = []
     for a in range(0, len(items), BATCH):
         out += _score_block(items[a:a + BATCH], impl, width, size)
     return out
 
 
 def _score_block(items: Sequence[tuple], impl: str, width: int, size: tuple[int, int]
-                 ) -> list[tuple[LaneATTMetricError | None, ImageScore | None]]:
-    out: list[tuple[LaneATTMetricError | None, ImageScore | None]] = [(None, None)] * len(items)
+                 ) -> list[tuple[LaneATTMetricError | None, FrameScore | None]]:
+    out: list[tuple[LaneATTMetricError | None, FrameScore | None]] = [(None, None)] * len(items)
     work = []  # (item number, interpolated preds, interpolated gts) of the images that need an IoU matrix
     for k, (gt, pred, gi, pi, key, gpath, ppath, cat) in enumerate(items):
         gi = tuple(range(len(gt))) if gi is None else tuple(gi)
         pi = tuple(range(len(pred))) if pi is None else tuple(pi)
-        base = ImageScore(key, cat, gi, pi)
+        base = FrameScore(key, cat, gi, pi)
         if len(pred) == 0 or len(gt) == 0:  # culane_metric returns before interpolating
             out[k] = (None, base)
             continue
@@ -417,7 +417,7 @@ def _score_block(items: Sequence[tuple], impl: str, width: int, size: tuple[int,
         rows, cols = _assign(ious)
         matches = tuple((base.gt_index[c], base.pred_index[r], float(ious[r, c]))
                         for r, c in zip(rows.tolist(), cols.tolist(), strict=True))
-        out[k] = (None, ImageScore(base.image_path, base.category, base.gt_index, base.pred_index, matches))
+        out[k] = (None, FrameScore(base.image_path, base.category, base.gt_index, base.pred_index, matches))
     return out
 
 
@@ -436,12 +436,12 @@ def _parse_thresholds(value: str | float | Sequence[float]) -> tuple[float, ...]
 class Result:
     """CULane counts with LaneATT's rules, per group (``"total"`` and each category present) and IoU threshold.
 
-    ``images`` holds the per-image :class:`ImageScore` items in input order; :meth:`merge` adds results over
+    ``images`` holds the per-image :class:`FrameScore` items in input order; :meth:`merge` adds results over
     disjoint images.  ``params["impl"]`` says which implementation produced the numbers.
     """
 
     thresholds: tuple[float, ...]
-    images: tuple[ImageScore, ...] = ()
+    images: tuple[FrameScore, ...] = ()
     params: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -539,7 +539,7 @@ class Result:
                              "precision": c.precision, "recall": c.recall, "F1": c.f1})
         return rows
 
-    def to_dict(self) -> dict[str, Any]:
+    def metrics(self) -> dict[str, Any]:
         """Every metric, the parameters and the thresholds (JSON-serialisable)."""
         groups = {g: {f"{t:g}": {"tp": c.tp, "fp": c.fp, "fn": c.fn, "precision": c.precision,
                                  "recall": c.recall, "f1": c.f1}
@@ -550,21 +550,13 @@ class Result:
             out["mF1"] = {g: self.mf1(g) for g in self.groups}
         return out
 
-    def metrics(self) -> dict[str, Any]:
-        """The metrics for ``lanebench evaluate --json`` (same as :meth:`to_dict`)."""
-        return self.to_dict()
-
-    def per_frame_records(self) -> list[dict[str, Any]]:
-        """One row per image: counts per threshold and the matches."""
+    def per_frame_rows(self) -> list[dict[str, Any]]:
+        """One row per image: ``image_path``, counts per threshold and the matches."""
         return [im.record(self.thresholds, self.impl) for im in self.images]
-
-    per_frame_rows = per_frame_records
 
     def to_frame(self):
         """The summary rows as a :class:`pandas.DataFrame`."""
-        import pandas as pd
-
-        return pd.DataFrame(self.summary_rows())
+        return summary_frame(self)
 
     def format(self) -> str:
         """A readable table at the main threshold, F1 per threshold when there are several."""
@@ -664,12 +656,12 @@ def evaluate(gt_frames: Iterable, pred_frames: Iterable, *, impl: str = "laneatt
     return Result(thresholds, _collect(scored, dropped), _params(impl, thresholds, width, size))
 
 
-def _collect(scored: Sequence[tuple], dropped: Sequence[tuple[int, int]]) -> list[ImageScore]:
+def _collect(scored: Sequence[tuple], dropped: Sequence[tuple[int, int]]) -> list[FrameScore]:
     images = []
     for (err, score), (gd, pd_) in zip(scored, dropped, strict=True):
         if err is not None:
             raise err
-        images.append(ImageScore(score.image_path, score.category, score.gt_index, score.pred_index, score.matches,
+        images.append(FrameScore(score.image_path, score.category, score.gt_index, score.pred_index, score.matches,
                                  gd, pd_))
     return images
 
@@ -734,11 +726,12 @@ def _score_lists(groups: Sequence[tuple[str | None, str, _ListLines]], anno_dir:
             raise min(errors, key=lambda e: e[:2])[2]
         for entry, k in entries:
             _, _, s, (gd, pd_) = done[k]
-            images.append(ImageScore(entry, cat, s.gt_index, s.pred_index, s.matches, gd, pd_))
+            images.append(FrameScore(entry, cat, s.gt_index, s.pred_index, s.matches, gd, pd_))
     return Result(thresholds, images, _params(impl, thresholds, width, size))
 
 
-def evaluate_files(anno_dir: str | os.PathLike, detect_dir: str | os.PathLike, list_file: str | os.PathLike, *,
+def evaluate_files(anno_dir: str | os.PathLike, detect_dir: str | os.PathLike,
+                   list_file: str | os.PathLike | None = None, *,
                    impl: str = "laneatt", iou_thresholds: str | float | Sequence[float] = (0.5,),
                    width: int = DEFAULT_WIDTH, image_size: Sequence[int] = DEFAULT_SIZE, workers: int = 1,
                    category: str | None = None) -> Result:
@@ -751,6 +744,8 @@ def evaluate_files(anno_dir: str | os.PathLike, detect_dir: str | os.PathLike, l
     impl = _check_impl(impl)
     thresholds = _parse_thresholds(iou_thresholds)
     width, size = _check_params(width, image_size)
+    if list_file is None:  # as the official scorer: GT/list/test.txt
+        list_file = os.path.join(os.fspath(anno_dir), "list", "test.txt")
     lines = read_list(list_file)
     return _score_lists([(category, os.fspath(list_file), lines)], os.fspath(anno_dir), os.fspath(detect_dir),
                         impl, thresholds, width, size, workers)

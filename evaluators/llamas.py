@@ -23,16 +23,19 @@ Command line (``lanebench evaluate llamas``)::
 from __future__ import annotations
 
 import argparse
+import math
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from lanebench.converters.llamas_lanes import OfficialToolError
+from lanebench.errors import OfficialToolError
+from lanebench.evaluation import Evaluation, UsageError
 from lanebench.evaluators.llamas_f1 import (
     DEFAULT_WIDTH,
     IMPLS,
     F1Counts,
     F1Result,
-    ImageF1,
+    FrameScore,
     evaluate,
     evaluate_files,
     parse_thresholds,
@@ -50,10 +53,10 @@ from lanebench.evaluators.llamas_segmentation import (
 )
 
 __all__ = [
-    "IMPLS", "METRICS", "VERSION", "F1Counts", "F1Result", "ImageF1", "OfficialToolError", "RegressionResult",
-    "SegmentationResult", "add_arguments", "add_cli_arguments", "check_metric_options", "evaluate", "evaluate_files",
+    "IMPLS", "METRICS", "VERSION", "F1Counts", "F1Result", "FrameScore", "OfficialToolError", "RegressionResult",
+    "SegmentationResult", "add_arguments", "check_metric_options", "evaluate", "evaluate_files",
     "evaluate_regression", "evaluate_regression_files", "evaluate_segmentation", "evaluate_segmentation_files",
-    "label_folder", "run_cli", "score_image",
+    "frame_matches", "label_folder", "run_cli", "score_image", "show_matches", "table_metrics", "validation_metrics",
 ]
 
 VERSION = "1"
@@ -95,7 +98,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, default=None, help="f1 and segmentation: processes (default 1)")
     parser.add_argument("--official-output", action="store_true", help="f1 and regression: print what the original "
                         "script prints instead of the table")
-    parser.set_defaults(llamas_usage_error=parser.error)  # run_cli refuses options of another metric with it
 
 
 def _given(args: argparse.Namespace, dest: str) -> bool:
@@ -120,9 +122,6 @@ def check_metric_options(args: argparse.Namespace) -> str | None:
                      for option, metrics in given)
 
 
-add_cli_arguments = add_arguments  # the name docs/architecture.md uses
-
-
 def label_folder(gt: str, split: str | None) -> Path:
     """The label folder of ``--gt`` and ``--split``."""
     folder = Path(gt) / "labels" / split if split else Path(gt)
@@ -131,16 +130,15 @@ def label_folder(gt: str, split: str | None) -> Path:
     return folder
 
 
-def run_cli(args: argparse.Namespace) -> Any:
-    """Evaluate as ``args`` say; returns a :class:`lanebench.commands.evaluate.Evaluation`."""
-    from lanebench.commands.evaluate import Evaluation
+def run_cli(args: argparse.Namespace) -> Evaluation:
+    """Evaluate as ``args`` say (see :func:`add_arguments`).
 
+    An option of another ``--metric`` raises :class:`lanebench.evaluation.UsageError` (the command reports it as
+    a usage error, exit status 2).
+    """
     problem = check_metric_options(args)
     if problem is not None:
-        report = getattr(args, "llamas_usage_error", None)
-        if report is not None:
-            report(problem)  # argparse: the usage line and the message on stderr, exit code 2
-        raise ValueError(problem)
+        raise UsageError(problem)
     labels = label_folder(args.gt, getattr(args, "split", None))
     metric = getattr(args, "metric", "f1")
     workers = max(1, int(getattr(args, "workers", None) or 1))
@@ -150,7 +148,7 @@ def run_cli(args: argparse.Namespace) -> Any:
         thresholds = parse_thresholds(getattr(args, "iou", None) or _DEFAULT_IOU)
         width = DEFAULT_WIDTH if getattr(args, "width", None) is None else args.width
         impl = getattr(args, "impl", None) or _DEFAULT_IMPL
-        result: Any = evaluate_files(labels, args.pred, iou_threshold=thresholds, width=width, impl=impl,
+        result: Any = evaluate_files(labels, args.pred, iou_thresholds=thresholds, width=width, impl=impl,
                                      workers=workers)
         params.update(iou_thresholds=list(thresholds), width=width, impl=impl)
         if getattr(args, "official_output", False):
@@ -164,3 +162,80 @@ def run_cli(args: argparse.Namespace) -> Any:
         result = evaluate_segmentation_files(labels, args.pred, multi_class=multi_class, workers=workers)
         params.update(multi_class=multi_class)
     return Evaluation(result, params, {"gt": str(labels), "pred": str(args.pred)}, stdout)
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# the other benchmark hooks (lanebench table, lanebench show, the trainer's validation)
+
+
+def table_metrics(metrics: Mapping[str, Any], *, iou: float = 0.5, **options: Any) -> dict[str, float | None] | None:
+    """The ``lanebench table`` numbers (F1, precision, recall in %) of a lane-F1 :meth:`F1Result.metrics` at IoU
+    threshold ``iou``; None when ``metrics`` is not in that shape.  A regression or segmentation result has no
+    lane F1: ValueError.
+
+    >>> table_metrics({"metric": "f1", "thresholds": [{"iou": 0.5, "F1": 0.5, "Precision": 0.5, "Recall": 0.5}]})
+    {'f1': 50.0, 'precision': 50.0, 'recall': 50.0}
+    """
+    rows = metrics.get("thresholds")
+    if metrics.get("metric") not in (None, "f1"):
+        raise ValueError(f"a LLAMAS {metrics['metric']} result has no lane F1: the LLAMAS table needs "
+                         "'lanebench evaluate llamas --metric f1'")
+    if not isinstance(rows, list) or not all(isinstance(r, Mapping) and "iou" in r for r in rows):
+        return None
+
+    def percent(v: Any) -> float | None:
+        return None if v is None else 100.0 * float(v)
+
+    for r in rows:
+        if math.isclose(float(r["iou"]), iou, rel_tol=0, abs_tol=1e-9):
+            return {"f1": percent(r.get("F1")), "precision": percent(r.get("Precision")),
+                    "recall": percent(r.get("Recall"))}
+    have = ", ".join(f"{float(r['iou']):g}" for r in rows)
+    raise ValueError(f"no LLAMAS results at IoU {iou:g}; the file has {have} (use --iou)")
+
+
+def validation_metrics(gt_frames: Iterable[Any], pred_frames: Iterable[Any], *,
+                       iou_thresholds: Any = (0.5,)) -> dict[str, float]:
+    """Plain floats for a training loop's log, at the first threshold: lane F1 ``f1``, ``precision``, ``recall``,
+    ``tp``, ``fp``, ``fn``."""
+    t = parse_thresholds(iou_thresholds)[0]
+    c = evaluate(gt_frames, pred_frames, iou_thresholds=t).counts(t)
+    return {"f1": float(c.f1), "precision": float(c.precision), "recall": float(c.recall), "tp": float(c.tp),
+            "fp": float(c.fp), "fn": float(c.fn)}
+
+
+def frame_matches(row: Mapping[str, Any], gt_lanes: Sequence[Any], pred_lanes: Sequence[Any], *,
+                  threshold: float = 0.5) -> Any:
+    """The :class:`lanebench.matches.FrameMatches` of one lane-F1 per-frame row (:meth:`F1Result.per_frame_rows`).
+
+    ``gt_lanes`` are the scored ground-truth polylines (:func:`lanebench.evaluators.llamas_f1.gt_polylines`, in
+    the order l1, l0, r0, r1 of the lanes present), ``pred_lanes`` the predictions with at least 2 points in file
+    order.  A pair of the assignment is a true positive when its IoU is above ``threshold``.
+    """
+    from lanebench.matches import from_pairs
+
+    pairs = [(m["gt"], m["pred"], m["iou"]) for m in row.get("matches", ())
+             if m.get("iou") is not None and m["iou"] > threshold]
+    # pictures are named by the <sequence>/<timestamp> key, as the official scripts name an image
+    return from_pairs(row.get("key", row["image_path"]), gt_lanes, pred_lanes, pairs, note=f"IoU > {threshold:g}")
+
+
+def show_matches(args: argparse.Namespace) -> tuple[list[tuple[Any, str]], str]:
+    """``lanebench show lanes``: lane-F1 matches of every label under ``args.gt`` (with ``args.split``) and where
+    its image is (``args.root``, default: the dataset root above the label folder)."""
+    import os
+
+    from lanebench.converters.llamas import image_path_for_label, label_key, read_label, read_lines_txt, walk_labels
+    from lanebench.evaluators.llamas_f1 import gt_polylines, prediction_path
+
+    labels = label_folder(args.gt, getattr(args, "split", None))
+    result = evaluate_files(labels, args.pred, iou_thresholds=args.iou, workers=args.workers)
+    by_key = {label_key(p): p for p in walk_labels(labels)}
+    root = args.root or (args.gt if getattr(args, "split", None) else str(labels.parent.parent))
+    out = []
+    for row in result.per_frame_rows():
+        path = by_key[row["key"]]
+        gt, _ = gt_polylines(read_label(path))
+        pred = [lane for lane in read_lines_txt(prediction_path(args.pred, path)) if len(lane) >= 2]
+        out.append((frame_matches(row, gt, pred, threshold=args.iou), os.path.join(root, image_path_for_label(path))))
+    return out, f"the LLAMAS lane F1 evaluator (official culane_metric rules, IoU > {args.iou:g})"

@@ -9,7 +9,7 @@ What is reproduced (commit 9b99f46, the version with the 2022 duplicate-point fi
   The polyline is these per-row points, not interpolated.
 * **Predictions**: ``.lines.txt`` lanes with fewer than 2 points are ignored (``load_prediction``); consecutive
   duplicate points are removed (the original warns once per point; here they are counted in
-  ``ImageF1.duplicates_removed``, nothing is printed or warned); then ``splprep(s=0, k=min(3, n - 1))`` and
+  ``FrameScore.duplicates_removed``, nothing is printed or warned); then ``splprep(s=0, k=min(3, n - 1))`` and
   ``splev`` at ``linspace(0, 1, 50)``: 50 points per lane in total.  A lane left with one point after the
   duplicate removal makes ``splprep`` fail (``TypeError``).
 * **IoU** (``impl="official"``): every lane drawn with ``cv2.line`` (colour 1, thickness 30) segment by segment
@@ -34,18 +34,17 @@ from __future__ import annotations
 
 import math
 import os
-import warnings
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.interpolate import splev, splprep
 from scipy.optimize import linear_sum_assignment
 
 from lanebench.converters.llamas import (
     frame_key,
+    image_path_for_label,
     label_key,
     read_lines_txt,
     walk_labels,
@@ -54,24 +53,23 @@ from lanebench.converters.llamas_lanes import (
     FOUR_LANES,
     IMAGE_HEIGHT,
     IMAGE_WIDTH,
-    OfficialToolError,
     points_to_row_values,
 )
-from lanebench.errors import LaneFormatError
-from lanebench.evaluators.llamas_raster import BitmapMask, intersection_area
+from lanebench.errors import LaneFormatError, OfficialToolError
+from lanebench.evaluation import summary_frame
+from lanebench.evaluators.laneatt_metric import BitmapMask, F1Counts, interpolate_lane, intersection_area
 from lanebench.evaluators.llamas_regression import label_lane_values
 from lanebench.frame import Frame
 from lanebench.parallel import map_chunks, run_chunked
 
 __all__ = [
-    "IMPLS", "F1Counts", "F1Result", "ImageF1", "continuous_ious", "evaluate", "evaluate_files", "gt_polylines",
+    "IMPLS", "F1Counts", "F1Result", "FrameScore", "continuous_ious", "evaluate", "evaluate_files", "gt_polylines",
     "gt_polylines_from_values", "interpolate_lane", "parse_thresholds", "prediction_path", "raster_ious",
     "remove_consecutive_duplicates", "score_image",
 ]
 
 IMPLS = ("official", "laneatt", "continuous")
 GT_FIRST_ROW = 300  # add_ys: xs[300:]
-SPLINE_POINTS = 50  # interpolate_lane(n=50)
 DEFAULT_WIDTH = 30
 
 
@@ -80,44 +78,7 @@ DEFAULT_WIDTH = 30
 
 
 @dataclass(frozen=True)
-class F1Counts:
-    """True positives, false positives and false negatives, with the official ratio rules.
-
-    >>> c = F1Counts(63, 4, 21)
-    >>> round(c.precision, 6), c.recall, round(c.f1, 6)
-    (0.940299, 0.75, 0.834437)
-    >>> F1Counts(0, 5, 5).f1
-    0
-    """
-
-    tp: int
-    fp: int
-    fn: int
-
-    def __add__(self, other: F1Counts) -> F1Counts:
-        return F1Counts(self.tp + other.tp, self.fp + other.fp, self.fn + other.fn)
-
-    @property
-    def precision(self) -> float:
-        """``float(TP) / (TP + FP)``; ``0`` when ``TP == 0`` (as the original, an int then)."""
-        return float(self.tp) / (self.tp + self.fp) if self.tp else 0
-
-    @property
-    def recall(self) -> float:
-        """``float(TP) / (TP + FN)``; ``0`` when ``TP == 0``."""
-        return float(self.tp) / (self.tp + self.fn) if self.tp else 0
-
-    @property
-    def f1(self) -> float:
-        """``2 P R / (P + R)``; ``0`` when ``TP == 0``."""
-        if not self.tp:
-            return 0
-        p, r = self.precision, self.recall
-        return 2 * p * r / (p + r)
-
-
-@dataclass(frozen=True)
-class ImageF1:
+class FrameScore:
     """The partial result of one image.
 
     ``tp`` has one entry per threshold of the evaluation; ``matches`` are the assignment's pairs
@@ -133,6 +94,7 @@ class ImageF1:
     gt_ids: tuple[str, ...] = ()
     short_pred_lanes: int = 0
     duplicates_removed: int = 0
+    image_path: str = ""  #: the image (the frame's path, or the label's image path); '' when not known
 
     def counts(self, index: int) -> F1Counts:
         """The counts at the ``index``-th threshold."""
@@ -145,7 +107,7 @@ class F1Result:
     """Lane F1 over a set of images, at one or more IoU thresholds; merge partial results with :meth:`merge`."""
 
     thresholds: tuple[float, ...]
-    images: tuple[ImageF1, ...] = ()
+    images: tuple[FrameScore, ...] = ()
     params: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -218,7 +180,7 @@ class F1Result:
             lines.append(f"prediction lanes with fewer than 2 points (ignored): {self.short_pred_lanes}")
         return "\n".join(lines)
 
-    def to_dict(self) -> dict[str, Any]:
+    def metrics(self) -> dict[str, Any]:
         """All metrics, JSON-serialisable."""
         return {
             "benchmark": "llamas", "metric": "f1", "params": dict(self.params), "images": len(self.images),
@@ -229,23 +191,21 @@ class F1Result:
             ],
         }
 
-    metrics = to_dict
-
     def summary_rows(self) -> list[dict[str, Any]]:
         """One row per threshold: ``iou, TP, FP, FN, Precision, Recall, F1``."""
-        return [dict(row) for row in self.to_dict()["thresholds"]]
+        return [dict(row) for row in self.metrics()["thresholds"]]
 
     def to_frame(self):
-        """A pandas DataFrame, one row per threshold."""
-        import pandas as pd
+        """The summary rows as a pandas DataFrame (one row per threshold)."""
+        return summary_frame(self)
 
-        return pd.DataFrame(self.summary_rows())
-
-    def per_frame_records(self) -> list[dict[str, Any]]:
-        """Per image: TP/FP/FN at each threshold and the assignment's pairs."""
+    def per_frame_rows(self) -> list[dict[str, Any]]:
+        """Per image: ``image_path``, ``key`` (``<sequence>/<timestamp>``), TP/FP/FN at each threshold and the
+        assignment's pairs."""
         out = []
         for im in self.images:
-            rec: dict[str, Any] = {"image": im.key, "n_pred": im.n_pred, "n_gt": im.n_gt, "gt_ids": list(im.gt_ids)}
+            rec: dict[str, Any] = {"image_path": im.image_path or im.key, "key": im.key, "n_pred": im.n_pred,
+                                   "n_gt": im.n_gt, "gt_ids": list(im.gt_ids)}
             for i, t in enumerate(self.thresholds):
                 c = im.counts(i)
                 rec[f"tp@{t:g}"], rec[f"fp@{t:g}"], rec[f"fn@{t:g}"] = c.tp, c.fp, c.fn
@@ -256,8 +216,6 @@ class F1Result:
                 rec["short_pred_lanes"] = im.short_pred_lanes
             out.append(rec)
         return out
-
-    per_frame_rows = per_frame_records
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -348,65 +306,6 @@ def remove_consecutive_duplicates(points: np.ndarray) -> tuple[np.ndarray, int]:
     return points[keep], int((~keep).sum())
 
 
-try:  # FITPACK's parcur and splev without scipy's Python wrappers (same routines, same arguments; ~2x faster)
-    from scipy.interpolate import _dfitpack as _DFITPACK
-    from scipy.interpolate import _fitpack as _FITPACK
-    from scipy.interpolate._fitpack_impl import _iermess as _IERMESS
-    from scipy.interpolate._fitpack_impl import dfitpack_int as _DFITPACK_INT
-except ImportError:  # pragma: no cover - another scipy layout: the public functions below
-    _FITPACK = None
-
-
-def _splprep_splev(pts: np.ndarray, k: int, n: int) -> np.ndarray:
-    """``splev(linspace(0, 1, n), splprep([x, y], s=0, t=n, k=k)[0])`` through FITPACK directly.
-
-    The arguments are those ``scipy.interpolate.splprep`` passes to ``_fitpack._parcur`` for ``s=0, task=0``
-    (weights 1, ``nest = m + k + 1``, the ignored ``t`` included) and those ``splev`` passes to
-    ``_dfitpack.splev``; ``tests/test_evaluator_llamas.py`` checks the result against the public functions.
-    """
-    if not 1 <= k <= 5:
-        raise TypeError(f"1 <= k= {k} <=5 must hold")
-    m = len(pts)
-    nest = max(m + k + 1, 2 * k + 3)
-    t, c, o = _FITPACK._parcur(np.ascontiguousarray(pts, dtype=np.float64).ravel(), np.ones(m), np.zeros(m), 0, 1,
-                               k, 0, False, 0, np.atleast_1d(n), nest, np.array([], float),
-                               np.array([], _DFITPACK_INT), 0)
-    ier = o["ier"]
-    if ier > 0 and ier not in (1, 2, 3):  # 1..3 only warn in splprep
-        message, error = _IERMESS.get(ier, _IERMESS["unknown"])
-        raise error(message)
-    c = c.reshape((2, len(t) - k - 1))
-    u = np.linspace(0.0, 1.0, n)
-    out = []
-    for coef in c:
-        y, ier = _DFITPACK.splev(t, coef, k, u, 0)
-        if ier:
-            raise ValueError("Invalid input data" if ier == 10 else "An error occurred")
-        out.append(y)
-    return np.array(out).T
-
-
-def interpolate_lane(points: np.ndarray, *, n: int = SPLINE_POINTS, path: str = "<prediction>",
-                     line: int | None = None) -> np.ndarray:
-    """``interpolate_lane``: ``splprep(s=0, k=min(3, len - 1))`` through the points, ``splev`` at ``n`` uniform u.
-
-    ``points`` are used as given (remove duplicates first, as the official version does).  Returns an array of
-    shape ``(n, 2)``.  Where ``splprep`` fails the original fails too: :class:`OfficialToolError`.
-    """
-    pts = np.asarray(points, dtype=np.float64)
-    k = min(3, len(pts) - 1)
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # FITPACK warnings do not stop the original either
-            if _FITPACK is not None:
-                return _splprep_splev(pts, k, n)
-            tck, _ = splprep([pts[:, 0], pts[:, 1]], s=0, t=n, k=k)
-    except (ValueError, TypeError) as exc:
-        raise OfficialToolError(path, line, f"splprep cannot fit this lane ({len(pts)} points): {exc}",
-                                original=type(exc).__name__) from None
-    return np.array(splev(np.linspace(0.0, 1.0, n), tck)).T
-
-
 def _int32_points(lane: np.ndarray) -> np.ndarray:
     """``lane.astype(np.int32)``: truncation toward zero (out-of-range values wrap as numpy casts them)."""
     with np.errstate(invalid="ignore", over="ignore"):
@@ -470,7 +369,7 @@ def score_image(
     key: str = "<image>",
     gt_ids: Sequence[str] = (),
     path: str | None = None,
-) -> ImageF1:
+) -> FrameScore:
     """``culane_metric`` for one image: ground-truth polylines (see :func:`gt_polylines`) vs predicted lanes.
 
     ``pred`` are the lanes as read (lanes with fewer than 2 points are ignored here, as ``load_prediction``
@@ -486,7 +385,7 @@ def score_image(
     n_pred, n_gt = len(scored), len(gt)
     zeros = tuple(0 for _ in thresholds)
     if n_pred == 0 or n_gt == 0:
-        return ImageF1(key, n_pred, n_gt, zeros, (), tuple(gt_ids), short, 0)
+        return FrameScore(key, n_pred, n_gt, zeros, (), tuple(gt_ids), short, 0)
     dups = 0
     interp = []
     for lane, line in zip(scored, lines, strict=True):
@@ -502,7 +401,7 @@ def score_image(
     matched = ious[rows, cols]
     tp = tuple(int((matched > t).sum()) for t in thresholds)
     matches = tuple((int(r), int(c), float(v)) for r, c, v in zip(rows, cols, matched, strict=True))
-    return ImageF1(key, n_pred, n_gt, tp, matches, tuple(gt_ids), short, dups)
+    return FrameScore(key, n_pred, n_gt, tp, matches, tuple(gt_ids), short, dups)
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -510,12 +409,12 @@ def score_image(
 
 
 def _score_chunk(items: list[tuple[str, list[np.ndarray], list[str], list[np.ndarray]]],
-                 thresholds: tuple[float, ...], width: int, impl: str) -> list[ImageF1]:
+                 thresholds: tuple[float, ...], width: int, impl: str) -> list[FrameScore]:
     return [score_image(gt, pred, thresholds=thresholds, width=width, impl=impl, key=key, gt_ids=ids)
             for key, gt, ids, pred in items]
 
 
-def run_chunks(items: list, *, thresholds: tuple[float, ...], width: int, impl: str, workers: int) -> list[ImageF1]:
+def run_chunks(items: list, *, thresholds: tuple[float, ...], width: int, impl: str, workers: int) -> list[FrameScore]:
     """Score prepared ``(key, gt, gt_ids, pred)`` items, in order, on ``workers`` processes (joblib)."""
     return run_chunked(_score_chunk, items, max(workers, 1), thresholds, width, impl)  # workers < 1: in-process
 
@@ -524,7 +423,7 @@ def evaluate(
     gt_frames: Iterable[Frame],
     pred_frames: Iterable[Frame],
     *,
-    iou_threshold: float | Sequence[float] = 0.5,
+    iou_thresholds: float | Sequence[float] | str = 0.5,
     width: int = DEFAULT_WIDTH,
     impl: str = "official",
     workers: int = 1,
@@ -539,20 +438,22 @@ def evaluate(
         Predicted lanes, paired with the labels by ``<sequence>/<timestamp>`` (the last two components of the
         image path, as the original pairs ``.lines.txt`` files with labels).  Every label needs a prediction:
         a missing one raises :class:`OfficialToolError` (``FileNotFoundError`` in the original).
-    iou_threshold:
-        One threshold or several (a result per threshold, one pass).
+    iou_thresholds:
+        One threshold or several (``0.5``, ``(0.5, 0.75)``, ``"0.5:0.95:0.05"``; a result per threshold, one
+        pass).
     width, impl, workers:
         Lane width in pixels (30); ``"official"``, ``"laneatt"`` or ``"continuous"``; processes.
     """
-    thresholds = parse_thresholds(iou_threshold if not isinstance(iou_threshold, str) else iou_threshold)
+    thresholds = parse_thresholds(iou_thresholds)
     if impl not in IMPLS:
         raise ValueError(f"impl must be one of {', '.join(IMPLS)}, not {impl!r}")
     preds: dict[str, Frame] = {}
     for f in pred_frames:
         preds[frame_key(f)] = f
-    items = []
+    items, paths = [], []
     for g in gt_frames:
         key = frame_key(g)
+        paths.append(g.image_path)
         lanes, ids = gt_polylines(g)
         p = preds.get(key)
         if p is None:
@@ -560,6 +461,7 @@ def evaluate(
                                     original="FileNotFoundError")
         items.append((key, lanes, ids, list(p.lanes)))
     images = run_chunks(items, thresholds=thresholds, width=width, impl=impl, workers=workers)
+    images = [replace(im, image_path=p) for im, p in zip(images, paths, strict=True)]
     return F1Result(thresholds, images, {"impl": impl, "width": width, "iou_thresholds": list(thresholds)})
 
 
@@ -579,7 +481,7 @@ def prediction_path(pred_dir: str | os.PathLike[str], label_path: str | os.PathL
 
 
 def _file_chunk(labels: list[str], pred_dir: str, thresholds: tuple[float, ...], width: int,
-                impl: str) -> tuple[list[ImageF1], tuple[int, int, BaseException] | None]:
+                impl: str) -> tuple[list[FrameScore], tuple[int, int, BaseException] | None]:
     """Score a chunk of label files; stop at the first error, tagged with its phase as the original orders them
     (0: reading labels, 1: reading predictions, 2: scoring) and its position in the chunk."""
     gts = []
@@ -612,7 +514,7 @@ def evaluate_files(
     label_dir: str | os.PathLike[str],
     pred_dir: str | os.PathLike[str],
     *,
-    iou_threshold: float | Sequence[float] | str = 0.5,
+    iou_thresholds: float | Sequence[float] | str = 0.5,
     width: int = DEFAULT_WIDTH,
     impl: str = "official",
     workers: int = 1,
@@ -622,7 +524,7 @@ def evaluate_files(
     ``PRED/<sequence>/<timestamp>.lines.txt`` is the prediction of ``.../<sequence>/<timestamp>.json``.  Errors
     come in the original's order: every label is read first, then every prediction, then the images are scored.
     """
-    thresholds = parse_thresholds(iou_threshold)
+    thresholds = parse_thresholds(iou_thresholds)
     if impl not in IMPLS:
         raise ValueError(f"impl must be one of {', '.join(IMPLS)}, not {impl!r}")
     labels = [str(p) for p in walk_labels(label_dir, sort=False)]
@@ -630,5 +532,6 @@ def evaluate_files(
     errors = [(err[0], c, err[1], err[2]) for c, (_, err) in enumerate(parts) if err is not None]
     if errors:
         raise min(errors, key=lambda e: e[:3])[3]
-    images = [im for part, _ in parts for im in part]
+    images = [replace(im, image_path=image_path_for_label(path))
+              for im, path in zip((im for part, _ in parts for im in part), labels, strict=True)]
     return F1Result(thresholds, images, {"impl": impl, "width": width, "iou_thresholds": list(thresholds)})

@@ -42,12 +42,12 @@ from lanebench.converters.llamas_lanes import (
     FOUR_LANES,
     IMAGE_HEIGHT,
     DerivationError,
-    OfficialToolError,
     four_lane_values,
     lanes_row_values,
     points_to_row_values,
 )
-from lanebench.errors import LaneFormatError
+from lanebench.errors import LaneFormatError, OfficialToolError
+from lanebench.evaluation import summary_frame
 from lanebench.frame import Frame
 
 __all__ = ["CUTOFF", "ImageRegression", "RegressionResult", "compare_lane", "evaluate_regression",
@@ -160,13 +160,11 @@ class RegressionResult:
             lines.append(f"(image, lane) pairs without reference on rows 300..716 (skipped): {self.empty_lanes}")
         return "\n".join(lines)
 
-    def to_dict(self) -> dict[str, Any]:
+    def metrics(self) -> dict[str, Any]:
         """All metrics, JSON-serialisable (NaN stays a float NaN; the CLI writes it as null)."""
         return {"benchmark": "llamas", "metric": "regression", "params": dict(self.params),
                 "images": len(self.images), "overall_mean_abs_error": self.overall, "per_lane": self.per_lane,
                 "empty_lanes": self.empty_lanes}
-
-    metrics = to_dict
 
     def summary_rows(self) -> list[dict[str, Any]]:
         """One row per lane and the overall row."""
@@ -174,15 +172,11 @@ class RegressionResult:
 
     def to_frame(self):
         """A pandas DataFrame of :meth:`summary_rows`."""
-        import pandas as pd
+        return summary_frame(self)
 
-        return pd.DataFrame(self.summary_rows())
-
-    def per_frame_records(self) -> list[dict[str, Any]]:
+    def per_frame_rows(self) -> list[dict[str, Any]]:
         """Per image: the error of each lane."""
-        return [{"image": im.key, **dict(zip(FOUR_LANES, im.errors, strict=True))} for im in self.images]
-
-    per_frame_rows = per_frame_records
+        return [{"image_path": im.key, **dict(zip(FOUR_LANES, im.errors, strict=True))} for im in self.images]
 
 
 def _frame_values(frame: Frame) -> np.ndarray:

@@ -45,7 +45,9 @@ from lanebench.converters.llamas import (
     parse_label,
     walk_labels,
 )
-from lanebench.converters.llamas_lanes import IMAGE_HEIGHT, IMAGE_WIDTH, OfficialToolError
+from lanebench.converters.llamas_lanes import IMAGE_HEIGHT, IMAGE_WIDTH
+from lanebench.errors import OfficialToolError
+from lanebench.evaluation import summary_frame
 from lanebench.frame import Frame
 from lanebench.parallel import run_chunked
 
@@ -283,13 +285,15 @@ class SegmentationResult:
                          f"{m['threshold']:>10.2f}")
         return "\n".join(lines)
 
-    def to_dict(self) -> dict[str, Any]:
+    def metrics(self) -> dict[str, Any]:
         """All metrics, JSON-serialisable (class keys as strings, as the fixtures store them)."""
         return {"benchmark": "llamas", "metric": "segmentation", "params": dict(self.params),
                 "images": len(self.images),
                 "mean_results": {str(k): dict(v) for k, v in self.mean_results.items()}}
 
-    metrics = to_dict
+    def official_text(self) -> str:
+        """The original prints nothing but a progress bar; it returns the mean results per class, as here."""
+        return repr({k: dict(v) for k, v in self.mean_results.items()})
 
     def summary_rows(self) -> list[dict[str, Any]]:
         """One row per class."""
@@ -297,16 +301,12 @@ class SegmentationResult:
 
     def to_frame(self):
         """A pandas DataFrame of :meth:`summary_rows`."""
-        import pandas as pd
+        return summary_frame(self)
 
-        return pd.DataFrame(self.summary_rows())
-
-    def per_frame_records(self) -> list[dict[str, Any]]:
+    def per_frame_rows(self) -> list[dict[str, Any]]:
         """Per image and class: the four numbers."""
-        return [{"image": im.key, **{f"{k}_{m}": v for k, d in im.classes.items() for m, v in d.items()}}
+        return [{"image_path": im.key, **{f"{k}_{m}": v for k, d in im.classes.items() for m, v in d.items()}}
                 for im in self.images]
-
-    per_frame_rows = per_frame_records
 
 
 # ---------------------------------------------------------------------------------------------------------------

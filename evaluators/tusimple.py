@@ -27,9 +27,10 @@ Known difference: the official tool parses JSON with ujson, which also accepts n
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -37,6 +38,7 @@ import numpy as np
 
 from lanebench.converters.tusimple import lanes_at_rows
 from lanebench.errors import LaneFormatError
+from lanebench.evaluation import Evaluation, summary_frame
 from lanebench.evaluators import tusimple_kernel as kernel
 from lanebench.evaluators.tusimple_files import read_submission
 from lanebench.evaluators.tusimple_rules import (
@@ -69,6 +71,9 @@ __all__ = [
     "f1_clrnet",
     "f1_rates",
     "run_cli",
+    "show_matches",
+    "table_metrics",
+    "validation_metrics",
 ]
 
 BENCHMARK = "tusimple"
@@ -248,12 +253,10 @@ class Result:
         return (f.to_row(self.params.pt_thresh) for f in self.frames)
 
     def to_frame(self) -> pandas.DataFrame:
-        """Per-frame scores as a pandas DataFrame (one row per predicted frame, per-lane details as tuples)."""
-        import pandas as pd
+        """The summary rows as a pandas DataFrame (one row; per-frame scores are :meth:`per_frame_rows`)."""
+        return summary_frame(self)
 
-        return pd.DataFrame([asdict(f) for f in self.frames], columns=list(FrameScore.__dataclass_fields__))
-
-    def official_output(self) -> str:
+    def official_text(self) -> str:
         """The line lane.py prints (``json.dumps`` of its three metrics, with ujson's float formatting)."""
         items = [("Accuracy", self.accuracy, "desc"), ("FP", self.fp, "asc"), ("FN", self.fn, "asc")]
         return "[" + ",".join(f'{{"name":"{n}","value":{_ujson_float(v)},"order":"{o}"}}' for n, v, o in items) + "]"
@@ -363,16 +366,16 @@ def evaluate(gt_frames: Iterable[Frame], pred_frames: Iterable[Frame], *, params
     return _result(images, kernel.pack(gx, px, rows, rts), len(gts), params)
 
 
-def evaluate_files(pred_file: str | os.PathLike[str], gt_file: str | os.PathLike[str], *,
+def evaluate_files(gt_file: str | os.PathLike[str], pred_file: str | os.PathLike[str], *,
                    params: Params = OFFICIAL) -> Result:
     """Score a prediction file against a GT label file with lane.py's reading rules and messages.
 
     Parameters
     ----------
-    pred_file:
-        JSON lines with ``raw_file``, ``lanes`` (x at the GT's ``h_samples``, -2 where none) and ``run_time``.
     gt_file:
         JSON lines with ``raw_file``, ``lanes`` and ``h_samples`` (``test_label.json``).
+    pred_file:
+        JSON lines with ``raw_file``, ``lanes`` (x at the GT's ``h_samples``, -2 where none) and ``run_time``.
     params:
         :data:`OFFICIAL` (default) or e.g. :data:`LANEATT`.
 
@@ -404,18 +407,98 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="print exactly the line lane.py prints instead of the table")
 
 
-def run_cli(args: argparse.Namespace) -> Any:
-    """Evaluate ``args.pred`` against ``args.gt``; returns a :class:`lanebench.commands.evaluate.Evaluation`."""
-    from lanebench.commands.evaluate import Evaluation
-
+def run_cli(args: argparse.Namespace) -> Evaluation:
+    """Evaluate ``args.pred`` against ``args.gt`` (see :func:`add_arguments`)."""
     params = Params(max_run_time=float(args.max_run_time))
+    inputs = {"gt": args.gt, "pred": args.pred}
     try:
-        result = evaluate_files(args.pred, args.gt, params=params)
+        result = evaluate_files(args.gt, args.pred, params=params)
     except OfficialCheckError as exc:
         if not args.official_output:
             raise
         # lane.py's __main__: print the message, then sys.exit(message) (stderr, exit status 1).
-        print(exc.message, flush=True)
-        raise SystemExit(exc.message) from None
-    return Evaluation(result=result, parameters=params.to_dict(), inputs={"gt": args.gt, "pred": args.pred},
-                      stdout=result.official_output() if args.official_output else None)
+        return Evaluation(result=None, parameters=params.to_dict(), inputs=inputs, stdout=exc.message,
+                          exit_message=exc.message)
+    return Evaluation(result=result, parameters=params.to_dict(), inputs=inputs,
+                      stdout=result.official_text() if args.official_output else None)
+
+
+# ------------------------------------------------------------------------------------ the other benchmark hooks
+def table_metrics(metrics: Mapping[str, Any], *, iou: float = 0.5, tusimple_f1: str = "rates",
+                  **options: Any) -> dict[str, float | None] | None:
+    """The ``lanebench table`` numbers of a :meth:`Result.metrics` mapping (None when it is not one).
+
+    ``tusimple_f1`` picks the F1: ``rates`` (``2(1-FP)(1-FN)/(2-FP-FN)``, the F1 of LaneATT's and the LaneAF
+    paper's tables) or ``clrnet`` (CLRNet's).  ``iou`` is not used (TuSimple has no IoU threshold).
+
+    >>> m = {"Accuracy": 0.75, "FP": 0.028, "FN": 0.0418, "F1_rates": 0.5, "F1_clrnet": 0.25}
+    >>> table_metrics(m)
+    {'f1': 50.0, 'accuracy': 75.0, 'fp': 0.028, 'fn': 0.0418}
+    """
+    if "Accuracy" not in metrics:
+        return None
+    if tusimple_f1 not in ("rates", "clrnet"):
+        raise ValueError(f"tusimple_f1 must be 'rates' or 'clrnet', not {tusimple_f1!r}")
+
+    def percent(v: Any) -> float | None:
+        return None if v is None else 100.0 * float(v)
+
+    return {"f1": percent(metrics.get(f"F1_{tusimple_f1}")), "accuracy": percent(metrics["Accuracy"]),
+            "fp": metrics.get("FP"), "fn": metrics.get("FN")}
+
+
+def validation_metrics(gt_frames: Iterable[Frame], pred_frames: Iterable[Frame], *,
+                       iou_thresholds: Any = None) -> dict[str, float]:
+    """Plain floats for a training loop's log: ``f1`` (:func:`f1_rates`), ``accuracy``, ``fp``, ``fn``
+    (``iou_thresholds`` is accepted and ignored: TuSimple has none)."""
+    r = evaluate(gt_frames, pred_frames)
+    f1 = float(r.f1_rates)
+    return {"f1": f1 if math.isfinite(f1) and f1 >= 0 else 0.0, "accuracy": float(r.accuracy), "fp": float(r.fp),
+            "fn": float(r.fn)}
+
+
+def frame_matches(row: Mapping[str, Any], gt_lanes: Sequence[Any], pred_lanes: Sequence[Any]) -> Any:
+    """The :class:`lanebench.matches.FrameMatches` of one per-frame row (:meth:`FrameScore.to_row`).
+
+    A GT lane is matched when its best line accuracy reached ``pt_thresh`` (lane.py's 0.85); a prediction is a
+    true positive when it is the best prediction of a matched GT lane.  The counts are lane.py's (``matched``,
+    ``fp_count``, ``fn_count``); a frame scored (0, 0, 1) by the run-time or too-many-lanes rule says so in the
+    note and has no matches.
+    """
+    from lanebench.matches import from_pairs
+
+    pairs = [(int(m["gt"]), int(m["pred"]), float(m["acc"])) for m in row.get("matches", ())
+             if m.get("matched") and m.get("pred", -1) >= 0]
+    rule = row.get("rule") or ""
+    note = f"acc {float(row.get('acc', 0.0)):.3f}" + (f", scored (0, 0, 1) by the {rule} rule" if rule else "")
+    return from_pairs(row["image_path"], gt_lanes, pred_lanes, pairs, note=note,
+                      tp=int(row.get("matched", len(pairs))), fp=int(row.get("fp_count", 0)),
+                      fn=int(row.get("fn_count", len(gt_lanes) - len(pairs))))
+
+
+def show_matches(args: argparse.Namespace) -> tuple[list[tuple[Any, str]], str]:
+    """``lanebench show lanes``: each predicted image's lanes at the GT rows and which matched (lane.py's rules).
+
+    ``args.gt`` is the label file, ``args.pred`` the prediction file, ``args.root`` the folder the ``raw_file``
+    paths are relative to (default: the label file's folder).
+    """
+    result = evaluate_files(args.gt, args.pred)  # checks both files as lane.py does
+
+    def records(path: str) -> dict:
+        with open(path, encoding="utf-8") as fh:
+            recs = [json.loads(line) for line in fh if line.strip()]
+        return {r["raw_file"]: r for r in recs}
+
+    gts, preds = records(args.gt), records(args.pred)
+
+    def points(xs: Sequence[Sequence[float]], rows: Sequence[float]) -> list[list[tuple[float, float]]]:
+        return [[(x, y) for x, y in zip(lane, rows, strict=True) if x >= 0] for lane in xs]
+
+    root = args.root or os.path.dirname(os.path.abspath(args.gt))
+    out = []
+    for row in result.per_frame_rows():
+        g = gts[row["image_path"]]
+        rows = g["h_samples"]
+        m = frame_matches(row, points(g["lanes"], rows), points(preds[row["image_path"]]["lanes"], rows))
+        out.append((m, os.path.join(root, row["image_path"])))
+    return out, "the TuSimple evaluator (official lane.py rules)"

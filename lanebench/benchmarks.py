@@ -14,10 +14,10 @@ the module that holds it.
 'CULane'
 >>> "llamas" in benchmark_names(kind="evaluator")
 True
->>> get_benchmark("kitti")
+>>> get_benchmark("kitti")  # doctest: +ELLIPSIS
 Traceback (most recent call last):
 ...
-ValueError: unknown benchmark 'kitti'; choose one of: tusimple, culane, llamas
+ValueError: unknown benchmark 'kitti'; choose one of: tusimple, culane, llamas...
 """
 
 from __future__ import annotations
@@ -167,8 +167,8 @@ def get_benchmark(name: str, kind: str | None = None) -> BenchmarkSpec:
     """The spec registered as ``name``; with ``kind``, it must have that (ValueError naming the choices)."""
     spec = REGISTRY.get(name)
     if spec is None or (kind is not None and not spec.has(kind)):
-        what = "benchmark" if kind is None else {"converter": "dataset"}.get(kind, "benchmark")
-        extra = "" if spec is None else f" with a {kind}"
+        what = "dataset" if kind == "converter" else "benchmark"
+        extra = "" if spec is None else f" (it has no {kind})"
         raise ValueError(f"unknown {what} {name!r}{extra}; choose one of: {', '.join(benchmark_names(kind))}")
     return spec
 
@@ -279,6 +279,8 @@ register(BenchmarkSpec(
 register(BenchmarkSpec(
     name="openlane2d", title="OpenLane 2D",
     converter="lanebench.converters.openlane2d", evaluator="lanebench.evaluators.openlane2d",
+    synth="lanebench.synth.openlane2d", geometry="laneaf-openlane2d",
+    lane_writer="lanebench.converters.openlane2d:laneaf_prediction",
     splits=("training", "validation", "test"), image_sizes=((1280, 1920),),
     table_columns=(_f1("total_f1", "All"), _f1("up_down", "Up & Down"), _f1("curve", "Curve"),
                    _f1("extreme_weather", "Extreme Weather"), _f1("night", "Night"),

@@ -54,6 +54,31 @@ def _rebuild_error(cls: type, path: str, line: int | None, reason: str, kind: st
     return err
 
 
+class OfficialToolError(LaneFormatError):
+    """Input that an official tool cannot process: it crashes on it, so there is no official number.
+
+    A :class:`~lanebench.errors.LaneFormatError` (file, line, reason) with one more field, ``original``: the
+    exception the original script raises on this input (e.g. ``"AssertionError"`` for a lane that lies above
+    row 300 only in LLAMAS, ``"FileNotFoundError"`` for a missing prediction file).
+
+    >>> err = OfficialToolError("a.json", None, "no marker in lane 'l0'", original="ValueError")
+    >>> str(err), err.original
+    ("a.json: no marker in lane 'l0' (the official script fails here with ValueError)", 'ValueError')
+    """
+
+    def __init__(self, path: str, line: int | None, reason: str, *, original: str) -> None:
+        self.original = original
+        suffix = f" (the official script fails here with {original})"
+        super().__init__(path, line, reason if reason.endswith(suffix) else reason + suffix)
+
+    def __reduce__(self):  # keep every field across process boundaries (joblib workers)
+        return (_rebuild_official_error, (self.path, self.line, self.reason, self.original))
+
+
+def _rebuild_official_error(path: str, line: int | None, reason: str, original: str) -> OfficialToolError:
+    return OfficialToolError(path, line, reason, original=original)
+
+
 @dataclass
 class SkipLog:
     """What a reader skipped under ``on_error="skip"``, and why.

@@ -47,7 +47,12 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 if TYPE_CHECKING:  # pragma: no cover
     import pandas
 
-__all__ = ["Evaluation", "EvaluatorModule", "Result", "summary_frame"]
+__all__ = ["REQUIRED_HOOKS", "Evaluation", "EvaluatorModule", "Result", "UsageError", "summary_frame"]
+
+
+class UsageError(ValueError):
+    """Options that do not go together (e.g. an option of another ``--metric``): ``lanebench evaluate`` reports it
+    as argparse reports a usage error (the usage line, the message, exit status 2)."""
 
 
 @runtime_checkable
@@ -124,6 +129,11 @@ class Evaluation:
         Text to print instead of ``result.format()`` (e.g. the official tool's own output), or None.
     input_sha256:
         Digests the evaluator already has, by role; they replace hashing that role's input.
+    warnings:
+        Lines the command prints on stderr (e.g. files the official tool would silently count as empty).
+    exit_message:
+        When not None, the run failed the way the official tool fails: the command prints :attr:`stdout` (if any),
+        then exits with this message on stderr and status 1 (``sys.exit(message)``); ``result`` is then None.
     """
 
     result: Any
@@ -131,6 +141,8 @@ class Evaluation:
     inputs: Mapping[str, str | Sequence[str]] = field(default_factory=dict)
     stdout: str | None = None
     input_sha256: Mapping[str, str] = field(default_factory=dict)
+    warnings: tuple[str, ...] = ()
+    exit_message: str | None = None
 
 
 def summary_frame(result: Result) -> pandas.DataFrame:

@@ -33,10 +33,12 @@ from typing import Any
 import numpy as np
 from scipy.interpolate import CubicSpline
 
+from lanebench.frame import Frame
 from lanebench.geometry import Geometry, get_geometry
 
 __all__ = ["CULANE_SAMPLE_YS", "LLAMAS_LANE_NAMES", "LLAMAS_SAMPLE_YS", "culane_lanes", "culane_lines",
-           "llamas_lanes", "llamas_lines", "llamas_match", "tusimple_lanes", "tusimple_record"]
+           "culane_prediction", "llamas_lanes", "llamas_lines", "llamas_match", "llamas_prediction",
+           "tusimple_lanes", "tusimple_prediction", "tusimple_record"]
 
 #: ``get_lanes_culane`` sample rows: ``range(589, 240, -10)``.
 CULANE_SAMPLE_YS: tuple[int, ...] = tuple(range(589, 240, -10))
@@ -290,3 +292,46 @@ def llamas_lines(matched: np.ndarray, *, geometry: str | Geometry = "laneaf-llam
     ''
     """
     return culane_lines(culane_lanes(matched, geometry=geometry, min_rows=10, sample_ys=LLAMAS_SAMPLE_YS))
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# the benchmarks' lane writers (BenchmarkSpec.lane_writer): a decoded instance map -> a prediction Frame
+
+
+def culane_prediction(instance: np.ndarray, frame: Frame, geometry: Geometry, *, min_rows: int | None = None,
+                      run_time: float | None = None) -> Frame:
+    """``infer_culane.py``: :func:`culane_lanes` (>= 20 rows unless ``min_rows``) as a prediction frame of
+    ``frame``'s image (``run_time`` is not used)."""
+    lanes = culane_lanes(instance, geometry=geometry, min_rows=20 if min_rows is None else min_rows)
+    return Frame(frame.image_path, frame.image_size, lanes)
+
+
+def llamas_prediction(instance: np.ndarray, frame: Frame, geometry: Geometry, *, min_rows: int | None = None,
+                      run_time: float | None = None) -> Frame:
+    """``infer_llamas.py``: :func:`llamas_match`, then the CULane format at y = 300..716 (>= 10 rows unless
+    ``min_rows``), as a prediction frame (``run_time`` is not used)."""
+    matched = llamas_match(instance, geometry=geometry)
+    lanes = culane_lanes(matched, geometry=geometry, min_rows=10 if min_rows is None else min_rows,
+                         sample_ys=LLAMAS_SAMPLE_YS)
+    return Frame(frame.image_path, frame.image_size, lanes)
+
+
+def tusimple_prediction(instance: np.ndarray, frame: Frame, geometry: Geometry, *, min_rows: int | None = None,
+                        run_time: float | None = None) -> Frame:
+    """``infer_tusimple.py``: :func:`tusimple_lanes` at ``frame``'s ``h_samples`` (>= 10 rows unless ``min_rows``)
+    as a prediction frame with ``h_samples`` and ``run_time`` (ms, clamped to 200) when given."""
+    rows = frame.attrs.get("h_samples")
+    if rows is None:
+        raise ValueError(f"Frame {frame.image_path!r}: TuSimple predictions need the ground truth's h_samples")
+    xs = tusimple_lanes(instance, rows, geometry=geometry, min_rows=10 if min_rows is None else min_rows)
+    ys = np.asarray(rows, dtype=np.float64)
+    lanes = []
+    for x in xs:
+        x = np.asarray(x, dtype=np.float64)
+        keep = x != -2
+        lanes.append(np.column_stack([x[keep], ys[keep]]))
+    attrs: dict[str, Any] = {"h_samples": list(rows)}
+    if run_time is not None:
+        # infer_tusimple.py: LaneEval rejects > 200
+        attrs["run_time"] = _TUSIMPLE_MAX_RUN_TIME if run_time > _TUSIMPLE_MAX_RUN_TIME else run_time
+    return Frame(frame.image_path, frame.image_size, lanes, None, attrs)

@@ -6,16 +6,23 @@ import json
 
 import pytest
 
+from lanebench.benchmarks import benchmark_names, get_benchmark
 from lanebench.cli import main
-from lanebench.commands.convert import _SPLITS
-from lanebench.converters import CONVERTERS, get_converter
+from lanebench.converters import get_converter
 
 
-@pytest.mark.parametrize("dataset", sorted(CONVERTERS))
-def test_help_lists_only_splits_the_converter_accepts(dataset):
+@pytest.mark.parametrize("dataset", benchmark_names("converter"))
+def test_help_lists_the_splits_the_converter_accepts(dataset, capsys):
+    """The registry's splits are splits the converter accepts, and ``convert --help`` lists them."""
     conv = get_converter(dataset)
-    accepted = set(getattr(conv, "SPLITS", None) or conv.SPLIT_LISTS)
-    assert set(_SPLITS[dataset]) <= accepted
+    spec = get_benchmark(dataset)
+    assert set(spec.splits) <= set(conv.SPLITS)  # TuSimple also takes its label files' stems
+    with pytest.raises(SystemExit):
+        main(["convert", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert dataset in text
+    if spec.splits:
+        assert f"{dataset}: {', '.join(spec.splits)}" in text
 
 
 def test_convert_needs_a_split_or_a_list(capsys, tmp_path):

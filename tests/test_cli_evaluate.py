@@ -12,8 +12,9 @@ from pathlib import Path
 
 import pytest
 
+from lanebench.benchmarks import benchmark_names, get_benchmark
 from lanebench.commands import evaluate
-from lanebench.evaluators import EVALUATORS
+from lanebench.evaluation import REQUIRED_HOOKS
 
 CASE = ("official", "cases", "tusimple")
 
@@ -109,7 +110,7 @@ def test_help_lists_benchmark_and_shared_options(capsys):
     with pytest.raises(SystemExit):
         _run(["evaluate", "--help"])
     listing = capsys.readouterr().out
-    assert all(name in listing for name in EVALUATORS)
+    assert all(name in listing for name in benchmark_names("evaluator"))
 
 
 def test_only_the_chosen_evaluator_is_imported(case):
@@ -128,14 +129,12 @@ def test_only_the_chosen_evaluator_is_imported(case):
     subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)
 
 
-@pytest.mark.parametrize("name", sorted(EVALUATORS))
+@pytest.mark.parametrize("name", benchmark_names("evaluator"))
 def test_registered_evaluators_implement_the_hook(name):
-    try:
-        module = importlib.import_module(EVALUATORS[name])
-    except ModuleNotFoundError as exc:
-        pytest.skip(f"{EVALUATORS[name]} is not written yet ({exc})")
-    if not hasattr(module, "run_cli"):
-        pytest.skip(f"{EVALUATORS[name]} has no CLI hook yet")
+    """A registered evaluator whose module or a hook is missing fails here (it is not skipped)."""
+    module = importlib.import_module(get_benchmark(name).evaluator)
+    missing = [h for h in REQUIRED_HOOKS if not hasattr(module, h)]
+    assert not missing, f"{module.__name__} lacks the hook(s) {missing}"
     assert isinstance(module.VERSION, str) and callable(module.add_arguments) and callable(module.run_cli)
     p = argparse.ArgumentParser()
     module.add_arguments(p)

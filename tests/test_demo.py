@@ -189,7 +189,7 @@ def test_pictures_without_matplotlib_keep_the_lane_overlays_and_say_what_was_ski
     monkeypatch.setattr(pictures, "_require_matplotlib", missing)
     wd, _ = quick
     info = json.loads((wd / "demo.json").read_text())["stages"]["predict"]["info"]
-    r = demo.draw_pictures(wd / "dataset", wd / "predictions", wd / "results" / "per_frame.jsonl", tmp_path / "pics",
+    r = demo.draw_pictures(wd / "dataset", wd / "predictions", tmp_path / "pics",
                            fields_npz=wd / info["fields_npz"], cache=wd / "cache" / "test",
                            fields_image=info["fields_image"], worst=2)
     assert len(r.worst) == 2 and r.grid is not None and r.fields == ()

@@ -228,7 +228,7 @@ def test_quirk_precision_recall_minus_one_and_nan_f():
 
 
 def test_quirk_threshold_is_strict():
-    f = ev.FrameResult("a.jpg", None, 1, 1, ((0.5,),), (0,))
+    f = ev.FrameScore("a.jpg", None, 1, 1, ((0.5,),), (0,))
     assert (f.tp_at(0.5), f.tp_at(0.4999999)) == (0, 1)
 
 
@@ -298,7 +298,7 @@ def test_result_outputs_and_merge():
     assert list(r.counts) == ["total", "normal", "cross", "night"]
     assert r.get("total", 0.5) == r.get("normal", 0.5) + r.get("night", 0.5) + r.get("cross", 0.5)
     assert r.get("total", 0.5) == ev.Counts(1, 2, 2)
-    d = r.to_dict()
+    d = r.metrics()
     json.dumps(d, allow_nan=True)
     assert set(d) >= {"params", "thresholds", "groups", "mF1", "F1@50", "F1@75"}
     assert d["params"] == {"impl": "official", "iou_thresholds": list(r.thresholds), "width": 30,
@@ -307,8 +307,8 @@ def test_result_outputs_and_merge():
     assert len(df) == 4 * 10 and set(df.columns) >= {"category", "iou", "TP", "FP", "FN", "F1"}
     text = r.format()
     assert "mF1" in text and "night" in text and "0.75" in text
-    rec = r.per_frame_records()
-    assert [x["image"] for x in rec] == ["a.jpg", "b.jpg", "c.jpg"]
+    rec = r.per_frame_rows()
+    assert [x["image_path"] for x in rec] == ["a.jpg", "b.jpg", "c.jpg"]
     assert rec[0]["tp@0.5"] == 1 and rec[0]["matches"][0][:2] == [0, 0] and rec[2]["fp@0.5"] == 1
     parts = [ev.evaluate(gts[:1], preds, iou_thresholds="0.5:0.95:0.05"),
              ev.evaluate(gts[1:], preds, iou_thresholds="0.5:0.95:0.05")]
@@ -357,9 +357,9 @@ def test_missing_files_are_counted_and_reported(tmp_path):
     r = ev.evaluate_files(f"{tmp_path}/gt/", f"{tmp_path}/pred/", tmp_path / "list.txt")
     assert (r.get().tp, r.get().fp, r.get().fn) == (1, 1, 2)
     assert (r.missing_annotations, r.missing_predictions) == (1, 1)
-    d = r.to_dict()
+    d = r.metrics()
     assert (d["missing_annotations"], d["missing_predictions"]) == (1, 1)
-    rec = r.per_frame_records()
+    rec = r.per_frame_rows()
     assert [(x["gt_file_missing"], x["pred_file_missing"]) for x in rec] == [(False, False), (False, True),
                                                                            (True, False)]
     assert r.format().splitlines()[-1].startswith("note: 1 of 3 annotation files and 1 of 3 prediction files")

@@ -288,7 +288,7 @@ def test_quirk_no_true_positive_gives_zero_ratios():
 
 
 def test_quirk_iou_threshold_is_strict():
-    s = la.ImageScore("a.jpg", None, (0,), (0,), ((0, 0, 0.5),))
+    s = la.FrameScore("a.jpg", None, (0,), (0,), ((0, 0, 0.5),))
     assert (s.tp_at(0.5), s.tp_at(0.4999999)) == (0, 1)
 
 
@@ -437,11 +437,11 @@ def test_result_outputs_and_merge():
     assert r.get() == la.F1Counts(1, 1, 2)
     text = r.format()
     assert "raster IoU" in text and "night" in text and "mF1" in text and "1 ground truth" in text
-    doc = json.loads(json.dumps(r.to_dict(), allow_nan=False))
+    doc = json.loads(json.dumps(r.metrics(), allow_nan=False))
     assert doc["impl"] == "laneatt" and doc["groups"]["night"]["0.5"]["fp"] == 1
     rows = r.summary_rows()
     assert {row["impl"] for row in rows} == {"laneatt"} and len(rows) == 6
-    rec = r.per_frame_records()
+    rec = r.per_frame_rows()
     assert rec[0]["matches"] == [[0, 0, 1.0]] and rec[1]["short_lanes_dropped"] == {"gt": 1, "pred": 0}
     assert list(r.to_frame()["F1"]) == [row["F1"] for row in rows]
     halves = la.evaluate(gts[:1], preds, iou_thresholds="0.5,0.75").merge(
@@ -467,7 +467,7 @@ def test_comparison_of_the_three_scorers(shared_fixtures):
         assert rows[impl]["dF1"] == pytest.approx(e.get("F1", e.get("F")) - ref["F"], abs=TOL)
     text = c.format()
     assert text.count("\n") == 4 and "official" in text and "shapely" in text
-    doc = c.to_dict()
+    doc = c.metrics()
     assert set(doc["impls"]) == {"official", "laneatt", "continuous"}
     assert all("impl" in row for row in c.summary_rows()) and {r["impl"] for r in c.per_frame_rows()} == set(IMPLS) | {
         "official"}
@@ -476,7 +476,7 @@ def test_comparison_of_the_three_scorers(shared_fixtures):
     miss = cmp.compare_files(f"{data}/", f"{_pred(shared_fixtures, 'missing_files')}/", data / "list" / "test.txt")
     assert set(miss.errors) == {"laneatt", "continuous"} and miss.get("official").fn == exp["cpp"]["test"]["FN"]
     assert "cannot score these inputs" in miss.format()
-    assert miss.to_dict()["impls"]["laneatt"]["original"] == "FileNotFoundError"
+    assert miss.metrics()["impls"]["laneatt"]["original"] == "FileNotFoundError"
 
 
 def test_scorer_modules_do_not_import_torch():

@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 from scipy.interpolate import splev, splprep
 
 from lanebench.converters import llamas as conv
-from lanebench.converters.llamas_lanes import OfficialToolError
+from lanebench.errors import OfficialToolError
 from lanebench.evaluators import llamas as ev
 from lanebench.evaluators import llamas_f1 as f1
 from lanebench.frame import Frame
@@ -129,10 +129,10 @@ def test_several_thresholds_in_one_pass(shared_fixtures, name):
     if "error" in first:
         with pytest.raises(OfficialToolError):
             f1.evaluate_files(_labels(shared_fixtures), shared_fixtures / "official" / d["pred"],
-                              iou_threshold=thresholds)
+                              iou_thresholds=thresholds)
         return
     result = f1.evaluate_files(_labels(shared_fixtures), shared_fixtures / "official" / d["pred"],
-                               iou_threshold=thresholds)
+                               iou_thresholds=thresholds)
     for key, t in zip(d["thresholds"], thresholds, strict=True):
         _check(result, d["results"][key]["official"], iou=t)
 
@@ -303,9 +303,10 @@ def test_merge_and_totals(gt_frames):
     both = a.merge(b)
     assert both.counts() == f1.evaluate(gt_frames, preds).counts() == a.counts() + b.counts()
     with pytest.raises(ValueError):
-        a.merge(f1.evaluate(gt_frames[10:], preds, iou_threshold=0.7))
+        a.merge(f1.evaluate(gt_frames[10:], preds, iou_thresholds=0.7))
     assert "TP" in both.format() and both.to_frame().shape[0] == 1
-    assert both.per_frame_records()[0]["image"] == conv.frame_key(gt_frames[0])
+    assert both.per_frame_rows()[0]["key"] == conv.frame_key(gt_frames[0])
+    assert both.per_frame_rows()[0]["image_path"] == gt_frames[0].image_path
     assert both.official_text().splitlines()[1] == f"TP: {both.counts().tp}"
 
 
@@ -351,21 +352,21 @@ def test_perfect_prediction_scores_f1_one(gt_frames):
 
     frames = list(gt_frames) + [s.frame for s in iter_samples("llamas", frames=6, seed=3)]
     preds = [Frame(f.image_path, f.image_size, f1.gt_polylines(f)[0]) for f in frames]
-    result = f1.evaluate(frames, preds, iou_threshold=(0.5, 0.9))
+    result = f1.evaluate(frames, preds, iou_thresholds=(0.5, 0.9))
     assert result.counts(0.5).f1 == 1.0 and result.counts(0.5).tp == sum(len(f1.gt_polylines(f)[0]) for f in frames)
 
 
 def test_independent_of_worker_count_and_file_order(shared_fixtures, gt_frames):
     preds = list(conv.read_predictions(shared_fixtures / "official" / "cases" / "llamas" / "pred" / "mixed"))
-    serial = f1.evaluate(gt_frames, preds, iou_threshold=(0.5, 0.75))
-    parallel = f1.evaluate(gt_frames, preds, iou_threshold=(0.5, 0.75), workers=2)
+    serial = f1.evaluate(gt_frames, preds, iou_thresholds=(0.5, 0.75))
+    parallel = f1.evaluate(gt_frames, preds, iou_thresholds=(0.5, 0.75), workers=2)
     assert parallel.images == serial.images
     shuffled = list(gt_frames)
     random.Random(5).shuffle(shuffled)
-    again = f1.evaluate(shuffled, preds[::-1], iou_threshold=(0.5, 0.75))
+    again = f1.evaluate(shuffled, preds[::-1], iou_thresholds=(0.5, 0.75))
     assert again.by_threshold == serial.by_threshold
     files = f1.evaluate_files(_labels(shared_fixtures), shared_fixtures / "official" / "cases" / "llamas" / "pred"
-                              / "mixed", iou_threshold=(0.5, 0.75), workers=2)
+                              / "mixed", iou_thresholds=(0.5, 0.75), workers=2)
     assert files.by_threshold == serial.by_threshold
 
 

@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 
 from lanebench.commands import evaluate as evaluate_command
 from lanebench.converters import llamas as conv
-from lanebench.converters.llamas_lanes import OfficialToolError
+from lanebench.errors import OfficialToolError
 from lanebench.evaluators import llamas_regression as reg
 from lanebench.evaluators import llamas_segmentation as seg
 
@@ -171,7 +171,7 @@ def test_segmentation_case(shared_fixtures, case):
     d = _expected(shared_fixtures, kind, f"{name}.json")
     result = seg.evaluate_segmentation_files(_labels(shared_fixtures, "labels_seg"), shared_fixtures / "official"
                                              / d["pred"], multi_class=kind == "seg_multi")
-    got = result.to_dict()["mean_results"]
+    got = result.metrics()["mean_results"]
     expected = d["result"]["mean_results"]
     assert got.keys() == expected.keys()
     for k in expected:
@@ -283,7 +283,7 @@ def test_pure_api_equals_the_file_runner(shared_fixtures):
     files = seg.evaluate_segmentation_files(_labels(shared_fixtures, "labels_seg"), folder, workers=2)
     assert {im.key: im.classes for im in pure.images} == {im.key: im.classes for im in files.images}
     assert "AUC" in files.format() and files.to_frame().shape == (1, 6)
-    assert files.per_frame_records()[0]["1_auc"] == files.images[0].classes[1]["auc"]
+    assert files.per_frame_rows()[0]["1_auc"] == files.images[0].classes[1]["auc"]
 
 
 # ---------------------------------------------------------------------------------------------------------------

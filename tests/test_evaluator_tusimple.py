@@ -48,7 +48,7 @@ def _score(tmp: Path, gt_lanes: list, pred_lanes: list, *, rows=ROWS, run_time=1
     """One frame through the file path; returns its FrameScore."""
     p, g = _files(tmp, [{"raw_file": "a.jpg", "lanes": gt_lanes, "h_samples": rows}],
                   [{"raw_file": "a.jpg", "lanes": pred_lanes, "run_time": run_time}])
-    return ev.evaluate_files(p, g, params=params).frames[0]
+    return ev.evaluate_files(g, p, params=params).frames[0]
 
 
 def _lane(x0: float, slope: float = 0.0, rows=ROWS) -> list:
@@ -60,19 +60,19 @@ def _lane(x0: float, slope: float = 0.0, rows=ROWS) -> list:
 def test_official_case(shared_fixtures, name):
     d, pred, gt = _expected(shared_fixtures, name)
     off = d["official"]
-    r = ev.evaluate_files(pred, gt)
+    r = ev.evaluate_files(gt, pred)
     m = off["metrics"]
     assert abs(r.accuracy - m["Accuracy"]) <= TOL and abs(r.fp - m["FP"]) <= TOL and abs(r.fn - m["FN"]) <= TOL
     assert abs(r.f1_rates - off["derived"]["F1_rates"]) <= TOL
     assert abs(r.f1_clrnet - off["derived"]["F1_clrnet"]) <= TOL
-    assert r.official_output() == off["stdout"]  # the very line lane.py printed
+    assert r.official_text() == off["stdout"]  # the very line lane.py printed
     if "per_frame" in off:
         assert [f.image_path for f in r.frames] == [x["raw_file"] for x in off["per_frame"]]
         for f, x in zip(r.frames, off["per_frame"], strict=True):
             assert abs(f.acc - x["acc"]) <= TOL and abs(f.fp - x["fp"]) <= TOL and abs(f.fn - x["fn"]) <= TOL
     # LaneATT's copy differs only in its 20 s run-time limit
     la = d["laneatt"]["metrics"]
-    r2 = ev.evaluate_files(pred, gt, params=ev.LANEATT)
+    r2 = ev.evaluate_files(gt, pred, params=ev.LANEATT)
     assert abs(r2.accuracy - la["Accuracy"]) <= TOL and abs(r2.fp - la["FP"]) <= TOL and abs(r2.fn - la["FN"]) <= TOL
     # the frames path and the record-by-record reading path give the same floats
     gt_frames = list(conv.read_label_file(gt))
@@ -91,15 +91,15 @@ def test_official_error_case(shared_fixtures, name):
     off = d["official"]
     if "error" in off:
         with pytest.raises(ev.OfficialCheckError) as info:
-            ev.evaluate_files(pred, gt)
+            ev.evaluate_files(gt, pred)
         assert info.value.message == off["error"]
         assert info.value.path == str(pred)
         with pytest.raises(ev.OfficialCheckError) as slow:
             read_submission(str(pred), str(gt), fast=False)
         assert (slow.value.message, slow.value.line) == (info.value.message, info.value.line)
     else:  # accepted by lane.py (a frame predicted twice, another never)
-        r = ev.evaluate_files(pred, gt)
-        assert r.official_output() == off["stdout"]
+        r = ev.evaluate_files(gt, pred)
+        assert r.official_text() == off["stdout"]
 
 
 @pytest.mark.parametrize(("name", "line"), [("not_json", 37), ("trailing_blank_line", 38), ("missing_run_time", 2),
@@ -107,7 +107,7 @@ def test_official_error_case(shared_fixtures, name):
 def test_official_errors_name_the_line(shared_fixtures, name, line):
     _, pred, gt = _expected(shared_fixtures, f"errors/{name}")
     with pytest.raises(ev.OfficialCheckError) as info:
-        ev.evaluate_files(pred, gt)
+        ev.evaluate_files(gt, pred)
     assert info.value.line == line
     assert str(info.value).startswith(f"{pred}:{line}: ")
 
@@ -119,13 +119,13 @@ def test_real_lanenet_prediction_reference_numbers(shared_fixtures, tmp_path):
     gt = tmp_path / "gt.json"
     gt.write_text(gt_line.splitlines(keepends=True)[0])
     pred = real / "predictions" / "gadm21_lanenet" / "pred_file.json"
-    r = ev.evaluate_files(pred, gt)
+    r = ev.evaluate_files(gt, pred)
     assert (r.accuracy, r.fp, r.fn) == (0.0, 0.0, 1.0)  # run_time 1000 > 200
     assert r.frames[0].rule == "run_time"
     rec = json.loads(pred.read_text())
     zero = tmp_path / "pred0.json"
     zero.write_text(json.dumps({**rec, "run_time": 0}) + "\n")
-    r0 = ev.evaluate_files(zero, gt)
+    r0 = ev.evaluate_files(gt, zero)
     assert abs(r0.accuracy - 0.9196428571428571) <= TOL and r0.fp == 0.0 and abs(r0.fn - 0.25) <= TOL
 
 
@@ -253,7 +253,7 @@ def test_quirk_what_lane_py_accepts_is_accepted(tmp_path):
 def test_rejected_predictions_give_the_official_message(tmp_path, pred, message):
     p, g = _files(tmp_path, [{"raw_file": "a.jpg", "lanes": [_lane(300)], "h_samples": ROWS}], [pred])
     with pytest.raises(ev.OfficialCheckError) as info:
-        ev.evaluate_files(p, g)
+        ev.evaluate_files(g, p)
     assert info.value.message == message and info.value.line == 1
 
 
@@ -262,16 +262,16 @@ def test_first_bad_line_decides_the_message(tmp_path):
     pred = [{"raw_file": "a.jpg", "lanes": [[1]], "run_time": 1.0}, {"raw_file": "zzz", "lanes": [], "run_time": 1}]
     p, g = _files(tmp_path, gt, pred)
     with pytest.raises(ev.OfficialCheckError) as info:
-        ev.evaluate_files(p, g)
+        ev.evaluate_files(g, p)
     assert (info.value.message, info.value.line) == (MSG_FORMAT, 1)
     p, g = _files(tmp_path, gt, pred[:1])
     with pytest.raises(ev.OfficialCheckError, match=MSG_COUNT):
-        ev.evaluate_files(p, g)
+        ev.evaluate_files(g, p)
 
 
 def test_missing_prediction_file_is_a_load_failure(tmp_path):
     with pytest.raises(ev.OfficialCheckError, match="Fail to load json file of the prediction"):
-        ev.evaluate_files(tmp_path / "nope.json", tmp_path / "gt.json")
+        ev.evaluate_files(tmp_path / "gt.json", tmp_path / "nope.json")
 
 
 @pytest.mark.parametrize(
@@ -290,7 +290,7 @@ def test_malformed_ground_truth_names_file_and_line(tmp_path, gt_line, reason):
     p = tmp_path / "p.json"
     p.write_text("")
     with pytest.raises(LaneFormatError, match=r"gt\.json:2: .*" + reason):
-        ev.evaluate_files(p, g)
+        ev.evaluate_files(g, p)
 
 
 # ------------------------------------------------------------------------------------------- frames API
@@ -315,33 +315,33 @@ def test_evaluate_frames_checks_like_lane_py():
 
 def test_result_merge_split_and_order(shared_fixtures, tmp_path):
     _, pred, gt = _expected(shared_fixtures, "mixed")
-    whole = ev.evaluate_files(pred, gt)
+    whole = ev.evaluate_files(gt, pred)
     g_lines, p_lines = gt.read_text().splitlines(), pred.read_text().splitlines()
     parts = []
     for lo, hi in ((0, 10), (10, 25), (25, len(g_lines))):
         (tmp_path / "g.json").write_text("\n".join(g_lines[lo:hi]) + "\n")
         (tmp_path / "p.json").write_text("\n".join(p_lines[lo:hi]) + "\n")
-        parts.append(ev.evaluate_files(tmp_path / "p.json", tmp_path / "g.json"))
+        parts.append(ev.evaluate_files(tmp_path / "g.json", tmp_path / "p.json"))
     merged = parts[0].merge(*parts[1:])
     assert merged == whole and (parts[0] + parts[1] + parts[2]) == whole
     shuffled = p_lines[:]
     random.Random(3).shuffle(shuffled)
     (tmp_path / "p.json").write_text("\n".join(shuffled) + "\n")
-    r = ev.evaluate_files(tmp_path / "p.json", gt)
+    r = ev.evaluate_files(gt, tmp_path / "p.json")
     assert abs(r.accuracy - whole.accuracy) <= TOL and abs(r.fp - whole.fp) <= TOL and abs(r.fn - whole.fn) <= TOL
     assert sorted(r.frames, key=lambda f: f.image_path) == sorted(whole.frames, key=lambda f: f.image_path)
     with pytest.raises(ValueError, match="different parameters"):
-        whole.merge(ev.evaluate_files(pred, gt, params=ev.LANEATT))
+        whole.merge(ev.evaluate_files(gt, pred, params=ev.LANEATT))
 
 
 def test_result_views(shared_fixtures):
     _, pred, gt = _expected(shared_fixtures, "extra_three")
-    r = ev.evaluate_files(pred, gt)
+    r = ev.evaluate_files(gt, pred)
     m = r.metrics()
     assert (m["frames"], m["gt_frames"], m["too_many_lanes_rule"]) == (37, 37, 37)
-    df = r.to_frame()
-    assert len(df) == 37 and list(df["image_path"]) == [f.image_path for f in r.frames]
-    assert (df["rule"] == "too_many_lanes").sum() == 37
+    df = r.to_frame()  # the summary rows, as for every benchmark
+    assert len(df) == 1 and df["too_many_lanes_rule"].tolist() == [37] and list(df.columns) == list(m)
+    assert sum(row["rule"] == "too_many_lanes" for row in r.per_frame_rows()) == 37
     text = r.format()
     assert "Accuracy" in text and "37 frame(s) scored (0, 0, 1) because more than len(gt) + 2" in text
     rows = list(r.per_frame_rows())
@@ -350,7 +350,7 @@ def test_result_views(shared_fixtures):
 
 def test_official_output_uses_ujson_float_format():
     f = ev.FrameScore("a.jpg", 1e-5 * 3, 0.0, 0.0, 1, 1)
-    assert ev.Result((f,), 3).official_output().startswith('[{"name":"Accuracy","value":1e-5,"order":"desc"}')
+    assert ev.Result((f,), 3).official_text().startswith('[{"name":"Accuracy","value":1e-5,"order":"desc"}')
 
 
 def test_f1_conventions():
@@ -432,10 +432,10 @@ def test_random_valid_files_never_crash_and_perfect_scores_f1_one(tmp_path_facto
     gt = [{"raw_file": f"{i}.jpg", "lanes": g.astype(int).tolist(), "h_samples": r.astype(int).tolist()}
           for i, (g, _, r, _) in enumerate(data)]
     pred = [{"raw_file": f"{i}.jpg", "lanes": p.tolist(), "run_time": t} for i, (_, p, _, t) in enumerate(data)]
-    r = ev.evaluate_files(*_files(tmp, gt, pred))
+    r = ev.evaluate_files(*_files(tmp, gt, pred)[::-1])
     assert len(r.frames) == len(data) and np.isfinite([r.accuracy, r.fp, r.fn, r.f1_rates, r.f1_clrnet]).all()
     perfect = [{"raw_file": g["raw_file"], "lanes": g["lanes"], "run_time": 5.0} for g in gt]
-    r = ev.evaluate_files(*_files(tmp, gt, perfect))
+    r = ev.evaluate_files(*_files(tmp, gt, perfect)[::-1])
     assert (r.fp, r.fn, r.f1_rates, r.f1_clrnet) == (0.0, 0.0, 1.0, 1.0)
 
 
@@ -446,7 +446,7 @@ def test_written_predictions_are_what_lane_py_reads(shared_fixtures, tmp_path):
     preds = [g.replace(lanes=[lane + [0.0, 5.0] for lane in g.lanes], attrs={"run_time": 7.0}) for g in gt]
     out = tmp_path / "pred.json"
     conv.write_predictions(preds, out, gt, interpolate=True)
-    r = ev.evaluate_files(out, cases / "gt.json")
+    r = ev.evaluate_files(cases / "gt.json", out)
     assert ev.evaluate(gt, preds, interpolate=True) == r
     assert r.fp == 0.0 and r.fn == 0.0  # a 5 px step in y moves x by less than the threshold
 
@@ -455,7 +455,7 @@ def test_results_and_errors_cross_process_boundaries(shared_fixtures):
     import pickle
 
     _, pred, gt = _expected(shared_fixtures, "mixed")
-    r = ev.evaluate_files(pred, gt)
+    r = ev.evaluate_files(gt, pred)
     assert pickle.loads(pickle.dumps(r)) == r
     err = ev.OfficialCheckError("p.json", 3, MSG_FORMAT, "x.jpg")
     back = pickle.loads(pickle.dumps(err))

@@ -12,6 +12,7 @@ import cv2
 import numpy as np
 import pytest
 
+from lanebench import matches
 from lanebench.app import pictures
 from lanebench.commands import show
 from lanebench.converters import culane as culane_conv
@@ -64,8 +65,8 @@ def test_lane_picture_colours_tp_fp_fn_where_the_lanes_are(sample):
     far = np.array([[150.0, 585.0], [420.0, 340.0]])  # on the grass, far from every lane
     pred_lanes = [gt_lanes[0] + [2.0, 0.0], gt_lanes[2], far]  # TP, TP, FP; GT lane 1 is missed (FN)
     result = culane_ev.evaluate([gt], [Frame(gt.image_path, gt.image_size, pred_lanes)])
-    (record,) = result.per_frame_records()
-    m = pictures.culane_matches(record, gt_lanes, pred_lanes)
+    (record,) = result.per_frame_rows()
+    m = culane_ev.frame_matches(record, gt_lanes, pred_lanes)
     assert (m.gt_matched, m.pred_matched, (m.tp, m.fp, m.fn)) == ((True, False, True), (True, True, False),
                                                                    (2, 1, 1))
     assert m.note == "IoU > 0.5, crowd" and m.score == pytest.approx(4 / 6)
@@ -86,7 +87,7 @@ def test_lane_picture_colours_tp_fp_fn_where_the_lanes_are(sample):
     for key in ("tp", "fp", "fn", "gt"):
         assert (np.abs(legend.astype(int) - c[key]).max(axis=2) <= 8).any(), key
     # without predictions, every GT lane is blue and nothing is green or red
-    m0 = pictures.culane_matches({"image": "x", "matches": []}, gt_lanes, [])
+    m0 = culane_ev.frame_matches({"image_path": "x", "matches": []}, gt_lanes, [])
     img0 = pictures.draw_lanes(sample.image, m0, legend=False, caption=False)
     assert all(_colour_near(img0, *_mid(lane), c["fn"]) for lane in gt_lanes)
     assert not (np.abs(img0.astype(int) - c["tp"]).max(axis=2) <= 8).any()
@@ -94,15 +95,15 @@ def test_lane_picture_colours_tp_fp_fn_where_the_lanes_are(sample):
 
 def test_lane_picture_without_matplotlib(monkeypatch, sample):
     monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib now raises ImportError
-    m = pictures.FrameMatches("a.jpg", [[(100, 500), (300, 300)]], [], (False,), (), fn=1)
+    m = matches.FrameMatches("a.jpg", [[(100, 500), (300, 300)]], [], (False,), (), fn=1)
     assert pictures.draw_lanes(sample.image, m).shape == sample.image.shape
     with pytest.raises(pictures.MissingPlotDependency, match=r"pip install 'lanebench\[plot\]'"):
         pictures.fields_picture(np.zeros((4, 4), np.uint8), np.zeros((4, 4)), np.zeros((4, 4, 2)))
 
 
 def test_matches_from_tusimple_and_llamas_records():
-    from lanebench.evaluators import tusimple
-    from lanebench.evaluators.llamas_f1 import F1Result, ImageF1
+    from lanebench.evaluators import llamas, tusimple
+    from lanebench.evaluators.llamas_f1 import F1Result, FrameScore
 
     rows = list(range(300, 700, 20))
     lane_a, lane_b, lane_c = ([(x0 + 0.5 * (y - 300), y) for y in rows] for x0 in (200, 600, 1000))
@@ -110,17 +111,17 @@ def test_matches_from_tusimple_and_llamas_records():
     wrong = [(x + 300, y) for x, y in lane_c]
     pred = Frame("a.jpg", (720, 1280), [lane_b, wrong, lane_a], attrs={"run_time": 5.0})
     (row,) = tusimple.evaluate([gt], [pred]).per_frame_rows()
-    m = pictures.tusimple_matches(row, gt.lanes, pred.lanes)
+    m = tusimple.frame_matches(row, gt.lanes, pred.lanes)
     assert (m.gt_matched, m.pred_matched) == ((True, True, False), (True, False, True))
     assert (m.tp, m.fp, m.fn) == (2, 1, 1) and m.note.startswith("acc 0.")
     assert {(g, p) for g, p, _ in m.pairs} == {(0, 2), (1, 0)}
 
-    res = F1Result((0.5, 0.75), (ImageF1("s/1", 3, 2, (1, 1), ((0, 1, 0.8), (2, 0, 0.6))),))
-    (rec,) = res.per_frame_records()
+    res = F1Result((0.5, 0.75), (FrameScore("s/1", 3, 2, (1, 1), ((0, 1, 0.8), (2, 0, 0.6))),))
+    (rec,) = res.per_frame_rows()
     lanes2 = [[(0, 0), (1, 1)]] * 2
     lanes3 = [[(0, 0), (1, 1)]] * 3
-    m5 = pictures.llamas_matches(rec, lanes2, lanes3, threshold=0.5)
-    m75 = pictures.llamas_matches(rec, lanes2, lanes3, threshold=0.75)
+    m5 = llamas.frame_matches(rec, lanes2, lanes3, threshold=0.5)
+    m75 = llamas.frame_matches(rec, lanes2, lanes3, threshold=0.75)
     assert (m5.gt_matched, m5.pred_matched, m5.tp) == ((True, True), (True, False, True), 2)
     assert (m75.gt_matched, m75.pred_matched, (m75.tp, m75.fp, m75.fn)) == ((False, True), (True, False, False),
                                                                               (1, 2, 1))
@@ -129,11 +130,11 @@ def test_matches_from_tusimple_and_llamas_records():
 def test_worst_frames_order_and_grid_size():
     def fm(name, tp, fp, fn):
         n_gt, n_pred = tp + fn, tp + fp
-        return pictures.FrameMatches(name, [[(0, 0)]] * n_gt, [[(0, 0)]] * n_pred, (True,) * tp + (False,) * fn,
+        return matches.FrameMatches(name, [[(0, 0)]] * n_gt, [[(0, 0)]] * n_pred, (True,) * tp + (False,) * fn,
                                      (True,) * tp + (False,) * fp, tp=tp, fp=fp, fn=fn)
 
     frames = [fm("a", 4, 0, 0), fm("b", 1, 1, 1), fm("c", 1, 3, 3), fm("d", 0, 0, 0), fm("e", 0, 2, 0)]
-    assert [m.image_path for m in pictures.worst_frames(frames, 3)] == ["e", "c", "b"]
+    assert [m.image_path for m in matches.worst_frames(frames, 3)] == ["e", "c", "b"]
     assert frames[3].score == 1.0  # nothing to find, nothing found
     tiles = [np.full((30, 80, 3), 60 * k, np.uint8) for k in range(5)]
     g = pictures.grid(tiles, cols=2, tile_width=40, gap=3)
@@ -170,7 +171,7 @@ def test_show_lanes_culane_writes_the_worst_frames_and_their_grid(culane_run, tm
     text = capsys.readouterr().out
     # the evaluator's own per-image counts decide which frames are worst
     result = culane_ev.evaluate_files(str(data) + "/", str(pred) + "/", data / "list" / "test.txt")
-    counts = {r["image"].lstrip("/"): (r["tp@0.5"], r["fp@0.5"], r["fn@0.5"]) for r in result.per_frame_records()}
+    counts = {r["image_path"].lstrip("/"): (r["tp@0.5"], r["fp@0.5"], r["fn@0.5"]) for r in result.per_frame_rows()}
     f1 = {k: (1.0 if 2 * t + p + n == 0 else 2 * t / (2 * t + p + n)) for k, (t, p, n) in counts.items()}
     worst = sorted(f1, key=lambda k: (f1[k], -(counts[k][1] + counts[k][2]), k))[:3]
     files = sorted(p.name for p in out.iterdir())

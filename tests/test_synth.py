@@ -16,6 +16,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from lanebench.benchmarks import benchmark_names, module_of
 from lanebench.commands import synth as synth_cmd
 from lanebench.converters import culane as culane_conv
 from lanebench.converters import llamas as llamas_conv
@@ -26,7 +27,6 @@ from lanebench.synth.base import allocate, split_counts
 from lanebench.synth.render import render
 from lanebench.synth.scene import (
     CATEGORIES,
-    PROFILES,
     Camera,
     Scene,
     Vehicle,
@@ -37,14 +37,10 @@ from lanebench.synth.scene import (
     sample_scene,
 )
 
-CULANE_SPLITS = {"train": "train", "val": "val", "test": "test"}
-TUSIMPLE_SPLITS = {"train": "train_0313_0601", "val": "val_0531", "test": "test"}  # synth split -> converter split
-LLAMAS_SPLITS = {"train": "train", "valid": "valid", "test": "test"}
-READERS = {
-    "culane": (culane_conv, CULANE_SPLITS),
-    "tusimple": (tusimple_conv, TUSIMPLE_SPLITS),
-    "llamas": (llamas_conv, LLAMAS_SPLITS),
-}
+#: Every registered benchmark with a synthetic writer: its converter and synth split -> converter split.
+READERS = {name: (module_of(name, "converter"), module_of(name, "synth").CONVERT_SPLITS)
+           for name in benchmark_names("synth")}
+PROFILES = {name: module_of(name, "synth").PROFILE for name in benchmark_names("synth")}
 
 
 def _files(root: Path) -> dict[str, bytes]:

@@ -1,5 +1,5 @@
-"""lanebench.app.tables and ``lanebench table``: the LaneAF paper's Tables (TuSimple, CULane, LLAMAS) reproduced from its
-own numbers, seeds aggregated, best values marked, evaluator JSON read."""
+"""lanebench.app.tables and ``lanebench table``: the LaneAF paper's Tables (TuSimple, CULane, LLAMAS) reproduced from
+its own numbers, seeds aggregated, best values marked, evaluator JSON read."""
 
 from __future__ import annotations
 
@@ -20,6 +20,8 @@ from lanebench.errors import LaneFormatError
 from lanebench.frame import Frame
 
 DATA = Path(__file__).parent / "data" / "paper_tables"
+#: The benchmarks the LaneAF paper has a table for (tests/data/paper_tables); every registered table layout is
+#: exercised through the CLI by tests/test_registry.py.
 BENCHMARKS = ("tusimple", "culane", "llamas")
 #: the \label of each results table in laneaf.tex
 TEX_LABELS = {"tusimple": "accuracy_table", "culane": "accuracy_table2", "llamas": "accuracy_table3"}
@@ -93,7 +95,7 @@ def test_paper_numbers_and_bold_marks_equal_laneaf_tex(shared_fixtures, benchmar
 def test_paper_tables_have_every_layout_column():
     for benchmark in BENCHMARKS:
         t = paper_table(benchmark)
-        assert [c.key for c in t.columns] == [c.key for c in tables.LAYOUTS[benchmark]]
+        assert [c.key for c in t.columns] == [c.key for c in tables.layout(benchmark)]
         assert all(r.runs == 1 for r in t.rows) and not t.aggregated
 
 
@@ -242,9 +244,9 @@ def test_tusimple_evaluator_metrics():
 
 
 def test_llamas_evaluator_metrics():
-    from lanebench.evaluators.llamas_f1 import F1Result, ImageF1
+    from lanebench.evaluators.llamas_f1 import F1Result, FrameScore
 
-    res = F1Result((0.5, 0.75), (ImageF1("s/1", 3, 4, (2, 1)), ImageF1("s/2", 1, 0, (0, 0))))
+    res = F1Result((0.5, 0.75), (FrameScore("s/1", 3, 4, (2, 1)), FrameScore("s/2", 1, 0, (0, 0))))
     doc = {"benchmark": "llamas", "metrics": _json_roundtrip(res.metrics())}
     (r,) = tables.runs_from_document(doc, method="X")
     assert r.metrics == pytest.approx({"precision": 100 * 2 / 4, "recall": 100 * 2 / 4, "f1": 50.0})

@@ -41,22 +41,36 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-__all__ = ["DATASETS", "LOSS_TYPES", "SECTIONS", "DataConfig", "EvalConfig", "ModelConfig", "OptimConfig",
+__all__ = ["LOSS_TYPES", "SECTIONS", "DataConfig", "EvalConfig", "ModelConfig", "OptimConfig",
            "RunConfig", "TrainConfig", "apply_overrides", "config_keys", "load_config", "parse_overrides",
            "describe_config", "resolve_config", "resolve_geometry", "shipped_configs"]
 
-#: Benchmarks whose writer and evaluator validate a run (``data.dataset``).
-DATASETS: tuple[str, ...] = ("culane", "tusimple", "llamas")
+#: The label geometry preset a config starts from (the LaneAF paper's CULane setting).
+DEFAULT_GEOMETRY = "laneaf-culane"
 #: Classification losses of :func:`lanebench.baselines.laneaf.losses.laneaf_loss` (``optim.loss_type``).
 LOSS_TYPES: tuple[str, ...] = ("wbce", "bce", "focal")
+
+
+def _datasets() -> tuple[str, ...]:
+    """Benchmarks whose writer and evaluator validate a run (``data.dataset``): those with a lane writer."""
+    from lanebench.benchmarks import benchmark_names
+
+    return benchmark_names("lane_writer")
+
+
+def _benchmark_of_geometry(preset: str) -> str:
+    from lanebench.benchmarks import specs
+
+    return next(s.name for s in specs("geometry") if s.geometry == preset)
 
 
 @dataclass
 class DataConfig:
     """Where the frames come from, how they are mapped to the network and how they are augmented."""
 
-    #: Benchmark of the frames: picks the prediction writer and the evaluator used for validation.
-    dataset: str = "culane"
+    #: Benchmark of the frames: picks the prediction writer and the evaluator used for validation (a registered
+    #: benchmark with a lane writer; default: the one whose geometry preset is :data:`DEFAULT_GEOMETRY`).
+    dataset: str = field(default_factory=lambda: _benchmark_of_geometry(DEFAULT_GEOMETRY))
     #: Dataset root folder; image paths in the indexes are relative to it.
     root: str = ""
     #: lanebench annotation index (``lanebench convert``) of the training frames.
@@ -68,7 +82,7 @@ class DataConfig:
     #: Optional validation cache over ``val_index``.
     val_cache: str = ""
     #: Label geometry preset (``laneaf-culane``, ``laneaf-tusimple``, ``laneaf-llamas``) of :mod:`lanebench.geometry`.
-    geometry: str = "laneaf-culane"
+    geometry: str = DEFAULT_GEOMETRY
     #: Options that derive a custom geometry from the preset (passed to :func:`lanebench.geometry.get_geometry`).
     geometry_options: dict[str, Any] = field(default_factory=dict)
     #: The original's ``--random-transforms`` (its README trains with it).
@@ -205,7 +219,7 @@ class TrainConfig:
         """Raise ``ValueError`` naming the key of the first out-of-range value."""
         d, o, e, r = self.data, self.optim, self.eval, self.run
         checks: list[tuple[bool, str, str]] = [
-            (d.dataset in DATASETS, "data.dataset", f"one of {list(DATASETS)}"),
+            (d.dataset in _datasets(), "data.dataset", f"one of {list(_datasets())}"),
             (len(d.scale_range) == 2 and 0 < d.scale_range[0] <= d.scale_range[1], "data.scale_range",
              "a pair 0 < low <= high"),
             (0 <= d.flip_p <= 1, "data.flip_p", "a probability in [0, 1]"),

@@ -36,105 +36,54 @@ from lanebench.decode import decode
 from lanebench.frame import Frame
 from lanebench.geometry import Geometry, get_geometry
 
-__all__ = ["DATASET_GEOMETRY", "PredictReport", "Predictor", "StageTimer", "frames_for_prediction",
+__all__ = ["PredictReport", "Predictor", "StageTimer", "dataset_geometry", "frames_for_prediction",
            "lanes_from_instance", "load_checkpoint", "predict", "score_frames", "write_predictions"]
 
-#: Preset geometry of each benchmark (for original checkpoints, which record none).
-DATASET_GEOMETRY: Mapping[str, str] = {"culane": "laneaf-culane", "tusimple": "laneaf-tusimple",
-                                       "llamas": "laneaf-llamas"}
+def dataset_geometry(dataset: str) -> str:
+    """The registry's geometry preset of ``dataset`` (for original checkpoints, which record none)."""
+    from lanebench.benchmarks import get_benchmark
+
+    return str(get_benchmark(dataset, "geometry").geometry)
 
 
 # ------------------------------------------------------------------------------------------------ writers
 def lanes_from_instance(instance: np.ndarray, frame: Frame, dataset: str, geometry: Geometry, *,
                         min_rows: int | None = None, run_time: float | None = None) -> Frame:
-    """The prediction frame of one decoded instance map (``frame`` gives the image path, size and, for TuSimple,
-    the ``h_samples``).
+    """The prediction frame of one decoded instance map, by the benchmark's lane writer (its spec's
+    ``lane_writer``, e.g. :func:`lanebench.lane_writers.culane_prediction`; ``frame`` gives the image path, size
+    and, for TuSimple, the ``h_samples``).
 
     ``min_rows`` overrides the writer's row minimum (CULane 20, TuSimple and LLAMAS 10); scale it with the
     output height for a custom geometry.
     """
-    from lanebench import lane_writers as lw
+    return _lane_writer(dataset)(instance, frame, geometry, min_rows=min_rows, run_time=run_time)
 
-    if dataset == "culane":
-        lanes = lw.culane_lanes(instance, geometry=geometry, min_rows=20 if min_rows is None else min_rows)
-        return Frame(frame.image_path, frame.image_size, lanes)
-    if dataset == "llamas":
-        matched = lw.llamas_match(instance, geometry=geometry)
-        lanes = lw.culane_lanes(matched, geometry=geometry, min_rows=10 if min_rows is None else min_rows,
-                                sample_ys=lw.LLAMAS_SAMPLE_YS)
-        return Frame(frame.image_path, frame.image_size, lanes)
-    if dataset == "tusimple":
-        rows = frame.attrs.get("h_samples")
-        if rows is None:
-            raise ValueError(f"Frame {frame.image_path!r}: TuSimple predictions need the ground truth's h_samples")
-        xs = lw.tusimple_lanes(instance, rows, geometry=geometry, min_rows=10 if min_rows is None else min_rows)
-        ys = np.asarray(rows, dtype=np.float64)
-        lanes = []
-        for x in xs:
-            x = np.asarray(x, dtype=np.float64)
-            keep = x != -2
-            lanes.append(np.column_stack([x[keep], ys[keep]]))
-        attrs: dict[str, Any] = {"h_samples": list(rows)}
-        if run_time is not None:
-            attrs["run_time"] = 200 if run_time > 200 else run_time  # infer_tusimple.py: LaneEval rejects > 200
-        return Frame(frame.image_path, frame.image_size, lanes, None, attrs)
-    raise ValueError(f"unknown dataset {dataset!r}; choose one of {sorted(DATASET_GEOMETRY)}")
+
+def _lane_writer(dataset: str) -> Any:
+    from lanebench.benchmarks import get_benchmark, resolve_reference
+
+    return resolve_reference(str(get_benchmark(dataset, "lane_writer").lane_writer))
 
 
 def write_predictions(dataset: str, frames: Sequence[Frame], out: str | os.PathLike[str], *,
                       gt_frames: Sequence[Frame] | None = None) -> Path:
-    """Write prediction frames in the benchmark's native layout with its converter; returns what was written.
-
-    CULane: ``OUT/<image stem>.lines.txt``; LLAMAS: ``OUT/<sequence>/<timestamp>.lines.txt``; TuSimple: one JSON
-    lines file (``OUT`` itself, or ``OUT/predictions.json`` when ``OUT`` is a folder), in ground-truth order.
+    """Write prediction frames in the benchmark's native layout with its converter's ``write_prediction_files``;
+    returns what was written (CULane: ``OUT/<image stem>.lines.txt``; LLAMAS: ``OUT/<sequence>/<timestamp>.lines.txt``;
+    TuSimple: one JSON lines file, ``OUT`` itself or ``OUT/predictions.json`` for a folder, in ground-truth order).
     """
-    from lanebench.converters import get_converter
+    from lanebench.benchmarks import hook
 
-    conv = get_converter(dataset)
-    out = Path(out)
-    if dataset == "tusimple":
-        path = out / "predictions.json" if out.is_dir() or not out.suffix else out
-        path.parent.mkdir(parents=True, exist_ok=True)
-        conv.write_predictions(frames, path, gt_frames if gt_frames is not None else frames, run_time=0.0)
-        return path
-    out.mkdir(parents=True, exist_ok=True)
-    conv.write_predictions(frames, out)
-    return out
+    return hook(dataset, "converter", "write_prediction_files")(frames, out, gt_frames=gt_frames)
 
 
 def score_frames(dataset: str, gt_frames: Sequence[Frame], pred_frames: Sequence[Frame], *,
-                 iou_threshold: float = 0.5) -> dict[str, float]:
-    """Lane metrics of predictions from the lanebench evaluator of ``dataset``, as plain floats.
+                 iou_thresholds: float | Sequence[float] = (0.5,)) -> dict[str, float]:
+    """Lane metrics of predictions as plain floats, from the benchmark's evaluator (its ``validation_metrics``
+    hook): CULane and LLAMAS ``f1``, ``precision``, ``recall``, ``tp``, ``fp``, ``fn`` at the first threshold;
+    TuSimple ``f1`` (from the dataset FP and FN rates), ``accuracy``, ``fp``, ``fn``."""
+    from lanebench.benchmarks import hook
 
-    CULane (:func:`lanebench.evaluators.culane.evaluate`, lane width 30, IoU > ``iou_threshold``) and LLAMAS
-    (:func:`lanebench.evaluators.llamas_f1.evaluate`): ``f1``, ``precision``, ``recall``, ``tp``, ``fp``, ``fn``
-    (the C++'s NaN F of "no true positive" and its -1 ratios of empty sets are reported as 0);
-    TuSimple (:func:`lanebench.evaluators.tusimple.evaluate`): ``f1`` (from the dataset FP and FN rates),
-    ``accuracy``, ``fp``, ``fn``.
-    """
-    if dataset == "culane":
-        from lanebench.evaluators import culane
-
-        c = culane.evaluate(gt_frames, pred_frames, iou_thresholds=(iou_threshold,)).get("total", iou_threshold)
-        return {"f1": _finite(c.f1), "precision": _finite(c.precision), "recall": _finite(c.recall),
-                "tp": float(c.tp), "fp": float(c.fp), "fn": float(c.fn)}
-    if dataset == "llamas":
-        from lanebench.evaluators import llamas_f1
-
-        c = llamas_f1.evaluate(gt_frames, pred_frames, iou_threshold=iou_threshold).counts(iou_threshold)
-        return {"f1": _finite(c.f1), "precision": _finite(c.precision), "recall": _finite(c.recall),
-                "tp": float(c.tp), "fp": float(c.fp), "fn": float(c.fn)}
-    if dataset == "tusimple":
-        from lanebench.evaluators import tusimple
-
-        r = tusimple.evaluate(gt_frames, pred_frames)
-        return {"f1": _finite(r.f1_rates), "accuracy": float(r.accuracy), "fp": float(r.fp), "fn": float(r.fn)}
-    raise ValueError(f"unknown dataset {dataset!r}; choose one of {sorted(DATASET_GEOMETRY)}")
-
-
-def _finite(v: float) -> float:
-    v = float(v)
-    return v if v == v and v >= 0 and v != float("inf") else 0.0
+    return hook(dataset, "evaluator", "validation_metrics")(gt_frames, pred_frames, iou_thresholds=iou_thresholds)
 
 
 # ------------------------------------------------------------------------------------------------ timing
@@ -178,8 +127,9 @@ class Predictor:
         A LaneAF model (outputs ``{"hm", "vaf", "haf"}``); it is put in eval mode and moved to ``device``.
     geometry : str or Geometry
         The label geometry the model was trained with.
-    dataset : {"culane", "tusimple", "llamas"}
-        Which writer turns instance maps into lanes.
+    dataset : str
+        Which benchmark's lane writer turns instance maps into lanes (a registered benchmark with a
+        ``lane_writer``: :func:`lanebench.benchmarks.benchmark_names` ``("lane_writer")``).
     device : str or torch.device
     amp : bool
         float16 autocast for the forward pass (CUDA only).
@@ -191,11 +141,10 @@ class Predictor:
         Row minimum of the writer (``None``: the benchmark's).
     """
 
-    def __init__(self, model: nn.Module, geometry: str | Geometry, *, dataset: str = "culane",
+    def __init__(self, model: nn.Module, geometry: str | Geometry, *, dataset: str,
                  device: str | torch.device = "cpu", amp: bool = False, fg_thresh: float = 128,
                  err_thresh: float = 5, compat: bool = True, min_rows: int | None = None) -> None:
-        if dataset not in DATASET_GEOMETRY:
-            raise ValueError(f"unknown dataset {dataset!r}; choose one of {sorted(DATASET_GEOMETRY)}")
+        _lane_writer(dataset)  # an unknown dataset, or one without a lane writer: ValueError naming the choices
         self.device = torch.device(device)
         self.model = model.to(self.device).eval()
         self.geometry = get_geometry(geometry)
@@ -215,8 +164,10 @@ class Predictor:
         model, info = load_checkpoint(path, model_name=model_name, model_options=model_options)
         ds = dataset or info.get("dataset")
         if ds is None:
-            raise ValueError(f"{path} records no dataset: pass dataset= (culane, tusimple or llamas)")
-        geo = geometry or info.get("geometry") or DATASET_GEOMETRY[ds]
+            from lanebench.benchmarks import benchmark_names
+
+            raise ValueError(f"{path} records no dataset: pass dataset= ({', '.join(benchmark_names('lane_writer'))})")
+        geo = geometry or info.get("geometry") or dataset_geometry(ds)
         opts = {k: info[k] for k in ("fg_thresh", "err_thresh", "min_rows") if info.get(k) is not None}
         opts.update(kwargs)
         return cls(model, geo, dataset=ds, **opts)
@@ -264,12 +215,11 @@ def load_checkpoint(path: str | os.PathLike[str], *, model_name: str | None = No
                     model_options: Mapping[str, Any] | None = None) -> tuple[nn.Module, dict[str, Any]]:
     """A model with the weights of ``path`` and what the checkpoint says about how it was trained.
 
-    A lanebench checkpoint (``trainer.CHECKPOINT_FORMAT``) records the model, its options, the geometry, the
+    A lanebench checkpoint (``registry.CHECKPOINT_FORMAT``) records the model, its options, the geometry, the
     dataset and the decoder settings; an original LaneAF checkpoint records only weights, so ``model_name`` is
     required (``dla34``, ``erfnet``, ``enet``).
     """
-    from .registry import NOT_A_CHECKPOINT, build_model, load_pretrained, read_checkpoint
-    from .trainer import CHECKPOINT_FORMAT
+    from .registry import CHECKPOINT_FORMAT, NOT_A_CHECKPOINT, build_model, load_pretrained, read_checkpoint
 
     obj = read_checkpoint(path)  # one error line for anything that is not a checkpoint
     info: dict[str, Any] = {}
@@ -372,7 +322,7 @@ def predict(predictor: Predictor, dataset: Any, frames: Sequence[Frame], out: st
         last = {k: timer.samples[k][-1] for k in ("forward", "fields", "decode")}
         forward_ms.append(1000.0 * last["forward"])
         batch_frames = [frames[int(i)] for i in batch["index"]]
-        rts = [1000.0 * sum(last.values())] * n if predictor.dataset == "tusimple" else None
+        rts = [1000.0 * sum(last.values())] * n  # the writers that record a run time (TuSimple) take it
         with timer.stage("write", n):
             preds.extend(predictor.to_frames(inst, batch_frames, run_times=rts))
         batches += 1
@@ -402,7 +352,6 @@ def frames_for_prediction(dataset: str, root: str | os.PathLike[str], *, list_pa
     from lanebench.converters import get_converter
 
     conv = get_converter(dataset)
-    size = tuple(get_geometry(DATASET_GEOMETRY[dataset]).image_size)
     if index_path:
         from lanebench.index import iter_index
 
@@ -410,13 +359,7 @@ def frames_for_prediction(dataset: str, root: str | os.PathLike[str], *, list_pa
     if list_path:
         p = Path(list_path)
         p = p if p.is_absolute() else Path(root) / p
-        if dataset == "tusimple":
-            return list(conv.read_label_file(p))
-        if dataset == "culane":
-            entries = conv.parse_list(p.read_text(encoding="utf-8"), path=str(p))
-            return [Frame.empty(e.image_path, size) for e in entries]  # type: ignore[arg-type]
-        rows = [r.strip().lstrip("/") for r in p.read_text(encoding="utf-8").splitlines()]
-        return [Frame.empty(r, size) for r in rows if r]  # type: ignore[arg-type]
+        return list(conv.read_image_list(p))  # the converter's hook: a list of images, or a label file
     if split:
         return list(conv.read_dataset(root, split=split))
     raise ValueError("give an index, a list or a split")

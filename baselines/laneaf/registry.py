@@ -27,11 +27,13 @@ from .dla import laneaf_dla34
 from .enet import laneaf_enet
 from .erfnet import laneaf_erfnet
 
-__all__ = ["MODELS", "NOT_A_CHECKPOINT", "CheckpointKeyMap", "ModelSpec", "build_model", "load_pretrained",
-           "map_checkpoint_keys", "read_checkpoint", "unwrap_checkpoint"]
+__all__ = ["CHECKPOINT_FORMAT", "MODELS", "NOT_A_CHECKPOINT", "CheckpointKeyMap", "ModelSpec", "build_model",
+           "load_pretrained", "map_checkpoint_keys", "read_checkpoint", "unwrap_checkpoint"]
 
 #: The one message for a file that ``torch.load(weights_only=True)`` cannot read as a checkpoint.
 NOT_A_CHECKPOINT = "not a lanebench or LaneAF checkpoint"
+#: The ``format`` of a lanebench checkpoint (written by the trainer, read by inference).
+CHECKPOINT_FORMAT = "lanebench.laneaf.checkpoint"
 
 
 def read_checkpoint(path: str | PathLike[str], *, map_location: str | torch.device = "cpu") -> Any:

@@ -50,13 +50,12 @@ from lanebench.frame import Frame
 from .config import TrainConfig, resolve_geometry
 from .data import Augmentation, CacheDataset, FrameDataset, LaneAFDataset
 from .losses import laneaf_loss
-from .registry import build_model, load_pretrained
+from .registry import CHECKPOINT_FORMAT, build_model, load_pretrained
 
 __all__ = ["CHECKPOINT_FORMAT", "DistContext", "TrainResult", "Trainer", "capture_rng", "init_distributed",
            "launch", "model_digest", "read_metrics", "resolve_device", "restore_rng", "train"]
 
 #: ``format`` field of lanebench training checkpoints (``version`` 1).
-CHECKPOINT_FORMAT = "lanebench.laneaf.checkpoint"
 CHECKPOINT_VERSION = 1
 
 
@@ -611,7 +610,7 @@ class Trainer:
                                   "pixel_f1": 2 * tp / max(2 * tp + fp + fn, 1.0)}
         if self.ctx.is_main:
             record.update(score_frames(cfg.data.dataset, self.val_frames[:n], preds,
-                                       iou_threshold=cfg.eval.iou_threshold))
+                                       iou_thresholds=(cfg.eval.iou_threshold,)))
         if self.ctx.distributed:
             box = [record]
             dist.broadcast_object_list(box, src=0)

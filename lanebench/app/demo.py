@@ -76,8 +76,6 @@ __all__ = [
 CONFIG_NAME = "synth_small.toml"
 #: IoU thresholds of the evaluation: F1 at 0.5 (the CULane metric) and mF1 over 0.50:0.95:0.05.
 IOU_THRESHOLDS = "0.5:0.95:0.05"
-#: Stage names, in order.
-STAGES: tuple[str, ...] = ("dataset", "index", "cache", "train", "predict", "evaluate", "table", "pictures")
 SPLITS: tuple[str, ...] = ("train", "val", "test")
 STATE_NAME = "demo.json"
 LOCK_NAME = ".demo.lock"
@@ -164,11 +162,23 @@ class DemoPlan:
         return [f"{k} {other.get(k)!r} -> {v!r}" for k, v in mine.items() if other.get(k) != v]
 
 
+def demo_benchmark() -> str:
+    """The benchmark the demo runs: its training config's ``data.dataset`` (read without torch)."""
+    from lanebench.benchmarks import get_benchmark
+
+    path = config_path()
+    name = _config_value(path, "data", "dataset", None)
+    if not isinstance(name, str):
+        raise DemoError(f"{path}: the demo needs data.dataset, the benchmark it runs")
+    return get_benchmark(name).name
+
+
 @dataclass(frozen=True)
 class DemoLayout:
-    """Where everything lives in a work folder."""
+    """Where everything lives in a work folder (``benchmark``: the demo's, which names the results file)."""
 
     workdir: Path
+    benchmark: str = field(default_factory=demo_benchmark)
 
     @property
     def state(self) -> Path:
@@ -206,7 +216,7 @@ class DemoLayout:
 
     @property
     def results_json(self) -> Path:
-        return self.results / "culane.json"
+        return self.results / f"{self.benchmark}.json"
 
     @property
     def per_frame(self) -> Path:
@@ -281,7 +291,9 @@ def demo_geometry(path: str | os.PathLike[str]) -> Any:
     except ModuleNotFoundError as exc:  # Python 3.10
         raise ValueError(f"{path}: reading TOML needs Python >= 3.11") from exc
     data = tomllib.loads(Path(path).read_text(encoding="utf-8")).get("data", {})
-    base = get_geometry(data.get("geometry", "laneaf-culane"))
+    if "geometry" not in data:
+        raise DemoError(f"{path}: the demo needs data.geometry, the label geometry it trains with")
+    base = get_geometry(data["geometry"])
     opts = dict(data.get("geometry_options", {}))
     if not opts:
         return base
@@ -296,27 +308,31 @@ def demo_geometry(path: str | os.PathLike[str]) -> Any:
 
 
 def make_dataset(root: str | os.PathLike[str], splits: Mapping[str, int], *, seed: int = 0,
-                 progress: bool | None = None) -> Any:
-    """Stage 1: write a synthetic CULane-format dataset under ``root`` (which must be empty or absent).
+                 progress: bool | None = None, benchmark: str | None = None) -> Any:
+    """Stage 1: write a synthetic dataset in ``benchmark``'s format (default: :func:`demo_benchmark`) under
+    ``root`` (which must be empty or absent).
 
     Returns the :class:`lanebench.synth.SynthSummary`.
     """
     from lanebench.synth import generate
 
-    return generate("culane", root, frames=None, seed=seed, splits=dict(splits), progress=progress)
+    return generate(benchmark or demo_benchmark(), root, frames=None, seed=seed, splits=dict(splits),
+                    progress=progress)
 
 
 def convert_dataset(root: str | os.PathLike[str], index_dir: str | os.PathLike[str],
-                    splits: Sequence[str] = SPLITS) -> dict[str, int]:
-    """Stage 2: read each split with the CULane converter and write ``index_dir/<split>.jsonl``; frames per split."""
+                    splits: Sequence[str] = SPLITS, *, benchmark: str | None = None) -> dict[str, int]:
+    """Stage 2: read each split with the benchmark's converter (default: :func:`demo_benchmark`) and write
+    ``index_dir/<split>.jsonl``; frames per split."""
     from lanebench.converters import get_converter
     from lanebench.index import IndexHeader, write_index
 
-    conv = get_converter("culane")
+    benchmark = benchmark or demo_benchmark()
+    conv = get_converter(benchmark)
     out = {}
     for split in splits:
         frames = conv.read_dataset(root, split=split)
-        header = IndexHeader("culane", split, conv.VERSION, str(Path(root).resolve()))
+        header = IndexHeader(benchmark, split, conv.VERSION, str(Path(root).resolve()))
         out[split] = write_index(Path(index_dir) / f"{split}.jsonl", header, frames)
     return out
 
@@ -511,14 +527,16 @@ def _folder(path: str | os.PathLike[str]) -> str:
 
 
 def evaluate_test(root: str | os.PathLike[str], predictions: str | os.PathLike[str], *,
-                  iou_thresholds: str = IOU_THRESHOLDS, workers: int = 1) -> Any:
-    """Stage 6: the CULane evaluator (official C++ rules) over the native files, category by category
-    (``root/list/test_split/test0_normal.txt`` ... ``test8_night.txt``, as ``Run.sh``); a
-    :class:`lanebench.evaluators.culane.Result` with the nine categories and their total."""
-    from lanebench.evaluators import culane
+                  iou_thresholds: str = IOU_THRESHOLDS, workers: int = 1, benchmark: str | None = None) -> Any:
+    """Stage 6: the benchmark's evaluator (default: :func:`demo_benchmark`'s, the CULane one: official C++ rules)
+    over the native files, category by category (``root/list/test_split/test0_normal.txt`` ...
+    ``test8_night.txt``, as ``Run.sh``); a :class:`lanebench.evaluators.culane.Result` with the nine categories
+    and their total."""
+    from lanebench.evaluators import get_evaluator
 
-    return culane.evaluate_splits(_folder(root), _folder(predictions), Path(root) / "list" / "test_split",
-                                  iou_thresholds=iou_thresholds, workers=workers)
+    ev = get_evaluator(benchmark or demo_benchmark())
+    return ev.evaluate_splits(_folder(root), _folder(predictions), Path(root) / "list" / "test_split",
+                              iou_thresholds=iou_thresholds, workers=workers)
 
 
 def _finite(value: Any) -> Any:
@@ -542,18 +560,20 @@ def _write_text(path: Path, text: str) -> None:
 def write_results(result: Any, path: str | os.PathLike[str], *, inputs: Mapping[str, str], method: str = METHOD,
                   seed: int | None = None, macs_g: float | None = None,
                   per_frame: str | os.PathLike[str] | None = None,
-                  text: str | os.PathLike[str] | None = None) -> dict[str, Any]:
-    """Write the evaluator's result as ``lanebench evaluate culane --json`` does (plus ``method``, ``seed``,
-    ``ours`` and ``macs_g``, which ``lanebench table`` reads), and optionally the per-image records (JSON Lines)
-    and the evaluator's readable table; returns the document."""
+                  text: str | os.PathLike[str] | None = None, benchmark: str | None = None) -> dict[str, Any]:
+    """Write the evaluator's result as ``lanebench evaluate BENCHMARK --json`` does (plus ``method``, ``seed``,
+    ``ours`` and ``macs_g``, which ``lanebench table`` reads), and optionally the per-image rows (JSON Lines)
+    and the evaluator's readable table; returns the document.  ``benchmark``: default :func:`demo_benchmark`."""
     from lanebench import __version__
-    from lanebench.evaluators import culane
+    from lanebench.evaluators import get_evaluator
 
+    benchmark = benchmark or demo_benchmark()
+    ev = get_evaluator(benchmark)
     doc = {
         "lanebench_version": __version__,
-        "benchmark": "culane",
-        "evaluator": culane.__name__,
-        "evaluator_version": culane.VERSION,
+        "benchmark": benchmark,
+        "evaluator": ev.__name__,
+        "evaluator_version": ev.VERSION,
         "method": method,
         "seed": seed,
         "ours": True,
@@ -566,7 +586,7 @@ def write_results(result: Any, path: str | os.PathLike[str], *, inputs: Mapping[
     doc = _finite(doc)
     _write_text(Path(path), json.dumps(doc, indent=1, allow_nan=False) + "\n")
     if per_frame is not None:
-        rows = "".join(json.dumps(_finite(r), allow_nan=False) + "\n" for r in result.per_frame_records())
+        rows = "".join(json.dumps(_finite(r), allow_nan=False) + "\n" for r in result.per_frame_rows())
         _write_text(Path(per_frame), rows)
     if text is not None:
         _write_text(Path(text), result.format() + "\n")
@@ -578,10 +598,12 @@ def paper_table(results_json: str | os.PathLike[str], out: str | os.PathLike[str
     """Stage 7: the paper-style CULane table (Total, the nine categories with Cross as an FP count, MACs) of a
     results file, rendered as ``fmt`` (``markdown``, ``csv``, ``latex``) and written to ``out`` if given."""
     from lanebench.app.tables import build_table, render, runs_from_document
+    from lanebench.benchmarks import get_benchmark
 
     doc = json.loads(Path(results_json).read_text(encoding="utf-8"))
     runs = runs_from_document(doc, source=str(results_json))
-    text = render(build_table(runs, caption="CULane metrics on the synthetic test split (F1 in %, IoU 0.5)"), fmt)
+    title = get_benchmark(runs[0].benchmark).title
+    text = render(build_table(runs, caption=f"{title} metrics on the synthetic test split (F1 in %, IoU 0.5)"), fmt)
     if out is not None:
         _write_text(Path(out), text + "\n")
     return text
@@ -606,40 +628,43 @@ def _picture_name(rank: int, image_path: str) -> str:
 
 
 def draw_pictures(root: str | os.PathLike[str], predictions: str | os.PathLike[str],
-                  per_frame: str | os.PathLike[str], out_dir: str | os.PathLike[str], *,
+                  out_dir: str | os.PathLike[str], *,
                   fields_npz: str | os.PathLike[str] | None = None, cache: str | os.PathLike[str] | None = None,
-                  fields_image: str | None = None, worst: int = WORST_FRAMES, threshold: float = 0.5) -> PicturesReport:
+                  fields_image: str | None = None, worst: int = WORST_FRAMES, threshold: float = 0.5,
+                  workers: int = 1, benchmark: str | None = None) -> PicturesReport:
     """Stage 8: pictures of the run under ``out_dir``.
 
     * ``worst/NN_<image>.png`` and ``worst_frames.png``: the ``worst`` lowest-scoring test images (per-image F1 at
-      IoU ``threshold``, from the evaluator's per-image records) with ground truth and predictions coloured by
-      match (OpenCV only);
+      IoU ``threshold``, matched by the evaluator's ``show_matches`` hook, as ``lanebench show lanes`` does) with
+      ground truth and predictions coloured by match (OpenCV only);
     * ``fields_predicted.png``: the predicted HAF and VAF of ``fields_npz`` (saved by :func:`predict_test`), and
       ``fields_target.png``: the training targets of the same image from the test ``cache``, as in the LaneAF
       paper's Fig. 5 (matplotlib; skipped with a note when it is not installed).
     """
+    import argparse
+
     import cv2
     import numpy as np
 
     from lanebench.app import pictures as pic
-    from lanebench.evaluators.culane_io import annotation_name, read_lane_file
+    from lanebench.benchmarks import get_benchmark, hook
+    from lanebench.matches import worst_frames
 
     out = Path(out_dir)
-    gt_dir, pred_dir = _folder(root), _folder(predictions)
-    records = [json.loads(line) for line in Path(per_frame).read_text(encoding="utf-8").splitlines() if line]
-    seen: dict[str, Any] = {}
-    for rec in records:
-        if rec["image"] in seen:  # an image in two category lists is drawn once
-            continue
-        name = annotation_name(rec["image"])
-        seen[rec["image"]] = pic.culane_matches(rec, read_lane_file(gt_dir + name), read_lane_file(pred_dir + name),
-                                                threshold=threshold)
-    chosen = pic.worst_frames(seen.values(), worst)
+    benchmark = benchmark or demo_benchmark()
+    args = argparse.Namespace(gt=os.fspath(root), pred=os.fspath(predictions), root=os.fspath(root),
+                              split_dir=os.fspath(Path(root) / "list" / "test_split"), list_file=None,
+                              split=None, iou=threshold, workers=workers)
+    seen: dict[str, tuple[Any, str]] = {}
+    for m, image_file in hook(benchmark, "evaluator", "show_matches")(args)[0]:
+        seen.setdefault(m.image_path, (m, image_file))  # an image in two category lists is drawn once
+    chosen = worst_frames([m for m, _ in seen.values()], worst)
+    size = get_benchmark(benchmark).image_size
     worst_paths, tiles = [], []
     for rank, m in enumerate(chosen, start=1):
-        image = cv2.imread(str(Path(root) / m.image_path.strip().lstrip("/")), cv2.IMREAD_COLOR)
+        image = cv2.imread(seen[m.image_path][1], cv2.IMREAD_COLOR)
         if image is None:
-            image = pic.blank_image((590, 1640), f"image not found: {m.image_path.strip()}")
+            image = pic.blank_image(size, f"image not found: {m.image_path.strip()}")
         worst_paths.append(pic.write_png(out / "worst" / _picture_name(rank, m.image_path), pic.draw_lanes(image, m)))
         tiles.append(pic.draw_tile(image, m, 820, legend=rank == 1))
     grid = pic.write_png(out / "worst_frames.png", pic.grid(tiles, cols=2, tile_width=820)) if tiles else None
@@ -824,6 +849,180 @@ def run_demo(workdir: str | os.PathLike[str], plan: DemoPlan, *, workers: int = 
                            progress=progress, echo=echo)
 
 
+@dataclass
+class StageContext:
+    """What the stages read: the work folder, the plan, the options, and what the earlier stages made."""
+
+    layout: DemoLayout
+    plan: DemoPlan
+    config: Path
+    geometry: Any
+    epochs: int
+    workers: int
+    threads: int
+    bars: bool
+    echo: Callable[[str], None]
+    info: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    @property
+    def sizes(self) -> dict[str, int]:
+        return self.plan.splits
+
+    @property
+    def title(self) -> str:
+        """How people write the demo's benchmark (its registry title)."""
+        from lanebench.benchmarks import get_benchmark
+
+        return get_benchmark(self.layout.benchmark).title
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One step of the demo: its name, the files it declares as outputs (a finished stage whose outputs all still
+    exist is reused), and ``run(ctx, upstream_ran) -> (line, info)``: the line printed and kept in ``demo.json``
+    (paths under the work folder written with :data:`_WD`), and what later stages and the summary read."""
+
+    name: str
+    outputs: Callable[[DemoLayout], tuple[Path, ...]]
+    run: Callable[[StageContext, bool], tuple[str, dict[str, Any]]]
+
+
+def _stage_dataset(ctx: StageContext, upstream_ran: bool) -> tuple[str, dict[str, Any]]:
+    layout, sizes = ctx.layout, ctx.sizes
+    _remove(layout.dataset)
+    s = make_dataset(layout.dataset, sizes, seed=ctx.plan.seed, progress=ctx.bars, benchmark=layout.benchmark)
+    cats = sum(1 for v in s.test_categories.values() if v)
+    n_cats = len(s.test_categories)
+    covering = f"all {n_cats} {ctx.title} test categories" if cats == n_cats else \
+        f"{cats} of the {n_cats} {ctx.title} test categories"
+    h, w = ctx.geometry.image_size
+    line = (f"drew {s.frames} synthetic road images, {w}x{h}, with their lane labels in the {ctx.title} folder "
+            f"layout: train {s.splits['train']}, val {s.splits['val']}, test {s.splits['test']} (covering "
+            f"{covering}) -> {_shown(layout.dataset, layout)}")
+    return line, {"splits": dict(s.splits), "lanes": s.lanes, "test_categories": dict(s.test_categories)}
+
+
+def _stage_index(ctx: StageContext, upstream_ran: bool) -> tuple[str, dict[str, Any]]:
+    layout = ctx.layout
+    n = convert_dataset(layout.dataset, layout.index_dir, benchmark=layout.benchmark)
+    line = (f"converted the labels with the {ctx.title} converter into annotation indexes (one JSON line per "
+            f"frame): train {n['train']}, val {n['val']}, test {n['test']} frames -> "
+            f"{_shown(layout.index_dir, layout)}/{{train,val,test}}.jsonl")
+    return line, {"frames": n}
+
+
+def _stage_cache(ctx: StageContext, upstream_ran: bool) -> tuple[str, dict[str, Any]]:
+    layout, geometry = ctx.layout, ctx.geometry
+    if upstream_ran:  # new indexes: an old cache cannot be resumed
+        _remove(layout.cache_dir)
+    reports = build_caches({s: layout.index(s) for s in SPLITS}, layout.cache_dir, layout.dataset, geometry,
+                           workers=ctx.workers, progress=ctx.bars)
+    frames = sum(r.num_frames for r in reports.values())
+    (h, w), (ho, wo) = geometry.input_size, geometry.output_size
+    line = (f"built LaneAF caches of the {frames} frames: network-input images {w}x{h} and training targets "
+            f"{wo}x{ho} (lane mask, horizontal and vertical affinity fields) -> "
+            f"{_shown(layout.cache_dir, layout)}/{{train,val,test}}")
+    return line, {"frames": frames, "geometry": geometry.name}
+
+
+def _stage_train(ctx: StageContext, upstream_ran: bool) -> tuple[str, dict[str, Any]]:
+    layout, sizes, epochs = ctx.layout, ctx.sizes, ctx.epochs
+    resume = not upstream_ran and (layout.run / "checkpoints" / "last.pt").is_file()
+    if not resume:
+        _remove(layout.run)
+    else:
+        ctx.echo(f"      continuing the interrupted training from its last checkpoint (after epoch "
+                 f"{_epochs_logged(layout.run)} of {epochs})")
+    batch = int(_config_value(ctx.config, "optim", "batch_size", 8))
+    steps = -(-sizes["train"] // batch)
+    ctx.echo(f"      training {_plural(epochs, 'epoch')} of {steps} steps ({batch} frames a step) on the CPU, "
+             f"validated on the {sizes['val']} val frames; a line after each epoch:")
+    s = train_detector(ctx.config, root=layout.dataset, index={s: layout.index(s) for s in SPLITS},
+                       cache={s: layout.cache(s) for s in SPLITS}, run_dir=layout.run, epochs=ctx.plan.epochs,
+                       seed=ctx.plan.seed, threads=ctx.threads, progress=ctx.bars, resume=resume,
+                       geometry=ctx.geometry, on_epoch=ctx.echo)
+    best = ("no validation F1" if s.best_f1 is None else
+            f"best validation F1 {s.best_f1:.3f} (epoch {s.best_epoch})")
+    line = (f"trained LaneAF {s.model} ({s.parameters / 1000:.0f}k parameters) on the CPU: "
+            f"{_plural(s.epochs, 'epoch')}, {s.steps} steps of {s.batch_size} frames; {best} -> "
+            f"{_shown(layout.run, layout)}")
+    info = s.to_dict()
+    info["checkpoint"] = _inside(s.checkpoint, layout)
+    info["run_dir"] = _inside(s.run_dir, layout)
+    return line, info
+
+
+def _stage_predict(ctx: StageContext, upstream_ran: bool) -> tuple[str, dict[str, Any]]:
+    layout, train_info = ctx.layout, ctx.info["train"]
+    _remove(layout.predictions)
+    s = predict_test(layout.workdir / train_info["checkpoint"], layout.index("test"), layout.cache("test"),
+                     layout.predictions, fields_npz=layout.fields_npz, threads=ctx.threads, progress=ctx.bars)
+    line = (f"ran {Path(train_info['checkpoint']).name} over the {s.frames} test frames ({s.fps:.1f} frames/s, "
+            f"{s.macs_g:.2f} GMACs per frame at {s.input_size[1]}x{s.input_size[0]}): one {ctx.title} .lines.txt "
+            f"per image -> {_shown(layout.predictions, layout)}")
+    info = s.to_dict()
+    info.update(out_dir=_inside(s.out_dir, layout), fields_npz=_inside(s.fields_npz, layout))
+    return line, info
+
+
+def _stage_evaluate(ctx: StageContext, upstream_ran: bool) -> tuple[str, dict[str, Any]]:
+    layout = ctx.layout
+    res = evaluate_test(layout.dataset, layout.predictions, workers=ctx.workers, benchmark=layout.benchmark)
+    write_results(res, layout.results_json, inputs={"gt": layout.dataset, "pred": layout.predictions,
+                                                     "split_dir": layout.dataset / "list" / "test_split"},
+                  seed=ctx.plan.seed, macs_g=ctx.info["predict"]["macs_g"], per_frame=layout.per_frame,
+                  text=layout.evaluation_txt, benchmark=layout.benchmark)
+    c = res.get("total", 0.5)
+    f1, mf1, f75 = res.f1("total", 0.5), res.mf1("total"), res.f1("total", 0.75)
+    n_cats = len(res.counts) - 1
+    line = (f"{ctx.title} evaluator (official C++ rules) on {len(res.frames)} test images in the {n_cats} category "
+            f"lists: F1 {_score(f1)} at IoU 0.5 (found {c.tp} of {c.tp + c.fn} labelled lanes, {c.fp} false "
+            f"detections), F1 {_score(f75)} at IoU 0.75, mF1 "
+            f"{mf1:.3f} over IoU 0.50:0.95 -> {_shown(layout.results_json, layout)}")
+    return line, {"f1": _finite(f1), "f1_75": _finite(f75), "mf1": mf1, "tp": c.tp, "fp": c.fp, "fn": c.fn,
+                  "images": len(res.frames)}
+
+
+def _stage_table(ctx: StageContext, upstream_ran: bool) -> tuple[str, dict[str, Any]]:
+    paper_table(ctx.layout.results_json, ctx.layout.table)
+    n_cats = len(ctx.info["dataset"]["test_categories"])
+    line = (f"the {ctx.title} results table in the paper's layout (Total, the {n_cats} categories, Cross as a "
+            f"false-positive count, MACs) -> {_shown(ctx.layout.table, ctx.layout)}")
+    return line, {}
+
+
+def _stage_pictures(ctx: StageContext, upstream_ran: bool) -> tuple[str, dict[str, Any]]:
+    layout = ctx.layout
+    _remove(layout.pictures)
+    r = draw_pictures(layout.dataset, layout.predictions, layout.pictures, fields_npz=layout.fields_npz,
+                      cache=layout.cache("test"), fields_image=ctx.info["predict"]["fields_image"],
+                      workers=ctx.workers, benchmark=layout.benchmark)
+    parts = [f"the {len(r.worst)} worst test frames with lanes coloured by match (green TP, red FP, blue "
+             "missed) and a grid of them"]
+    if r.fields:
+        parts.append("predicted and target HAF/VAF fields")
+    line = ", ".join(parts) + f" -> {_shown(layout.pictures, layout)}"
+    for note in r.skipped:
+        line += f"; skipped {note}"
+    return line, {"worst": [_inside(p, layout) for p in r.worst], "grid": r.grid and _inside(r.grid, layout),
+                  "fields": [_inside(p, layout) for p in r.fields], "skipped": list(r.skipped)}
+
+
+#: The demo, stage by stage, with the outputs each declares.
+DEMO_STAGES: tuple[Stage, ...] = (
+    Stage("dataset", lambda L: (L.dataset / "list" / "test.txt",), _stage_dataset),
+    Stage("index", lambda L: tuple(L.index(s) for s in SPLITS), _stage_index),
+    Stage("cache", lambda L: tuple(L.cache(s) / "manifest.json" for s in SPLITS), _stage_cache),
+    Stage("train", lambda L: (L.run / "checkpoints" / "last.pt",), _stage_train),
+    Stage("predict", lambda L: (L.predictions, L.fields_npz), _stage_predict),
+    Stage("evaluate", lambda L: (L.results_json, L.per_frame), _stage_evaluate),
+    Stage("table", lambda L: (L.table,), _stage_table),
+    Stage("pictures", lambda L: (L.pictures,), _stage_pictures),
+)
+#: Stage names, in order.
+STAGES: tuple[str, ...] = tuple(s.name for s in DEMO_STAGES)
+
+
 def _run_stages(layout: DemoLayout, plan: DemoPlan, state: dict[str, Any], *, workers: int, threads: int | None,
                 progress: bool | None, echo: Callable[[str], None]) -> DemoResult:
     t_start = time.perf_counter()
@@ -833,18 +1032,19 @@ def _run_stages(layout: DemoLayout, plan: DemoPlan, state: dict[str, Any], *, wo
     result = DemoResult(layout, plan)
     sizes = plan.splits
     config = config_path()
-    geometry = demo_geometry(config)
     stages: dict[str, Any] = state["stages"]
+    epochs = plan.epochs or int(_config_value(config, "optim", "epochs", 1))
+    ctx = StageContext(layout, plan, config, demo_geometry(config), epochs, workers, threads, bars, echo,
+                       result.info)
 
     wd = str(layout.workdir)
-    epochs = plan.epochs or int(_config_value(config, "optim", "epochs", 1))
     if plan.quick:
         kind = (f"quick run: {plan.frames} frames, {_plural(epochs, 'training epoch')} (checks that every stage "
                 "works; the detector trains too briefly to find more than a few lanes)")
     else:
         kind = f"full run: {plan.frames} frames, {_plural(epochs, 'training epoch')}"
-    echo("lanebench demo: make a synthetic CULane-style dataset, train a small LaneAF lane detector on it and score "
-         "it as the CULane benchmark does (nothing is downloaded)")
+    echo(f"lanebench demo: make a synthetic {ctx.title}-style dataset, train a small LaneAF lane detector on it and "
+         f"score it as the {ctx.title} benchmark does (nothing is downloaded)")
     echo(f"  work folder: {wd}; {kind}; seed {plan.seed}")
     cores = os.cpu_count() or 1
     try:
@@ -857,158 +1057,25 @@ def _run_stages(layout: DemoLayout, plan: DemoPlan, state: dict[str, Any], *, wo
         echo("  reusing the finished stages of the earlier run in this folder (--force to start over)")
 
     fresh = False  # once a stage runs, every later stage runs too
-
-    def shown(line: str) -> str:
-        return line.replace(_WD, wd)
-
-    def stage(k: int, name: str, work: Callable[[bool], tuple[str, dict[str, Any]]],
-              outputs: Sequence[Path]) -> dict[str, Any]:
-        """Reuse stage ``name`` (finished earlier, its ``outputs`` still there) or run ``work(upstream_ran)``;
-        print its line."""
-        nonlocal fresh
-        done = stages.get(name)
-        if done and not fresh and all(p.exists() for p in outputs):
-            echo(f"[{k}/{len(STAGES)}] {name:<9} {shown(done['line'])} (reused: made by an earlier run)")
-            result.seconds[name] = None
-            result.info[name] = done["info"]
-            return done["info"]
+    for k, st in enumerate(DEMO_STAGES, start=1):
+        done = stages.get(st.name)
+        if done and not fresh and all(p.exists() for p in st.outputs(layout)):
+            echo(f"[{k}/{len(STAGES)}] {st.name:<9} {done['line'].replace(_WD, wd)} (reused: made by an earlier run)")
+            result.seconds[st.name] = None
+            result.info[st.name] = done["info"]
+            continue
         upstream_ran, fresh = fresh, True
         t0 = time.perf_counter()
-        line, info = work(upstream_ran)
+        line, info = st.run(ctx, upstream_ran)
         seconds = time.perf_counter() - t0
-        echo(f"[{k}/{len(STAGES)}] {name:<9} {shown(line)} ({format_seconds(seconds)})")
-        stages[name] = {"line": line, "info": info, "seconds": seconds}
-        for later in STAGES[STAGES.index(name) + 1:]:
+        echo(f"[{k}/{len(STAGES)}] {st.name:<9} {line.replace(_WD, wd)} ({format_seconds(seconds)})")
+        stages[st.name] = {"line": line, "info": info, "seconds": seconds}
+        for later in STAGES[k:]:
             stages.pop(later, None)
         _write_state(layout, state)
-        result.seconds[name] = seconds
-        result.info[name] = info
-        return info
-
-    # 1. dataset ------------------------------------------------------------------------------------------------
-    def do_dataset(upstream_ran: bool) -> tuple[str, dict[str, Any]]:
-        _remove(layout.dataset)
-        s = make_dataset(layout.dataset, sizes, seed=plan.seed, progress=bars)
-        cats = sum(1 for v in s.test_categories.values() if v)
-        covering = "all 9 CULane test categories" if cats == 9 else f"{cats} of the 9 CULane test categories"
-        line = (f"drew {s.frames} synthetic road images, 1640x590, with their lane labels in the CULane folder "
-                f"layout: train {s.splits['train']}, val {s.splits['val']}, test {s.splits['test']} (covering "
-                f"{covering}) -> {_shown(layout.dataset, layout)}")
-        return line, {"splits": dict(s.splits), "lanes": s.lanes, "test_categories": dict(s.test_categories)}
-
-    stage(1, "dataset", do_dataset, [layout.dataset / "list" / "test.txt"])
-
-    # 2. index --------------------------------------------------------------------------------------------------
-    def do_index(upstream_ran: bool) -> tuple[str, dict[str, Any]]:
-        n = convert_dataset(layout.dataset, layout.index_dir)
-        line = (f"converted the labels with the CULane converter into annotation indexes (one JSON line per frame): "
-                f"train {n['train']}, val {n['val']}, test {n['test']} frames -> "
-                f"{_shown(layout.index_dir, layout)}/{{train,val,test}}.jsonl")
-        return line, {"frames": n}
-
-    stage(2, "index", do_index, [layout.index(s) for s in SPLITS])
-
-    # 3. cache --------------------------------------------------------------------------------------------------
-    def do_cache(upstream_ran: bool) -> tuple[str, dict[str, Any]]:
-        if upstream_ran:  # new indexes: an old cache cannot be resumed
-            _remove(layout.cache_dir)
-        reports = build_caches({s: layout.index(s) for s in SPLITS}, layout.cache_dir, layout.dataset, geometry,
-                               workers=workers, progress=bars)
-        frames = sum(r.num_frames for r in reports.values())
-        (h, w), (ho, wo) = geometry.input_size, geometry.output_size
-        line = (f"built LaneAF caches of the {frames} frames: network-input images {w}x{h} and training targets "
-                f"{wo}x{ho} (lane mask, horizontal and vertical affinity fields) -> "
-                f"{_shown(layout.cache_dir, layout)}/{{train,val,test}}")
-        return line, {"frames": frames, "geometry": geometry.name}
-
-    stage(3, "cache", do_cache, [layout.cache(s) / "manifest.json" for s in SPLITS])
-
-    # 4. train --------------------------------------------------------------------------------------------------
-    def do_train(upstream_ran: bool) -> tuple[str, dict[str, Any]]:
-        resume = not upstream_ran and (layout.run / "checkpoints" / "last.pt").is_file()
-        if not resume:
-            _remove(layout.run)
-        else:
-            echo(f"      continuing the interrupted training from its last checkpoint (after epoch "
-                 f"{_epochs_logged(layout.run)} of {epochs})")
-        batch = int(_config_value(config, "optim", "batch_size", 8))
-        steps = -(-sizes["train"] // batch)
-        echo(f"      training {_plural(epochs, 'epoch')} of {steps} steps ({batch} frames a step) on the CPU, "
-             f"validated on the {sizes['val']} val frames; a line after each epoch:")
-        s = train_detector(config, root=layout.dataset, index={s: layout.index(s) for s in SPLITS},
-                           cache={s: layout.cache(s) for s in SPLITS}, run_dir=layout.run, epochs=plan.epochs,
-                           seed=plan.seed, threads=threads, progress=bars, resume=resume, geometry=geometry,
-                           on_epoch=echo)
-        best = ("no validation F1" if s.best_f1 is None else
-                f"best validation F1 {s.best_f1:.3f} (epoch {s.best_epoch})")
-        line = (f"trained LaneAF {s.model} ({s.parameters / 1000:.0f}k parameters) on the CPU: "
-                f"{_plural(s.epochs, 'epoch')}, {s.steps} steps of {s.batch_size} frames; {best} -> "
-                f"{_shown(layout.run, layout)}")
-        info = s.to_dict()
-        info["checkpoint"] = _inside(s.checkpoint, layout)
-        info["run_dir"] = _inside(s.run_dir, layout)
-        return line, info
-
-    train_info = stage(4, "train", do_train, [layout.run / "checkpoints" / "last.pt"])
-
-    # 5. predict ------------------------------------------------------------------------------------------------
-    def do_predict(upstream_ran: bool) -> tuple[str, dict[str, Any]]:
-        _remove(layout.predictions)
-        s = predict_test(layout.workdir / train_info["checkpoint"], layout.index("test"), layout.cache("test"),
-                         layout.predictions, fields_npz=layout.fields_npz, threads=threads, progress=bars)
-        line = (f"ran {Path(train_info['checkpoint']).name} over the {s.frames} test frames ({s.fps:.1f} frames/s, "
-                f"{s.macs_g:.2f} GMACs per frame at {s.input_size[1]}x{s.input_size[0]}): one CULane .lines.txt "
-                f"per image -> {_shown(layout.predictions, layout)}")
-        info = s.to_dict()
-        info.update(out_dir=_inside(s.out_dir, layout), fields_npz=_inside(s.fields_npz, layout))
-        return line, info
-
-    predict_info = stage(5, "predict", do_predict, [layout.predictions, layout.fields_npz])
-
-    # 6. evaluate -----------------------------------------------------------------------------------------------
-    def do_evaluate(upstream_ran: bool) -> tuple[str, dict[str, Any]]:
-        res = evaluate_test(layout.dataset, layout.predictions, workers=workers)
-        write_results(res, layout.results_json, inputs={"gt": layout.dataset, "pred": layout.predictions,
-                                                         "split_dir": layout.dataset / "list" / "test_split"},
-                      seed=plan.seed, macs_g=predict_info["macs_g"], per_frame=layout.per_frame,
-                      text=layout.evaluation_txt)
-        c = res.get("total", 0.5)
-        f1, mf1, f75 = res.f1("total", 0.5), res.mf1("total"), res.f1("total", 0.75)
-        line = (f"CULane evaluator (official C++ rules) on {len(res.frames)} test images in the 9 category lists: "
-                f"F1 {_score(f1)} at IoU 0.5 (found {c.tp} of {c.tp + c.fn} labelled lanes, {c.fp} false "
-                f"detections), F1 {_score(f75)} at IoU 0.75, mF1 "
-                f"{mf1:.3f} over IoU 0.50:0.95 -> {_shown(layout.results_json, layout)}")
-        return line, {"f1": _finite(f1), "f1_75": _finite(f75), "mf1": mf1, "tp": c.tp, "fp": c.fp, "fn": c.fn,
-                      "images": len(res.frames)}
-
-    stage(6, "evaluate", do_evaluate, [layout.results_json, layout.per_frame])
-
-    # 7. table --------------------------------------------------------------------------------------------------
-    def do_table(upstream_ran: bool) -> tuple[str, dict[str, Any]]:
-        paper_table(layout.results_json, layout.table)
-        line = (f"the CULane results table in the paper's layout (Total, the 9 categories, Cross as a false-positive "
-                f"count, MACs) -> {_shown(layout.table, layout)}")
-        return line, {}
-
-    stage(7, "table", do_table, [layout.table])
-
-    # 8. pictures -----------------------------------------------------------------------------------------------
-    def do_pictures(upstream_ran: bool) -> tuple[str, dict[str, Any]]:
-        _remove(layout.pictures)
-        r = draw_pictures(layout.dataset, layout.predictions, layout.per_frame, layout.pictures,
-                          fields_npz=layout.fields_npz, cache=layout.cache("test"),
-                          fields_image=predict_info["fields_image"])
-        parts = [f"the {len(r.worst)} worst test frames with lanes coloured by match (green TP, red FP, blue "
-                 "missed) and a grid of them"]
-        if r.fields:
-            parts.append("predicted and target HAF/VAF fields")
-        line = ", ".join(parts) + f" -> {_shown(layout.pictures, layout)}"
-        for note in r.skipped:
-            line += f"; skipped {note}"
-        return line, {"worst": [_inside(p, layout) for p in r.worst], "grid": r.grid and _inside(r.grid, layout),
-                      "fields": [_inside(p, layout) for p in r.fields], "skipped": list(r.skipped)}
-
-    pictures_info = stage(8, "pictures", do_pictures, [layout.pictures])
+        result.seconds[st.name] = seconds
+        result.info[st.name] = info
+    pictures_info = result.info["pictures"]
 
     # results and where everything is ---------------------------------------------------------------------------
     result.total_seconds = time.perf_counter() - t_start
@@ -1050,8 +1117,8 @@ def _run_stages(layout: DemoLayout, plan: DemoPlan, state: dict[str, Any], *, wo
     ds, pred = _folder(_rel(layout.dataset, layout)), _folder(_rel(layout.predictions, layout))
     q = shlex.quote
     echo("To score the predictions again, or tabulate them in LaTeX:")
-    echo(f"  lanebench evaluate culane --gt {q(ds)} --pred {q(pred)} --split-dir {q(ds + 'list/test_split')} "
-         f"--iou {IOU_THRESHOLDS}")
+    echo(f"  lanebench evaluate {layout.benchmark} --gt {q(ds)} --pred {q(pred)} "
+         f"--split-dir {q(ds + 'list/test_split')} --iou {IOU_THRESHOLDS}")
     echo(f"  lanebench table {q(_rel(layout.results_json, layout))} --format latex")
     return result
 

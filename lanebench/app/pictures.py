@@ -3,10 +3,10 @@
 * :func:`draw_lanes` draws one image's ground truth and predicted lanes coloured by how the evaluator matched
   them (:data:`COLOURS`): a true-positive prediction green, a false-positive prediction red, a missed ground-truth
   lane (false negative) blue, a matched ground-truth lane as a light band under its prediction; a legend and
-  a caption with the image's counts.  The matches come from an evaluator's per-frame records
-  (``Result.per_frame_records()``, what ``lanebench evaluate --per-frame`` writes) through :func:`culane_matches`,
-  :func:`tusimple_matches` and :func:`llamas_matches`.  Drawn with OpenCV, so it needs no plotting library.
-* :func:`worst_frames` and :func:`grid` make a contact sheet of the lowest-scoring images of a run.
+  a caption with the image's counts.  The matches (:class:`lanebench.matches.FrameMatches`) come from the
+  evaluator's ``show_matches`` hook, built from its per-frame rows (what ``lanebench evaluate --per-frame``
+  writes).  Drawn with OpenCV, so it needs no plotting library.
+* :func:`lanebench.matches.worst_frames` and :func:`grid` make a contact sheet of the lowest-scoring images.
 * :func:`fields_picture` shows predicted (or target) HAF and VAF as in Fig. 5 of the LaneAF paper: the foreground
   pixels coloured by the lane instance the decoder gives them, and the field as arrows (HAF: towards the lane's
   centre in its row; VAF: towards the lane's pixels in the row above).  It needs matplotlib (the ``plot`` extra:
@@ -21,28 +21,26 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import cv2
 import numpy as np
 
+from lanebench.matches import FrameMatches
+
 __all__ = [
     "COLOURS",
     "FieldsPicture",
-    "FrameMatches",
     "MissingPlotDependency",
-    "culane_matches",
     "blank_image",
     "draw_lanes",
     "draw_tile",
     "fields_picture",
     "grid",
     "instance_colours",
-    "llamas_matches",
-    "tusimple_matches",
-    "worst_frames",
+    "lane_palette",
     "write_png",
     "zoom_window",
 ]
@@ -60,145 +58,6 @@ _LEGEND = (("tp", "TP prediction"), ("fp", "FP prediction"), ("fn", "FN ground t
 
 class MissingPlotDependency(ImportError):
     """A picture needs matplotlib, which is not installed (``pip install 'lanebench[plot]'``)."""
-
-
-# ---------------------------------------------------------------------------------------------------------------
-# matches: which lanes of an image the evaluator paired
-# ---------------------------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class FrameMatches:
-    """One image's lanes and what the evaluator made of them.
-
-    ``gt_lanes`` and ``pred_lanes`` are ``(N, 2)`` arrays of ``(x, y)`` in original image pixels, in the
-    evaluator's order (the indices of ``pairs``).  ``gt_matched[i]`` / ``pred_matched[j]`` say whether a lane is
-    part of a true-positive pair; ``pairs`` holds ``(gt, pred, score)`` for every true-positive pair (score: IoU,
-    or TuSimple's line accuracy).  ``tp``, ``fp``, ``fn`` are the evaluator's counts for the image (TuSimple's FP
-    can be negative: lane.py lets one prediction serve several lanes).  ``score`` ranks images
-    (:func:`worst_frames`): the per-image F1 ``2 tp / (2 tp + fp + fn)``, 1 for an image without lanes and
-    predictions.
-    """
-
-    image_path: str
-    gt_lanes: tuple[np.ndarray, ...]
-    pred_lanes: tuple[np.ndarray, ...]
-    gt_matched: tuple[bool, ...]
-    pred_matched: tuple[bool, ...]
-    pairs: tuple[tuple[int, int, float], ...] = ()
-    tp: int = 0
-    fp: int = 0
-    fn: int = 0
-    note: str = ""
-
-    def __post_init__(self) -> None:
-        gt = tuple(_as_points(lane) for lane in self.gt_lanes)
-        pred = tuple(_as_points(lane) for lane in self.pred_lanes)
-        object.__setattr__(self, "gt_lanes", gt)
-        object.__setattr__(self, "pred_lanes", pred)
-        if len(self.gt_matched) != len(gt) or len(self.pred_matched) != len(pred):
-            raise ValueError(f"{self.image_path}: {len(gt)} GT and {len(pred)} predicted lanes but match flags for "
-                             f"{len(self.gt_matched)} and {len(self.pred_matched)}")
-
-    @property
-    def score(self) -> float:
-        """Per-image F1 from the counts (1.0 when there is nothing to count)."""
-        den = 2 * self.tp + max(self.fp, 0) + self.fn
-        return 1.0 if den == 0 else 2 * self.tp / den
-
-    def scaled(self, factor: float) -> FrameMatches:
-        """The same matches with every lane's coordinates multiplied by ``factor`` (to draw on a resized image)."""
-        return FrameMatches(self.image_path, tuple(lane * factor for lane in self.gt_lanes),
-                            tuple(lane * factor for lane in self.pred_lanes), self.gt_matched, self.pred_matched,
-                            self.pairs, self.tp, self.fp, self.fn, self.note)
-
-    def caption(self) -> str:
-        """One line for the picture: image, counts, F1 and the note (threshold, category)."""
-        parts = [self.image_path, f"TP {self.tp}  FP {self.fp}  FN {self.fn}", f"F1 {self.score:.2f}"]
-        return "  |  ".join(parts + ([self.note] if self.note else []))
-
-
-def _as_points(lane: Any) -> np.ndarray:
-    arr = np.asarray(lane, dtype=np.float64)
-    return arr.reshape(0, 2) if arr.size == 0 else arr.reshape(-1, 2)
-
-
-def _flags(n: int, matched: Iterable[int]) -> tuple[bool, ...]:
-    on = set(matched)
-    return tuple(i in on for i in range(n))
-
-
-def _tkey(threshold: float) -> str:
-    return f"{threshold:g}"
-
-
-def culane_matches(record: Mapping[str, Any], gt_lanes: Sequence[Any], pred_lanes: Sequence[Any], *,
-                   threshold: float = 0.5) -> FrameMatches:
-    """Matches of one CULane per-frame record (:meth:`lanebench.evaluators.culane.Result.per_frame_records`).
-
-    ``gt_lanes`` / ``pred_lanes`` are the image's lanes in file order, as the evaluator read them.  A pair of the
-    Kuhn-Munkres match is a true positive when its IoU is above ``threshold`` (the C++'s strict ``>``).
-
-    >>> rec = {"image": "a.jpg", "category": "curve", "matches": [[0, 1, 0.8], [1, 0, 0.3]]}
-    >>> m = culane_matches(rec, [[(0, 0), (1, 1)]] * 2, [[(0, 0), (1, 1)]] * 3)
-    >>> m.gt_matched, m.pred_matched, (m.tp, m.fp, m.fn), m.note
-    ((True, False), (False, True, False), (1, 2, 1), 'IoU > 0.5, curve')
-    """
-    pairs = tuple((int(i), int(j), float(v)) for i, j, v in record.get("matches", ())
-                  if v is not None and v > threshold)
-    tp = len(pairs)
-    note = f"IoU > {_tkey(threshold)}" + (f", {record['category']}" if record.get("category") else "")
-    return FrameMatches(str(record["image"]), tuple(gt_lanes), tuple(pred_lanes),
-                        _flags(len(gt_lanes), (p[0] for p in pairs)), _flags(len(pred_lanes), (p[1] for p in pairs)),
-                        pairs, tp, len(pred_lanes) - tp, len(gt_lanes) - tp, note)
-
-
-def tusimple_matches(record: Mapping[str, Any], gt_lanes: Sequence[Any], pred_lanes: Sequence[Any]) -> FrameMatches:
-    """Matches of one TuSimple per-frame row (:meth:`lanebench.evaluators.tusimple.FrameScore.to_row`).
-
-    A GT lane is matched when its best line accuracy reached ``pt_thresh`` (lane.py's 0.85); a prediction is a
-    true positive when it is the best prediction of a matched GT lane.  The counts are lane.py's (``matched``,
-    ``fp_count``, ``fn_count``); a frame scored (0, 0, 1) by the run-time or too-many-lanes rule says so in the
-    note and has no matches.
-    """
-    pairs = tuple((int(m["gt"]), int(m["pred"]), float(m["acc"])) for m in record.get("matches", ())
-                  if m.get("matched") and m.get("pred", -1) >= 0)
-    rule = record.get("rule") or ""
-    note = f"acc {float(record.get('acc', 0.0)):.3f}" + (f", scored (0, 0, 1) by the {rule} rule" if rule else "")
-    return FrameMatches(str(record["image_path"]), tuple(gt_lanes), tuple(pred_lanes),
-                        _flags(len(gt_lanes), (p[0] for p in pairs)), _flags(len(pred_lanes), (p[1] for p in pairs)),
-                        pairs, int(record.get("matched", len(pairs))), int(record.get("fp_count", 0)),
-                        int(record.get("fn_count", len(gt_lanes) - len(pairs))), note)
-
-
-def llamas_matches(record: Mapping[str, Any], gt_lanes: Sequence[Any], pred_lanes: Sequence[Any], *,
-                   threshold: float = 0.5) -> FrameMatches:
-    """Matches of one LLAMAS lane-F1 per-frame record (:meth:`lanebench.evaluators.llamas_f1.F1Result.
-    per_frame_records`).
-
-    ``gt_lanes`` are the scored ground-truth polylines (:func:`lanebench.evaluators.llamas_f1.gt_polylines`, in
-    the order l1, l0, r0, r1 of the lanes present), ``pred_lanes`` the predictions with at least 2 points in file
-    order.  A pair of the assignment is a true positive when its IoU is above ``threshold``.
-    """
-    pairs = tuple((int(m["gt"]), int(m["pred"]), float(m["iou"])) for m in record.get("matches", ())
-                  if m.get("iou") is not None and m["iou"] > threshold)
-    tp = len(pairs)
-    return FrameMatches(str(record["image"]), tuple(gt_lanes), tuple(pred_lanes),
-                        _flags(len(gt_lanes), (p[0] for p in pairs)), _flags(len(pred_lanes), (p[1] for p in pairs)),
-                        pairs, tp, len(pred_lanes) - tp, len(gt_lanes) - tp, f"IoU > {_tkey(threshold)}")
-
-
-def worst_frames(matches: Iterable[FrameMatches], k: int) -> list[FrameMatches]:
-    """The ``k`` lowest-scoring images: lowest per-image F1 first, then most errors (FP + FN), then by path.
-
-    >>> ok = FrameMatches("a.jpg", [[(0, 0)]], [[(0, 0)]], (True,), (True,), tp=1)
-    >>> bad = FrameMatches("b.jpg", [[(0, 0)]], [], (False,), (), fn=1)
-    >>> [m.image_path for m in worst_frames([ok, bad], 1)]
-    ['b.jpg']
-    """
-    if k < 0:
-        raise ValueError(f"k must be >= 0, got {k}")
-    return sorted(matches, key=lambda m: (m.score, -(abs(m.fp) + m.fn), m.image_path))[:k]
 
 
 # ---------------------------------------------------------------------------------------------------------------

@@ -8,11 +8,13 @@ TuSimple / CULane / LLAMAS benchmark"), which most lane-detection papers share:
   count: the category has no lanes), Night, MACs (G);
 * **LLAMAS**: Method, F1 (%), Prec (%), Recall (%).
 
-Numbers are held in the units the papers print (:data:`LAYOUTS` gives each column's key, header, direction and
-decimals): percentages for F1, accuracy, precision and recall, rates for the TuSimple FP and FN, a count for the
-CULane Cross column, giga-MACs.  A *run* (:class:`Run`) is one method's numbers on one benchmark; runs of the same
-method (several seeds) are aggregated into one row as mean and sample standard deviation (``ddof=1``).  The best
-value of each column is marked (bold in Markdown and LaTeX, a ``best`` list in CSV): the highest F1, accuracy,
+The layouts live in the benchmark registry (:mod:`lanebench.benchmarks`: a spec's ``table_columns``, see
+:func:`layout`) and the evaluator of each benchmark turns its ``metrics()`` into table numbers (its
+``table_metrics`` hook, see :func:`evaluator_metrics`).  Numbers are held in the units the papers print (each
+column's key, header, direction and decimals): percentages for F1, accuracy, precision and recall, rates for the
+TuSimple FP and FN, a count for the CULane Cross column, giga-MACs.  A *run* (:class:`Run`) is one method's
+numbers on one benchmark; runs of the same method (several seeds) are aggregated into one row as mean and sample
+standard deviation (``ddof=1``).  The best value of each column is marked (bold in Markdown and LaTeX, a ``best`` list in CSV): the highest F1, accuracy,
 precision and recall, the lowest FP, FN, Cross FP and MACs.  Values are compared as printed, so two values that
 print the same are both marked; a column with fewer than two values marks nothing.
 
@@ -49,12 +51,11 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from lanebench.benchmarks import TableColumn, benchmark_names, get_benchmark, hook
 from lanebench.errors import LaneFormatError
 
 __all__ = [
-    "BENCHMARKS",
     "FORMATS",
-    "LAYOUTS",
     "Cell",
     "Column",
     "Row",
@@ -63,6 +64,7 @@ __all__ = [
     "build_table",
     "evaluator_metrics",
     "latex_escape",
+    "layout",
     "render",
     "runs_from_document",
     "to_csv",
@@ -70,41 +72,23 @@ __all__ = [
     "to_markdown",
 ]
 
-BENCHMARKS: tuple[str, ...] = ("tusimple", "culane", "llamas")
 FORMATS: tuple[str, ...] = ("markdown", "csv", "latex")
-_TITLES = {"tusimple": "TuSimple", "culane": "CULane", "llamas": "LLAMAS"}
+
+#: One metric column: ``key``, ``header``, ``better`` (``"higher"`` / ``"lower"``), ``decimals``.
+Column = TableColumn
 
 
-@dataclass(frozen=True)
-class Column:
-    """One metric column: ``key`` (in :attr:`Run.metrics` and the simple schema), ``header`` (as the paper prints
-    it), ``better`` (``"higher"`` or ``"lower"``) and the ``decimals`` it is printed with."""
-
-    key: str
-    header: str
-    better: str
-    decimals: int
+def _table_names() -> tuple[str, ...]:
+    return benchmark_names("table")
 
 
-def _f1(key: str, header: str) -> Column:
-    return Column(key, header, "higher", 2)
+def layout(benchmark: str) -> tuple[Column, ...]:
+    """The columns of ``benchmark``'s table, in the paper's order (ValueError for a benchmark without one).
 
-
-_MACS = Column("macs_g", "MACs (G)", "lower", 1)
-
-#: The columns of each benchmark's table, in the paper's order.
-LAYOUTS: Mapping[str, tuple[Column, ...]] = {
-    "tusimple": (_f1("f1", "F1 (%)"), _f1("accuracy", "Acc (%)"), Column("fp", "FP", "lower", 4),
-                 Column("fn", "FN", "lower", 4), _MACS),
-    "culane": (_f1("total_f1", "Total"), _f1("normal", "Normal"), _f1("crowded", "Crowded"),
-               _f1("dazzle", "Dazzle"), _f1("shadow", "Shadow"), _f1("no_line", "No line"), _f1("arrow", "Arrow"),
-               _f1("curve", "Curve"), Column("cross_fp", "Cross", "lower", 0), _f1("night", "Night"), _MACS),
-    "llamas": (_f1("f1", "F1 (%)"), _f1("precision", "Prec (%)"), _f1("recall", "Recall (%)")),
-}
-
-#: CULane evaluator group -> simple-schema key (``cross`` is read as its FP count).
-_CULANE_GROUPS = {"total": "total_f1", "normal": "normal", "crowd": "crowded", "hlight": "dazzle",
-                  "shadow": "shadow", "noline": "no_line", "arrow": "arrow", "curve": "curve", "night": "night"}
+    >>> [c.key for c in layout("llamas")]
+    ['f1', 'precision', 'recall']
+    """
+    return get_benchmark(benchmark, "table").table_columns
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -114,7 +98,7 @@ _CULANE_GROUPS = {"total": "total_f1", "normal": "normal", "crowd": "crowded", "
 
 @dataclass(frozen=True)
 class Run:
-    """One method's numbers on one benchmark, in the units of :data:`LAYOUTS` (None = not reported).
+    """One method's numbers on one benchmark, in the units of its :func:`layout` (None = not reported).
 
     ``seed`` tells runs of one method apart (two runs of a method with the same seed are refused, so a file
     given twice is not averaged in twice); ``ours`` prints the method name in bold, as papers mark their own
@@ -129,11 +113,11 @@ class Run:
     source: str = ""
 
     def __post_init__(self) -> None:
-        if self.benchmark not in LAYOUTS:
-            raise ValueError(f"unknown benchmark {self.benchmark!r}; choose one of {', '.join(BENCHMARKS)}")
+        if self.benchmark not in _table_names():
+            raise ValueError(f"unknown benchmark {self.benchmark!r}; choose one of {', '.join(_table_names())}")
         if not isinstance(self.method, str) or not self.method.strip():
             raise ValueError("the method name must be a non-empty string")
-        keys = {c.key for c in LAYOUTS[self.benchmark]}
+        keys = {c.key for c in layout(self.benchmark)}
         unknown = sorted(set(self.metrics) - keys)
         if unknown:
             raise ValueError(f"unknown {self.benchmark} metric(s) "
@@ -147,40 +131,22 @@ class Run:
         object.__setattr__(self, "metrics", clean)
 
 
-def _percent(v: Any) -> float | None:
-    return None if v is None else 100.0 * float(v)
-
-
-def _culane_f1(counts: Mapping[str, Any]) -> float | None:
-    """F1 in % of one CULane group: the C++'s -nan (no TP, something to count) is 0; -1 (nothing at all) is
-    not reported."""
-    f1 = counts.get("f1")
-    if f1 is None or (isinstance(f1, float) and math.isnan(f1)):
-        return 0.0 if counts.get("tp") == 0 and (counts.get("fp", 0) or counts.get("fn", 0)) else None
-    return None if f1 < 0 else 100.0 * float(f1)
-
-
-def _threshold_key(iou: float) -> str:
-    return f"{iou:g}"
-
-
 def evaluator_metrics(benchmark: str, metrics: Mapping[str, Any], *, iou: float = 0.5,
-                      tusimple_f1: str = "rates") -> dict[str, float | None] | None:
+                      **options: Any) -> dict[str, float | None] | None:
     """The table numbers of an evaluator's ``metrics()`` (as ``lanebench evaluate --json`` writes them), or None
-    when ``metrics`` is not in an evaluator's shape.
+    when ``metrics`` is not in that evaluator's shape: the benchmark's ``table_metrics`` hook.
 
     Parameters
     ----------
     benchmark:
-        ``tusimple``, ``culane`` or ``llamas``.
+        A registered benchmark with a table.
     metrics:
-        TuSimple: ``Accuracy``, ``FP``, ``FN``, ``F1_rates``, ``F1_clrnet`` (fractions); CULane: ``groups`` ->
-        group -> IoU threshold -> counts and ``f1``; LLAMAS lane F1: ``thresholds`` -> one entry per IoU.
+        The evaluator's ``metrics()``.
     iou:
-        The IoU threshold to read (CULane and LLAMAS).
-    tusimple_f1:
-        Which TuSimple F1: ``rates`` (``2(1-FP)(1-FN)/(2-FP-FN)``, the F1 of LaneATT's and the LaneAF paper's
-        tables) or ``clrnet`` (CLRNet's).
+        The IoU threshold to read (benchmarks scored at IoU thresholds).
+    options:
+        The benchmarks' own table options (``BenchmarkSpec.table_options``, e.g. ``tusimple_f1="clrnet"``);
+        each evaluator takes its own and ignores the others.
 
     Raises
     ------
@@ -194,51 +160,17 @@ def evaluator_metrics(benchmark: str, metrics: Mapping[str, Any], *, iou: float 
     >>> evaluator_metrics("tusimple", m)
     {'f1': 50.0, 'accuracy': 75.0, 'fp': 0.028, 'fn': 0.0418}
     """
-    if benchmark == "tusimple":
-        if "Accuracy" not in metrics:
-            return None
-        if tusimple_f1 not in ("rates", "clrnet"):
-            raise ValueError(f"tusimple_f1 must be 'rates' or 'clrnet', not {tusimple_f1!r}")
-        return {"f1": _percent(metrics.get(f"F1_{tusimple_f1}")), "accuracy": _percent(metrics["Accuracy"]),
-                "fp": metrics.get("FP"), "fn": metrics.get("FN")}
-    if benchmark == "culane":
-        groups = metrics.get("groups")
-        if not isinstance(groups, Mapping):
-            return None
-        key = _threshold_key(iou)
-        out: dict[str, float | None] = {}
-        for group, by_t in groups.items():
-            if key not in by_t:
-                raise ValueError(f"no CULane results at IoU {key}; the file has {', '.join(by_t)} (use --iou)")
-            counts = by_t[key]
-            if group in _CULANE_GROUPS:
-                out[_CULANE_GROUPS[group]] = _culane_f1(counts)
-            if group == "cross":
-                out["cross_fp"] = counts.get("fp")
-        return out
-    if benchmark == "llamas":
-        rows = metrics.get("thresholds")
-        if metrics.get("metric") not in (None, "f1"):
-            raise ValueError(f"a LLAMAS {metrics['metric']} result has no lane F1: the LLAMAS table needs "
-                             "'lanebench evaluate llamas --metric f1'")
-        if not isinstance(rows, list) or not all(isinstance(r, Mapping) and "iou" in r for r in rows):
-            return None
-        for r in rows:
-            if math.isclose(float(r["iou"]), iou, rel_tol=0, abs_tol=1e-9):
-                return {"f1": _percent(r.get("F1")), "precision": _percent(r.get("Precision")),
-                        "recall": _percent(r.get("Recall"))}
-        have = ", ".join(f"{float(r['iou']):g}" for r in rows)
-        raise ValueError(f"no LLAMAS results at IoU {iou:g}; the file has {have} (use --iou)")
-    raise ValueError(f"unknown benchmark {benchmark!r}; choose one of {', '.join(BENCHMARKS)}")
+    layout(benchmark)  # ValueError for a benchmark without a table
+    return hook(benchmark, "evaluator", "table_metrics")(metrics, iou=iou, **options)
 
 
 def _one_run(doc: Mapping[str, Any], benchmark: str, *, method: str | None, default_method: str | None,
-             iou: float, tusimple_f1: str, defaults: Mapping[str, Any]) -> Run:
+             iou: float, options: Mapping[str, Any], defaults: Mapping[str, Any]) -> Run:
     """One run of a document; ``ValueError`` with the reason (the caller adds the file)."""
     metrics = doc.get("metrics")
     if not isinstance(metrics, Mapping):
         raise ValueError("no 'metrics' object (see lanebench.app.tables for the results schema)")
-    values = evaluator_metrics(benchmark, metrics, iou=iou, tusimple_f1=tusimple_f1)
+    values = evaluator_metrics(benchmark, metrics, iou=iou, **options)
     if values is None:
         values = dict(metrics)
     if doc.get("macs_g") is not None:
@@ -252,7 +184,7 @@ def _one_run(doc: Mapping[str, Any], benchmark: str, *, method: str | None, defa
 
 def runs_from_document(doc: Any, *, benchmark: str | None = None, method: str | None = None,
                        default_method: str | None = None, source: str = "<results>", iou: float = 0.5,
-                       tusimple_f1: str = "rates") -> list[Run]:
+                       **options: Any) -> list[Run]:
     """The runs of one results document (the parsed JSON of a results file).
 
     Parameters
@@ -268,8 +200,8 @@ def runs_from_document(doc: Any, *, benchmark: str | None = None, method: str | 
         The method name when neither ``method`` nor the document gives one.
     source:
         The file name, for messages and :attr:`Run.source`.
-    iou, tusimple_f1:
-        Passed to :func:`evaluator_metrics`.
+    iou, options:
+        Passed to :func:`evaluator_metrics` (``options``: the benchmarks' own table options).
 
     Raises
     ------
@@ -288,13 +220,14 @@ def runs_from_document(doc: Any, *, benchmark: str | None = None, method: str | 
     ...
     lanebench.errors.LaneFormatError: a.json: unknown llamas metric(s) 'F1'; the columns are f1, precision, recall
     """
-    if benchmark is not None and benchmark not in LAYOUTS:
-        raise ValueError(f"unknown benchmark {benchmark!r}; choose one of {', '.join(BENCHMARKS)}")
+    if benchmark is not None and benchmark not in _table_names():
+        raise ValueError(f"unknown benchmark {benchmark!r}; choose one of {', '.join(_table_names())}")
     if not isinstance(doc, Mapping):
         raise LaneFormatError(source, None, f"expected a JSON object, got {type(doc).__name__}")
     declared = doc.get("benchmark")
-    if declared is not None and declared not in LAYOUTS:
-        raise LaneFormatError(source, None, f"unknown benchmark {declared!r}; choose one of {', '.join(BENCHMARKS)}")
+    if declared is not None and declared not in _table_names():
+        raise LaneFormatError(source, None, f"unknown benchmark {declared!r}; choose one of "
+                              f"{', '.join(_table_names())}")
     if declared is not None and benchmark is not None and declared != benchmark:
         raise LaneFormatError(source, None, f"holds {declared} results, not {benchmark}")
     bench = declared or benchmark
@@ -318,8 +251,8 @@ def runs_from_document(doc: Any, *, benchmark: str | None = None, method: str | 
         if item.get("benchmark", bench) != bench:
             raise LaneFormatError(source, None, f"{where}holds {item['benchmark']} results in a {bench} file")
         try:
-            r = _one_run(item, bench, method=method, default_method=default_method, iou=iou,
-                         tusimple_f1=tusimple_f1, defaults=defaults)
+            r = _one_run(item, bench, method=method, default_method=default_method, iou=iou, options=options,
+                         defaults=defaults)
         except ValueError as exc:
             raise LaneFormatError(source, None, f"{where}{exc}") from None
         out.append(Run(r.method, r.benchmark, r.metrics, seed=r.seed, ours=r.ours, source=source))
@@ -366,7 +299,7 @@ class Row:
 
 @dataclass(frozen=True)
 class Table:
-    """A benchmark's table: columns (:data:`LAYOUTS`), rows in the order the methods first appear, a caption."""
+    """A benchmark's table: columns (:func:`layout`), rows in the order the methods first appear, a caption."""
 
     benchmark: str
     columns: tuple[Column, ...]
@@ -441,8 +374,8 @@ def build_table(runs: Iterable[Run], benchmark: str | None = None, *, caption: s
     if not runs:
         raise ValueError("no results to tabulate")
     bench = benchmark or runs[0].benchmark
-    if bench not in LAYOUTS:
-        raise ValueError(f"unknown benchmark {bench!r}; choose one of {', '.join(BENCHMARKS)}")
+    if bench not in _table_names():
+        raise ValueError(f"unknown benchmark {bench!r}; choose one of {', '.join(_table_names())}")
     groups: dict[str, list[Run]] = {}
     for r in runs:
         if r.benchmark != bench:
@@ -454,7 +387,7 @@ def build_table(runs: Iterable[Run], benchmark: str | None = None, *, caption: s
                     raise ValueError(f"method {r.method!r} has two runs with seed {r.seed!r} "
                                      f"({other.source or '?'} and {r.source or '?'}): give each run its own seed")
         group.append(r)
-    columns = LAYOUTS[bench]
+    columns = layout(bench)
     cells = []
     for group in groups.values():
         row = []
@@ -469,7 +402,7 @@ def build_table(runs: Iterable[Run], benchmark: str | None = None, *, caption: s
                  for (m, g), c in zip(groups.items(), cells, strict=True))
     notes = ("mean ± sample standard deviation over the runs of each method",) if any(r.runs > 1 for r in rows) \
         else ()
-    title = caption if caption is not None else f"Results on the {_TITLES[bench]} benchmark"
+    title = caption if caption is not None else f"Results on the {get_benchmark(bench).title} benchmark"
     return Table(bench, columns, rows, title, notes)
 
 

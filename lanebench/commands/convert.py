@@ -6,16 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from lanebench.benchmarks import benchmark_names, specs
 from lanebench.commands._args import positive_int
-from lanebench.converters import CONVERTERS
-
-# Split names each converter accepts (kept here, not imported, so that --help stays cheap; a test checks them
-# against each converter's SPLITS).
-_SPLITS = {
-    "culane": ("train", "val", "test"),
-    "llamas": ("train", "valid", "test"),
-    "tusimple": ("train", "val", "test", "test_tasks"),
-}
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -23,24 +15,25 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "convert",
         help="convert a benchmark's native labels into a lanebench annotation index",
-        description="Read a dataset in its native layout (TuSimple label JSON lines, CULane list + .lines.txt, "
-        "LLAMAS label JSON) and write one annotation index (JSON Lines, see docs/index-format.md).",
+        description="Read a dataset in its native layout (" + ", ".join(
+            f"{s.title}: {s.source_help}" if s.source_help else s.title for s in specs("converter"))
+        + ") and write one annotation index (JSON Lines, see docs/index-format.md).",
     )
-    p.add_argument("dataset", choices=sorted(CONVERTERS), help="benchmark format of the source")
+    p.add_argument("dataset", choices=sorted(benchmark_names("converter")), help="benchmark format of the source")
     p.add_argument("--root", required=True, help="dataset root folder (the paths in the labels are relative to it)")
     # required unless the converter reads a whole folder by default (SPLIT_OPTIONAL: labelme, CVAT, masks); run checks
     g = p.add_mutually_exclusive_group(required=False)
     g.add_argument("--list", dest="list_path", help="a list or label file to read (CULane list/*.txt, a TuSimple "
                    "label JSON, a LLAMAS list); relative paths are taken from --root")
     g.add_argument("--split", help="a named split of the dataset: " + "; ".join(
-        f"{name}: {', '.join(splits)}" for name, splits in _SPLITS.items()))
+        f"{s.name}: {', '.join(s.splits)}" for s in specs("converter") if s.splits))
     p.add_argument("--out", required=True, help="index file to write (.jsonl)")
     p.add_argument("--on-error", choices=("raise", "skip"), default="raise",
                    help="on a malformed frame: stop with an error naming file and line (default), or skip the "
                    "frame and report what was skipped at the end")
     p.add_argument("--no-progress", action="store_true", help="do not show a progress bar")
     # Options of some annotation formats: a converter names those it takes in READ_OPTIONS (argparse dests).
-    f = p.add_argument_group("options of some formats (lane masks)")
+    f = p.add_argument_group("options of some formats (lane masks, CurveLanes)")
     f.add_argument("--mask-dir", help="the folder of the PNG masks, relative to --root (default: --root)")
     f.add_argument("--instances", choices=("values", "connected"),
                    help="values (default): each lane has its own mask value; connected: a binary mask, each "
@@ -49,6 +42,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     f.add_argument("--smooth", type=positive_int, metavar="K",
                    help="moving average of x over K (odd) consecutive rows (default 1: none)")
     f.add_argument("--image-suffix", help="suffix of the image of a mask (default .jpg)")
+    f.add_argument("--image-sizes", metavar="FILE", help="JSON {name: [width, height]} giving the image sizes "
+                   "instead of reading them from the image headers (CurveLanes, whose images have three sizes)")
     p.set_defaults(func=run, convert_parser=p)
 
 
@@ -64,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
     if args.list_path is None and args.split is None and not getattr(conv, "SPLIT_OPTIONAL", False):
         args.convert_parser.error("one of the arguments --list --split is required")
     options = {}
-    for name in ("mask_dir", "instances", "min_rows", "smooth", "image_suffix"):
+    for name in ("mask_dir", "instances", "min_rows", "smooth", "image_suffix", "image_sizes"):
         if getattr(args, name) is not None:
             if name not in getattr(conv, "READ_OPTIONS", ()):
                 raise ValueError(f"--{name.replace('_', '-')} is not an option of the {args.dataset} converter")

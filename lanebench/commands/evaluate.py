@@ -1,36 +1,10 @@
 """``lanebench evaluate BENCHMARK``: score predictions exactly as the benchmark's official tool does.
 
-One sub-subcommand per entry of :data:`lanebench.evaluators.EVALUATORS` (``lanebench evaluate tusimple ...``).
-Only the chosen benchmark's evaluator module is imported, and only once its arguments are parsed (or its
-``--help`` is asked for), so ``lanebench --help`` and the other commands never pay for it.
-
-The hook an evaluator module implements
----------------------------------------
-A module ``lanebench.evaluators.<name>`` registered in ``EVALUATORS`` provides:
-
-``VERSION: str``
-    Bumped whenever a number it reports could change; written to ``--json``.
-``add_arguments(parser: argparse.ArgumentParser) -> None``
-    Adds the benchmark's own inputs and options (``--gt``, ``--pred``, ``--iou``, ``--workers``, ...).  The shared
-    output options below are added by this command: do not add them.
-``run_cli(args: argparse.Namespace) -> Evaluation``
-    Reads the inputs named in ``args``, evaluates, and returns an :class:`Evaluation` (import it inside
-    ``run_cli``: ``from lanebench.commands.evaluate import Evaluation``).  Bad input raises
-    :class:`~lanebench.errors.LaneFormatError` (printed as ``file:line: reason``, exit code 1).
-    ``Evaluation.inputs`` names each input by role: a file, a folder (hashed over all its files: slow for a
-    folder that also holds images), or a list of the files actually read (hashed in that order, cheap); an
-    evaluator that already knows a digest can pass it in ``Evaluation.input_sha256`` instead.
-
-``Evaluation.result`` must provide:
-
-``format() -> str``
-    The readable table printed on stdout.
-``metrics() -> dict[str, Any]``
-    Every metric by name, JSON-serialisable (nesting allowed; NaN and infinities are written as ``null``).
-``summary_rows() -> list[dict[str, Any]]``
-    The summary table as rows of scalars (``--csv`` and ``--markdown``).
-``per_frame_rows() -> Iterable[dict[str, Any]]``
-    One JSON-serialisable row per image (``--per-frame``).
+One sub-subcommand per registered benchmark with an evaluator (:mod:`lanebench.benchmarks`;
+``lanebench evaluate tusimple ...``).  Only the chosen benchmark's evaluator module is imported, and only once its
+arguments are parsed (or its ``--help`` is asked for), so ``lanebench --help`` and the other commands never pay
+for it.  This command only parses, calls the evaluator's ``run_cli`` hook and prints: the hooks and the result
+contract are in :mod:`lanebench.evaluation`.
 
 Shared options
 --------------
@@ -43,40 +17,12 @@ one row per image as JSON Lines, or CSV when FILE ends in ``.csv``.
 from __future__ import annotations
 
 import argparse
+import sys
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
 from typing import Any
 
-from lanebench.evaluators import EVALUATORS
+from lanebench.benchmarks import specs
 from lanebench.outputs import open_output  # every output file: atomic, never through a link
-
-_TITLES = {"tusimple": "TuSimple", "culane": "CULane", "llamas": "LLAMAS"}
-
-
-@dataclass(frozen=True)
-class Evaluation:
-    """What an evaluator's ``run_cli`` returns.
-
-    Parameters
-    ----------
-    result:
-        The evaluator's result object (see the module docstring for the methods it needs).
-    parameters:
-        Every parameter that shaped the numbers (thresholds, limits, ...), JSON-serialisable.
-    inputs:
-        Inputs by role (``{"gt": ..., "pred": ...}``): a file, a folder or a list of files, hashed into ``--json``
-        (see :func:`sha256_path` and :func:`sha256_files`).
-    stdout:
-        Text to print instead of ``result.format()`` (e.g. the official tool's own output line), or None.
-    input_sha256:
-        Digests the evaluator already has, by role; they replace hashing that role's input.
-    """
-
-    result: Any
-    parameters: Mapping[str, Any] = field(default_factory=dict)
-    inputs: Mapping[str, str | Sequence[str]] = field(default_factory=dict)
-    stdout: str | None = None
-    input_sha256: Mapping[str, str] = field(default_factory=dict)
 
 
 class _BenchmarkParser(argparse.ArgumentParser):
@@ -91,10 +37,11 @@ class _BenchmarkParser(argparse.ArgumentParser):
         if self._populated:
             return
         self._populated = True
-        from lanebench.evaluators import get_evaluator
+        from lanebench.benchmarks import module_of
 
-        get_evaluator(self._benchmark).add_arguments(self)
+        module_of(self._benchmark, "evaluator").add_arguments(self)
         _add_output_options(self)
+        self.set_defaults(usage_error=self.error)  # run: a UsageError from the evaluator is reported as argparse does
 
     def parse_known_args(self, args: Sequence[str] | None = None, namespace: argparse.Namespace | None = None):
         self._populate()
@@ -131,10 +78,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     bench = p.add_subparsers(dest="benchmark", metavar="BENCHMARK", parser_class=_BenchmarkParser)
     bench.required = True
-    for name in EVALUATORS:
-        title = _TITLES.get(name, name)
-        bench.add_parser(name, benchmark=name, help=f"score {title} predictions as the official tool does",
-                         description=f"Score {title} predictions exactly as the official {title} evaluator does.")
+    for spec in specs("evaluator"):
+        bench.add_parser(spec.name, benchmark=spec.name, help=f"score {spec.title} predictions as the official tool "
+                         "does", description=f"Score {spec.title} predictions exactly as the official {spec.title} "
+                         "evaluator does.")
     p.set_defaults(func=run)
 
 
@@ -237,10 +184,24 @@ def run(args: argparse.Namespace) -> int:
     import json
 
     from lanebench import __version__
-    from lanebench.evaluators import get_evaluator
+    from lanebench.benchmarks import module_of
+    from lanebench.evaluation import Evaluation, UsageError
 
-    module = get_evaluator(args.benchmark)
-    ev: Evaluation = module.run_cli(args)
+    module = module_of(args.benchmark, "evaluator")
+    try:
+        ev: Evaluation = module.run_cli(args)
+    except UsageError as exc:
+        report = getattr(args, "usage_error", None)
+        if report is None:
+            raise
+        report(str(exc))  # argparse: the usage line and the message on stderr, exit status 2
+    for warning in ev.warnings:
+        print(warning, file=sys.stderr)
+    if ev.exit_message is not None:
+        # the official tool's failure, as it ends: its output on stdout, sys.exit(message)
+        if ev.stdout is not None:
+            print(ev.stdout, flush=True)
+        raise SystemExit(ev.exit_message)
     result = ev.result
     if ev.stdout is not None:
         print(ev.stdout)

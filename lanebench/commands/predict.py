@@ -6,9 +6,8 @@ import argparse
 import json
 import sys
 
+from lanebench.benchmarks import benchmark_names
 from lanebench.commands._args import positive_int
-
-DATASETS = ("culane", "tusimple", "llamas")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -23,7 +22,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--checkpoint", required=True, help="a lanebench checkpoint (best.pt / last.pt) or an "
                    "original LaneAF net_XXXX.pth (then give --model)")
-    p.add_argument("--dataset", choices=DATASETS,
+    p.add_argument("--dataset", choices=benchmark_names("lane_writer"),
                    help="benchmark format (default: the one the checkpoint was trained on)")
     p.add_argument("--root", required=True, help="dataset root (image paths are relative to it)")
     src = p.add_mutually_exclusive_group(required=True)

@@ -20,9 +20,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-DATASETS = ("culane", "tusimple", "llamas")
-#: Image size (H, W) of each benchmark, for images that cannot be read.
-_SIZES = {"culane": (590, 1640), "tusimple": (720, 1280), "llamas": (717, 1276)}
+from lanebench.benchmarks import benchmark_names, get_benchmark
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -48,7 +46,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "  lanebench show lanes --dataset tusimple --gt test_label.json --pred pred.json --root TUSIMPLE --out pics\n"
         "  lanebench show lanes --dataset llamas --gt LLAMAS --split valid --pred PRED --out pics --worst 6",
         formatter_class=argparse.RawDescriptionHelpFormatter)
-    lanes.add_argument("--dataset", required=True, choices=DATASETS, help="benchmark (chooses the evaluator)")
+    lanes.add_argument("--dataset", required=True, choices=benchmark_names("evaluator"),
+                       help="benchmark (chooses the evaluator, whose show_matches hook reads the inputs)")
     lanes.add_argument("--gt", required=True, help="ground truth as 'lanebench evaluate' takes it: the CULane "
                        "annotation folder, the TuSimple label JSON, the LLAMAS label folder (or root with --split)")
     lanes.add_argument("--pred", required=True, help="predictions as 'lanebench evaluate' takes them: CULane or "
@@ -104,88 +103,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 # ---------------------------------------------------------------------------------------------------------------
-# show lanes: one loader per benchmark, each returning the matches and where each image is
+# show lanes: the benchmark's evaluator reads the inputs (its show_matches hook); this draws them
 # ---------------------------------------------------------------------------------------------------------------
-
-
-def _dir(path: str) -> str:
-    return path if path.endswith(("/", "\\")) else path + "/"
-
-
-def _load_culane(args: argparse.Namespace):
-    import os
-
-    from lanebench.evaluators import culane as ev
-    from lanebench.evaluators.culane_io import annotation_name, read_lane_file
-    from lanebench.app.pictures import culane_matches
-
-    # the C++ joins folder + list entry as strings; a '/' between them makes both list styles work
-    gt, pred = _dir(args.gt), _dir(args.pred)
-    opts = {"iou_thresholds": (args.iou,), "workers": args.workers}
-    if args.split_dir:
-        result = ev.evaluate_splits(gt, pred, args.split_dir, **opts)
-    else:
-        result = ev.evaluate_files(gt, pred, args.list_file or os.path.join(args.gt, "list", "test.txt"), **opts)
-    root = args.root or args.gt
-    out = []
-    for rec in result.per_frame_records():
-        name = annotation_name(rec["image"])
-        m = culane_matches(rec, read_lane_file(gt + name), read_lane_file(pred + name), threshold=args.iou)
-        out.append((m, os.path.join(root, rec["image"].strip().lstrip("/"))))
-    return out, f"the CULane evaluator (official C++ rules, IoU > {args.iou:g})"
-
-
-def _load_tusimple(args: argparse.Namespace):
-    import json
-    import os
-
-    from lanebench.evaluators import tusimple as ev
-    from lanebench.app.pictures import tusimple_matches
-
-    result = ev.evaluate_files(args.pred, args.gt)  # checks both files as lane.py does
-
-    def records(path: str) -> dict:
-        with open(path, encoding="utf-8") as fh:
-            recs = [json.loads(line) for line in fh if line.strip()]
-        return {r["raw_file"]: r for r in recs}
-
-    gts, preds = records(args.gt), records(args.pred)
-
-    def points(xs, rows):
-        return [[(x, y) for x, y in zip(lane, rows, strict=True) if x >= 0] for lane in xs]
-
-    root = args.root or os.path.dirname(os.path.abspath(args.gt))
-    out = []
-    for row in result.per_frame_rows():
-        g = gts[row["image_path"]]
-        rows = g["h_samples"]
-        m = tusimple_matches(row, points(g["lanes"], rows), points(preds[row["image_path"]]["lanes"], rows))
-        out.append((m, os.path.join(root, row["image_path"])))
-    return out, "the TuSimple evaluator (official lane.py rules)"
-
-
-def _load_llamas(args: argparse.Namespace):
-    import os
-
-    from lanebench.converters.llamas import image_path_for_label, label_key, read_label, read_lines_txt, walk_labels
-    from lanebench.evaluators.llamas import label_folder
-    from lanebench.evaluators.llamas_f1 import evaluate_files, gt_polylines, prediction_path
-    from lanebench.app.pictures import llamas_matches
-
-    labels = label_folder(args.gt, args.split)
-    result = evaluate_files(labels, args.pred, iou_threshold=args.iou, workers=args.workers)
-    by_key = {label_key(p): p for p in walk_labels(labels)}
-    root = args.root or (args.gt if args.split else str(labels.parent.parent))
-    out = []
-    for rec in result.per_frame_records():
-        path = by_key[rec["image"]]
-        gt, _ = gt_polylines(read_label(path))
-        pred = [lane for lane in read_lines_txt(prediction_path(args.pred, path)) if len(lane) >= 2]
-        out.append((llamas_matches(rec, gt, pred, threshold=args.iou), os.path.join(root, image_path_for_label(path))))
-    return out, f"the LLAMAS lane F1 evaluator (official culane_metric rules, IoU > {args.iou:g})"
-
-
-_LOADERS = {"culane": _load_culane, "tusimple": _load_tusimple, "llamas": _load_llamas}
 
 
 def _safe_name(image_path: str) -> str:
@@ -216,12 +135,15 @@ def run_lanes(args: argparse.Namespace) -> int:
     """Evaluate, pick the frames, draw and write them."""
     import os
 
-    from lanebench.app.pictures import draw_lanes, draw_tile, grid, worst_frames, write_png
+    from lanebench.app.pictures import draw_lanes, draw_tile, grid, write_png
+    from lanebench.matches import worst_frames
 
     if args.worst is not None and args.worst < 1:
         print("lanebench show lanes: error: --worst must be at least 1", file=sys.stderr)
         return 2
-    loaded, how = _LOADERS[args.dataset](args)
+    from lanebench.benchmarks import hook
+
+    loaded, how = hook(args.dataset, "evaluator", "show_matches")(args)
     unique: dict[str, tuple] = {}
     for m, image in loaded:
         unique.setdefault(m.image_path, (m, image))  # an image in two category lists is drawn once
@@ -243,7 +165,7 @@ def run_lanes(args: argparse.Namespace) -> int:
         chosen = worst_frames(frames, args.worst)
         what, grid_name = f"the {len(chosen)} lowest per-image F1 of {len(frames)}", "worst_frames.png"
     os.makedirs(args.out, exist_ok=True)
-    size = _SIZES[args.dataset]
+    size = get_benchmark(args.dataset).image_size or (720, 1280)  # for images that cannot be read
     make_grid = grid_name is not None and len(chosen) > 1
     tiles, missing_images = [], 0
     width = len(str(len(chosen)))
@@ -358,7 +280,7 @@ def _fields_from_index(args: argparse.Namespace) -> dict:
     frame = next((f for f in iter_index(args.index) if f.image_path == wanted), None)
     if frame is None:
         raise ValueError(f"{args.image!r} is not in {args.index}")
-    geometry = args.geometry or f"laneaf-{header.dataset}"
+    geometry = args.geometry or get_benchmark(header.dataset, "geometry").geometry
     sample = laneaf_sample(frame, _read_rgb(args.root, frame.image_path), geometry)
     return {"fg": sample["instance"] > 0, "haf": sample["haf"], "vaf": sample["vaf"], "image": sample["image"],
             "instance": sample["instance"], "title": "Target"}

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from lanebench.converters import CONVERTERS
+from lanebench.benchmarks import benchmark_names
 
 
 def parse_splits(text: str) -> list[str] | dict[str, int]:
@@ -61,7 +61,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "CULane or LLAMAS lay them out, so that 'lanebench convert', the evaluators and LaneAF read them like "
         "the real data. Nothing is downloaded; the same seed writes the same bytes.",
     )
-    p.add_argument("dataset", choices=sorted(CONVERTERS), help="native layout to write")
+    p.add_argument("dataset", choices=sorted(benchmark_names("synth")), help="native layout to write")
     p.add_argument("out", help="dataset root to create (must be empty or absent unless --force)")
     p.add_argument("--frames", type=_frames, default=None,
                    help="total number of frames, shared among the splits (default 60/20/20 %% train/val/test); "

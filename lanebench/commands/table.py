@@ -1,4 +1,4 @@
-"""``lanebench table``: paper-style tables (TuSimple, CULane, LLAMAS) from results files.
+"""``lanebench table``: paper-style tables (the layouts of :mod:`lanebench.benchmarks`) from results files.
 
 Each positional argument is a results file, optionally prefixed with the method name: ``NAME=FILE``.  A file is
 either what ``lanebench evaluate BENCHMARK --json FILE`` writes, or the simple schema of
@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import argparse
 import sys
+
+from lanebench.benchmarks import benchmark_names, specs
 
 _SUFFIX_FORMATS = {".md": "markdown", ".markdown": "markdown", ".csv": "csv", ".tex": "latex"}
 _GLOB = set("*?[")
@@ -38,16 +40,17 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("results", nargs="+", metavar="[NAME=]FILE",
                    help="a results file: 'lanebench evaluate ... --json' output or the simple paper-numbers "
                    "schema; NAME= names the method (repeat a NAME for several seeds); FILE may be a glob")
-    p.add_argument("--benchmark", choices=("tusimple", "culane", "llamas"),
+    p.add_argument("--benchmark", choices=benchmark_names("table"),
                    help="table layout (default: what the files say)")
     p.add_argument("--format", choices=("markdown", "csv", "latex"),
                    help="output format (default: from the --out suffix .md/.csv/.tex, else markdown)")
     p.add_argument("--out", metavar="FILE", help="write the table to FILE instead of printing it")
     p.add_argument("--iou", type=float, default=0.5,
-                   help="CULane / LLAMAS: which IoU threshold of an evaluator file to show (default 0.5)")
-    p.add_argument("--tusimple-f1", choices=("rates", "clrnet"), default="rates",
-                   help="TuSimple: which F1 of an evaluator file to show: rates = 2(1-FP)(1-FN)/(2-FP-FN), as in "
-                   "the LaneAF and LaneATT tables (default), or clrnet = CLRNet's")
+                   help="benchmarks scored at IoU thresholds: which threshold of an evaluator file to show "
+                   "(default 0.5)")
+    for spec in specs("table"):  # options only one benchmark reads (its evaluator's table_metrics takes them)
+        for opt in spec.table_options:
+            p.add_argument(opt.flag, dest=opt.dest, choices=opt.choices, default=opt.default, help=opt.help)
     p.add_argument("--macs", action="append", default=[], metavar="NAME=GMACS",
                    help="MACs (in G) of a method, for files that do not hold them (repeatable)")
     p.add_argument("--ours", action="append", default=[], metavar="NAME",
@@ -113,6 +116,11 @@ def _name_values(items: list[str], what: str) -> dict[str, float]:
     return out
 
 
+def table_options(args: argparse.Namespace) -> dict[str, str]:
+    """The values of every benchmark's own ``lanebench table`` options (``BenchmarkSpec.table_options``)."""
+    return {opt.dest: getattr(args, opt.dest) for spec in specs("table") for opt in spec.table_options}
+
+
 def load_runs(args: argparse.Namespace) -> list:
     """Every run named on the command line, in order (reads the files; names and MACs applied)."""
     import os
@@ -132,8 +140,7 @@ def load_runs(args: argparse.Namespace) -> list:
             stem = os.path.basename(path)
             stem = stem[: -len(".json")] if stem.endswith(".json") else stem
             found = runs_from_document(_read_json(path), benchmark=args.benchmark, method=name,
-                                       default_method=stem, source=path, iou=args.iou,
-                                       tusimple_f1=args.tusimple_f1)
+                                       default_method=stem, source=path, iou=args.iou, **table_options(args))
             for r in found:
                 metrics = dict(r.metrics)
                 if r.method in macs and metrics.get("macs_g") is None:
@@ -150,8 +157,8 @@ def run(args: argparse.Namespace) -> int:
     """Print or write the table."""
     import os
 
-    from lanebench.errors import LaneFormatError
     from lanebench.app.tables import build_table, render
+    from lanebench.errors import LaneFormatError
 
     try:
         runs = load_runs(args)

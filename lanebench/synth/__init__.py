@@ -12,6 +12,6 @@ layouts), :mod:`~lanebench.synth.generate` (the driver).
 """
 
 from lanebench.synth.base import FrameSpec, Sample
-from lanebench.synth.generate import SYNTH_FORMATS, SynthSummary, generate, iter_samples, plan_frames
+from lanebench.synth.generate import SynthSummary, generate, iter_samples, plan_frames
 
-__all__ = ["SYNTH_FORMATS", "FrameSpec", "Sample", "SynthSummary", "generate", "iter_samples", "plan_frames"]
+__all__ = ["FrameSpec", "Sample", "SynthSummary", "generate", "iter_samples", "plan_frames"]

@@ -34,16 +34,27 @@ from lanebench.converters import culane as conv
 from lanebench.frame import Frame
 from lanebench.masks import label_image
 from lanebench.synth.base import FrameSpec, Sample, allocate, contiguous_run, encode_image, plan_rng
-from lanebench.synth.scene import PROFILES, Scene, lane_rows
+from lanebench.synth.scene import Profile, Scene, lane_rows
 
 __all__ = ["DATASET", "DRIVERS", "PROFILE", "SPLIT_WEIGHTS", "Writer", "label", "lines_text", "plan", "seg_mask"]
 
 DATASET = "culane"
-PROFILE = PROFILES["culane"]
+#: Camera and road statistics.  Category weights follow the CULane test-set sizes (normal 9621, crowd 8113,
+#: hlight 486, shadow 930, noline 4067, arrow 890, curve 422, cross 3122, night 7029).
+PROFILE = Profile(
+    width=1640, height=590, focal=(1000.0, 1300.0), aspect=(0.99, 1.01), cx_jitter=30.0, cy=(255.0, 285.0),
+    cam_height=(1.4, 1.6), lane_width=(3.3, 3.9), top_gap=(10.0, 35.0),
+    lines_left=(0.35, 0.55, 0.10), lines_right=(0.35, 0.55, 0.10), max_lines=6,
+    gentle_curvature=0.0012, strong_curvature=(0.003, 0.008), yellow_left=0.2,
+    category_weights={"normal": 9621, "crowd": 8113, "hlight": 486, "shadow": 930, "noline": 4067,
+                      "arrow": 890, "curve": 422, "cross": 3122, "night": 7029},
+)
 IMAGE_SUFFIX = ".jpg"
 #: Default splits and their share of ``--frames``.
 SPLIT_WEIGHTS: Mapping[str, float] = {"train": 0.6, "val": 0.2, "test": 0.2}
 SPLIT_ALIASES: Mapping[str, str] = {"valid": "val"}
+#: Synthetic split -> the ``read_dataset(split=...)`` name that reads it back (the round-trip test uses it).
+CONVERT_SPLITS: Mapping[str, str] = {"train": "train", "val": "val", "test": "test"}
 #: The split whose frames carry a test category (``list/test_split/``).
 CATEGORY_SPLIT = "test"
 #: Driver folders of each split in the real dataset.

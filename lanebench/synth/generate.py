@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib
 import os
 import sys
 from collections import Counter
@@ -15,31 +14,22 @@ from lanebench.synth.base import FrameSpec, Sample, frame_rng, split_counts
 from lanebench.synth.render import render
 from lanebench.synth.scene import sample_scene
 
-__all__ = ["SYNTH_FORMATS", "SynthSummary", "format_module", "generate", "iter_samples", "plan_frames"]
-
-#: Dataset name -> module that knows its native layout (``plan``, ``label``, ``Writer``).
-SYNTH_FORMATS: Mapping[str, str] = {
-    "tusimple": "lanebench.synth.tusimple",
-    "culane": "lanebench.synth.culane",
-    "llamas": "lanebench.synth.llamas",
-}
+__all__ = ["SynthSummary", "format_module", "generate", "iter_samples", "plan_frames"]
 
 
 def format_module(dataset: str) -> ModuleType:
-    """The synthetic-format module of ``dataset``.
+    """The synthetic-format module of ``dataset`` (its registry spec's ``synth``, :mod:`lanebench.benchmarks`).
 
     >>> format_module("culane").DATASET
     'culane'
-    >>> format_module("kitti")
+    >>> format_module("kitti")  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    ValueError: no synthetic generator for 'kitti'; choose one of: tusimple, culane, llamas
+    ValueError: unknown benchmark 'kitti'; choose one of: tusimple, culane, llamas...
     """
-    try:
-        return importlib.import_module(SYNTH_FORMATS[dataset])
-    except KeyError:
-        raise ValueError(f"no synthetic generator for {dataset!r}; choose one of: {', '.join(SYNTH_FORMATS)}") \
-            from None
+    from lanebench.benchmarks import module_of
+
+    return module_of(dataset, "synth")
 
 
 @dataclass(frozen=True)
@@ -124,7 +114,7 @@ def generate(dataset: str, out_dir: str | os.PathLike[str], *, frames: int | Non
     Parameters
     ----------
     dataset:
-        ``tusimple``, ``culane`` or ``llamas``.
+        A registered benchmark with a synthetic writer (``lanebench.benchmarks.benchmark_names("synth")``).
     out_dir:
         Dataset root to create; it must be empty or absent unless ``overwrite``.
     frames:

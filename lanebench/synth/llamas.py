@@ -34,15 +34,24 @@ from lanebench.converters import llamas_lanes
 from lanebench.frame import Frame
 from lanebench.outputs import write_bytes
 from lanebench.synth.base import FrameSpec, Sample, encode_image, plan_rng
-from lanebench.synth.scene import PROFILES, LaneLine, Scene, dash_intervals, lateral
+from lanebench.synth.scene import LaneLine, Profile, Scene, dash_intervals, lateral
 
 __all__ = ["DATASET", "PROFILE", "SPLIT_WEIGHTS", "Writer", "label", "label_json", "lane_id", "markers", "plan"]
 
 DATASET = "llamas"
-PROFILE = PROFILES["llamas"]
+#: Camera and road statistics (daytime highway footage).
+PROFILE = Profile(
+    width=1276, height=717, focal=(1370.0, 1395.0), aspect=(1.0, 1.015), cx_jitter=12.0, cy=(355.0, 380.0),
+    cam_height=(1.1, 1.2), lane_width=(3.5, 3.8), top_gap=(8.0, 20.0),
+    lines_left=(0.25, 0.45, 0.30), lines_right=(0.25, 0.45, 0.30), max_lines=6,
+    gentle_curvature=0.0008, strong_curvature=(0.0015, 0.0035), yellow_left=0.1,
+    category_weights={"normal": 0.6, "crowd": 0.2, "shadow": 0.1, "hlight": 0.05, "curve": 0.05},
+)
 IMAGE_SUFFIX = ".png"
 SPLIT_WEIGHTS: Mapping[str, float] = {"train": 0.6, "valid": 0.2, "test": 0.2}
 SPLIT_ALIASES: Mapping[str, str] = {"val": "valid"}
+#: Synthetic split -> the ``read_dataset(split=...)`` name that reads it back (the round-trip test uses it).
+CONVERT_SPLITS: Mapping[str, str] = {"train": "train", "valid": "valid", "test": "test"}
 _ROUTES = ("280S_ramps", "280S_2nd_lane", "280S_4th_lane", "280N_3rd_lane", "101S_2nd_lane")
 _SAMPLES = 33  # points along a marker used to cut it to the image
 

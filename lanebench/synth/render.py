@@ -224,9 +224,10 @@ def render(scene: Scene, rng: np.random.Generator) -> np.ndarray:
 
     Examples
     --------
-    >>> from lanebench.synth.scene import PROFILES, sample_scene
+    >>> from lanebench.synth.scene import sample_scene
+    >>> from lanebench.synth.tusimple import PROFILE
     >>> rng = np.random.default_rng(1)
-    >>> img = render(sample_scene(rng, PROFILES["tusimple"]), rng)
+    >>> img = render(sample_scene(rng, PROFILE), rng)
     >>> img.shape, img.dtype
     ((720, 1280, 3), dtype('uint8'))
     """

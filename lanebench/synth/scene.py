@@ -22,7 +22,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 __all__ = [
-    "CATEGORIES", "PROFILES", "Camera", "LaneLine", "Profile", "Scene", "Style", "Vehicle", "dash_intervals",
+    "CATEGORIES", "Camera", "LaneLine", "Profile", "Scene", "Style", "Vehicle", "dash_intervals",
     "lane_rows", "lateral", "line_visible_intervals", "remove_intervals", "sample_scene",
 ]
 
@@ -262,35 +262,6 @@ class Profile:
     category_weights: Mapping[str, float]
 
 
-#: Per-benchmark profiles.  Category weights follow the CULane test-set sizes for CULane (normal 9621, crowd 8113,
-#: hlight 486, shadow 930, noline 4067, arrow 890, curve 422, cross 3122, night 7029); TuSimple and LLAMAS are
-#: daytime highway footage.
-PROFILES: Mapping[str, Profile] = {
-    "culane": Profile(
-        width=1640, height=590, focal=(1000.0, 1300.0), aspect=(0.99, 1.01), cx_jitter=30.0, cy=(255.0, 285.0),
-        cam_height=(1.4, 1.6), lane_width=(3.3, 3.9), top_gap=(10.0, 35.0),
-        lines_left=(0.35, 0.55, 0.10), lines_right=(0.35, 0.55, 0.10), max_lines=6,
-        gentle_curvature=0.0012, strong_curvature=(0.003, 0.008), yellow_left=0.2,
-        category_weights={"normal": 9621, "crowd": 8113, "hlight": 486, "shadow": 930, "noline": 4067,
-                          "arrow": 890, "curve": 422, "cross": 3122, "night": 7029},
-    ),
-    "tusimple": Profile(
-        width=1280, height=720, focal=(900.0, 1150.0), aspect=(0.99, 1.01), cx_jitter=40.0, cy=(225.0, 265.0),
-        cam_height=(1.5, 1.8), lane_width=(3.5, 3.9), top_gap=(8.0, 30.0),
-        lines_left=(0.40, 0.50, 0.10), lines_right=(0.40, 0.50, 0.10), max_lines=5,
-        gentle_curvature=0.0010, strong_curvature=(0.0015, 0.004), yellow_left=0.3,
-        category_weights={"normal": 0.6, "crowd": 0.2, "shadow": 0.1, "hlight": 0.05, "curve": 0.05},
-    ),
-    "llamas": Profile(
-        width=1276, height=717, focal=(1370.0, 1395.0), aspect=(1.0, 1.015), cx_jitter=12.0, cy=(355.0, 380.0),
-        cam_height=(1.1, 1.2), lane_width=(3.5, 3.8), top_gap=(8.0, 20.0),
-        lines_left=(0.25, 0.45, 0.30), lines_right=(0.25, 0.45, 0.30), max_lines=6,
-        gentle_curvature=0.0008, strong_curvature=(0.0015, 0.0035), yellow_left=0.1,
-        category_weights={"normal": 0.6, "crowd": 0.2, "shadow": 0.1, "hlight": 0.05, "curve": 0.05},
-    ),
-}
-
-
 def _float32(value: float) -> float:
     return float(np.float32(value))
 
@@ -431,7 +402,8 @@ def sample_scene(rng: np.random.Generator, profile: Profile, category: str = "no
     rng:
         The only source of randomness: the same generator state gives the same scene.
     profile:
-        Camera and road statistics (see :data:`PROFILES`).
+        Camera and road statistics (each synthetic format's ``PROFILE``, e.g.
+        :data:`lanebench.synth.culane.PROFILE`).
     category:
         Scene style: ``curve`` bends the road strongly, ``noline`` wears the paint (faint, with stretches gone;
         the lanes are still there), ``cross`` is a crossroad whose lanes are not labelled, the others change light,
@@ -441,7 +413,8 @@ def sample_scene(rng: np.random.Generator, profile: Profile, category: str = "no
 
     Examples
     --------
-    >>> s = sample_scene(np.random.default_rng(0), PROFILES["culane"], "curve")
+    >>> from lanebench.synth.culane import PROFILE
+    >>> s = sample_scene(np.random.default_rng(0), PROFILE, "curve")
     >>> 2 <= len(s.lines) <= 6, [ln.index for ln in s.lines] == sorted(ln.index for ln in s.lines)
     (True, True)
     >>> abs(s.curvature) >= 0.003

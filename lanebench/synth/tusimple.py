@@ -32,15 +32,24 @@ from lanebench.converters import tusimple as conv
 from lanebench.frame import Frame
 from lanebench.outputs import write_bytes, write_text
 from lanebench.synth.base import FrameSpec, Sample, contiguous_run, encode_image, plan_rng
-from lanebench.synth.scene import PROFILES, Scene, lane_rows
+from lanebench.synth.scene import Profile, Scene, lane_rows
 
 __all__ = ["DATASET", "PROFILE", "SPLIT_WEIGHTS", "Writer", "label", "label_line", "plan", "task_line"]
 
 DATASET = "tusimple"
-PROFILE = PROFILES["tusimple"]
+#: Camera and road statistics (daytime highway footage).
+PROFILE = Profile(
+    width=1280, height=720, focal=(900.0, 1150.0), aspect=(0.99, 1.01), cx_jitter=40.0, cy=(225.0, 265.0),
+    cam_height=(1.5, 1.8), lane_width=(3.5, 3.9), top_gap=(8.0, 30.0),
+    lines_left=(0.40, 0.50, 0.10), lines_right=(0.40, 0.50, 0.10), max_lines=5,
+    gentle_curvature=0.0010, strong_curvature=(0.0015, 0.004), yellow_left=0.3,
+    category_weights={"normal": 0.6, "crowd": 0.2, "shadow": 0.1, "hlight": 0.05, "curve": 0.05},
+)
 IMAGE_SUFFIX = ".jpg"
 SPLIT_WEIGHTS: Mapping[str, float] = {"train": 0.6, "val": 0.2, "test": 0.2}
 SPLIT_ALIASES: Mapping[str, str] = {"valid": "val"}
+#: Synthetic split -> the ``read_dataset(split=...)`` name that reads it back (the round-trip test uses it).
+CONVERT_SPLITS: Mapping[str, str] = {"train": "train_0313_0601", "val": "val_0531", "test": "test"}
 H_SAMPLES = list(range(160, 711, 10))
 H_SAMPLES_0313 = list(range(240, 711, 10))
 TASKS_FILE = "test_tasks_0627.json"
