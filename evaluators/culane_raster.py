@@ -655,6 +655,37 @@ def _row_hull(xs: np.ndarray, ys: np.ndarray) -> tuple[np.ndarray, np.ndarray, n
     return ys_s[start], xs_s[start], xs_s[end]
 
 
+def _monotone_pieces(pts: np.ndarray, offs: np.ndarray, lanes: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Split polylines into runs of segments monotone in y (a horizontal step joins either side).
+
+    Consecutive pieces share their end vertex.  Returns ``(points, offsets, owner)``: the pieces one after the
+    other, lane ``lanes[j]``'s pieces in order, ``owner[k]`` the lane of piece ``k``.
+    """
+    a = offs[lanes]
+    n = offs[lanes + 1] - a
+    vidx = np.repeat(a - np.cumsum(n) + n, n) + np.arange(int(n.sum()))
+    lane_v = np.repeat(lanes, n)
+    y = pts[vidx, 1]
+    s = np.sign(y[1:] - y[:-1])
+    seg_ok = lane_v[1:] == lane_v[:-1]
+    s = np.where(seg_ok, s, 0)
+    first_seg = np.r_[True, ~seg_ok[:-1]]  # the first segment of each lane (or a lane boundary)
+    pos = np.arange(len(s))
+    last_nz = np.maximum.accumulate(np.where((s != 0) | first_seg, pos, -1))
+    prev = np.zeros(len(s), dtype=s.dtype)
+    prev[1:] = s[last_nz[:-1]]
+    prev[first_seg] = 0
+    cut_v = np.flatnonzero(seg_ok & (s != 0) & (prev != 0) & (s != prev))  # piece starts at vertex (position)
+    lane_first = np.cumsum(n) - n
+    lane_last = np.cumsum(n) - 1
+    starts = np.sort(np.concatenate([lane_first, cut_v]))
+    ends = np.sort(np.concatenate([cut_v, lane_last]))
+    length = ends - starts + 1
+    sel = np.repeat(starts - np.cumsum(length) + length, length) + np.arange(int(length.sum()))
+    return pts[vidx[sel]], np.concatenate([[0], np.cumsum(length)]), lane_v[starts]
+
+
 @dataclass(frozen=True)
 class LaneRaster:
     """A lane mask clipped to the image: rows ``y0 .. y0 + len(lo) - 1``.
@@ -1019,10 +1050,59 @@ class Rasteriser:
             out_fast = self._monotone_batch(pts, lane_of, offs, fast)
             for i, r in out_fast.items():
                 out[i] = r
+        zig = ~lane_far & lane_up & lane_down
+        if zig.any():
+            # a lane that goes up and down: the union of its monotone pieces (consecutive runs of segments that
+            # share their end vertices), drawn in one batch; cv::line draws segment by segment, so the lane's
+            # mask is exactly the union of the pieces' masks
+            zl = np.flatnonzero(zig)
+            z_pts, z_off, owner = _monotone_pieces(pts, offs, zl)
+            pieces = self.draw_batch(z_pts, z_off, deduplicated=True)
+            cut = np.flatnonzero(np.diff(owner)) + 1
+            for grp in np.split(np.arange(len(owner)), cut):
+                out[int(owner[grp[0]])] = self._union([pieces[k] for k in grp.tolist()])
         for i in range(n_l):
             if out[i] is None:
                 out[i] = self.draw(pts[offs[i] : offs[i + 1]])
         return out  # type: ignore[return-value]
+
+    def _union(self, rasters: list[LaneRaster]) -> LaneRaster:
+        """The union of lane rasters: one interval per row where the pieces' intervals touch, else a bitmap."""
+        rs = [r for r in rasters if r.area]
+        if not rs:
+            return _EMPTY
+        if len(rs) == 1:
+            return rs[0]
+        y0 = min(r.y0 for r in rs)
+        y1 = max(r.y0 + r.rows for r in rs)
+        if all(r.bitmap is None for r in rs):
+            big = np.int64(1) << 40
+            n = y1 - y0
+            lo = np.full((len(rs), n), big, dtype=np.int64)
+            hi = np.full((len(rs), n), -big, dtype=np.int64)
+            for k, r in enumerate(rs):
+                a = r.y0 - y0
+                ok = r.lo <= r.hi
+                lo[k, a : a + len(r.lo)] = np.where(ok, r.lo, big)
+                hi[k, a : a + len(r.hi)] = np.where(ok, r.hi, -big)
+            order = np.argsort(lo, axis=0, kind="stable")
+            lo = np.take_along_axis(lo, order, axis=0)
+            hi = np.take_along_axis(hi, order, axis=0)
+            reach = np.maximum.accumulate(hi, axis=0)
+            gap = (lo[1:] < big) & (lo[1:] > reach[:-1] + 1)
+            if not gap.any():
+                u_lo, u_hi = lo[0], reach[-1]
+                empty = u_lo >= big
+                u_lo = np.where(empty, 1, u_lo)
+                u_hi = np.where(empty, 0, u_hi)
+                return LaneRaster(y0, u_lo, u_hi, 0, None, int(np.maximum(u_hi - u_lo + 1, 0).sum()))
+        boxes = [r._bbox() for r in rs]
+        x0 = min(b[2] for b in boxes)
+        x1 = max(b[3] for b in boxes)
+        crop = np.zeros((y1 - y0, x1 - x0), dtype=bool)
+        for r in rs:
+            crop |= r._bitmap_in(y0, x0, y1 - y0, x1 - x0)
+        return self._bitmap_raster(y0, x0, crop)
 
     def _monotone_batch(self, pts, lane_of, offs, fast) -> dict[int, LaneRaster]:
         """Rasters of monotone-in-y lanes, all at once; a lane it cannot finish is left out (drawn by draw()).

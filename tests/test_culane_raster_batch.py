@@ -50,6 +50,9 @@ def _border_monotone(rng: np.random.Generator, n: int) -> list[np.ndarray]:
 def test_batch_equals_reference_on_mixed_lanes(thickness):
     rng = np.random.default_rng(1200 + thickness)
     lanes = _two_point(rng, 40) + _zigzag(rng, 12) + _border_monotone(rng, 12)
+    # a U and a W: monotone pieces side by side on the same rows (their union is no longer one interval per row)
+    lanes += [np.array([[100, 100], [300, 400], [500, 100]]), np.array([[900, 50], [950, 300], [990, 60],
+                                                                         [1010, 320], [1100, 10]])]
     order = rng.permutation(len(lanes))
     lanes = [lanes[i] for i in order]
     pts = np.concatenate(lanes)
