@@ -65,7 +65,7 @@ from lanebench.frame import Frame
 
 __all__ = [
     "ATTRIBUTE_NAMES", "CATEGORY_NAMES", "DATASET", "IMAGE_SIZE", "SCENARIOS", "SCENARIO_TITLES", "SPLITS",
-    "VERSION", "frame_to_record", "label_path_for", "read_dataset", "read_label", "read_list", "record_to_frame",
+    "VERSION", "frame_to_record", "laneaf_prediction", "label_path_for", "read_dataset", "read_label", "read_list", "record_to_frame",
     "scenario_list_names", "write_dataset", "write_prediction_files", "write_predictions",
 ]
 
@@ -411,6 +411,23 @@ def write_prediction_files(frames: Iterable[Frame], out: str | os.PathLike[str],
     returns the folder.  ``gt_frames`` is not needed (every prediction file stands alone)."""
     write_predictions(frames, out)
     return Path(out)
+
+
+#: Rows a LaneAF lane is sampled at (original pixels, every 10 rows below the geometry's crop).
+LANEAF_SAMPLE_YS: tuple[int, ...] = tuple(range(1270, 320, -10))
+
+
+def laneaf_prediction(instance: np.ndarray, frame: Frame, geometry: Any, *, min_rows: int | None = None,
+                      run_time: float | None = None) -> Frame:
+    """The lane writer of the LaneAF baseline (``BenchmarkSpec.lane_writer``): the decoded instance map's lanes
+    as CULane's writer fits them (a spline per instance, >= 20 output rows unless ``min_rows``), sampled at
+    :data:`LANEAF_SAMPLE_YS`, as a prediction frame of ``frame``'s image.  LaneAF predicts no category, so the
+    lanes have none (written as 0): score them with ``--ignore-category``."""
+    from lanebench.lane_writers import culane_lanes
+
+    lanes = culane_lanes(instance, geometry=geometry, min_rows=20 if min_rows is None else min_rows,
+                         sample_ys=LANEAF_SAMPLE_YS)
+    return Frame(frame.image_path, frame.image_size, [lane[::-1] for lane in lanes])
 
 
 def write_dataset(frames: Iterable[Frame], out_root: str | os.PathLike[str]) -> int:

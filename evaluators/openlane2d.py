@@ -728,11 +728,16 @@ def _plain(v: float) -> float:
 
 
 def validation_metrics(gt_frames: Iterable, pred_frames: Iterable, *,
-                       iou_thresholds: str | float | Sequence[float] = DEFAULT_THRESHOLDS) -> dict[str, float]:
+                       iou_thresholds: str | float | Sequence[float] = DEFAULT_THRESHOLDS,
+                       category: bool | None = None) -> dict[str, float]:
     """Plain floats for a training loop's log at the first threshold: ``f1``, ``precision``, ``recall``, ``tp``,
-    ``fp``, ``fn`` (the tool's NaN and -1 ratios as 0)."""
+    ``fp``, ``fn`` (the tool's NaN and -1 ratios as 0).  ``category=None``: the category check is on when every
+    predicted lane has a category (a LaneAF model predicts none: then it is off, as ``--ignore-category``)."""
     thresholds = parse_iou_thresholds(iou_thresholds)
-    c = evaluate(gt_frames, pred_frames, iou_thresholds=thresholds[:1]).get(TOTAL, thresholds[0])
+    preds = list(pred_frames)
+    if category is None:
+        category = all("category" in a for f in preds for a in f.lane_attrs)
+    c = evaluate(gt_frames, preds, iou_thresholds=thresholds[:1], category=category).get(TOTAL, thresholds[0])
     return {"f1": _plain(c.f1), "precision": _plain(c.precision), "recall": _plain(c.recall), "tp": float(c.tp),
             "fp": float(c.fp), "fn": float(c.fn)}
 

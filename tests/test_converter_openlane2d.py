@@ -137,3 +137,41 @@ def test_missing_label_named_and_skippable(tmp_path):
 def test_unknown_split_named():
     with pytest.raises(ValueError, match="unknown OpenLane split 'train'; choose one of: training, validation"):
         list(ol.read_dataset(".", split="train"))
+
+
+def test_laneaf_writer_gives_the_ground_truth_back_within_the_tool(tmp_path):
+    """Geometry preset + lane writer + evaluator: the instance mask of synthetic labels, written back as lanes,
+    matches the labels (category check off: LaneAF predicts no category)."""
+    from lanebench.evaluators import openlane2d as ev
+    from lanebench.masks import instance_mask
+    from lanebench.synth import iter_samples
+
+    gts = [s.frame for s in iter_samples("openlane2d", frames=6, seed=5)]
+    preds = [ol.laneaf_prediction(instance_mask(f, "laneaf-openlane2d"), f, "laneaf-openlane2d") for f in gts]
+    assert all(not a for p in preds for a in p.lane_attrs)
+    r = ev.evaluate(gts, preds, category=False)
+    c = r.get()
+    assert c.tp >= 0.9 * (c.tp + c.fn) and c.fp <= 0.1 * (c.tp + c.fp)
+    assert ev.validation_metrics(gts, preds)["tp"] == c.tp  # no predicted category: the check is off
+    ol.write_prediction_files(preds, tmp_path)
+    doc = json.loads((tmp_path / ol.label_path_for(preds[0].image_path)).read_text())
+    assert all(lane["category"] == 0 for lane in doc["lane_lines"])
+
+
+def test_synthetic_set_layout_and_scenarios(tmp_path):
+    from lanebench.evaluators import openlane2d as ev
+    from lanebench.synth import generate
+
+    generate("openlane2d", tmp_path, frames=10, seed=2)
+    lists = sorted(p.name for p in (tmp_path / "test").iterdir())
+    assert lists == sorted(f"1000_{s}.txt" for s in ol.SCENARIOS)
+    val = list(ol.read_dataset(tmp_path, split="validation"))
+    assert val and all(f.image_path.startswith("validation/segment-") for f in val)
+    assert all((tmp_path / f.image_path).is_file() for f in val)
+    cats = {a["category"] for f in val for a in f.lane_attrs}
+    assert cats <= set(ol.CATEGORY_NAMES) and len(cats) >= 2
+    # the labels scored against themselves: every scenario row perfect
+    r = ev.evaluate_scenarios(f"{tmp_path}/", f"{tmp_path}/", tmp_path / "test")
+    assert all(c.fp == 0 and c.fn == 0 for by_t in r.counts.values() for c in by_t.values())
+    tagged = [f.attrs["scenario"] for f in ol.read_dataset(tmp_path, split="test")]
+    assert len(tagged) == len(val)

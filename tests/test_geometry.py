@@ -16,6 +16,7 @@ PRESETS = {
     "laneaf-culane": ((590, 1640), 14, (576, 1664), (288, 832), (72, 208), 16),
     "laneaf-tusimple": ((720, 1280), 16, None, (352, 640), (88, 160), 15),
     "laneaf-llamas": ((717, 1276), 13, (704, 1280), (352, 640), (88, 160), 16),
+    "laneaf-openlane2d": ((1280, 1920), 320, None, (480, 960), (120, 240), 20),  # no LaneAF original
 }
 
 
@@ -26,7 +27,7 @@ def test_presets(name):
     assert (g.image_size, g.crop_top, g.resize_to, g.input_size, g.output_size, g.line_width) == (
         size, crop, resize, inp, out, width)
     assert g.samp_factor == 8.0
-    assert g.label_style == name.split("-")[1]
+    assert g.label_style == {"laneaf-openlane2d": "order"}.get(name, name.split("-")[1])
     assert set(GEOMETRIES) == set(PRESETS)
 
 
@@ -36,6 +37,8 @@ def _original_coord_op_to_ip(name: str, x: float, y: float) -> tuple[float, floa
         return int(8.0 * x) * 1640. / 1664., int(8.0 * y + 14)
     if name == "laneaf-tusimple":
         return int(8.0 * x), int(8.0 * y + 16)
+    if name == "laneaf-openlane2d":  # no original: TuSimple's map (no resize) below a 320-row crop
+        return int(8.0 * x), int(8.0 * y + 320)
     return int(8.0 * x * 1276. / 1280.), int(8.0 * y + 13)
 
 
