@@ -38,21 +38,10 @@ import numpy as np
 __all__ = ["GEOMETRIES", "Geometry", "LabelStyle", "Space", "get_geometry"]
 
 Space = Literal["original", "input", "output"]
-#: ``"order"`` (lanes in frame order get ids 1, 2, ...) or the name of a registered benchmark whose converter says
-#: how its lanes become instances (:mod:`lanebench.masks`).
-LabelStyle = str
-ORDER = "order"
+LabelStyle = Literal["culane", "tusimple", "llamas", "order"]
 _SPACES = ("original", "input", "output")
+_LABEL_STYLES = ("culane", "tusimple", "llamas", "order")
 _X_TRUNCATION = ("before_scale", "after_scale")
-
-
-def label_styles() -> tuple[str, ...]:
-    """The label styles a geometry may name: ``"order"`` and the registered benchmarks whose geometry preset is
-    drawn in their own style (:attr:`lanebench.benchmarks.BenchmarkSpec.geometry_fields`)."""
-    from lanebench.benchmarks import specs
-
-    own = [s.name for s in specs("geometry") if s.geometry_fields.get("label_style") == s.name]
-    return (ORDER, *own)
 
 
 def _cv_round(v: float) -> int:
@@ -82,10 +71,9 @@ class Geometry:
         Label line thickness in original pixels (CULane 16 from ``laneseg_label_w16``, TuSimple 15 =
         ``SEG_WIDTH // 2``, LLAMAS 16).
     label_style:
-        How lanes get their instance ids in :func:`lanebench.masks.instance_mask`: ``"order"`` (lanes in frame
-        order get ids 1, 2, ...) or a registered benchmark's name, whose converter's ``laneaf_lane_ids`` gives the
-        ids and ``LANEAF_DRAWING`` the way they are drawn: ``"tusimple"`` (slots by slope), ``"culane"`` (slots
-        from exist flags), ``"llamas"`` (``l1, l0, r0, r1``).
+        How lanes get their instance ids in :func:`lanebench.masks.instance_mask`: ``"tusimple"`` (slots by
+        slope), ``"culane"`` (slots from exist flags), ``"llamas"`` (``l1, l0, r0, r1``) or ``"order"`` (lanes
+        in frame order get ids 1, 2, ...).
     x_truncation:
         Where the original's output-to-image map (``coord_op_to_ip``) truncates x to an integer:
         ``"before_scale"`` (CULane: ``int(8 x) * 1640 / 1664``) or ``"after_scale"`` (LLAMAS:
@@ -130,9 +118,8 @@ class Geometry:
             raise ValueError(f"{who}: output_stride must be a positive integer, got {self.output_stride!r}")
         if not isinstance(self.line_width, (int, np.integer)) or not 1 <= self.line_width <= 255:
             raise ValueError(f"{who}: line_width must be an integer in [1, 255], got {self.line_width!r}")
-        styles = label_styles()
-        if self.label_style not in styles:
-            raise ValueError(f"{who}: label_style must be one of {styles}, got {self.label_style!r}")
+        if self.label_style not in _LABEL_STYLES:
+            raise ValueError(f"{who}: label_style must be one of {_LABEL_STYLES}, got {self.label_style!r}")
         if self.x_truncation not in _X_TRUNCATION:
             raise ValueError(f"{who}: x_truncation must be one of {_X_TRUNCATION}, got {self.x_truncation!r}")
         if min(self.output_size) < 1:
@@ -334,17 +321,16 @@ def _nearest_index_maps(g: Geometry) -> dict[str, tuple[np.ndarray, np.ndarray]]
     return maps
 
 
-def _registry_presets() -> dict[str, Geometry]:
-    """The presets the benchmark registry defines (a spec's ``geometry`` with its ``geometry_fields``)."""
-    from lanebench.benchmarks import specs
-
-    return {s.geometry: Geometry(s.geometry, **s.geometry_fields) for s in specs("geometry")
-            if s.geometry and s.geometry_fields}
-
-
-#: The registered presets by name: every benchmark's from :mod:`lanebench.benchmarks`, then those below.
 GEOMETRIES: Mapping[str, Geometry] = MappingProxyType({
-    **_registry_presets(),
+    # datasets/culane.py: img[14:] -> resize (1664, 576) -> x0.5 -> 832x288 -> /4 -> 208x72; laneseg_label_w16
+    "laneaf-culane": Geometry("laneaf-culane", (590, 1640), 14, (576, 1664), line_width=16,
+                              label_style="culane", x_truncation="before_scale"),
+    # datasets/tusimple.py: img[16:] -> x0.5 -> 640x352 -> /4 -> 160x88; _gen_label_for_json SEG_WIDTH // 2 = 15
+    "laneaf-tusimple": Geometry("laneaf-tusimple", (720, 1280), 16, None, line_width=15,
+                                label_style="tusimple", x_truncation="before_scale"),
+    # datasets/llamas.py: img[13:] -> resize (1280, 704) -> x0.5 -> 640x352 -> /4 -> 160x88; thickness 16
+    "laneaf-llamas": Geometry("laneaf-llamas", (717, 1276), 13, (704, 1280), line_width=16,
+                              label_style="llamas", x_truncation="after_scale"),
     # OpenLane 2D (no LaneAF original): the horizon of the 1920x1280 front camera lies near row 640, so the top
     # quarter is cut: img[320:] -> x0.5 -> 960x480 (both multiples of 32) -> /4 -> 240x120; 20 px lines (CULane's
     # 16 at 1640 wide, scaled to 1920); instance ids in label order
