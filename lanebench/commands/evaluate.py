@@ -188,6 +188,15 @@ def run(args: argparse.Namespace) -> int:
     from lanebench.evaluation import Evaluation, UsageError
 
     module = module_of(args.benchmark, "evaluator")
+    from lanebench.options import check_shared_options
+
+    try:  # one validation of --iou, --workers, --width, --size, ... whatever the benchmark (issue 11.5, 11.12)
+        check_shared_options(args)
+    except ValueError as exc:
+        report = getattr(args, "usage_error", None)
+        if report is None:
+            raise
+        report(str(exc))  # argparse: the usage line and the message on stderr, exit status 2
     try:
         ev: Evaluation = module.run_cli(args)
     except UsageError as exc:
@@ -219,6 +228,7 @@ def run(args: argparse.Namespace) -> int:
             "inputs": {role: _describe_input(role, v, ev.input_sha256) for role, v in ev.inputs.items()},
             "metrics": result.metrics(),
             "summary": result.summary_rows(),
+            "warnings": list(ev.warnings),  # what was printed on stderr (duplicated frames, ...), kept with the numbers
         }
         with open_output(args.json, "w", encoding="utf-8") as fh:
             json.dump(_finite(doc), fh, indent=1, allow_nan=False)
