@@ -401,3 +401,15 @@ def test_cli_convert_openlane2d(tmp_path, capsys):
     _, frames = read_index(out)
     frames = list(frames)
     assert [f.num_lanes for f in frames] == [5, 5] and frames[0].lane_attrs[0]["category_name"] == "left-curbside"
+
+
+def test_table_metrics_per_scenario():
+    gt = _frame([_lane(600, -0.8), _lane(1300, 0.8)], [1, 2])
+    g_night = Frame("s/b.jpg", SIZE, gt.lanes, gt.lane_attrs, {"scenario": "night"})
+    pred = _frame([_lane(600, -0.8)], [1])
+    r = ev.evaluate([gt.replace(attrs={"scenario": "curve"}), g_night],
+                    [pred, pred.replace(image_path="s/b.jpg", lanes=[], lane_attrs=[])], iou_thresholds=(0.3, 0.5))
+    m = json.loads(json.dumps(r.metrics(), allow_nan=True))
+    t = ev.table_metrics(m, iou=0.5)
+    assert t == {"total_f1": pytest.approx(100 * 2 / 5), "curve": pytest.approx(100 * 2 / 3), "night": 0.0}
+    assert ev.table_metrics({"groups": {}}) is None  # not an OpenLane result (no category parameter)
