@@ -137,7 +137,9 @@ def run_lanes(args: argparse.Namespace) -> int:
 
     from lanebench.app.pictures import draw_lanes, draw_tile, grid, write_png
     from lanebench.matches import worst_frames
+    from lanebench.options import check_shared_options
 
+    check_shared_options(args)  # --iou, --workers: the same checks as 'lanebench evaluate'
     if args.worst is not None and args.worst < 1:
         print("lanebench show lanes: error: --worst must be at least 1", file=sys.stderr)
         return 2
