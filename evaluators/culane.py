@@ -462,7 +462,11 @@ def _rasters(lanes: Sequence[np.ndarray], ras: Rasteriser, batch: int = 64, max_
         groups[-1].append(i)
         size += n
     for idx in groups:
-        pts, offsets = interpolate_lanes([np.asarray(lanes[i], dtype=np.float64).astype(np.float32) for i in idx])
+        # The C++ stores the doubles it read in Point2f: a value beyond float32's range (|v| > 3.4e38) becomes
+        # +-inf there too; numpy's "overflow encountered in cast" RuntimeWarning for it is noise (issue 11.13).
+        with np.errstate(over="ignore"):
+            f32 = [np.asarray(lanes[i], dtype=np.float64).astype(np.float32) for i in idx]
+        pts, offsets = interpolate_lanes(f32)
         verts, voff = lane_vertices(pts, offsets)
         for i, r in zip(idx, ras.draw_batch(verts, voff, deduplicated=True), strict=True):
             out[i] = r
