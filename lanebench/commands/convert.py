@@ -4,10 +4,16 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Iterable, Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from lanebench.benchmarks import benchmark_names, specs
 from lanebench.commands._args import positive_int
+
+if TYPE_CHECKING:
+    from lanebench.errors import SkipLog
+    from lanebench.frame import Frame
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -47,6 +53,23 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run, convert_parser=p)
 
 
+def unique_frames(frames: Iterable[Frame], source: str, *, on_error: str, log: SkipLog | None) -> Iterator[Frame]:
+    """``frames`` with a second frame of an image already seen refused (``on_error="raise"``) or skipped and
+    recorded in ``log`` (``"skip"``): an index holds each image once (the evaluators pair frames by image)."""
+    from lanebench.errors import LaneFormatError, handle
+
+    seen: set[str] = set()
+    for frame in frames:
+        if frame.image_path in seen:
+            where = frame.attrs.get("label_file") or str(source)
+            handle(LaneFormatError(where, None, f"image {frame.image_path!r} appears a second time (the first frame "
+                                   "is kept with --on-error skip)", kind="image listed twice"),
+                   on_error, log)  # type: ignore[arg-type]
+            continue
+        seen.add(frame.image_path)
+        yield frame
+
+
 def run(args: argparse.Namespace) -> int:
     """Convert and report how many frames were written (and skipped)."""
     from tqdm import tqdm
@@ -67,6 +90,7 @@ def run(args: argparse.Namespace) -> int:
     log = SkipLog()
     frames = conv.read_dataset(args.root, list_path=args.list_path, split=args.split,
                                on_error=args.on_error, log=log, **options)
+    frames = unique_frames(frames, str(args.list_path or args.root), on_error=args.on_error, log=log)
     frames = tqdm(frames, desc=f"convert {args.dataset}", unit="frame", disable=args.no_progress or None,
                   file=sys.stderr)
     split = args.split
