@@ -333,10 +333,18 @@ def _score_lmc(images: Sequence[_Image]) -> list[FrameScore]:
             k = bad[0]
             gt_side = k < sp[1]
             index = k - sp[0] if gt_side else k - sp[1]
+            lane = (im.gt if gt_side else im.pred)[index]
+            which = f"{'ground-truth' if gt_side else 'predicted'} lane {index}"
+            if np.isfinite(lane).all():
+                why = (f"{which} has two consecutive identical points, which make LaneMetricCore's spline NaN: "
+                       "calc_iou raises ValueError: cannot convert float NaN to integer")
+            elif np.isinf(lane).any():
+                why = (f"{which} has an infinite coordinate: LaneMetricCore's spline_interp loops forever or its "
+                       "int() raises OverflowError")
+            else:
+                why = f"{which} has a NaN coordinate: calc_iou raises ValueError: cannot convert float NaN to integer"
             raise OriginalCrash(im.gt_file if gt_side else im.pred_file, None,
-                                f"{'ground-truth' if gt_side else 'predicted'} lane {index} has two consecutive "
-                                "identical points, which make LaneMetricCore's spline NaN: calc_iou raises ValueError: "
-                                "cannot convert float NaN to integer and the original evaluation stops at this image",
+                                f"{why}; the original evaluation stops at this image",
                                 kind="LaneMetricCore crashes on a NaN spline")
     rasters = lmc.rasterise(points, ras)
     out = []
