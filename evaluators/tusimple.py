@@ -419,8 +419,11 @@ def run_cli(args: argparse.Namespace) -> Evaluation:
         # lane.py's __main__: print the message, then sys.exit(message) (stderr, exit status 1).
         return Evaluation(result=None, parameters=params.to_dict(), inputs=inputs, stdout=exc.message,
                           exit_message=exc.message)
+    from lanebench.evaluators.tusimple_files import submission_warnings
+
+    warnings = submission_warnings(args.gt, args.pred, [f.image_path for f in result.frames], result.num_gt)
     return Evaluation(result=result, parameters=params.to_dict(), inputs=inputs,
-                      stdout=result.official_text() if args.official_output else None)
+                      stdout=result.official_text() if args.official_output else None, warnings=warnings)
 
 
 # ------------------------------------------------------------------------------------ the other benchmark hooks

@@ -14,6 +14,9 @@ the same batch (tested).
 from __future__ import annotations
 
 import json
+import re
+from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -34,7 +37,8 @@ from lanebench.evaluators.tusimple_rules import (
 )
 from lanebench.textio import iter_lines
 
-__all__ = ["GroundTruth", "Submission", "load_ground_truth", "load_predictions", "read_submission"]
+__all__ = ["GroundTruth", "Submission", "load_ground_truth", "load_predictions", "read_submission",
+           "submission_warnings"]
 
 _KEYS = ("raw_file", "lanes", "run_time")
 
@@ -226,3 +230,77 @@ def read_submission(pred_path: str, gt_path: str, *, max_run_time: float = 200, 
                                  f"{len(recs)} prediction lines for {gt.lines} ground-truth lines")
     sub = _fast_submission(recs, gt) if fast else None
     return sub if sub is not None else _checked_submission(recs, gt, pred_path, max_run_time)
+
+
+# ------------------------------------------------------------------------------------ what lane.py does silently
+_RAW_FILE = re.compile(r'"raw_file"\s*:\s*"((?:[^"\\]|\\.)*)"')
+
+
+def _mentions(path: str, words: tuple[bytes, ...]) -> bool:
+    """Whether the file holds any of ``words`` (read in 16 MiB chunks that overlap, so memory stays flat)."""
+    keep = max(len(w) for w in words) - 1
+    tail = b""
+    with open(path, "rb") as fh:
+        while chunk := fh.read(1 << 24):
+            data = tail + chunk
+            if any(w in data for w in words):
+                return True
+            tail = data[-keep:]
+    return False
+
+
+def _bool_coordinate_lines(path: str) -> list[int]:
+    """Lines whose ``lanes`` or ``h_samples`` hold ``true`` / ``false`` (JSON booleans)."""
+    if not _mentions(path, (b"true", b"false")):
+        return []
+    found = []
+    for i, text in iter_lines(path):
+        if "true" not in text and "false" not in text:
+            continue
+        try:
+            rec = json.loads(text)
+        except (ValueError, RecursionError):
+            continue
+        if not isinstance(rec, dict):
+            continue
+        values = [v for lane in rec.get("lanes") or [] if isinstance(lane, list) for v in lane]
+        values += list(rec.get("h_samples") or []) if isinstance(rec.get("h_samples"), list) else []
+        if any(isinstance(v, bool) for v in values):
+            found.append(i)
+    return found
+
+
+def _shown(names: list[str], most: int = 5) -> str:
+    more = f", ... ({len(names)} in all)" if len(names) > most else ""
+    return ", ".join(names[:most]) + more
+
+
+def submission_warnings(gt_path: str, pred_path: str, images: Sequence[str], num_gt: int) -> tuple[str, ...]:
+    """What lane.py scores without a word, said: duplicated images and JSON booleans used as coordinates.
+
+    ``images`` are the scored prediction lines' ``raw_file`` values in file order, ``num_gt`` the number of distinct
+    ground-truth images (lane.py's divisor).  The numbers stay lane.py's; these lines say why they may look absurd:
+
+    * a ``raw_file`` on several prediction lines is scored once per line, and a ``raw_file`` on several GT lines
+      keeps its last line while lane.py still divides by the distinct images, so accuracy can exceed 100 %;
+    * ``true`` / ``false`` in ``lanes`` or ``h_samples`` are read by lane.py (numpy) as 1 / 0 and scored so,
+      while ``lanebench convert`` refuses them.
+    """
+    out = []
+    dup_pred = [name for name, n in Counter(images).items() if n > 1]
+    if dup_pred:
+        out.append(f"{pred_path}: warning: {len(dup_pred)} image(s) on more than one prediction line, each line "
+                   f"scored as lane.py does (accuracy can exceed 100 %): {_shown(dup_pred)}")
+    if len(images) != num_gt:
+        names = [m.group(1) for _, text in iter_lines(gt_path) if (m := _RAW_FILE.search(text))]
+        dup_gt = [name for name, n in Counter(names).items() if n > 1]
+        if dup_gt:
+            out.append(f"{gt_path}: warning: {len(dup_gt)} image(s) on more than one ground-truth line: lane.py keeps "
+                       f"the last line of each and divides by the {num_gt} distinct images: {_shown(dup_gt)}")
+    for path in (gt_path, pred_path):
+        lines = _bool_coordinate_lines(path)
+        if lines:
+            where = ", ".join(map(str, lines[:5])) + (f", ... ({len(lines)} lines)" if len(lines) > 5 else "")
+            out.append(f"{path}: warning: true/false used as a lane coordinate on line(s) {where}: lane.py reads "
+                       "them as 1/0, and so does this score ('lanebench convert' refuses them)")
+    return tuple(out)
