@@ -747,3 +747,28 @@ def read_image_list(path: str | os.PathLike[str]) -> list[Frame]:
     p = Path(path)
     entries = parse_list(p.read_text(encoding="utf-8"), path=str(p))
     return [Frame.empty(e.image_path, IMAGE_SIZE) for e in entries]
+
+
+#: How :mod:`lanebench.masks` draws a CULane frame's lanes (``cv2.line`` between consecutive points, thickness 16):
+#: the closest reproduction of the official ``laneseg_label_w16`` PNGs available without those files.
+LANEAF_DRAWING = "polyline"
+
+
+def laneaf_lane_ids(frame: Frame) -> list[int]:
+    """LaneAF instance ids of a CULane frame (the ``"culane"`` label style): slot + 1, from ``lane_attrs[i]["slot"]``
+    (set from the exist flags) or else from ``attrs["exist"]`` (the i-th lane takes the i-th set flag); without
+    either, 1, 2, ... in file order."""
+    from lanebench.masks import IGNORE, order_ids
+
+    n = frame.num_lanes
+    if n and all("slot" in a for a in frame.lane_attrs):
+        ids = [int(a["slot"]) + 1 for a in frame.lane_attrs]
+        if min(ids) < 1 or max(ids) >= IGNORE:
+            raise ValueError(f"Frame {frame.image_path!r}: CULane slots must be in [0, 254), got {ids}")
+        return ids
+    exist = frame.attrs.get("exist")
+    if exist is not None:
+        slots = [k for k, flag in enumerate(exist) if flag]
+        if len(slots) == n:
+            return [k + 1 for k in slots]
+    return order_ids(frame)

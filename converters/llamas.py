@@ -846,3 +846,16 @@ def read_image_list(path: str | os.PathLike[str]) -> list[Frame]:
     """The images of a list file (one image path per line, relative to the root) as frames without lanes."""
     rows = [r.strip().lstrip("/") for r in Path(path).read_text(encoding="utf-8").splitlines()]
     return [Frame.empty(r, IMAGE_SIZE) for r in rows if r]
+
+
+#: How :mod:`lanebench.masks` draws a LLAMAS frame's lanes: one x per image row, row to row
+#: (``create_interp_segmentation_label``).
+LANEAF_DRAWING = "rows"
+
+
+def laneaf_lane_ids(frame: Frame) -> list[int]:
+    """LaneAF instance ids of a LLAMAS frame (the ``"llamas"`` label style): 1..4 for ``lane_id`` l1, l0, r0, r1,
+    0 (background) for the others."""
+    from lanebench.masks import LLAMAS_LANE_IDS
+
+    return [LLAMAS_LANE_IDS.get(str(a.get("lane_id")), 0) for a in frame.lane_attrs]

@@ -704,3 +704,21 @@ def read_image_list(path: str | os.PathLike[str]) -> list[Frame]:
     """The frames of a label file (the test template ``test_tasks_0627.json`` or a label file): they carry the rows
     predictions are sampled at."""
     return list(read_label_file(Path(path)))
+
+
+#: How :mod:`lanebench.masks` draws a TuSimple frame's lanes: slot 1..4 in order, the points with x < 0 left out
+#: (``_gen_label_for_json``).
+LANEAF_DRAWING = "nonneg"
+
+
+def laneaf_lane_ids(frame: Frame) -> list[int]:
+    """LaneAF instance ids of a TuSimple frame (the ``"tusimple"`` label style): the slots of
+    :func:`lanebench.masks.tusimple_slots` (``_gen_label_for_json``), 0 for a lane that is not drawn."""
+    from lanebench.masks import tusimple_slots
+
+    slots, exist = tusimple_slots(frame.lanes)
+    ids = [0] * frame.num_lanes
+    for s, (k, e) in enumerate(zip(slots, exist, strict=True)):
+        if k is not None and e:
+            ids[k] = s + 1
+    return ids

@@ -23,8 +23,8 @@ ValueError: unknown benchmark 'kitti'; choose one of: tusimple, culane, llamas..
 from __future__ import annotations
 
 import importlib
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 from types import ModuleType
 from typing import Any
 
@@ -91,6 +91,12 @@ class BenchmarkSpec:
         Module path of the synthetic-data writer (``plan``, ``label``, ``Writer``, ``PROFILE``), or None.
     geometry:
         Name of the LaneAF label geometry preset (:func:`lanebench.geometry.get_geometry`), or None.
+    geometry_fields:
+        The preset's :class:`~lanebench.geometry.Geometry` fields (``image_size``, ``crop_top``, ``resize_to``,
+        ``line_width``, ``label_style``, ...) when this spec defines it; empty when ``geometry`` names a preset
+        defined elsewhere (another spec's, or one of :mod:`lanebench.geometry`'s own).  A ``label_style`` equal to
+        the benchmark's name means its converter's ``laneaf_lane_ids`` and ``LANEAF_DRAWING`` hooks make the
+        instance masks (:mod:`lanebench.masks`).
     lane_writer:
         ``"module:function"`` that turns a decoded LaneAF instance map into a prediction
         :class:`~lanebench.frame.Frame` (``(instance, frame, geometry, *, min_rows=None, run_time=None)``), or None.
@@ -110,6 +116,7 @@ class BenchmarkSpec:
     evaluator: str | None = None
     synth: str | None = None
     geometry: str | None = None
+    geometry_fields: Mapping[str, Any] = field(default_factory=dict, hash=False)
     lane_writer: str | None = None
     table_columns: tuple[TableColumn, ...] = ()
     table_options: tuple[TableOption, ...] = ()
@@ -219,6 +226,9 @@ register(BenchmarkSpec(
     name="tusimple", title="TuSimple",
     converter="lanebench.converters.tusimple", evaluator="lanebench.evaluators.tusimple",
     synth="lanebench.synth.tusimple", geometry="laneaf-tusimple",
+    # datasets/tusimple.py: img[16:] -> x0.5 -> 640x352 -> /4 -> 160x88; _gen_label_for_json SEG_WIDTH // 2 = 15
+    geometry_fields={"image_size": (720, 1280), "crop_top": 16, "resize_to": None, "line_width": 15,
+                     "label_style": "tusimple", "x_truncation": "before_scale"},
     lane_writer="lanebench.lane_writers:tusimple_prediction",
     splits=("train", "val", "test", "test_tasks"), image_sizes=((720, 1280),),
     table_columns=(_f1("f1", "F1 (%)"), _f1("accuracy", "Acc (%)"), TableColumn("fp", "FP", "lower", 4),
@@ -233,6 +243,9 @@ register(BenchmarkSpec(
     name="culane", title="CULane",
     converter="lanebench.converters.culane", evaluator="lanebench.evaluators.culane",
     synth="lanebench.synth.culane", geometry="laneaf-culane",
+    # datasets/culane.py: img[14:] -> resize (1664, 576) -> x0.5 -> 832x288 -> /4 -> 208x72; laneseg_label_w16
+    geometry_fields={"image_size": (590, 1640), "crop_top": 14, "resize_to": (576, 1664), "line_width": 16,
+                     "label_style": "culane", "x_truncation": "before_scale"},
     lane_writer="lanebench.lane_writers:culane_prediction",
     splits=("train", "val", "test"), image_sizes=((590, 1640),),
     table_columns=(_f1("total_f1", "Total"), _f1("normal", "Normal"), _f1("crowded", "Crowded"),
@@ -245,6 +258,9 @@ register(BenchmarkSpec(
     name="llamas", title="LLAMAS",
     converter="lanebench.converters.llamas", evaluator="lanebench.evaluators.llamas",
     synth="lanebench.synth.llamas", geometry="laneaf-llamas",
+    # datasets/llamas.py: img[13:] -> resize (1280, 704) -> x0.5 -> 640x352 -> /4 -> 160x88; thickness 16
+    geometry_fields={"image_size": (717, 1276), "crop_top": 13, "resize_to": (704, 1280), "line_width": 16,
+                     "label_style": "llamas", "x_truncation": "after_scale"},
     lane_writer="lanebench.lane_writers:llamas_prediction",
     splits=("train", "valid", "val", "test"), image_sizes=((717, 1276),),
     table_columns=(_f1("f1", "F1 (%)"), _f1("precision", "Prec (%)"), _f1("recall", "Recall (%)")),

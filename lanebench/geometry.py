@@ -35,13 +35,24 @@ from typing import Any, Literal
 import cv2
 import numpy as np
 
-__all__ = ["GEOMETRIES", "Geometry", "LabelStyle", "Space", "get_geometry"]
+__all__ = ["GEOMETRIES", "ORDER", "Geometry", "LabelStyle", "Space", "derive_geometry", "get_geometry", "label_styles"]
 
 Space = Literal["original", "input", "output"]
-LabelStyle = Literal["culane", "tusimple", "llamas", "order"]
+#: ``"order"`` (lanes in frame order get ids 1, 2, ...) or the name of a registered benchmark whose converter says
+#: how its lanes become instances (:mod:`lanebench.masks`).
+LabelStyle = str
+ORDER = "order"
 _SPACES = ("original", "input", "output")
-_LABEL_STYLES = ("culane", "tusimple", "llamas", "order")
 _X_TRUNCATION = ("before_scale", "after_scale")
+
+
+def label_styles() -> tuple[str, ...]:
+    """The label styles a geometry may name: ``"order"`` and the registered benchmarks whose geometry preset is
+    drawn in their own style (:attr:`lanebench.benchmarks.BenchmarkSpec.geometry_fields`)."""
+    from lanebench.benchmarks import specs
+
+    own = [s.name for s in specs("geometry") if s.geometry_fields.get("label_style") == s.name]
+    return (ORDER, *own)
 
 
 def _cv_round(v: float) -> int:
@@ -71,9 +82,10 @@ class Geometry:
         Label line thickness in original pixels (CULane 16 from ``laneseg_label_w16``, TuSimple 15 =
         ``SEG_WIDTH // 2``, LLAMAS 16).
     label_style:
-        How lanes get their instance ids in :func:`lanebench.masks.instance_mask`: ``"tusimple"`` (slots by
-        slope), ``"culane"`` (slots from exist flags), ``"llamas"`` (``l1, l0, r0, r1``) or ``"order"`` (lanes
-        in frame order get ids 1, 2, ...).
+        How lanes get their instance ids in :func:`lanebench.masks.instance_mask`: ``"order"`` (lanes in frame
+        order get ids 1, 2, ...) or a registered benchmark's name, whose converter's ``laneaf_lane_ids`` gives the
+        ids and ``LANEAF_DRAWING`` the way they are drawn: ``"tusimple"`` (slots by slope), ``"culane"`` (slots
+        from exist flags), ``"llamas"`` (``l1, l0, r0, r1``).
     x_truncation:
         Where the original's output-to-image map (``coord_op_to_ip``) truncates x to an integer:
         ``"before_scale"`` (CULane: ``int(8 x) * 1640 / 1664``) or ``"after_scale"`` (LLAMAS:
@@ -118,8 +130,9 @@ class Geometry:
             raise ValueError(f"{who}: output_stride must be a positive integer, got {self.output_stride!r}")
         if not isinstance(self.line_width, (int, np.integer)) or not 1 <= self.line_width <= 255:
             raise ValueError(f"{who}: line_width must be an integer in [1, 255], got {self.line_width!r}")
-        if self.label_style not in _LABEL_STYLES:
-            raise ValueError(f"{who}: label_style must be one of {_LABEL_STYLES}, got {self.label_style!r}")
+        styles = label_styles()
+        if self.label_style not in styles:
+            raise ValueError(f"{who}: label_style must be one of {styles}, got {self.label_style!r}")
         if self.x_truncation not in _X_TRUNCATION:
             raise ValueError(f"{who}: x_truncation must be one of {_X_TRUNCATION}, got {self.x_truncation!r}")
         if min(self.output_size) < 1:
@@ -321,16 +334,17 @@ def _nearest_index_maps(g: Geometry) -> dict[str, tuple[np.ndarray, np.ndarray]]
     return maps
 
 
+def _registry_presets() -> dict[str, Geometry]:
+    """The presets the benchmark registry defines (a spec's ``geometry`` with its ``geometry_fields``)."""
+    from lanebench.benchmarks import specs
+
+    return {s.geometry: Geometry(s.geometry, **s.geometry_fields) for s in specs("geometry")
+            if s.geometry and s.geometry_fields}
+
+
+#: The registered presets by name: every benchmark's from :mod:`lanebench.benchmarks`, then those below.
 GEOMETRIES: Mapping[str, Geometry] = MappingProxyType({
-    # datasets/culane.py: img[14:] -> resize (1664, 576) -> x0.5 -> 832x288 -> /4 -> 208x72; laneseg_label_w16
-    "laneaf-culane": Geometry("laneaf-culane", (590, 1640), 14, (576, 1664), line_width=16,
-                              label_style="culane", x_truncation="before_scale"),
-    # datasets/tusimple.py: img[16:] -> x0.5 -> 640x352 -> /4 -> 160x88; _gen_label_for_json SEG_WIDTH // 2 = 15
-    "laneaf-tusimple": Geometry("laneaf-tusimple", (720, 1280), 16, None, line_width=15,
-                                label_style="tusimple", x_truncation="before_scale"),
-    # datasets/llamas.py: img[13:] -> resize (1280, 704) -> x0.5 -> 640x352 -> /4 -> 160x88; thickness 16
-    "laneaf-llamas": Geometry("laneaf-llamas", (717, 1276), 13, (704, 1280), line_width=16,
-                              label_style="llamas", x_truncation="after_scale"),
+    **_registry_presets(),
     # OpenLane 2D (no LaneAF original): the horizon of the 1920x1280 front camera lies near row 640, so the top
     # quarter is cut: img[320:] -> x0.5 -> 960x480 (both multiples of 32) -> /4 -> 240x120; 20 px lines (CULane's
     # 16 at 1640 wide, scaled to 1920); instance ids in label order
@@ -344,10 +358,10 @@ def get_geometry(geometry: str | Geometry) -> Geometry:
 
     >>> get_geometry("laneaf-llamas").input_size
     (352, 640)
-    >>> get_geometry("culane")
+    >>> get_geometry("culane")  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    ValueError: unknown geometry 'culane'; known: laneaf-culane, laneaf-tusimple, laneaf-llamas
+    ValueError: unknown geometry 'culane'; known: laneaf-tusimple, laneaf-culane, laneaf-llamas...
     """
     if isinstance(geometry, Geometry):
         return geometry
@@ -355,3 +369,31 @@ def get_geometry(geometry: str | Geometry) -> Geometry:
         return GEOMETRIES[geometry]
     except (KeyError, TypeError):
         raise ValueError(f"unknown geometry {geometry!r}; known: {', '.join(GEOMETRIES)}") from None
+
+
+def derive_geometry(base: str | Geometry, options: Mapping[str, Any] | None = None) -> Geometry:
+    """The one way to make a custom geometry: ``base`` (a preset name or a geometry) with some fields replaced.
+
+    ``options`` are :class:`Geometry` fields (lists become tuples, as TOML and JSON give them); the result is named
+    ``options["name"]``, or ``<base>+key=value,...`` when no name is given.  No options: ``base`` itself.  The
+    training config's ``[data] geometry`` + ``geometry_options`` and the demo go through it.
+
+    >>> g = derive_geometry("laneaf-culane", {"input_scale": 0.25})
+    >>> g.name, g.input_size, g.output_size
+    ('laneaf-culane+input_scale=0.25', (144, 416), (36, 104))
+    >>> derive_geometry("laneaf-culane", {"colour": 1})
+    Traceback (most recent call last):
+    ...
+    ValueError: unknown geometry field(s) 'colour'
+    """
+    g = get_geometry(base)
+    if not options:
+        return g
+    opts = dict(options)
+    name = opts.pop("name", None) or g.name + "+" + ",".join(f"{k}={v}" for k, v in sorted(opts.items()))
+    known = {f.name for f in dataclasses.fields(Geometry)}
+    unknown = sorted(set(opts) - known)
+    if unknown:
+        raise ValueError(f"unknown geometry field(s) {', '.join(map(repr, unknown))}")
+    opts = {k: tuple(v) if isinstance(v, list) else v for k, v in opts.items()}
+    return dataclasses.replace(g, name=name, **opts)

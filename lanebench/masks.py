@@ -6,7 +6,9 @@ rotation border of the training augmentation, so masks made here never contain i
 
 The path is the original one: draw the label image at the original resolution with the dataset's line width,
 then sample it with the geometry's nearest-neighbour chain (crop, resize, x0.5, x0.25).  How lanes get their ids
-depends on ``geometry.label_style``:
+depends on ``geometry.label_style``: ``"order"``, or a registered benchmark's name, whose converter module gives
+the ids (its ``laneaf_lane_ids(frame)`` hook) and says how they are drawn (its ``LANEAF_DRAWING``: one of
+:data:`DRAWINGS`).  The registered styles:
 
 * ``"tusimple"`` -- ``datasets/tusimple.py`` ``_gen_label_for_json``: points with x < 0 dropped, lanes with <= 1
   point dropped, lanes sorted by the slope ``atan2(y_last - y_first, x_first - x_last)``; the last lane with
@@ -28,15 +30,16 @@ depends on ``geometry.label_style``:
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import cv2
 import numpy as np
 
 from lanebench.frame import Frame
-from lanebench.geometry import Geometry, get_geometry
+from lanebench.geometry import ORDER, Geometry, get_geometry
 
-__all__ = ["IGNORE", "LLAMAS_LANE_IDS", "downsample_label", "draw_lanes", "instance_mask", "label_image", "lane_ids",
-           "tusimple_slots"]
+__all__ = ["DRAWINGS", "IGNORE", "LLAMAS_LANE_IDS", "downsample_label", "draw_lanes", "instance_mask", "label_image",
+           "lane_ids", "order_ids", "tusimple_slots"]
 
 #: Ignore value of instance masks (``ignore_label = 255`` in the original datasets).
 IGNORE = 255
@@ -94,6 +97,32 @@ def tusimple_slots(lanes: Sequence[np.ndarray]) -> tuple[list[int | None], list[
     return slots, exist
 
 
+#: How a label style draws its lanes: ``"polyline"`` (``cv2.line`` between consecutive points), ``"nonneg"`` (the
+#: same without the points with x < 0), ``"rows"`` (one x per image row, drawn row to row).
+DRAWINGS: tuple[str, ...] = ("polyline", "nonneg", "rows")
+
+
+def order_ids(frame: Frame) -> list[int]:
+    """Ids 1, 2, ... in frame order (the ``"order"`` style, and the fallback of styles that find no slots)."""
+    n = frame.num_lanes
+    if n >= IGNORE:
+        raise ValueError(f"Frame {frame.image_path!r}: {n} lanes do not fit uint8 ids below the ignore value 255")
+    return list(range(1, n + 1))
+
+
+def _style(g: Geometry) -> tuple[str, Any]:
+    """``(drawing, converter module)`` of ``g.label_style``: ``("polyline", None)`` for ``"order"``."""
+    if g.label_style == ORDER:
+        return "polyline", None
+    from lanebench.benchmarks import module_of
+
+    module = module_of(g.label_style, "converter")
+    drawing = getattr(module, "LANEAF_DRAWING", "polyline")
+    if drawing not in DRAWINGS:
+        raise ValueError(f"{module.__name__}.LANEAF_DRAWING must be one of {DRAWINGS}, got {drawing!r}")
+    return drawing, module
+
+
 def lane_ids(frame: Frame, geometry: str | Geometry) -> list[int]:
     """The instance id of every lane of ``frame`` under ``geometry.label_style`` (0 = not drawn).
 
@@ -102,31 +131,8 @@ def lane_ids(frame: Frame, geometry: str | Geometry) -> list[int]:
     >>> lane_ids(f, "laneaf-culane")
     [2, 3]
     """
-    g = get_geometry(geometry)
-    n = frame.num_lanes
-    if g.label_style == "tusimple":
-        slots, exist = tusimple_slots(frame.lanes)
-        ids = [0] * n
-        for s, (k, e) in enumerate(zip(slots, exist, strict=True)):
-            if k is not None and e:
-                ids[k] = s + 1
-        return ids
-    if g.label_style == "llamas":
-        return [LLAMAS_LANE_IDS.get(str(a.get("lane_id")), 0) for a in frame.lane_attrs]
-    if g.label_style == "culane":
-        if n and all("slot" in a for a in frame.lane_attrs):
-            ids = [int(a["slot"]) + 1 for a in frame.lane_attrs]
-            if min(ids) < 1 or max(ids) >= IGNORE:
-                raise ValueError(f"Frame {frame.image_path!r}: CULane slots must be in [0, 254), got {ids}")
-            return ids
-        exist = frame.attrs.get("exist")
-        if exist is not None:
-            slots = [k for k, flag in enumerate(exist) if flag]
-            if len(slots) == n:
-                return [k + 1 for k in slots]
-    if n >= IGNORE:
-        raise ValueError(f"Frame {frame.image_path!r}: {n} lanes do not fit uint8 ids below the ignore value 255")
-    return list(range(1, n + 1))
+    module = _style(get_geometry(geometry))[1]
+    return order_ids(frame) if module is None else list(module.laneaf_lane_ids(frame))
 
 
 def _int_points(pts: np.ndarray) -> list[tuple[int, int]]:
@@ -203,7 +209,8 @@ def label_image(frame: Frame, geometry: str | Geometry) -> np.ndarray:
     h, w = g.image_size
     img = np.zeros((h, w), dtype=np.uint8)
     ids = lane_ids(frame, g)
-    if g.label_style == "llamas":
+    drawing = _style(g)[0]
+    if drawing == "rows":
         # create_interp_segmentation_label: for r in range(716): for i, lane in enumerate([l1, l0, r0, r1])
         per_id: dict[int, np.ndarray] = {}
         for lane, i in zip(frame.lanes, ids, strict=True):
@@ -220,7 +227,7 @@ def label_image(frame: Frame, geometry: str | Geometry) -> np.ndarray:
                 for k in np.flatnonzero(ok[:, r]).tolist():
                     cv2.line(img, (int(xi[k, r]), r), (int(xi[k, r + 1]), r + 1), values[k], g.line_width)
         return img
-    if g.label_style == "tusimple":
+    if drawing == "nonneg":
         # _gen_label_for_json draws slot 1..4 in order; points with x < 0 are not part of a lane
         order = sorted((i, k) for k, i in enumerate(ids) if i)
         for i, k in order:

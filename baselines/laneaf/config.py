@@ -261,19 +261,13 @@ def resolve_geometry(data: DataConfig) -> Any:
     >>> g.name, g.input_size, g.output_size
     ('laneaf-culane+input_scale=0.25', (144, 416), (36, 104))
     """
-    from lanebench.geometry import get_geometry
+    from lanebench.geometry import derive_geometry
 
-    base = get_geometry(data.geometry)
-    if not data.geometry_options:
-        return base
-    opts = dict(data.geometry_options)
-    name = opts.pop("name", None) or base.name + "+" + ",".join(f"{k}={v}" for k, v in sorted(opts.items()))
-    for key in ("image_size", "resize_to"):
-        if isinstance(opts.get(key), list):
-            opts[key] = tuple(opts[key])
     try:
-        return dataclasses.replace(base, name=name, **opts)
-    except TypeError as exc:
+        return derive_geometry(data.geometry, data.geometry_options)
+    except (TypeError, ValueError) as exc:
+        if not data.geometry_options:
+            raise
         raise ValueError(f"config key data.geometry_options: {exc}") from None
 
 

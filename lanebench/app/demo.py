@@ -282,9 +282,9 @@ def config_path() -> Path:
 
 def demo_geometry(path: str | os.PathLike[str]) -> Any:
     """The label geometry of a training config's ``[data]`` section (``geometry`` + ``geometry_options``),
-    derived as :func:`lanebench.baselines.laneaf.config.resolve_geometry` derives it, but without torch: the
+    derived by :func:`lanebench.geometry.derive_geometry` as the training config derives it, but without torch: the
     caches are built before torch is needed.  :func:`train_detector` checks that both agree."""
-    from lanebench.geometry import get_geometry
+    from lanebench.geometry import derive_geometry
 
     try:
         from lanebench import _toml as tomllib
@@ -293,13 +293,7 @@ def demo_geometry(path: str | os.PathLike[str]) -> Any:
     data = tomllib.loads(Path(path).read_text(encoding="utf-8")).get("data", {})
     if "geometry" not in data:
         raise DemoError(f"{path}: the demo needs data.geometry, the label geometry it trains with")
-    base = get_geometry(data["geometry"])
-    opts = dict(data.get("geometry_options", {}))
-    if not opts:
-        return base
-    name = opts.pop("name", None) or base.name + "+" + ",".join(f"{k}={v}" for k, v in sorted(opts.items()))
-    opts = {k: tuple(v) if isinstance(v, list) else v for k, v in opts.items()}
-    return dataclasses.replace(base, name=name, **opts)
+    return derive_geometry(data["geometry"], data.get("geometry_options"))
 
 
 # ---------------------------------------------------------------------------------------------------------------
