@@ -131,7 +131,11 @@ def lane_ids(frame: Frame, geometry: str | Geometry) -> list[int]:
     >>> lane_ids(f, "laneaf-culane")
     [2, 3]
     """
-    module = _style(get_geometry(geometry))[1]
+    return _lane_ids(frame, get_geometry(geometry))
+
+
+def _lane_ids(frame: Frame, g: Geometry) -> list[int]:
+    module = _style(g)[1]
     return order_ids(frame) if module is None else list(module.laneaf_lane_ids(frame))
 
 
@@ -200,7 +204,11 @@ def label_image(frame: Frame, geometry: str | Geometry) -> np.ndarray:
     ndarray of shape (H, W), uint8
         0 = background, lane ids as :func:`lane_ids` gives them.
     """
-    g = get_geometry(geometry)
+    return _label_image(frame, get_geometry(geometry))
+
+
+def _label_image(frame: Frame, g: Geometry) -> np.ndarray:
+    """:func:`label_image` for a resolved geometry."""
     if not isinstance(frame, Frame):
         raise ValueError(f"expected a lanebench Frame, got {type(frame).__name__}")
     if tuple(frame.image_size) != g.image_size:
@@ -208,7 +216,7 @@ def label_image(frame: Frame, geometry: str | Geometry) -> np.ndarray:
                          f"{g.name!r} is for {g.image_size}")
     h, w = g.image_size
     img = np.zeros((h, w), dtype=np.uint8)
-    ids = lane_ids(frame, g)
+    ids = _lane_ids(frame, g)
     drawing = _style(g)[0]
     if drawing == "rows":
         # create_interp_segmentation_label: for r in range(716): for i, lane in enumerate([l1, l0, r0, r1])
@@ -253,7 +261,10 @@ def downsample_label(label: np.ndarray, geometry: str | Geometry, *, stage: str 
     >>> downsample_label(lab, g)[:2, :3].tolist()
     [[0, 3, 0], [0, 0, 0]]
     """
-    g = get_geometry(geometry)
+    return _downsample(label, get_geometry(geometry), stage)
+
+
+def _downsample(label: np.ndarray, g: Geometry, stage: str) -> np.ndarray:
     lab = np.asarray(label)
     if lab.ndim != 2 or lab.shape != g.image_size:
         raise ValueError(f"label must have shape {g.image_size} (geometry {g.name!r}), got {lab.shape}")
@@ -276,5 +287,5 @@ def instance_mask(frame: Frame, geometry: str | Geometry) -> np.ndarray:
     >>> m.shape, m.dtype.name, sorted(set(m.ravel().tolist()))
     ((72, 208), 'uint8', [0, 1])
     """
-    g = get_geometry(geometry)
-    return downsample_label(label_image(frame, g), g)
+    g = get_geometry(geometry)  # resolved once here; the steps below take the Geometry
+    return _downsample(_label_image(frame, g), g, "output")
