@@ -627,14 +627,14 @@ def _attach_pixels(rows: np.ndarray, lo: np.ndarray, hi: np.ndarray, ex: np.ndar
     lo = lo.copy()
     hi = hi.copy()
     if left.any():
-        new_lo = np.full(n, np.iinfo(np.int64).max, dtype=np.int64)
+        new_lo = np.full(n, 1 << 62, dtype=np.int64)
         np.minimum.at(new_lo, rr[left], xx[left])
         m = cnt_l > 0
         if not np.array_equal(new_lo[m], lo[m] - cnt_l[m]):
             return None
         lo[m] = new_lo[m]
     if (~left).any():
-        new_hi = np.full(n, np.iinfo(np.int64).min, dtype=np.int64)
+        new_hi = np.full(n, -(1 << 62), dtype=np.int64)
         np.maximum.at(new_hi, rr[~left], xx[~left])
         m = cnt_r > 0
         if not np.array_equal(new_hi[m], hi[m] + cnt_r[m]):
@@ -1050,7 +1050,12 @@ class Rasteriser:
             out_fast = self._monotone_batch(pts, lane_of, offs, fast)
             for i, r in out_fast.items():
                 out[i] = r
-        zig = ~lane_far & lane_up & lane_down
+        # (only lanes of short steps, like every interpolated lane: long steps are mostly unique, and their
+        # disc-relative templates cost more than painting the lane; draw() does that)
+        step = np.maximum(np.abs(np.diff(x)), np.abs(dy)) * seg_ok
+        lane_step = np.zeros(n_l, dtype=np.int64)
+        np.maximum.at(lane_step, seg_lane, step)
+        zig = ~lane_far & lane_up & lane_down & (lane_step <= 7)
         if zig.any():
             # a lane that goes up and down: the union of its monotone pieces (consecutive runs of segments that
             # share their end vertices), drawn in one batch; cv::line draws segment by segment, so the lane's
@@ -1305,7 +1310,8 @@ class Rasteriser:
         res: dict[int, LaneRaster] = {}
         np.maximum(lo, 0, out=lo)
         np.minimum(hi, w - 1, out=hi)
-        ra = out_off[:-1] + np.maximum(0, -lane_row0)  # first output row of each lane inside the image
+        # first output row of each lane inside the image (a lane wholly above the image: none)
+        ra = np.minimum(out_off[:-1] + np.maximum(0, -lane_row0), out_off[1:])
         rb = np.minimum(out_off[1:], out_off[:-1] + (h - lane_row0))
         width = np.maximum(hi - lo + 1, 0)
         csum = np.concatenate([[0], np.cumsum(width)])
