@@ -314,17 +314,20 @@ def _lmc_filter(lanes: Iterable[np.ndarray], min_points: int) -> tuple[np.ndarra
 def _score_lmc(images: Sequence[_Image]) -> list[FrameScore]:
     ras = Rasteriser((lmc.EVAL_SIZE, lmc.EVAL_SIZE), lmc.LANE_WIDTH)
     lanes: list[np.ndarray] = []
+    ratios: list[tuple[float, float]] = []
     spans = []
     for im in images:
         if not im.gt or not im.pred:
             spans.append(None)  # evaluate_core draws nothing for an image without GT or predictions
             continue
         a = len(lanes)
-        lanes += [lmc.resize(lane, im.width, im.height) for lane in im.gt]
+        lanes += im.gt
         b = len(lanes)
-        lanes += [lmc.resize(lane, im.width, im.height) for lane in im.pred]
+        lanes += im.pred
+        # resize_lane's divisors: np.true_divide(W, 224), np.true_divide(H, 224)
+        ratios += [(im.width / lmc.EVAL_SIZE, im.height / lmc.EVAL_SIZE)] * (len(lanes) - a)
         spans.append((a, b, len(lanes)))
-    points, failed = lmc.drawn_points(lanes)
+    points, failed = lmc.drawn_points(lanes, ratios)
     for im, sp in zip(images, spans, strict=True):
         if sp is None:
             continue
@@ -347,13 +350,13 @@ def _score_lmc(images: Sequence[_Image]) -> list[FrameScore]:
                                 f"{why}; the original evaluation stops at this image",
                                 kind="LaneMetricCore crashes on a NaN spline")
     rasters = lmc.rasterise(points, ras)
+    ious = iter(lmc.iou_matrices([(rasters[sp[0] : sp[1]], rasters[sp[1] : sp[2]]) for sp in spans if sp]))
     out = []
     for im, sp in zip(images, spans, strict=True):
         if sp is None:
             out.append(FrameScore(im.image_path, len(im.gt), len(im.pred), pred_missing=im.pred_missing))
             continue
-        a, b, c = sp
-        iou = lmc.iou_matrix(rasters[a:b], rasters[b:c])
+        iou = next(ious)
         pairs = lmc.assign(iou)
         out.append(FrameScore(im.image_path, len(im.gt), len(im.pred), tuple(map(tuple, iou.tolist())), pairs,
                               im.pred_missing))

@@ -30,10 +30,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from lanebench.evaluators.culane_raster import LaneRaster, Rasteriser
+from lanebench.evaluators.culane_raster import LaneRaster, Rasteriser, intersection_area
 from lanebench.evaluators.culane_raster import iou_matrix as _iou_matrix
 
-__all__ = ["EVAL_SIZE", "LANE_WIDTH", "assign", "drawn_points", "iou_matrix", "rasterise", "resize"]
+__all__ = ["EVAL_SIZE", "LANE_WIDTH", "assign", "drawn_points", "iou_matrices", "iou_matrix", "rasterise", "resize"]
 
 #: ``eval_width``, ``eval_height`` (test_curvelanes.py's argparse defaults, also CLRerNet's).
 EVAL_SIZE = 224
@@ -105,8 +105,12 @@ def _params(p: np.ndarray) -> tuple[np.ndarray, ...]:
             y[:, :-1], by, my[:, :-1] / 2, (my[:, 1:] - my[:, :-1]) / (6 * h), h)
 
 
-def drawn_points(lanes: Sequence[np.ndarray]) -> tuple[list[np.ndarray | None], list[bool]]:
-    """The integer points ``calc_iou`` hands to ``cv2.line`` for each (already resized) lane.
+def drawn_points(lanes: Sequence[np.ndarray], ratios: Sequence[tuple[float, float]] | None = None
+                 ) -> tuple[list[np.ndarray | None], list[bool]]:
+    """The integer points ``calc_iou`` hands to ``cv2.line`` for each lane.
+
+    ``ratios[i]`` is lane ``i``'s ``(x_ratio, y_ratio)`` = ``(W / 224, H / 224)``: its points are divided by them
+    first (``resize_lane``); without ``ratios`` the lanes are taken as already resized.
 
     Returns ``(points, failed)``: ``points[i]`` is an int64 array (K, 2) of the truncated samples (``None`` when
     fewer than 2 points would be drawn: an empty mask), ``failed[i]`` is True when the original's ``int()``
@@ -121,6 +125,9 @@ def drawn_points(lanes: Sequence[np.ndarray]) -> tuple[list[np.ndarray | None], 
     with np.errstate(all="ignore"):
         for idx in by_n.values():
             p = np.stack([np.asarray(lanes[i], dtype=np.float64) for i in idx])
+            if ratios is not None:  # resize_lane: a division by the ratio, in float64
+                r = np.asarray([ratios[i] for i in idx], dtype=np.float64)
+                p = p / r[:, None, :]
             coef = _params(p)
             h = coef[8]
             # samples t = 0, 1, ... while t < h: ceil(h) of them for a finite positive h, none for 0 or NaN
@@ -184,6 +191,66 @@ def iou_matrix(gts: Sequence[LaneRaster | None], preds: Sequence[LaneRaster | No
     if not gts or not preds:
         return np.zeros((len(gts), len(preds)))
     return np.nan_to_num(np.asarray(_iou_matrix(list(gts), list(preds)), dtype=np.float64), nan=0.0)
+
+
+def iou_matrices(blocks: Sequence[tuple[Sequence[LaneRaster | None], Sequence[LaneRaster | None]]],
+                 size: int = EVAL_SIZE) -> list[np.ndarray]:
+    """:func:`iou_matrix` of many images at once: the interval masks of every (gt, pred) pair of every block are
+    intersected in one vectorised pass over the ``size`` canvas rows; pairs with a bitmap mask go one by one."""
+    rasters: list[LaneRaster] = []
+    index: dict[int, int] = {}
+
+    def slot(r: LaneRaster | None) -> int:
+        if r is None or r.area == 0:
+            return -1
+        key = id(r)
+        if key not in index:
+            index[key] = len(rasters)
+            rasters.append(r)
+        return index[key]
+
+    slots = [([slot(a) for a in g], [slot(b) for b in p]) for g, p in blocks]
+    n = len(rasters)
+    lo = np.ones((n + 1, size), dtype=np.int64)  # the last row: an empty mask
+    hi = np.zeros((n + 1, size), dtype=np.int64)
+    area = np.zeros(n + 1, dtype=np.int64)
+    banded = np.zeros(n + 1, dtype=bool)
+    for k, r in enumerate(rasters):
+        area[k] = r.area
+        if r.bitmap is None and 0 <= r.y0 and r.y0 + len(r.lo) <= size:
+            lo[k, r.y0 : r.y0 + len(r.lo)] = r.lo
+            hi[k, r.y0 : r.y0 + len(r.hi)] = r.hi
+            banded[k] = True
+    gi, pj, owner = [], [], []
+    for b, (g, p) in enumerate(slots):
+        for i in g:
+            for j in p:
+                gi.append(i)
+                pj.append(j)
+                owner.append(b)
+    gi_a = np.asarray(gi, dtype=np.int64)
+    pj_a = np.asarray(pj, dtype=np.int64)
+    gi_a[gi_a < 0] = n
+    pj_a[pj_a < 0] = n
+    inter = np.zeros(len(gi_a), dtype=np.int64)
+    fast = banded[gi_a] & banded[pj_a]
+    step = 4096
+    fi = np.flatnonzero(fast)
+    for a in range(0, len(fi), step):
+        sel = fi[a : a + step]
+        g_, p_ = gi_a[sel], pj_a[sel]
+        inter[sel] = np.maximum(np.minimum(hi[g_], hi[p_]) - np.maximum(lo[g_], lo[p_]) + 1, 0).sum(axis=1)
+    for k in np.flatnonzero(~fast & (gi_a < n) & (pj_a < n)).tolist():
+        inter[k] = intersection_area(rasters[gi_a[k]], rasters[pj_a[k]])
+    union = area[gi_a] + area[pj_a] - inter
+    with np.errstate(invalid="ignore", divide="ignore"):
+        iou = np.where(union > 0, inter / np.where(union > 0, union, 1).astype(np.float64), 0.0)
+    out, at = [], 0
+    for g, p in slots:
+        m = len(g) * len(p)
+        out.append(iou[at : at + m].reshape(len(g), len(p)))
+        at += m
+    return out
 
 
 def assign(iou: np.ndarray) -> tuple[tuple[int, int], ...]:

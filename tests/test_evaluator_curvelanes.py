@@ -306,7 +306,11 @@ def test_lanemetriccore_matches_a_scalar_port_drawn_by_opencv() -> None:
         n = int(rng.integers(2, 14))
         y = np.sort(rng.uniform(20, 204, n))[::-1]
         x = 112 + rng.uniform(-60, 60) + np.cumsum(rng.normal(0, 6, n))
-        lanes.append(np.stack([np.clip(x, 12, 212), y], axis=1))
+        lane = np.stack([np.clip(x, 12, 212), y], axis=1)
+        if len(lanes) % 5 == 4:  # not monotone in y: drawn as a bitmap, not as one interval per row
+            lane = lane[rng.permutation(n)]
+            lane = lane[np.concatenate([[True], np.any(np.diff(lane, axis=0) != 0, axis=1)])]
+        lanes.append(lane)
     points, failed = lmc.drawn_points(lanes)
     rasters = lmc.rasterise(points, ras)
     masks = []
@@ -325,6 +329,10 @@ def test_lanemetriccore_matches_a_scalar_port_drawn_by_opencv() -> None:
             union = np.count_nonzero(masks[i] | masks[10 + j])
             inter = np.count_nonzero(masks[i]) + np.count_nonzero(masks[10 + j]) - union
             assert iou[i, j] == (inter / float(union) if union else 0)
+    # the batched form (all pairs of all images of a chunk at once) gives the same matrices
+    blocks = [(rasters[a : a + 4], rasters[a + 4 : a + 10]) for a in range(0, 140, 10)]
+    for (g, p), m in zip(blocks, lmc.iou_matrices(blocks), strict=True):
+        assert np.array_equal(m, lmc.iou_matrix(g, p))
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -479,3 +487,17 @@ def test_show_matches_uses_the_lanes_the_scorer_read(cases: Path) -> None:
             assert (len(m.gt_lanes), len(m.pred_lanes)) == (fs.num_gt, fs.num_pred)
             assert (m.tp, m.fp, m.fn) == (fs.tp_at(0.5), fs.num_pred - fs.tp_at(0.5), fs.num_gt - fs.tp_at(0.5))
             assert image.endswith(fs.image_path)
+
+
+def test_quirk_nan_string_is_read_then_crashes_the_drawing(tmp_path: Path) -> None:
+    # parse_anno's float('nan') accepts the token; the NaN reaches calc_iou's int() only when the image is drawn
+    lane = [(float(100 + 40 * i), float(1400 - 50 * i)) for i in range(5)]
+    pred = _write_case(tmp_path, [lane], [lane])
+    label = tmp_path / "valid" / "labels" / "a.lines.json"
+    doc = json.loads(label.read_text())
+    doc["Lines"][0][2]["x"] = "nan"
+    label.write_text(json.dumps(doc))
+    with pytest.raises(OriginalCrash, match=r"a\.lines\.json: ground-truth lane 0 has a NaN coordinate"):
+        ev.evaluate_files(tmp_path, pred)
+    (pred / "a.lines.json").write_text('{"Lines": []}')
+    assert ev.evaluate_files(tmp_path, pred).get(0.5).fn == 1
