@@ -1,0 +1,411 @@
+"""Issue 11: one regression test per failure the reliability battery found (the numbers are the issue's items).
+
+Items 9 and 10 for the cache (a planted shard link, a flipped byte) are in test_cache.py; the output writer itself
+(atomic, links, disk full) in test_outputs.py; the fuzz test over every entry point in test_fuzz_cli.py.
+"""
+
+from __future__ import annotations
+
+import errno
+import json
+import os
+import pickle
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lanebench.cli import main
+from lanebench.errors import LaneFormatError
+from lanebench.frame import Frame
+
+H_SAMPLES = list(range(160, 720, 10))
+
+
+def run_cli(argv, capsys) -> tuple[int, str, str]:
+    try:
+        rc = main([str(a) for a in argv])
+    except SystemExit as exc:
+        rc = exc.code if isinstance(exc.code, int) else 1
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def one_error_line(err: str) -> str:
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert "Traceback" not in err and lines, err
+    return lines[-1]
+
+
+def tusimple_files(folder: Path, n: int = 2) -> tuple[Path, Path]:
+    gt, pred = [], []
+    for i in range(n):
+        lanes = [[int(x) for x in np.linspace(300 + 250 * k, 500 + 150 * k, len(H_SAMPLES))] for k in range(3)]
+        raw = f"clips/0/{i}/20.jpg"
+        gt.append(json.dumps({"lanes": lanes, "h_samples": H_SAMPLES, "raw_file": raw}))
+        pred.append(json.dumps({"lanes": lanes, "raw_file": raw, "run_time": 10}))
+    (folder / "gt.json").write_text("\n".join(gt) + "\n", encoding="utf-8")
+    (folder / "pred.json").write_text("\n".join(pred) + "\n", encoding="utf-8")
+    return folder / "gt.json", folder / "pred.json"
+
+
+def culane_files(folder: Path, pred_line: str | None = None) -> tuple[Path, Path, Path]:
+    gt, pred = folder / "gt", folder / "pred"
+    lane = " ".join(f"{600 + 3 * k} {590 - 10 * k}" for k in range(20))
+    for d in (gt, pred):
+        (d / "d").mkdir(parents=True)
+    (gt / "d/1.lines.txt").write_text(lane + "\n", encoding="utf-8")
+    (pred / "d/1.lines.txt").write_text((pred_line if pred_line is not None else lane) + "\n", encoding="utf-8")
+    (folder / "test.txt").write_text("/d/1.jpg\n", encoding="utf-8")
+    return gt, pred, folder / "test.txt"
+
+
+# ------------------------------------------------------------------------------------------------ 1: GEOS segfault
+@pytest.mark.parametrize("bad", ["nan", "inf", "-inf"])
+def test_1_continuous_scorer_refuses_non_finite_points_at_their_line_instead_of_crashing(tmp_path, bad):
+    gt, pred, lst = culane_files(tmp_path, f"{bad} 590 {bad} 580 {bad} 570")
+    # a subprocess: before the fix GEOS killed the process with SIGSEGV (rc 139 / -11)
+    proc = subprocess.run([sys.executable, "-m", "lanebench", "evaluate", "culane", "--gt", gt, "--pred", pred,
+                           "--list", lst, "--impl", "continuous"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 1, (proc.returncode, proc.stderr)
+    line = one_error_line(proc.stderr)
+    assert f"{pred / 'd/1.lines.txt'}:1: a NaN or infinite coordinate" in line
+
+
+def test_1_lane_shapes_never_hands_non_finite_coordinates_to_geos():
+    from lanebench.evaluators.culane_continuous import lane_shapes
+
+    with pytest.raises(ValueError, match="NaN or infinite"):
+        lane_shapes([np.array([[np.nan, 590.0], [np.nan, 580.0]])])
+
+
+# ------------------------------------------------------------------------------------------------ 4: deep nesting
+def test_4_deeply_nested_tusimple_line_is_one_error_line(tmp_path, capsys):
+    gt, _ = tusimple_files(tmp_path)
+    gt.write_text(gt.read_text(encoding="utf-8") + "[" * 200_000 + "\n", encoding="utf-8")
+    rc, _, err = run_cli(["convert", "tusimple", "--root", tmp_path, "--list", "gt.json", "--out",
+                          tmp_path / "i.jsonl", "--no-progress"], capsys)
+    assert rc == 1
+    assert one_error_line(err) == f"lanebench convert: error: {gt}:3: JSON nested too deeply"
+    assert not (tmp_path / "i.jsonl").exists()
+
+
+def test_4_deeply_nested_llamas_label_and_index_line_are_errors(tmp_path):
+    from lanebench.converters import llamas
+    from lanebench.index import IndexHeader, iter_index, write_index
+
+    label = tmp_path / "labels/valid/seq/1.json"
+    label.parent.mkdir(parents=True)
+    label.write_text("[" * 200_000, encoding="utf-8")
+    with pytest.raises(LaneFormatError, match="JSON nested too deeply"):
+        llamas.read_label(label)
+    index = tmp_path / "i.jsonl"
+    write_index(index, IndexHeader("culane", None, "1", None), [])
+    index.write_text(index.read_text(encoding="utf-8") + "[" * 200_000 + "\n", encoding="utf-8")
+    with pytest.raises(LaneFormatError, match=r"i\.jsonl:2: JSON nested too deeply"):
+        list(iter_index(index))
+
+
+# ------------------------------------------------------------------------------------------------ 5: unrunnable options
+@pytest.mark.parametrize("option, message", [
+    (["--width", "100000"], "--width 100000: at most the canvas's longer side (1640 px)"),
+    (["--width", "0"], "--width 0: must be at least 1 pixel"),
+    (["--size", "0x590"], "--size 0x590: each side must be from 1 to 65536 pixels"),
+    (["--size", "100000x590"], "--size 100000x590: each side must be from 1 to 65536 pixels"),
+    (["--iou", "0.5:0.95:0.0000001"], "thresholds, at most 1000"),
+])
+def test_5_culane_options_that_cannot_run_are_one_usage_error(tmp_path, capsys, option, message):
+    gt, pred, lst = culane_files(tmp_path)
+    rc, _, err = run_cli(["evaluate", "culane", "--gt", gt, "--pred", pred, "--list", lst, *option], capsys)
+    assert rc == 2 and message in one_error_line(err)
+
+
+def test_5_llamas_width_is_bounded_too(tmp_path, capsys):
+    rc, _, err = run_cli(["evaluate", "llamas", "--gt", tmp_path, "--pred", tmp_path, "--width", "100000"], capsys)
+    assert rc == 2 and "--width 100000: at most 4096 px" in one_error_line(err)
+
+
+# ------------------------------------------------------------------------------------------------ 6: not UTF-8
+def test_6_non_utf8_tusimple_and_llamas_files_name_the_file_and_line(tmp_path, capsys):
+    gt, pred = tusimple_files(tmp_path)
+    data = gt.read_bytes().split(b"\n")
+    data[1] = data[1][:20] + b"\xff\xfe" + data[1][20:]
+    gt.write_bytes(b"\n".join(data))
+    rc, _, err = run_cli(["evaluate", "tusimple", "--gt", gt, "--pred", pred], capsys)
+    assert rc == 1 and f"{gt}:2: not UTF-8 text (byte 0xff at column 21" in one_error_line(err)
+    rc, _, err = run_cli(["convert", "tusimple", "--root", tmp_path, "--list", "gt.json", "--out",
+                          tmp_path / "i.jsonl", "--no-progress"], capsys)
+    assert rc == 1 and f"{gt}:2: not UTF-8 text" in one_error_line(err)
+    gt2, pred2 = tusimple_files(tmp_path)
+    pred2.write_bytes(b"\x80" + pred2.read_bytes())
+    rc, _, err = run_cli(["evaluate", "tusimple", "--gt", gt2, "--pred", pred2], capsys)
+    assert rc == 1 and f"{pred2}:1: Fail to load json file of the prediction. [not UTF-8 text" in one_error_line(err)
+
+    from lanebench.converters import llamas
+
+    label = tmp_path / "labels/valid/seq/1.json"
+    label.parent.mkdir(parents=True)
+    label.write_bytes(b'{"lanes": [], "image_name": "\xe9"}')
+    with pytest.raises(LaneFormatError, match=r"1\.json:1: not UTF-8 text \(byte 0xe9"):
+        llamas.read_label(label)
+    lines = tmp_path / "pred/seq/1.lines.txt"
+    lines.parent.mkdir(parents=True)
+    lines.write_bytes(b"1 2 3 4\n\xc3\x28 5\n")
+    with pytest.raises(LaneFormatError, match=r"1\.lines\.txt:2: not UTF-8 text"):
+        llamas.read_lines_txt(lines)
+
+
+# ------------------------------------------------------------------------------------------------ 7: not a checkpoint
+class _Payload:
+    def __reduce__(self):
+        return (os.system, ("touch pwned_by_pickle",))
+
+
+def _bad_checkpoints(folder: Path) -> dict[str, Path]:
+    import torch
+
+    good = folder / "good.pt"
+    torch.save({"model": {"w": torch.zeros(64, 64)}}, good)
+    files = {"empty": b"", "random": os.urandom(4096), "truncated": good.read_bytes()[:2000],
+             "pickle": pickle.dumps(_Payload()), "text": b"not a checkpoint\n"}
+    out = {}
+    for name, data in files.items():
+        (folder / f"{name}.pt").write_bytes(data)
+        out[name] = folder / f"{name}.pt"
+    return out
+
+
+def test_7_files_that_are_not_checkpoints_are_one_line_for_predict_and_show(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    for name, path in _bad_checkpoints(tmp_path).items():
+        for argv in (["predict", "--checkpoint", path, "--dataset", "culane", "--root", tmp_path, "--list",
+                      tmp_path / "none.txt", "--out", tmp_path / "pred"],
+                     ["show", "fields", "--checkpoint", path, "--root", tmp_path, "--image", "x.jpg", "--out",
+                      tmp_path / "x.png"]):
+            rc, _, err = run_cli(argv, capsys)
+            line = one_error_line(err)
+            assert rc in (1, 2) and f"{path}: not a lanebench or LaneAF checkpoint" in line, (name, err)
+            assert "weights_only" not in err, (name, err)
+    assert not (tmp_path / "pwned_by_pickle").exists()
+
+
+def test_7_train_resume_reads_last_pt_through_the_same_check(tmp_path):
+    from lanebench.baselines.laneaf.trainer import TrainResult
+
+    (tmp_path / "checkpoints").mkdir()
+    (tmp_path / "checkpoints/last.pt").write_bytes(b"PK\x03\x04 truncated")
+    with pytest.raises(LaneFormatError, match=r"last\.pt: not a lanebench or LaneAF checkpoint"):
+        TrainResult.from_run_dir(tmp_path)
+
+
+# ------------------------------------------------------------------------------------------------ 8: path traversal
+def test_8_llamas_writers_refuse_dotdot_and_absolute_components(tmp_path):
+    from lanebench.converters import llamas
+
+    out = tmp_path / "out"
+    out.mkdir()
+    for image in ("color_images/valid/seq/../evil_color_rect.png", "color_images/valid/../../evil_color_rect.png",
+                  "color_images/valid/seq/x_color_rect.png/../../../../evil_color_rect.png"):
+        frame = Frame(image, (717, 1276), [])
+        with pytest.raises(LaneFormatError, match="leaves the output folder"):
+            llamas.write_predictions([frame], out)
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["out"]
+
+
+def test_8_tusimple_writer_refuses_a_label_file_that_leaves_the_folder(tmp_path):
+    from lanebench.converters import tusimple
+
+    frame = Frame("clips/0/1/20.jpg", (720, 1280), [], attrs={"label_file": "../evil.json",
+                                                              "h_samples": H_SAMPLES})
+    with pytest.raises(LaneFormatError, match="leaves the output folder"):
+        tusimple.write_dataset([frame], tmp_path / "out")
+    assert not (tmp_path / "evil.json").exists()
+
+
+# ------------------------------------------------------------------------------------------------ 9: symlinks
+def test_9_evaluate_json_through_a_link_replaces_the_link_not_its_target(tmp_path, capsys):
+    gt, pred = tusimple_files(tmp_path)
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious\n", encoding="utf-8")
+    for option in ("--json", "--csv", "--per-frame"):
+        link = tmp_path / f"out{option}"
+        link.symlink_to(victim)
+        rc, _, _ = run_cli(["evaluate", "tusimple", "--gt", gt, "--pred", pred, option, link], capsys)
+        assert rc == 0 and not link.is_symlink() and link.stat().st_size > 0
+    assert victim.read_text(encoding="utf-8") == "precious\n"
+
+
+def test_9_predictions_are_not_written_through_a_planted_folder_link(tmp_path):
+    from lanebench.converters import culane
+    from lanebench.outputs import OutputError
+
+    outside = tmp_path / "outside"
+    outside.mkdir()
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "driver_1").symlink_to(outside, target_is_directory=True)
+    with pytest.raises(OutputError, match="symbolic link"):
+        culane.write_predictions([Frame("driver_1/a.MP4/00000.jpg", (590, 1640), [])], out)
+    assert list(outside.iterdir()) == []
+
+
+# ------------------------------------------------------------------------------------------------ 11: disk full
+@pytest.fixture
+def disk_full(monkeypatch):
+    """Every fsync of an output fails with ENOSPC, as on a full file system (the data do not reach the disk)."""
+    import lanebench.outputs as outputs
+
+    def full(fd):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(outputs.os, "fsync", full)
+
+
+def _temps(folder: Path) -> list[Path]:
+    return [p for p in folder.rglob("*") if p.name.endswith(".tmp")]
+
+
+def test_11_evaluate_on_a_full_disk_leaves_no_empty_report(tmp_path, capsys, disk_full):
+    gt, pred = tusimple_files(tmp_path)
+    out = tmp_path / "out"
+    out.mkdir()
+    for option, name in (("--csv", "res.csv"), ("--json", "res.json"), ("--per-frame", "f.jsonl")):
+        rc, _, err = run_cli(["evaluate", "tusimple", "--gt", gt, "--pred", pred, option, out / name], capsys)
+        assert rc == 1
+        assert one_error_line(err).endswith(f"error: {out / name}: cannot write: disk full (no space left on device)")
+    assert list(out.iterdir()) == []
+
+
+def test_11_convert_and_cache_build_on_a_full_disk(tmp_path, capsys, disk_full):
+    gt, _ = tusimple_files(tmp_path)
+    rc, _, err = run_cli(["convert", "tusimple", "--root", tmp_path, "--list", "gt.json", "--out",
+                          tmp_path / "i.jsonl", "--no-progress"], capsys)
+    assert rc == 1 and "i.jsonl: cannot write: disk full" in one_error_line(err)
+    assert not (tmp_path / "i.jsonl").exists() and not _temps(tmp_path)
+
+
+def test_11_predictions_and_checkpoints_on_a_full_disk_leave_nothing(tmp_path, disk_full):
+    import torch
+
+    from lanebench.baselines.laneaf.trainer import _atomic_torch_save
+    from lanebench.converters import culane
+    from lanebench.outputs import OutputError
+
+    with pytest.raises(OutputError, match="disk full"):
+        culane.write_predictions([Frame("driver_1/a.MP4/00000.jpg", (590, 1640), [[(1, 2), (3, 4)]])],
+                                 tmp_path / "pred")
+    assert not list((tmp_path / "pred").rglob("*.lines.txt")), "an empty .lines.txt reads as 'no lanes'"
+    (tmp_path / "checkpoints").mkdir()
+    last = tmp_path / "checkpoints/last.pt"
+    with pytest.raises(OutputError, match=r"last\.pt: cannot write: disk full"):
+        _atomic_torch_save({"w": torch.zeros(3)}, last)
+    assert list((tmp_path / "checkpoints").iterdir()) == [], "no last.pt, no last.pt.tmp"
+    assert not _temps(tmp_path)
+
+
+def test_11_cache_build_on_a_full_disk(tmp_path, capsys, disk_full):
+    import cv2
+
+    from lanebench.index import IndexHeader, write_index
+
+    (tmp_path / "imgs").mkdir()
+    cv2.imwrite(str(tmp_path / "imgs/0.png"), np.zeros((32, 64, 3), np.uint8))
+    import lanebench.outputs as outputs
+
+    # the index is written before the disk fills up
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(outputs.os, "fsync", lambda fd: None)
+        write_index(tmp_path / "i.jsonl", IndexHeader("culane", None, "1", str(tmp_path)),
+                    [Frame("imgs/0.png", (32, 64), [[(10, 31), (30, 2)]])])
+    (tmp_path / "g.json").write_text(json.dumps({"name": "tiny", "image_size": [32, 64], "crop_top": 0,
+                                                 "resize_to": None}), encoding="utf-8")
+    rc, _, err = run_cli(["cache", "build", tmp_path / "i.jsonl", "--geometry", tmp_path / "g.json", "--out",
+                          tmp_path / "cache", "--no-progress"], capsys)
+    assert rc == 1 and ": cannot write: disk full (no space left on device)" in one_error_line(err)
+    assert str(tmp_path / "cache") in one_error_line(err)
+    assert not _temps(tmp_path / "cache")
+
+
+# ------------------------------------------------------------------------------------------------ 12: shared options
+@pytest.mark.parametrize("option, message", [(["--iou", "1.5"], "--iou 1.5: an IoU threshold must be in (0, 1]"),
+                                             (["--iou", "0"], "--iou 0: an IoU threshold must be in (0, 1]"),
+                                             (["--workers", "0"], "--workers 0: must be at least 1")])
+def test_12_shared_options_are_refused_alike_by_every_benchmark(tmp_path, capsys, option, message):
+    gt, pred, lst = culane_files(tmp_path)
+    culane_rc, _, culane_err = run_cli(["evaluate", "culane", "--gt", gt, "--pred", pred, "--list", lst, *option],
+                                       capsys)
+    llamas_rc, _, llamas_err = run_cli(["evaluate", "llamas", "--gt", gt, "--pred", pred, *option], capsys)
+    assert (culane_rc, llamas_rc) == (2, 2)
+    assert one_error_line(culane_err).endswith(message) and one_error_line(llamas_err).endswith(message)
+
+
+# ------------------------------------------------------------------------------------------------ 13: absurdities
+def test_13_duplicate_raw_file_is_scored_as_lane_py_with_a_warning_in_json(tmp_path, capsys):
+    gt, pred = tusimple_files(tmp_path, 3)
+    lines = pred.read_text(encoding="utf-8").splitlines()
+    pred.write_text("\n".join([lines[0], lines[0], lines[2]]) + "\n", encoding="utf-8")  # frame 1 twice, 2 missing
+    gt_lines = gt.read_text(encoding="utf-8").splitlines()
+    gt.write_text("\n".join([gt_lines[0], gt_lines[0], gt_lines[2]]) + "\n", encoding="utf-8")
+    rc, out, err = run_cli(["evaluate", "tusimple", "--gt", gt, "--pred", pred, "--json", tmp_path / "r.json"],
+                           capsys)
+    assert rc == 0
+    doc = json.loads((tmp_path / "r.json").read_text(encoding="utf-8"))
+    assert doc["metrics"]["Accuracy"] == pytest.approx(1.5)  # lane.py: 3 lines scored, 2 distinct images
+    assert any("clips/0/0/20.jpg" in w and "more than one prediction line" in w for w in doc["warnings"])
+    assert any("more than one ground-truth line" in w for w in doc["warnings"])
+    assert all(w in err for w in doc["warnings"])
+
+
+def test_13_true_as_a_coordinate_is_scored_as_lane_py_and_said(tmp_path, capsys):
+    gt, pred = tusimple_files(tmp_path)
+    rec = json.loads(pred.read_text(encoding="utf-8").splitlines()[0])
+    rec["lanes"][0][0] = True
+    pred.write_text(json.dumps(rec) + "\n" + pred.read_text(encoding="utf-8").splitlines()[1] + "\n",
+                    encoding="utf-8")
+    rc, _, err = run_cli(["evaluate", "tusimple", "--gt", gt, "--pred", pred], capsys)
+    assert rc == 0 and f"{pred}: warning: true/false used as a lane coordinate on line(s) 1" in err
+    rc, _, err = run_cli(["convert", "tusimple", "--root", tmp_path, "--list", "pred.json", "--out",
+                          tmp_path / "i.jsonl", "--no-progress"], capsys)
+    assert rc == 1 and f"{pred}:1:" in one_error_line(err)
+
+
+def test_13_convert_refuses_or_skips_a_duplicated_frame(tmp_path, capsys):
+    gt, _ = tusimple_files(tmp_path)
+    first = gt.read_text(encoding="utf-8").splitlines()[0]
+    gt.write_text(gt.read_text(encoding="utf-8") + first + "\n", encoding="utf-8")
+    argv = ["convert", "tusimple", "--root", tmp_path, "--list", "gt.json", "--out", tmp_path / "i.jsonl",
+            "--no-progress"]
+    rc, _, err = run_cli(argv, capsys)
+    assert rc == 1 and "image 'clips/0/0/20.jpg' appears a second time" in one_error_line(err)
+    rc, out, _ = run_cli([*argv, "--on-error", "skip"], capsys)
+    assert rc == 0 and "wrote 2 frames" in out and "1 x image listed twice" in out
+
+
+def test_13_culane_float32_overflow_gives_no_raw_runtime_warning(tmp_path, capsys):
+    gt, pred, lst = culane_files(tmp_path, "1e300 590 610 580 620 570")
+    # warnings are errors in this suite: numpy's "overflow encountered in cast" would fail the run
+    rc, out, err = run_cli(["evaluate", "culane", "--gt", gt, "--pred", pred, "--list", lst], capsys)
+    assert rc == 0 and "RuntimeWarning" not in err and "total" in out
+
+
+# ------------------------------------------------------------------------------------------------ the top-level handler
+@pytest.mark.parametrize("exc, expected", [
+    (MemoryError(), "lanebench info: error: out of memory; see 'Resource bounds' in the README"),
+    (OSError(errno.EACCES, "Permission denied", "/data/x.json"), "lanebench info: error: /data/x.json: permission "
+                                                                "denied"),
+])
+def test_cli_maps_os_and_memory_errors_to_one_line(monkeypatch, capsys, exc, expected):
+    import lanebench.commands.info as info
+
+    def boom(args):
+        raise exc
+
+    monkeypatch.setattr(info, "run", boom)
+    monkeypatch.delenv("LANEBENCH_DEBUG", raising=False)
+    rc, _, err = run_cli(["info", "x.jsonl"], capsys)
+    assert rc == 1 and one_error_line(err).startswith(expected)
+    monkeypatch.setenv("LANEBENCH_DEBUG", "1")
+    with pytest.raises(type(exc)):
+        main(["info", "x.jsonl"])
