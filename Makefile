@@ -7,6 +7,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 TORCH_SPEC ?= torch==2.13.0
 STAMP := $(VENV)/.lanebench-installed
+CLUSTER_STAMP := $(VENV)/.lanebench-cluster-installed
 
 .PHONY: demo test lint bench clean
 
@@ -25,10 +26,16 @@ $(STAMP): pyproject.toml $(PKG_DIRS)
 	$(PY) -m pip install --quiet --disable-pip-version-check -e ".[dev,plot]" --config-settings editable_mode=strict
 	touch $(STAMP)
 
+# The cluster backends (the dask and ray extras) for tests/test_cluster.py, which CI runs and never skips: make test
+# installs them (about 25 s and 260 MB, most of it Ray), make demo does not need them.
+$(CLUSTER_STAMP): $(STAMP)
+	$(PY) -m pip install --quiet --disable-pip-version-check -e ".[dev,plot,dask,ray]" --config-settings editable_mode=strict
+	touch $(CLUSTER_STAMP)
+
 demo: $(STAMP)
 	$(VENV)/bin/lanebench demo $(DEMO_ARGS)
 
-test: $(STAMP)
+test: $(STAMP) $(CLUSTER_STAMP)
 	$(PY) -m pytest $(PYTEST_ARGS)
 
 lint: $(STAMP)

@@ -142,6 +142,17 @@ def test_quirk_blank_line_is_a_lane_and_counts_as_fp(tmp_path):
     assert (c.tp, c.fp, c.fn) == (1, 1, 0)
 
 
+def test_per_frame_image_path_drops_the_list_lines_trailing_space(tmp_path):
+    """CULane's lists end some lines with a space; the C++ reads the files all the same (the name is cut at the
+    last '.'), and the per-frame row names the image without it."""
+    _write(tmp_path / "gt" / "a.lines.txt", _line(LANE))
+    _write(tmp_path / "pred" / "a.lines.txt", _line(LANE))
+    _write(tmp_path / "list.txt", "a.jpg \n")
+    r = ev.evaluate_files(f"{tmp_path}/gt/", f"{tmp_path}/pred/", tmp_path / "list.txt")
+    (row,) = r.per_frame_rows()
+    assert row["image_path"] == "a.jpg" and (row["tp@0.5"], row["fn@0.5"]) == (1, 0)
+
+
 def test_quirk_missing_prediction_file_means_no_lanes(tmp_path):
     # read_lane_file returns silently when the file cannot be opened: all GT lanes are FN (missing_files)
     _write(tmp_path / "gt" / "a.lines.txt", _line(LANE) + _line(OTHER))

@@ -372,3 +372,37 @@ def test_name_literals_hook_agrees():
     done = subprocess.run([sys.executable, str(hook), str(REPO)], capture_output=True, text=True, timeout=120)
     files = [line.split(":")[0] for line in done.stdout.splitlines()[:-1]]
     assert files in ([], ["lanebench/benchmarks.py"]), done.stdout
+
+
+# ------------------------------------------------------------------------------------------------ the Result contract
+@pytest.mark.parametrize("name", [n for n in benchmark_names("evaluator") if get_benchmark(n).has("synth")])
+def test_every_result_keeps_the_contract(name):
+    """Each registered evaluator's result, on synthetic frames scored against themselves, has the methods of
+    lanebench.evaluation.Result with the meanings the contract gives them."""
+    from lanebench.evaluation import Result
+    from lanebench.frame import Frame
+    from lanebench.synth import iter_samples
+
+    gt = [s.frame for s in iter_samples(name, frames=6, seed=3)]
+    pred = [Frame(f.image_path, f.image_size, f.lanes, f.lane_attrs, {**f.attrs, "run_time": 1.0}) for f in gt]
+    ev = module_of(name, "evaluator")
+    r = ev.evaluate(gt, pred)
+    assert isinstance(r, Result)
+    rows = list(r.per_frame_rows())
+    assert len(rows) == len(gt) and all(isinstance(row["image_path"], str) for row in rows)
+    assert sorted(row["image_path"] for row in rows) == sorted(f.image_path for f in gt)
+    assert _same_numbers(r.to_frame().to_dict("records"), pd_records(r.summary_rows()))  # summary rows, always
+    json.dumps(r.metrics(), allow_nan=True)
+    assert isinstance(r.format(), str) and isinstance(r.official_text(), str)
+    half = ev.evaluate(gt[:3], pred[:3]).merge(ev.evaluate(gt[3:], pred[3:]))
+    assert _same_numbers(half.summary_rows(), r.summary_rows())
+
+
+def pd_records(rows: list[dict]) -> list[dict]:
+    import pandas as pd
+
+    return pd.DataFrame(rows).to_dict("records")
+
+
+def _same_numbers(a: list[dict], b: list[dict]) -> bool:
+    return json.dumps(a, sort_keys=True, default=str) == json.dumps(b, sort_keys=True, default=str)

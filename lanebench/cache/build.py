@@ -59,21 +59,17 @@ from lanebench.errors import LaneFormatError
 from lanebench.frame import Frame
 from lanebench.index import frame_from_record, frame_to_record, iter_index, read_header
 from lanebench.locks import exclusive_lock
+from lanebench.parallel import BACKENDS, CLUSTER_BACKENDS, DEFAULT_CONNECT_TIMEOUT, BackendError, parallel_backend
 
 __all__ = ["BACKENDS", "BackendError", "BuildReport", "SampleFn", "build_cache", "load_image"]
 
 #: A per-frame sample function: ``(frame, image) -> {name: array}`` with fixed names, dtypes and shapes.
 SampleFn = Callable[[Frame, np.ndarray], Mapping[str, np.ndarray]]
 
-#: joblib backends a build can run on.
-BACKENDS: tuple[str, ...] = ("loky", "threading", "dask", "ray")
+# BACKENDS (the joblib backends a build can run on) and BackendError come from lanebench.parallel
 
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _LOCK_NAME = ".lock"
-
-
-class BackendError(RuntimeError):
-    """A parallel backend that cannot be used: its package is not installed or its cluster cannot be reached."""
 
 
 @dataclass(frozen=True)
@@ -215,82 +211,24 @@ def _specs(specs: Mapping[str, ArraySpec]) -> str:
 
 
 # --------------------------------------------------------------------------------------------------------------
-# backends
+# backends: lanebench.parallel.parallel_backend (the same for the evaluators)
 
 
-@contextlib.contextmanager
-def _backend(backend: str, workers: int | None, scheduler: str | None) -> Iterator[int]:
-    """Enter a joblib backend; yield the ``n_jobs`` to use."""
-    import joblib
+def _cluster_failure(exc: BaseException, backend: str) -> BackendError | None:
+    """The error to report when a cluster lost a worker (or its connection) during the build, else None.
 
-    if backend in ("loky", "threading"):
-        n = workers or 1
-        with joblib.parallel_config(backend=backend, n_jobs=n):
-            yield n
-    elif backend == "dask":
-        with _dask_client(workers, scheduler), joblib.parallel_config(backend="dask", n_jobs=-1):
-            yield -1
-    elif backend == "ray":
-        with _ray_cluster(workers, scheduler), joblib.parallel_config(backend="ray", n_jobs=-1):
-            yield -1
-    else:
-        raise ValueError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
-
-
-@contextlib.contextmanager
-def _dask_client(workers: int | None, scheduler: str | None) -> Iterator[None]:
-    try:
-        import distributed
-    except ImportError as exc:
-        raise BackendError("backend 'dask' needs the 'dask' and 'distributed' packages "
-                           "(pip install 'dask[distributed]')") from exc
-    address = scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS")
-    if address is None:
-        try:  # a client the caller already made in this process
-            distributed.get_client()
-        except ValueError:
-            pass
-        else:
-            yield
-            return
-    try:
-        if address is None:
-            client = distributed.Client(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                                        processes=True, dashboard_address=None)
-        else:
-            client = distributed.Client(address, timeout="10s")
-    except (OSError, TimeoutError) as exc:
-        raise BackendError(f"cannot reach the Dask scheduler at {address}: {exc}") from exc
-    try:
-        yield
-    finally:
-        client.close()
-
-
-@contextlib.contextmanager
-def _ray_cluster(workers: int | None, scheduler: str | None) -> Iterator[None]:
-    try:
-        import ray
-        from ray.util.joblib import register_ray
-    except ImportError as exc:
-        raise BackendError("backend 'ray' needs the 'ray' package (pip install 'ray[default]')") from exc
-    register_ray()
-    if ray.is_initialized():
-        yield
-        return
-    address = scheduler or os.environ.get("RAY_ADDRESS")
-    try:
-        if address is None:
-            ray.init(num_cpus=workers or None, include_dashboard=False)
-        else:
-            ray.init(address=address)
-    except (ConnectionError, RuntimeError, ValueError) as exc:
-        raise BackendError(f"cannot connect to the Ray cluster at {address or 'a new local cluster'}: "
-                           f"{exc}") from exc
-    try:
-        yield
-    finally:
-        ray.shutdown()
+    Dask gives up on a task after a few workers died running it (``KilledWorker``), Ray when the actor that ran
+    it died; any exception of the cluster's own packages counts, but an error raised by the task itself (a
+    missing image, a bad sample) is re-raised as it is.
+    """
+    if backend not in CLUSTER_BACKENDS or isinstance(exc, (LaneFormatError, ValueError)):
+        return None
+    module = type(exc).__module__ or ""
+    if module.split(".")[0] not in ("distributed", "dask", "ray"):
+        return None
+    return BackendError(f"backend {backend!r}: the cluster failed during the build ({type(exc).__name__}: "
+                        f"{str(exc).splitlines()[0] if str(exc) else ''}); every finished shard is kept: run the "
+                        "same command again to resume")
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -377,6 +315,7 @@ def build_cache(
     workers: int | None = None,
     backend: str = "loky",
     scheduler: str | None = None,
+    connect_timeout: float = DEFAULT_CONNECT_TIMEOUT,
     progress: bool = True,
     fsync: bool = True,
 ) -> BuildReport:
@@ -410,6 +349,8 @@ def build_cache(
     scheduler:
         Address of a Dask scheduler or Ray cluster (default: ``$DASK_SCHEDULER_ADDRESS`` / ``$RAY_ADDRESS``;
         without one a local cluster is started).
+    connect_timeout:
+        Seconds to reach ``scheduler`` before giving up (an address where nothing listens fails at once).
     progress:
         Show a tqdm progress bar on stderr (when stderr is a terminal).
     fsync:
@@ -513,14 +454,24 @@ def build_cache(
         if todo_frames:
             from joblib import Parallel
 
-            with _backend(backend, workers, scheduler) as n_jobs:  # reach the cluster before writing anything
+            with parallel_backend(backend, workers=workers, scheduler=scheduler,  # reach the cluster first
+                                  connect_timeout=connect_timeout) as n_jobs:
                 if old is None or old.complete:  # a complete cache under repair reads as unfinished until done
                     atomic_write_bytes(out / MANIFEST_NAME, fresh.to_bytes(), fsync=fsync)
                 with tqdm(total=len(frames), initial=len(frames) - todo_frames, unit="frame", desc="cache build",
                           disable=None if progress else True, file=sys.stderr) as bar:
-                    for rec in _results(Parallel(n_jobs=n_jobs, return_as=_RETURN_AS[backend]), tasks()):
-                        records[rec.index] = rec
-                        bar.update(rec.num_frames)
+                    try:
+                        for rec in _results(Parallel(n_jobs=n_jobs, return_as=_RETURN_AS[backend]), tasks()):
+                            records[rec.index] = rec
+                            bar.update(rec.num_frames)
+                    except Exception as exc:
+                        failure = _cluster_failure(exc, backend)
+                        if failure is None:
+                            raise
+                        raise failure from exc
+            # A worker killed while writing a shard leaves that shard's temporary file behind; the shard itself was
+            # written again (Dask reruns the task elsewhere), so the leftover goes before the manifest says done.
+            remove_stale_temps(out)
 
         ordered = tuple(records[k] for k in range(len(ranges)))
         arrays = dict(ordered[0].arrays)

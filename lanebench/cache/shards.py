@@ -93,9 +93,20 @@ def hash_file(path: Path) -> tuple[int, str]:
 def _kill_hook_armed(shard_index: int) -> bool:
     # Test hook for the resume test: LANEBENCH_CACHE_TEST_KILL_SHARD=k makes the process that writes shard k
     # SIGKILL itself halfway through (one array renamed into place, the next one only in its temporary file;
-    # with a single array, that one only in its temporary file).
+    # with a single array, that one only in its temporary file).  With LANEBENCH_CACHE_TEST_KILL_ONCE=FILE as well,
+    # only while FILE exists, and only the process that removes it: one kill, so that a cluster that reruns the
+    # task on another worker (which inherits the same environment) can finish the build.
     value = os.environ.get("LANEBENCH_CACHE_TEST_KILL_SHARD")
-    return value is not None and value.strip() == str(shard_index)
+    if value is None or value.strip() != str(shard_index):
+        return False
+    once = os.environ.get("LANEBENCH_CACHE_TEST_KILL_ONCE")
+    if once is None:
+        return True
+    try:
+        os.unlink(once)
+    except FileNotFoundError:
+        return False
+    return True
 
 
 def _die_hard() -> None:

@@ -7,9 +7,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from lanebench.commands._args import positive_int
+from lanebench.commands._args import positive_float, positive_int
 
 _BACKENDS = ("loky", "threading", "dask", "ray")  # = lanebench.cache.BACKENDS (not imported: start-up stays light)
+_CONNECT_TIMEOUT = 10.0  # = lanebench.parallel.DEFAULT_CONNECT_TIMEOUT
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -47,6 +48,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    "system for --out")
     b.add_argument("--scheduler", help="address of a Dask scheduler or Ray cluster (default: "
                    "$DASK_SCHEDULER_ADDRESS / $RAY_ADDRESS; without one a local cluster is started)")
+    b.add_argument("--connect-timeout", type=positive_float, default=_CONNECT_TIMEOUT, metavar="SECONDS",
+                   help=f"give up on a --scheduler that does not answer after this long (default {_CONNECT_TIMEOUT:g}; "
+                   "an address where nothing listens fails at once)")
     b.add_argument("--shard-size", type=positive_int, default=256, help="frames per shard (default 256)")
     b.add_argument("--float16", action="store_true", help="store the affinity fields (HAF, VAF) as float16")
     b.add_argument("--no-progress", action="store_true", help="do not show a progress bar")
@@ -151,7 +155,8 @@ def _build(args: argparse.Namespace) -> int:
 
     report = build_laneaf_cache(args.index, args.out, geometry=_geometry(args.geometry), root=args.root,
                                 shard_size=args.shard_size, float16=args.float16, workers=args.workers,
-                                backend=args.backend, scheduler=args.scheduler, progress=not args.no_progress)
+                                backend=args.backend, scheduler=args.scheduler,
+                                connect_timeout=args.connect_timeout, progress=not args.no_progress)
     print(report.format())
     return 0
 

@@ -17,8 +17,9 @@ one row per image as JSON Lines, or CSV when FILE ends in ``.csv``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from typing import Any
 
 from lanebench.benchmarks import specs
@@ -42,6 +43,7 @@ class _BenchmarkParser(argparse.ArgumentParser):
         module_of(self._benchmark, "evaluator").add_arguments(self)
         _add_output_options(self)
         self.set_defaults(usage_error=self.error)  # run: a UsageError from the evaluator is reported as argparse does
+        _add_parallel_options(self)
 
     def parse_known_args(self, args: Sequence[str] | None = None, namespace: argparse.Namespace | None = None):
         self._populate()
@@ -65,6 +67,44 @@ def _add_output_options(p: argparse.ArgumentParser) -> None:
                    "readable table")
     g.add_argument("--per-frame", metavar="FILE", help="write one row per image (scores and matches, for error "
                    "analysis) to FILE: JSON Lines, or CSV if FILE ends in .csv")
+
+
+_BACKENDS = ("loky", "dask", "ray")  # lanebench.parallel.BACKENDS less threading (the scorers hold the GIL)
+
+
+def _add_parallel_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("parallel (shared by all benchmarks whose evaluator has --workers)")
+    g.add_argument("--backend", choices=_BACKENDS, default="loky", help="where the per-image work runs: local "
+                   "processes (loky, default: --workers of them), a Dask or a Ray cluster (the chunks of every "
+                   "cluster core; the same numbers); the workers read the files at the same paths")
+    g.add_argument("--scheduler", metavar="ADDR", help="dask/ray: the scheduler's address (default: "
+                   "$DASK_SCHEDULER_ADDRESS / $RAY_ADDRESS; without one a local cluster of all cores is started)")
+    g.add_argument("--connect-timeout", type=_positive_float, default=10.0, metavar="SECONDS", help="dask/ray: give "
+                   "up on a --scheduler that does not answer after this long (default 10; where nothing listens, "
+                   "at once)")
+
+
+def _positive_float(text: str) -> float:
+    from lanebench.commands._args import positive_float
+
+    return positive_float(text)
+
+
+@contextlib.contextmanager
+def _parallel(args: argparse.Namespace) -> Iterator[None]:
+    """Run the evaluator inside :func:`lanebench.parallel.parallel_backend` of ``--backend`` (a cluster only:
+    ``loky`` is what the evaluators do with ``--workers`` anyway)."""
+    backend = getattr(args, "backend", "loky")
+    if backend == "loky":
+        yield
+        return
+    if not hasattr(args, "workers"):
+        raise ValueError(f"--backend {backend}: the {args.benchmark} evaluator runs in one process (it has no "
+                         "--workers), there is nothing to send to a cluster")
+    from lanebench.parallel import parallel_backend
+
+    with parallel_backend(backend, scheduler=args.scheduler, connect_timeout=args.connect_timeout):
+        yield
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -197,8 +237,14 @@ def run(args: argparse.Namespace) -> int:
         if report is None:
             raise
         report(str(exc))  # argparse: the usage line and the message on stderr, exit status 2
+    from lanebench.parallel import BackendError
+
     try:
-        ev: Evaluation = module.run_cli(args)
+        with _parallel(args):  # --backend dask|ray: the evaluator's run_chunked work goes to the cluster
+            ev: Evaluation = module.run_cli(args)
+    except BackendError as exc:
+        print(f"lanebench evaluate {args.benchmark}: error: {exc}", file=sys.stderr)
+        return 1
     except UsageError as exc:
         report = getattr(args, "usage_error", None)
         if report is None:
