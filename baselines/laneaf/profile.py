@@ -9,14 +9,14 @@ BN, activations, pooling and the bilinear sampling are not counted):
 
 This is the counting behind the figures in ``../shared/specs/laneaf.md`` section 4 (DLA-34 at 1x3x288x832: 29.95 G,
 of which conv 23.44 incl. 2.13 in the offset convs, DCN product 6.49, deconv 0.02; ERFNet 19.50 G; ENet 2.02 G).
-Latency is the wall time of ``model(x)`` in eval mode under ``torch.inference_mode``, with
-``torch.cuda.synchronize`` around each run on CUDA.
+Latency is the wall time of ``model(x)`` in eval mode under ``torch.inference_mode``, timed with the protocol of
+:mod:`lanebench.baselines.laneaf.latency` (warm-up, ``torch.cuda.synchronize`` before every clock read on CUDA,
+median and 90th percentile, the device name, precision, thread count and input size recorded).
 """
 
 from __future__ import annotations
 
 import statistics
-import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
@@ -110,16 +110,28 @@ def _count_macs(model: nn.Module, x: Tensor) -> tuple[MacCount, Any]:
 
 @dataclass(frozen=True)
 class LatencyStats:
-    """Forward wall times in milliseconds."""
+    """Forward wall times in milliseconds, measured with the shared latency protocol
+    (:mod:`lanebench.baselines.laneaf.latency`), and the conditions they were measured under."""
 
     times_ms: tuple[float, ...]
     device: str
     threads: int
     warmup: int
+    device_name: str = ""
+    precision: str = "float32"
+    input_size: tuple[int, int] | None = None
+    batch: int = 1
 
     @property
     def median(self) -> float:
         return statistics.median(self.times_ms)
+
+    @property
+    def p90(self) -> float:
+        """90th percentile (as :class:`lanebench.baselines.laneaf.latency.StageTimes`)."""
+        from .latency import StageTimes
+
+        return StageTimes("network", self.times_ms).p90
 
     @property
     def min(self) -> float:
@@ -130,36 +142,31 @@ class LatencyStats:
         return statistics.fmean(self.times_ms)
 
 
-def _sync(device: torch.device) -> None:
-    if device.type == "cuda":
-        torch.cuda.synchronize(device)
-
-
 def measure_latency(model: nn.Module, x: Tensor, *, warmup: int = 2, repeats: int = 10,
                     autocast: bool = False) -> LatencyStats:
-    """Time ``repeats`` forwards of ``model`` on ``x`` (eval, inference mode) after ``warmup`` untimed ones.
+    """Time ``repeats`` forwards of ``model`` on ``x`` (eval, inference mode) after ``warmup`` untimed ones, with
+    the latency protocol of :func:`lanebench.baselines.laneaf.latency.time_stages` (device synchronised before
+    every clock read).
 
     ``autocast`` runs the forward under ``torch.autocast`` (float16 on CUDA, bfloat16 on CPU).
     """
+    from .latency import time_stages
+
     if repeats < 1 or warmup < 0:
         raise ValueError(f"need repeats >= 1 and warmup >= 0, got {repeats}, {warmup}")
     device = x.device
     was_training = model.training
     model.eval()
     dtype = torch.float16 if device.type == "cuda" else torch.bfloat16
-    times = []
+    precision = f"{str(dtype).removeprefix('torch.')} autocast" if autocast else "float32"
     try:
         with torch.inference_mode(), torch.autocast(device.type, dtype=dtype, enabled=autocast):
-            for i in range(warmup + repeats):
-                _sync(device)
-                t0 = time.perf_counter()
-                model(x)
-                _sync(device)
-                if i >= warmup:
-                    times.append((time.perf_counter() - t0) * 1000.0)
+            report = time_stages([("network", model)], x, warmup=warmup, runs=repeats, precision=precision)
     finally:
         model.train(was_training)
-    return LatencyStats(tuple(times), str(device), torch.get_num_threads(), warmup)
+    return LatencyStats(report.stage("network").times_ms, report.device, report.threads, warmup,
+                        device_name=report.device_name, precision=precision, input_size=report.input_size,
+                        batch=report.batch)
 
 
 @dataclass(frozen=True)
@@ -181,8 +188,11 @@ class ProfileResult:
                "macs": {"total": self.macs.total, **asdict(self.macs)}, "latency_ms": None}
         if self.latency is not None:
             lat = self.latency
-            out["latency_ms"] = {"median": lat.median, "min": lat.min, "mean": lat.mean, "runs": list(lat.times_ms),
-                                 "device": lat.device, "threads": lat.threads, "warmup": lat.warmup}
+            out["latency_ms"] = {"median": lat.median, "p90": lat.p90, "min": lat.min, "mean": lat.mean,
+                                 "runs": list(lat.times_ms), "device": lat.device, "device_name": lat.device_name,
+                                 "precision": lat.precision, "threads": lat.threads, "warmup": lat.warmup,
+                                 "batch": lat.batch, "synchronised": True,
+                                 "input_size": list(lat.input_size) if lat.input_size else None}
         return out
 
     def format(self) -> str:
@@ -206,9 +216,10 @@ class ProfileResult:
         ]
         if self.latency is not None:
             lat = self.latency
-            lines.append(f"latency      median {lat.median:.1f} ms, min {lat.min:.1f} ms, mean {lat.mean:.1f} ms "
-                         f"({len(lat.times_ms)} runs after {lat.warmup} warm-up, {lat.device}, "
-                         f"{lat.threads} CPU threads)")
+            lines.append(f"latency      median {lat.median:.1f} ms, p90 {lat.p90:.1f} ms, min {lat.min:.1f} ms, "
+                         f"mean {lat.mean:.1f} ms ({len(lat.times_ms)} runs after {lat.warmup} warm-up, batch "
+                         f"{lat.batch}, {lat.precision}, {lat.device} ({lat.device_name}), {lat.threads} CPU threads, "
+                         "synchronised)")
         return "\n".join(lines)
 
 
