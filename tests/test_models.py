@@ -26,6 +26,7 @@ from lanebench.baselines.laneaf.profile import count_macs, count_parameters, pro
 from lanebench.baselines.laneaf.registry import (
     DROPPABLE_KEYS,
     MODELS,
+    ArchitectureMismatch,
     build_model,
     load_pretrained,
     map_checkpoint_keys,
@@ -305,7 +306,7 @@ def test_load_pretrained_original_dla_checkpoint_with_base_fc(tmp_path, state_di
     assert torch.equal(model.state_dict()["hm.2.bias"], sd["hm.2.bias"])
     # The reverse direction is a strict failure: a with-fc model needs base.fc from the file.
     torch.save({k: v for k, v in sd.items() if not k.startswith("base.fc.")}, path)
-    with pytest.raises(RuntimeError, match="base.fc"):
+    with pytest.raises(ArchitectureMismatch, match=r"2 missing \(base\.fc\.weight, base\.fc\.bias\)"):
         load_pretrained(built["dla34_with_base_fc"], path)
 
 
@@ -316,8 +317,9 @@ def test_load_pretrained_errors(tmp_path):
         unwrap_checkpoint({"epoch": 1, "optimizer": {}})
     path = tmp_path / "other.pth"
     torch.save({"hm.0.weight": torch.zeros(1)}, path)
-    with pytest.raises(RuntimeError):
-        load_pretrained(build_model("enet"), path)
+    with pytest.raises(ArchitectureMismatch, match=r"other\.pth: weights of another architecture than 'enet': keys "
+                       r"\d+ missing \(init\.conv\.weight, .*\); 1 unexpected \(hm\.0\.weight\)$"):
+        load_pretrained(build_model("enet"), path, model_name="enet")
 
 
 # ------------------------------------------------------------------------------------------------ profile

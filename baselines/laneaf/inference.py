@@ -239,13 +239,16 @@ def load_checkpoint(path: str | os.PathLike[str], *, model_name: str | None = No
             raise LaneFormatError(str(path), None, f"{NOT_A_CHECKPOINT} (a lanebench checkpoint without a valid "
                                   f"{exc} entry)") from None
         model = build_model(name, **opts)
+        from .registry import check_fit
+
+        check_fit(model, obj["model"], path, model_name=name)  # another architecture: one line naming the keys
         model.load_state_dict(obj["model"])
         return model, info
     if model_name is None:
         raise ValueError(f"{path} is not a lanebench checkpoint: say which model it holds (--model dla34, erfnet "
                          "or enet)")
     model = build_model(model_name, **dict(model_options or {}))
-    load_pretrained(model, path)
+    load_pretrained(model, path, model_name=model_name)
     return model, {"model_name": model_name}
 
 

@@ -14,6 +14,7 @@ lanebench checkpoint) through the explicit key map :func:`map_checkpoint_keys`.
 from __future__ import annotations
 
 import inspect
+import os
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from os import PathLike
@@ -27,8 +28,8 @@ from .dla import laneaf_dla34
 from .enet import laneaf_enet
 from .erfnet import laneaf_erfnet
 
-__all__ = ["CHECKPOINT_FORMAT", "MODELS", "NOT_A_CHECKPOINT", "CheckpointKeyMap", "ModelSpec", "build_model",
-           "load_pretrained", "map_checkpoint_keys", "read_checkpoint", "unwrap_checkpoint"]
+__all__ = ["CHECKPOINT_FORMAT", "MODELS", "NOT_A_CHECKPOINT", "ArchitectureMismatch", "CheckpointKeyMap", "ModelSpec",
+           "build_model", "check_fit", "load_pretrained", "map_checkpoint_keys", "read_checkpoint", "unwrap_checkpoint"]
 
 #: The one message for a file that ``torch.load(weights_only=True)`` cannot read as a checkpoint.
 NOT_A_CHECKPOINT = "not a lanebench or LaneAF checkpoint"
@@ -203,7 +204,8 @@ def map_checkpoint_keys(checkpoint_keys: list[str] | tuple[str, ...],
 
 
 def load_pretrained(model: nn.Module, path: str | PathLike[str], *, strict: bool = True,
-                    map_location: str | torch.device = "cpu", weights_only: bool = True) -> CheckpointKeyMap:
+                    map_location: str | torch.device = "cpu", weights_only: bool = True,
+                    model_name: str | None = None) -> CheckpointKeyMap:
     """Load a local checkpoint file into ``model`` (in place) and return the key map that was applied.
 
     Parameters
@@ -218,6 +220,8 @@ def load_pretrained(model: nn.Module, path: str | PathLike[str], *, strict: bool
     map_location : str or torch.device
     weights_only : bool
         ``torch.load``'s safe unpickler (default).  Set ``False`` only for trusted files that pickle other objects.
+    model_name : str or None
+        The model's registry name, for the error message of a mismatch.
 
     Raises
     ------
@@ -225,8 +229,8 @@ def load_pretrained(model: nn.Module, path: str | PathLike[str], *, strict: bool
         When ``path`` does not exist.
     ValueError
         When no state dict is found, or two keys collide after the map.
-    RuntimeError
-        From ``load_state_dict`` on missing / unexpected keys or shape mismatches (``strict=True``).
+    ArchitectureMismatch
+        With ``strict=True``, on missing / unexpected keys or shape mismatches after the key map (one line).
     """
     if weights_only:
         obj = read_checkpoint(path, map_location=map_location)
@@ -239,5 +243,42 @@ def load_pretrained(model: nn.Module, path: str | PathLike[str], *, strict: bool
 
         raise LaneFormatError(str(path), None, f"{NOT_A_CHECKPOINT} ({exc})") from None
     key_map = map_checkpoint_keys(list(state), list(model.state_dict()))
-    model.load_state_dict({dst: state[src] for dst, src in key_map.mapping.items()}, strict=strict)
+    mapped = {dst: state[src] for dst, src in key_map.mapping.items()}
+    if strict:
+        check_fit(model, mapped, path, model_name=model_name)
+    model.load_state_dict(mapped, strict=strict)
     return key_map
+
+
+class ArchitectureMismatch(ValueError):
+    """Weights made for another architecture than the model they are loaded into: one line naming the file, the
+    model, and the first keys that are missing, unexpected or of another shape (all of them are attributes)."""
+
+    def __init__(self, path: str, model_name: str, missing: tuple[str, ...], unexpected: tuple[str, ...],
+                 shapes: tuple[str, ...]) -> None:
+        self.path, self.model_name = str(path), model_name
+        self.missing, self.unexpected, self.shapes = missing, unexpected, shapes
+
+        def few(keys: tuple[str, ...]) -> str:
+            return ", ".join(keys[:3]) + (f", ... ({len(keys)} in all)" if len(keys) > 3 else "")
+
+        parts = [f"{len(missing)} missing ({few(missing)})" if missing else "",
+                 f"{len(unexpected)} unexpected ({few(unexpected)})" if unexpected else "",
+                 f"{len(shapes)} of another shape ({few(shapes)})" if shapes else ""]
+        super().__init__(f"{self.path}: weights of another architecture than {model_name!r}: keys "
+                         + "; ".join(p for p in parts if p))
+
+
+def check_fit(model: nn.Module, state: Mapping[str, Tensor], path: str | PathLike[str] = "<state dict>", *,
+              model_name: str | None = None) -> None:
+    """Raise :class:`ArchitectureMismatch` when ``state`` (keys already mapped) does not fill ``model`` exactly:
+    keys the model has and the state lacks, keys it does not have, tensors of another shape.  (torch's own
+    ``load_state_dict`` error lists every key over many lines.)"""
+    own = model.state_dict()
+    missing = tuple(k for k in own if k not in state)
+    unexpected = tuple(k for k in state if k not in own)
+    shapes = tuple(f"{k} {tuple(state[k].shape)} vs {tuple(own[k].shape)}" for k in own
+                   if k in state and tuple(state[k].shape) != tuple(own[k].shape))
+    if missing or unexpected or shapes:
+        name = model_name or getattr(model, "model_name", None) or type(model).__name__
+        raise ArchitectureMismatch(os.fspath(path), str(name), missing, unexpected, shapes)
