@@ -24,7 +24,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any
 
-__all__ = ["FINGERPRINT_FIELDS", "Protocol", "mixed_protocols"]
+__all__ = ["FINGERPRINT_FIELDS", "Protocol", "evaluation_protocol", "mixed_protocols"]
 
 
 def _lanebench_version() -> str:
@@ -154,3 +154,58 @@ def mixed_protocols(protocols: Iterable[tuple[str, Protocol | None]]) -> dict[st
         groups.setdefault(p.fingerprint if p is not None else "unknown", []).append(name)
     return groups
 
+
+
+#: ``Evaluation.parameters`` keys that name a :class:`Protocol` field, and the keys that never shape a number
+#: (how many processes ran it) or name a machine's path.
+_PARAMETER_FIELDS = {"impl": "scorer", "width": "lane_width", "image_size": "image_size",
+                     "iou_thresholds": "iou_thresholds", "f1_formula": "f1_formula"}
+_NOT_PROTOCOL = frozenset({"workers", "labels", "backend", "scheduler"})
+#: The ``Evaluation.inputs`` roles whose file or folder *name* is the split scored, most specific first.
+_SPLIT_ROLES = ("split_dir", "list", "split", "gt")
+
+
+def evaluation_protocol(benchmark: str, evaluator_version: str | None, evaluation: Any) -> Protocol:
+    """The protocol of an :class:`~lanebench.evaluation.Evaluation`: its result's own ``protocol`` when the
+    evaluator fills one, else the record read from what every evaluator's ``run_cli`` returns (benchmark-neutral):
+    ``parameters`` ``impl`` / ``width`` / ``image_size`` / ``iou_thresholds`` / ``f1_formula`` as the fields of the
+    same meaning, the other scalar parameters as ``options`` (process counts and absolute paths left out), and the
+    name of the list, split folder or ground-truth file scored as ``split``.
+
+    ``lanebench evaluate --json`` and ``lanebench reproduce`` both record this, so their fingerprints agree.
+
+    >>> from types import SimpleNamespace
+    >>> ev = SimpleNamespace(result=None, parameters={"impl": "official", "width": 30, "iou_thresholds": [0.5],
+    ...                      "image_size": [590, 1640], "workers": 4}, inputs={"gt": "/d/", "list": "/d/list/test.txt"})
+    >>> evaluation_protocol("culane", "1", ev).describe()
+    'culane: scorer official v1, lane width 30, image 1640x590, IoU > 0.5, list test.txt'
+    """
+    import os
+
+    own = getattr(getattr(evaluation, "result", None), "protocol", None)
+    if isinstance(own, Protocol):
+        return own
+    params = dict(getattr(evaluation, "parameters", None) or {})
+    fields_: dict[str, Any] = {}
+    options: dict[str, Any] = {}
+    for key, value in params.items():
+        if key in _PARAMETER_FIELDS:
+            fields_[_PARAMETER_FIELDS[key]] = value
+        elif key in _NOT_PROTOCOL or isinstance(value, (list, tuple, dict)):
+            continue
+        elif isinstance(value, str) and os.path.isabs(value):
+            continue
+        else:
+            options[key] = value
+    if fields_.get("iou_thresholds") is not None and not isinstance(fields_["iou_thresholds"], (list, tuple)):
+        fields_["iou_thresholds"] = (fields_["iou_thresholds"],)
+    inputs = dict(getattr(evaluation, "inputs", None) or {})
+    split = None
+    for role in _SPLIT_ROLES:
+        value = inputs.get(role)
+        if isinstance(value, (str, os.PathLike)):
+            split = os.path.basename(os.path.normpath(os.fspath(value))) or None
+            break
+    return Protocol(benchmark, scorer=str(fields_.pop("scorer", None) or "official"),
+                    scorer_version=evaluator_version, split=split, options=options,
+                    **{k: v for k, v in fields_.items() if v is not None})

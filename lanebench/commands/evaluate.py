@@ -265,12 +265,16 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(result.format())
     if args.json:
+        from lanebench.protocol import evaluation_protocol
+
         doc = {
             "lanebench_version": __version__,
             "benchmark": args.benchmark,
             "evaluator": module.__name__,
             "evaluator_version": getattr(module, "VERSION", None),
             "parameters": dict(ev.parameters),
+            # how the numbers were computed, and its fingerprint (lanebench reproduce compares the same record)
+            "protocol": evaluation_protocol(args.benchmark, getattr(module, "VERSION", None), ev).to_dict(),
             "inputs": {role: _describe_input(role, v, ev.input_sha256) for role, v in ev.inputs.items()},
             "metrics": result.metrics(),
             "summary": result.summary_rows(),
