@@ -158,7 +158,28 @@ def _build(args: argparse.Namespace) -> int:
                                 backend=args.backend, scheduler=args.scheduler,
                                 connect_timeout=args.connect_timeout, progress=not args.no_progress)
     print(report.format())
+    note = _parallelism_note(args.workers, report.shards_built, report.frames_built)
+    if note:
+        print(note, file=sys.stderr)
     return 0
+
+
+def _parallelism_note(workers: int | None, shards: int, frames: int) -> str | None:
+    """The stderr note when ``--workers`` asked for more parallelism than there were shards to build (a shard is
+    one worker's task), with the ``--shard-size`` that would give every worker one.
+
+    >>> _parallelism_note(2, 1, 200)
+    'note: --workers 2 but only 1 shard to build: a shard is one task, so it ran in one worker; --shard-size 100 \
+would split these 200 frames into 2 shards'
+    >>> _parallelism_note(2, 4, 900) is None
+    True
+    """
+    if not workers or workers <= 1 or not shards or shards >= workers:
+        return None
+    size = max(1, -(-frames // workers))
+    return (f"note: --workers {workers} but only {shards} shard{'s' if shards > 1 else ''} to build: a shard is one "
+            f"task, so it ran in {'one worker' if shards == 1 else f'{shards} workers'}; --shard-size {size} would "
+            f"split these {frames} frames into {-(-frames // size)} shards")
 
 
 def _verify(args: argparse.Namespace) -> int:
