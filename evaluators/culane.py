@@ -778,14 +778,21 @@ def _check_dir(path: str, option: str, what: str) -> None:
                               f"and count {score}")
 
 
-def _missing_warning(result: Result, folder: str, option: str, missing: str, what: str) -> str | None:
+def _missing_warning(result: Result, folder: str, option: str, missing: str, what: str,
+                     listed: str | None = None) -> str | None:
     """The stderr line for files that could not be opened under ``folder`` (None when none), suggesting the
-    trailing ``/`` exactly when it would make some of those files exist."""
+    trailing ``/`` exactly when it would make some of those files exist; when most are missing, it also says how
+    many ``.lines.txt`` files the folder does hold and which list (``listed``) asked for the others."""
     lost = [f.image_path for f in result.frames if getattr(f, missing)]
     if not lost:
         return None
     text = (f"warning: {len(lost)} of {len(result.frames)} {what} files were not found under {folder} (the official "
             f"tool counts them as images without {'lanes' if what == 'annotation' else 'detections'})")
+    if 2 * len(lost) > len(result.frames) and os.path.isdir(folder):
+        # most are missing: the folder is probably the wrong one, or was written for another list
+        held = sum(1 for _, _, names in os.walk(folder) for n in names if n.endswith(".lines.txt"))
+        text += (f"; the folder holds {held} .lines.txt file{'' if held == 1 else 's'} in all"
+                 + (f", the list is {listed}" if listed else ""))
     if not folder.endswith("/"):
         # evaluate.cpp builds DIR + entry by string concatenation: an entry without a leading '/' needs DIR/
         fixed = sum(1 for e in lost if not e.startswith("/") and os.path.isfile(folder + "/" + annotation_name(e)))
@@ -818,20 +825,24 @@ def run_cli(args):
     if args.split_dir:
         result = runners[0](args.gt, args.pred, args.split_dir, **common)
         inputs["split_dir"] = args.split_dir
+        listed = f"the category lists of {args.split_dir}"
     else:
         list_file = args.list_file or os.path.join(args.gt, "list", "test.txt")
         result = runners[1](args.gt, args.pred, list_file, **common)
         inputs["list"] = list_file
+        listed = list_file
     # the official scorer's result (also inside --impl all); LaneATT's scorer fails on a missing file instead
     official = result if isinstance(result, Result) else getattr(result, "results", {}).get("official")
     warnings: list[str] = []
     if isinstance(official, Result):
         for folder, option, missing, what in ((args.gt, "--gt", "gt_missing", "annotation"),
                                               (args.pred, "--pred", "pred_missing", "prediction")):
-            warning = _missing_warning(official, folder, option, missing, what)
+            warning = _missing_warning(official, folder, option, missing, what, listed)
             if warning:
                 warnings.append(warning)
-    return Evaluation(result=result, parameters=dict(result.params), inputs=inputs, warnings=tuple(warnings))
+    lost = official.missing_predictions if isinstance(official, Result) else 0
+    return Evaluation(result=result, parameters=dict(result.params), inputs=inputs, warnings=tuple(warnings),
+                      missing_predictions=lost)
 
 
 

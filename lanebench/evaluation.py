@@ -131,6 +131,10 @@ class Evaluation:
         Digests the evaluator already has, by role; they replace hashing that role's input.
     warnings:
         Lines the command prints on stderr (e.g. files the official tool would silently count as empty).
+    missing_predictions:
+        Images whose prediction file was missing and that the official tool scores as images without lanes (CULane's
+        C++); ``lanebench evaluate --strict`` makes any an error.  (Evaluators whose result has a
+        ``missing_predictions`` count need not fill this.)
     exit_message:
         When not None, the run failed the way the official tool fails: the command prints :attr:`stdout` (if any),
         then exits with this message on stderr and status 1 (``sys.exit(message)``); ``result`` is then None.
@@ -143,6 +147,7 @@ class Evaluation:
     input_sha256: Mapping[str, str] = field(default_factory=dict)
     warnings: tuple[str, ...] = ()
     exit_message: str | None = None
+    missing_predictions: int = 0
 
 
 def summary_frame(result: Result) -> pandas.DataFrame:

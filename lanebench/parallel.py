@@ -83,14 +83,35 @@ def map_chunks(fn: Callable[..., R], items: Sequence[Any], workers: int, *args: 
     cluster = _CLUSTER_CORES.get()
     if cluster is not None:  # inside parallel_backend("dask" | "ray"): chunks for every core of the cluster
         workers = max(workers, cluster)
-    spans = chunks(len(items), workers)
+    return _run_spans(fn, items, chunks(len(items), workers), workers, cluster, args)
+
+
+def _run_spans(fn: Callable[..., R], items: Sequence[Any], spans: list[tuple[int, int]], workers: int,
+               cluster: int | None, args: tuple[Any, ...]) -> list[R]:
+    """``fn`` over the spans, in span order; ticks a :mod:`lanebench.progress` bar off as chunks finish."""
+    from lanebench.progress import current
+
+    bar = current()
+    if bar is not None:
+        bar.add(len(items))
     if workers == 1 or len(spans) <= 1:
-        return [fn(items[a:b], *args) for a, b in spans]
+        out = []
+        for a, b in spans:
+            out.append(fn(items[a:b], *args))
+            if bar is not None:
+                bar.advance(b - a)
+        return out
     from joblib import Parallel, delayed
 
     # on a cluster the backend takes every core it has (a Ray pool of more actors than cores would wait forever)
-    parallel = Parallel(n_jobs=-1 if cluster is not None else workers)
-    return list(parallel(delayed(fn)(items[a:b], *args) for a, b in spans))
+    parallel = Parallel(n_jobs=-1 if cluster is not None else workers,
+                        return_as="list" if bar is None else "generator")
+    results = []
+    for (a, b), r in zip(spans, parallel(delayed(fn)(items[a:b], *args) for a, b in spans), strict=True):
+        results.append(r)
+        if bar is not None:
+            bar.advance(b - a)
+    return results
 
 
 def run_chunked(fn: Callable[..., Sequence[Any]], items: Sequence[Any], workers: int, *args: Any) -> list[Any]:
@@ -100,7 +121,17 @@ def run_chunked(fn: Callable[..., Sequence[Any]], items: Sequence[Any], workers:
     >>> run_chunked(lambda xs, k: [x * k for x in xs], [1, 2, 3], 1, 10)
     [10, 20, 30]
     """
-    return [r for part in map_chunks(fn, items, workers, *args) for r in part]
+    if workers < 1:
+        raise ValueError(f"workers must be at least 1, got {workers}")
+    from lanebench.progress import current
+
+    cluster = _CLUSTER_CORES.get()
+    if cluster is not None:
+        workers = max(workers, cluster)
+    spans = chunks(len(items), workers)
+    if current() is not None and (workers == 1 or len(spans) <= 1):
+        spans = chunks(len(items), 25)  # a bar to watch: up to 100 chunks in this process, the same results
+    return [r for part in _run_spans(fn, items, spans, workers, cluster, args) for r in part]
 
 
 # --------------------------------------------------------------------------------------------------------------

@@ -67,6 +67,11 @@ def _add_output_options(p: argparse.ArgumentParser) -> None:
                    "readable table")
     g.add_argument("--per-frame", metavar="FILE", help="write one row per image (scores and matches, for error "
                    "analysis) to FILE: JSON Lines, or CSV if FILE ends in .csv")
+    g.add_argument("--strict", action="store_true", help="a missing prediction file is an error (exit 1) instead "
+                   "of an image without lanes, as the official tool counts it (CULane, CurveLanes; TuSimple and "
+                   "LLAMAS refuse missing predictions anyway)")
+    g.add_argument("--no-progress", action="store_true", help="no progress bar (one is shown on stderr when it is "
+                   "a terminal)")
 
 
 _BACKENDS = ("loky", "dask", "ray")  # lanebench.parallel.BACKENDS less threading (the scorers hold the GIL)
@@ -238,9 +243,11 @@ def run(args: argparse.Namespace) -> int:
             raise
         report(str(exc))  # argparse: the usage line and the message on stderr, exit status 2
     from lanebench.parallel import BackendError
+    from lanebench.progress import progress_bar, wanted
 
     try:
-        with _parallel(args):  # --backend dask|ray: the evaluator's run_chunked work goes to the cluster
+        # --backend dask|ray: the evaluator's run_chunked work goes to the cluster; the bar ticks off its chunks
+        with _parallel(args), progress_bar(f"evaluate {args.benchmark}", enabled=wanted(args.no_progress)):
             ev: Evaluation = module.run_cli(args)
     except BackendError as exc:
         print(f"lanebench evaluate {args.benchmark}: error: {exc}", file=sys.stderr)
@@ -252,6 +259,13 @@ def run(args: argparse.Namespace) -> int:
         report(str(exc))  # argparse: the usage line and the message on stderr, exit status 2
     for warning in ev.warnings:
         print(warning, file=sys.stderr)
+    missing = ev.missing_predictions or int(getattr(ev.result, "missing_predictions", 0) or 0)
+    if args.strict and missing:
+        from lanebench.errors import LaneFormatError
+
+        raise LaneFormatError(str(getattr(args, "pred", "")), None, f"{missing} prediction file"
+                              f"{' was' if missing == 1 else 's were'} not found (--strict: a missing prediction "
+                              "is an error, not an image without lanes)")
     if ev.exit_message is not None:
         # the official tool's failure, as it ends: its output on stdout, sys.exit(message)
         if ev.stdout is not None:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from typing import Any
 
 from lanebench.benchmarks import benchmark_names, get_benchmark
 
@@ -66,6 +67,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     pick.add_argument("--image", action="append", metavar="PATH", help="write this image (its path as the "
                       "evaluator names it; repeatable)")
     lanes.add_argument("--cols", type=int, default=3, help="columns of the grid (default 3)")
+    lanes.add_argument("--no-progress", action="store_true", help="no progress bar (one is shown on stderr when it "
+                       "is a terminal: scoring, then drawing)")
     lanes.add_argument("--workers", type=int, default=1, help="evaluator processes (default 1)")
     lanes.add_argument("--out", required=True, help="folder to write the PNGs to")
     lanes.set_defaults(func=run_lanes)
@@ -135,7 +138,7 @@ def run_lanes(args: argparse.Namespace) -> int:
     """Evaluate, pick the frames, draw and write them."""
     import os
 
-    from lanebench.app.pictures import draw_lanes, draw_tile, grid, write_png
+    from lanebench.app.pictures import grid, write_png
     from lanebench.matches import worst_frames
     from lanebench.options import check_shared_options
 
@@ -144,8 +147,10 @@ def run_lanes(args: argparse.Namespace) -> int:
         print("lanebench show lanes: error: --worst must be at least 1", file=sys.stderr)
         return 2
     from lanebench.benchmarks import hook
+    from lanebench.progress import progress_bar, wanted
 
-    loaded, how = hook(args.dataset, "evaluator", "show_matches")(args)
+    with progress_bar("show lanes: scoring", enabled=wanted(args.no_progress)):  # the evaluator's chunks tick it
+        loaded, how = hook(args.dataset, "evaluator", "show_matches")(args)
     unique: dict[str, tuple] = {}
     for m, image in loaded:
         unique.setdefault(m.image_path, (m, image))  # an image in two category lists is drawn once
@@ -169,16 +174,9 @@ def run_lanes(args: argparse.Namespace) -> int:
     os.makedirs(args.out, exist_ok=True)
     size = get_benchmark(args.dataset).image_size or (720, 1280)  # for images that cannot be read
     make_grid = grid_name is not None and len(chosen) > 1
-    tiles, missing_images = [], 0
-    width = len(str(len(chosen)))
     print(f"{what}:")
-    for rank, m in enumerate(chosen, start=1):
-        img, found = _read_image(where[m.image_path], size)
-        missing_images += not found
-        path = write_png(os.path.join(args.out, f"{rank:0{width}d}_{_safe_name(m.image_path)}"), draw_lanes(img, m))
-        if make_grid:  # tiles drawn at their own size, so that the text stays readable
-            tiles.append(draw_tile(img, m, min(820, img.shape[1]), legend=rank == 1))
-        print(f"  F1 {m.score:.2f}  TP {m.tp} FP {m.fp} FN {m.fn}  {m.image_path.strip()}  -> {path}")
+    with progress_bar("show lanes: drawing", enabled=wanted(args.no_progress), unit="picture") as bar:
+        tiles, missing_images = _draw_chosen(args, chosen, where, size, make_grid, bar)
     wrote = f"wrote {len(chosen)} picture{'s' if len(chosen) != 1 else ''}"
     if make_grid:
         write_png(os.path.join(args.out, grid_name), grid(tiles, cols=max(1, args.cols), tile_width=tiles[0].shape[1]))
@@ -187,6 +185,30 @@ def run_lanes(args: argparse.Namespace) -> int:
     if missing_images:
         print(f"{missing_images} image(s) could not be read (drawn on a grey canvas): check --root")
     return 0
+
+
+def _draw_chosen(args: argparse.Namespace, chosen: list, where: dict, size: tuple[int, int], make_grid: bool,
+                 bar: Any) -> tuple[list, int]:
+    """Draw and write each chosen image, one line each on stdout; returns the grid tiles (when ``make_grid``) and
+    how many images could not be read.  ``bar``: a :mod:`lanebench.progress` bar ticked per picture, or None."""
+    import os
+
+    from lanebench.app.pictures import draw_lanes, draw_tile, write_png
+
+    if bar is not None:
+        bar.add(len(chosen))
+    tiles, missing_images = [], 0
+    width = len(str(len(chosen)))
+    for rank, m in enumerate(chosen, start=1):
+        img, found = _read_image(where[m.image_path], size)
+        missing_images += not found
+        path = write_png(os.path.join(args.out, f"{rank:0{width}d}_{_safe_name(m.image_path)}"), draw_lanes(img, m))
+        if make_grid:  # tiles drawn at their own size, so that the text stays readable
+            tiles.append(draw_tile(img, m, min(820, img.shape[1]), legend=rank == 1))
+        print(f"  F1 {m.score:.2f}  TP {m.tp} FP {m.fp} FN {m.fn}  {m.image_path.strip()}  -> {path}")
+        if bar is not None:
+            bar.advance()
+    return tiles, missing_images
 
 
 # ---------------------------------------------------------------------------------------------------------------
