@@ -258,13 +258,10 @@ def format_seconds(seconds: float) -> str:
 
 def auto_threads() -> int:
     """CPU threads for torch: the cores that other work on the machine leaves free (1-minute load average),
-    at least 1.  Torch with more threads than free cores is many times slower, not a little."""
-    cores = os.cpu_count() or 1
-    try:
-        load = os.getloadavg()[0]
-    except (OSError, AttributeError):  # pragma: no cover - platforms without a load average
-        load = 0.0
-    return max(1, min(cores, int(cores - load + 0.5)))
+    at least 1 (:func:`lanebench.threads.auto_threads`, the rule ``train`` and ``predict`` follow too)."""
+    from lanebench.threads import auto_threads as free_cores
+
+    return free_cores()
 
 
 def config_path() -> Path:
