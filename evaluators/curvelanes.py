@@ -55,7 +55,7 @@ from lanebench.frame import Frame, frames_by_path
 
 __all__ = ["DEFAULT_IMPL", "IMPLS", "VERSION", "Counts", "FrameScore", "Result", "add_arguments", "evaluate",
            "evaluate_files", "read_lanes", "run_cli", "score_images", "show_matches", "table_metrics",
-           "validation_metrics"]
+           "validation_metrics", "result_metrics"]
 
 #: Bumped whenever a reported number could change.
 VERSION = "1"
@@ -338,16 +338,17 @@ def _score_lmc(images: Sequence[_Image]) -> list[FrameScore]:
             index = k - sp[0] if gt_side else k - sp[1]
             lane = (im.gt if gt_side else im.pred)[index]
             which = f"{'ground-truth' if gt_side else 'predicted'} lane {index}"
+            original = "ValueError"
             if np.isfinite(lane).all():
                 why = (f"{which} has two consecutive identical points, which make LaneMetricCore's spline NaN: "
                        "calc_iou raises ValueError: cannot convert float NaN to integer")
             elif np.isinf(lane).any():
                 why = (f"{which} has an infinite coordinate: LaneMetricCore's spline_interp loops forever or its "
                        "int() raises OverflowError")
+                original = "OverflowError"
             else:
                 why = f"{which} has a NaN coordinate: calc_iou raises ValueError: cannot convert float NaN to integer"
-            raise OriginalCrash(im.gt_file if gt_side else im.pred_file, None,
-                                f"{why}; the original evaluation stops at this image",
+            raise OriginalCrash(im.gt_file if gt_side else im.pred_file, None, why, original=original,
                                 kind="LaneMetricCore crashes on a NaN spline")
     rasters = lmc.rasterise(points, ras)
     ious = iter(lmc.iou_matrices([(rasters[sp[0] : sp[1]], rasters[sp[1] : sp[2]]) for sp in spans if sp]))
@@ -426,8 +427,8 @@ def _frame_lanes(frame: Frame | None, impl: str, path: str, *, prediction: bool)
     for k, lane in enumerate(lanes):
         if len(lane) == 0:
             raise OriginalCrash(path, None, f"lane {k} is empty and not the last lane: CondLaneNet's parse_anno "
-                                "raises ValueError: could not convert string to float: '' and the original "
-                                "evaluation stops here", kind="CondLaneNet's parse_anno crashes")
+                                "raises ValueError: could not convert string to float: ''", original="ValueError",
+                                kind="CondLaneNet's parse_anno crashes")
     return _lmc_filter(lanes, 2 if prediction and impl == "condlanenet" else 1)
 
 
@@ -631,7 +632,13 @@ def validation_metrics(gt_frames: Iterable[Frame], pred_frames: Iterable[Frame],
     """Plain floats at the first threshold under the default scorer: ``f1``, ``precision``, ``recall``, ``tp``,
     ``fp``, ``fn``."""
     t = parse_iou_thresholds(iou_thresholds)[:1]
-    c = evaluate(gt_frames, pred_frames, iou_thresholds=t).get(t[0])
+    return result_metrics(evaluate(gt_frames, pred_frames, iou_thresholds=t), iou_thresholds=t)
+
+
+def result_metrics(result: Result, *, iou_thresholds: float | Sequence[float] = (0.5,)) -> dict[str, float]:
+    """:func:`validation_metrics` of a result already computed (e.g. merged across ranks by
+    :class:`lanebench.torch_metric.LaneMetric`), at the first threshold."""
+    c = result.get(parse_iou_thresholds(iou_thresholds)[0])
     return {"f1": c.f1, "precision": c.precision, "recall": c.recall, "tp": float(c.tp), "fp": float(c.fp),
             "fn": float(c.fn)}
 

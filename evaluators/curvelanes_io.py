@@ -27,13 +27,19 @@ from typing import Any
 
 import numpy as np
 
-from lanebench.errors import LaneFormatError
+from lanebench.errors import LaneFormatError, OfficialToolError
 
 __all__ = ["OriginalCrash", "condlanenet_lanes", "condlanenet_text", "load_json", "ufld_lanes"]
 
 
-class OriginalCrash(LaneFormatError):
-    """Input on which the original scorer stops with an exception (the message says which and how)."""
+class OriginalCrash(OfficialToolError):
+    """Input on which the original scorer stops with an exception: the message says where and how, ``original``
+    names the exception (an :class:`~lanebench.errors.OfficialToolError`, as the other evaluators raise)."""
+
+    def __init__(self, path: str, line: int | None, reason: str, *, original: str, kind: str | None = None) -> None:
+        super().__init__(path, line, reason, original=original)
+        if kind is not None:
+            self.kind = kind
 
 
 def load_json(path: str) -> Any:
@@ -59,7 +65,8 @@ def _coord(p: Any, key: str, path: str, who: str, i: int, j: int) -> Any:
         return p[key]
     except (KeyError, TypeError, IndexError) as exc:
         raise OriginalCrash(path, None, f"lane {i} point {j}: {who} raises {type(exc).__name__}: {exc} reading "
-                            f"{key!r}", kind=f"{who} crashes on a malformed point") from None
+                            f"{key!r}", original=type(exc).__name__,
+                            kind=f"{who} crashes on a malformed point") from None
 
 
 def _lane_rows(doc: Any, path: str) -> list[str]:
@@ -72,7 +79,8 @@ def _lane_rows(doc: Any, path: str) -> list[str]:
         except (KeyError, TypeError, IndexError):
             if not isinstance(lane, list):
                 raise OriginalCrash(path, None, f"lane {i} is a {type(lane).__name__}, not a list of points: "
-                                    "prepare_labels fails on it", kind="prepare_labels crashes") from None
+                                    "prepare_labels fails on it", original="TypeError",
+                                    kind="prepare_labels crashes") from None
             vals = []
             for j, p in enumerate(lane):  # find the point that fails and say which
                 vals.append(str(_coord(p, "x", path, "prepare_labels", i, j)))
@@ -120,7 +128,7 @@ def condlanenet_lanes(doc: Any, *, path: str = "<label>") -> list[np.ndarray]:
         except ValueError as exc:
             hint = " (an empty lane that is not the last lane)" if not row.strip() else ""
             raise OriginalCrash(path, None, f"line {k} of the .lines.txt CondLaneNet writes for it: parse_anno raises "
-                                f"ValueError: {exc}{hint}; the original evaluation stops here",
+                                f"ValueError: {exc}{hint}", original="ValueError",
                                 kind="CondLaneNet's parse_anno crashes") from None
         n = len(vals) // 2
         lanes.append(np.array(vals[: 2 * n], dtype=np.float64).reshape(n, 2))
@@ -144,7 +152,7 @@ def ufld_lanes(doc: Any, *, path: str = "<label>") -> list[np.ndarray]:
                     pts[j, k] = float(v)
                 except (ValueError, TypeError) as exc:
                     raise OriginalCrash(path, None, f"lane {i} point {j}: UFLDv2's read_label raises "
-                                        f"{type(exc).__name__}: {exc}; its label conversion stops here",
+                                        f"{type(exc).__name__}: {exc}", original=type(exc).__name__,
                                         kind="UFLDv2's read_label crashes") from None
                 if not math.isfinite(pts[j, k]):
                     raise LaneFormatError(path, None, f"lane {i} point {j}: {key} is {v!r}, not a finite number "

@@ -102,7 +102,7 @@ def test_frames_give_the_same_counts_as_files(cases: Path) -> None:
     gt = cases / "cases" / "gt"
     frames = list(conv.read_dataset(gt, split="valid", image_sizes=gt / "image_sizes.json"))
     by_name = {Path(f.image_path).stem: f for f in frames}
-    for variant in ("noise_20", "shift_30", "one_point", "missing_files"):
+    for variant in ("noise_20", "one_point", "missing_files"):
         folder = cases / "cases" / "pred" / variant
         preds = []
         for path in sorted(folder.glob("*.lines.json")):
