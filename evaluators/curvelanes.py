@@ -389,17 +389,34 @@ def _score_ufld(images: Sequence[_Image]) -> list[FrameScore]:
     return out
 
 
-def score_images(images: Sequence[_Image], impl: str) -> list[FrameScore]:
-    """Per-image scores of already-read images, :data:`_CHUNK` at a time (the chunking changes no number)."""
+def _score_chunk(images: Sequence[_Image], impl: str) -> list[FrameScore] | LaneFormatError:
+    """Per-image scores of a chunk, :data:`_CHUNK` images drawn at a time; the chunk's first crash instead (returned,
+    not raised, so that the caller reports the earliest failing image whatever the worker order)."""
     fn = _score_ufld if impl == "ufldv2" else _score_lmc
     out: list[FrameScore] = []
-    for a in range(0, len(images), _CHUNK):
-        out += fn(images[a : a + _CHUNK])
+    try:
+        for a in range(0, len(images), _CHUNK):
+            out += fn(images[a : a + _CHUNK])
+    except LaneFormatError as exc:
+        return exc
+    return out
+
+
+def score_images(images: Sequence[_Image], impl: str, workers: int = 1) -> list[FrameScore]:
+    """Per-image scores of already-read images, on ``workers`` processes (the chunking changes no number); the
+    crash of the earliest failing image is raised."""
+    from lanebench.parallel import map_chunks
+
+    out: list[FrameScore] = []
+    for part in map_chunks(_score_chunk, images, workers, impl):
+        if isinstance(part, LaneFormatError):
+            raise part
+        out += part
     return out
 
 
 def _run(read: Iterable[_Image | LaneFormatError], impl: str, thresholds: tuple[float, ...],
-         params: Mapping[str, Any]) -> Result:
+         params: Mapping[str, Any], workers: int = 1) -> Result:
     """Score images until the first one that failed to read; the originals stop at the first failing image, so a
     scoring crash before it wins over the reading error."""
     images: list[_Image] = []
@@ -409,7 +426,7 @@ def _run(read: Iterable[_Image | LaneFormatError], impl: str, thresholds: tuple[
             error = item
             break
         images.append(item)
-    frames = score_images(images, impl)
+    frames = score_images(images, impl, workers)
     if error is not None:
         raise error
     return Result(impl, thresholds, tuple(frames), dict(params))
@@ -442,7 +459,7 @@ def _params(impl: str, thresholds: Sequence[float]) -> dict[str, Any]:
 
 
 def evaluate(gt_frames: Iterable[Frame], pred_frames: Iterable[Frame], *, impl: str = DEFAULT_IMPL,
-             iou_thresholds: float | str | Sequence[float] = DEFAULT_THRESHOLDS) -> Result:
+             iou_thresholds: float | str | Sequence[float] = DEFAULT_THRESHOLDS, workers: int = 1) -> Result:
     """Score prediction frames against ground-truth frames (matched by ``image_path``; a missing prediction is
     an image without predicted lanes).  Pure.
 
@@ -472,7 +489,7 @@ def evaluate(gt_frames: Iterable[Frame], pred_frames: Iterable[Frame], *, impl: 
             h, w = g.image_size
             yield _Image(g.image_path, w, h, gl, pl, g.image_path, g.image_path, p is None)
 
-    return _run(read(), impl, thresholds, _params(impl, thresholds))
+    return _run(read(), impl, thresholds, _params(impl, thresholds), workers)
 
 
 def read_lanes(gt_file: str, pred_file: str | None, impl: str = DEFAULT_IMPL
@@ -498,7 +515,8 @@ def _list_file(root: Path, split: str, list_path: str | os.PathLike[str] | None)
 def evaluate_files(gt: str | os.PathLike[str], pred: str | os.PathLike[str], *, split: str = "valid",
                    list_path: str | os.PathLike[str] | None = None, impl: str = DEFAULT_IMPL,
                    iou_thresholds: float | str | Sequence[float] = DEFAULT_THRESHOLDS,
-                   image_sizes: str | os.PathLike[str] | Mapping[str, tuple[int, int]] | None = None) -> Result:
+                   image_sizes: str | os.PathLike[str] | Mapping[str, tuple[int, int]] | None = None,
+                   workers: int = 1) -> Result:
     """Score a folder of ``<name>.lines.json`` predictions against ``GT/<split>/labels``, over the list
     ``GT/<split>/<split>.txt`` (or ``list_path``; its rows ``images/<name>.jpg`` are relative to its folder).
 
@@ -554,7 +572,7 @@ def evaluate_files(gt: str | os.PathLike[str], pred: str | os.PathLike[str], *, 
 
     params = _params(impl, thresholds)
     params["split"] = split
-    return _run(read(), impl, thresholds, params)
+    return _run(read(), impl, thresholds, params, workers)
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -573,6 +591,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--impl", choices=IMPLS, default=DEFAULT_IMPL, help="scorer: condlanenet (LaneMetricCore "
                         "as CondLaneNet runs it; the papers' numbers, default), clrernet (the same metric without the "
                         "1-point filter), ufldv2 (UFLDv2's patched CULane C++)")
+    parser.add_argument("--workers", type=int, default=1, help="processes for the scoring (default 1)")
     parser.add_argument("--iou", nargs="+", default=["0.5"], metavar="T", help="IoU threshold(s): 0.5, several "
                         "values, 0.5,0.75 or 0.5:0.95:0.05 (TP when IoU > T; default 0.5)")
 
@@ -592,7 +611,7 @@ def run_cli(args):
 
     thresholds = _thresholds_of(args.iou)
     result = evaluate_files(args.gt, args.pred, split=args.split, list_path=args.list_file, impl=args.impl,
-                            iou_thresholds=thresholds, image_sizes=args.image_sizes)
+                            iou_thresholds=thresholds, image_sizes=args.image_sizes, workers=args.workers)
     inputs: dict[str, Any] = {"gt": os.path.join(args.gt, args.split, "labels"), "pred": args.pred}
     if args.image_sizes:
         inputs["image_sizes"] = args.image_sizes

@@ -41,6 +41,13 @@ class OriginalCrash(OfficialToolError):
         if kind is not None:
             self.kind = kind
 
+    def __reduce__(self):  # keep the class and every field across process boundaries (joblib workers)
+        return (_rebuild_crash, (self.path, self.line, self.reason, self.original, self.kind))
+
+
+def _rebuild_crash(path: str, line: int | None, reason: str, original: str, kind: str) -> OriginalCrash:
+    return OriginalCrash(path, line, reason, original=original, kind=kind)
+
 
 def load_json(path: str) -> Any:
     """A label or prediction file as ``json.load`` reads it; malformed JSON raises ``LaneFormatError``."""

@@ -501,3 +501,14 @@ def test_quirk_nan_string_is_read_then_crashes_the_drawing(tmp_path: Path) -> No
         ev.evaluate_files(tmp_path, pred)
     (pred / "a.lines.json").write_text('{"Lines": []}')
     assert ev.evaluate_files(tmp_path, pred).get(0.5).fn == 1
+
+
+def test_workers_change_no_number_and_the_earliest_crash_wins(cases: Path) -> None:
+    gt = cases / "cases" / "gt"
+    run = dict(iou_thresholds=THRESHOLDS, image_sizes=gt / "image_sizes.json")
+    one = ev.evaluate_files(gt, cases / "cases" / "pred" / "noise_20", **run)
+    two = ev.evaluate_files(gt, cases / "cases" / "pred" / "noise_20", workers=2, **run)
+    assert two.per_frame_rows() == one.per_frame_rows()
+    with pytest.raises(OriginalCrash, match="3cc37aeaeb65e7ec66c1de6f794122fd") as info:
+        ev.evaluate_files(gt, cases / "cases" / "pred" / "three_points", workers=2, **run)
+    assert info.value.original == "ValueError"
