@@ -17,8 +17,8 @@ from lanebench.errors import LaneFormatError
 
 #: Subcommands in the order ``--help`` lists them (module names in :mod:`lanebench.commands`).
 COMMANDS: tuple[str, ...] = (
-    "demo", "synth", "convert", "info", "export", "cache", "train", "predict", "evaluate", "table", "show",
-    "profile",
+    "demo", "synth", "convert", "info", "export", "cache", "train", "predict", "evaluate", "reproduce", "table",
+    "show", "profile",
 )
 
 

@@ -84,6 +84,8 @@ def test_wheel_has_license_and_configs_and_builds_without_warnings(wheel):
         REPO / "LICENSE").read_text()
     configs = {Path(n).name for n in names if n.startswith("lanebench/baselines/laneaf/configs/")}
     assert configs == {p.name for p in (REPO / "baselines" / "laneaf" / "configs").glob("*.toml")}
+    recipes = {Path(n).name for n in names if n.startswith("lanebench/recipes/")}
+    assert recipes == {p.name for p in (REPO / "lanebench" / "recipes").glob("*.toml")} and recipes
 
 
 def test_wheel_install_works_from_another_folder(wheel, tmp_path):
@@ -99,6 +101,8 @@ def test_wheel_install_works_from_another_folder(wheel, tmp_path):
     assert "synth_small" in listing and str(tmp_path / "venv") in listing  # the installed copy, not the clone
     cfg = _run([cli, "train", "synth_small", "--threads", "1", "--print-config"], cwd=elsewhere).stdout
     assert '"enet-small"' in cfg
+    recipes = _run([cli, "reproduce", "--list"], cwd=elsewhere).stdout
+    assert "laneaf-dla34-culane" in recipes and "LaneAF (DLA-34), LLAMAS valid" in recipes
 
 
 def _import_from(py: Path, folder: Path) -> subprocess.CompletedProcess[str]:

@@ -167,8 +167,9 @@ def time_stages(stages: Sequence[tuple[str, Callable[[Any], Any]]], x: torch.Ten
             t0 = time.perf_counter()
             value = fn(value)
             sync(dev)
+            t1 = time.perf_counter()
             if i >= warmup:
-                times[name].append(1000.0 * (time.perf_counter() - t0))
+                times[name].append(1000.0 * (t1 - t0))
     return LatencyReport(
         stages=tuple(StageTimes(name, tuple(times[name])) for name, _ in stages), device=str(dev),
         device_name=device_name(dev), precision=precision, threads=torch.get_num_threads(),

@@ -45,6 +45,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--min-rows", type=int, default=None, help="writer row minimum (default: the benchmark's)")
     p.add_argument("--no-compat", action="store_true", help="decoder without the original's NaN quirk")
     p.add_argument("--limit", type=int, default=None, help="only the first N frames")
+    p.add_argument("--latency", type=int, default=0, metavar="RUNS", help="also time RUNS batch-1 iterations on "
+                   "the first frame with the latency protocol shared with 'reproduce' and 'profile' (network and "
+                   "decode + write apart, synchronised, median and p90; default 0: not timed)")
+    p.add_argument("--warmup", type=int, default=5, help="untimed iterations before --latency's (default 5)")
     p.add_argument("--timing-json", metavar="PATH", help="also write the timing report as JSON")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -73,6 +77,9 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"lanebench predict: error: {exc}", file=sys.stderr)
         return 2
+    if args.latency < 0 or args.warmup < 0:
+        print("lanebench predict: error: --latency and --warmup must be >= 0", file=sys.stderr)
+        return 2
     if args.limit is not None:
         frames = frames[: args.limit]
     if args.cache:
@@ -95,9 +102,16 @@ def run(args: argparse.Namespace) -> int:
                             progress=not args.no_progress)
     print(report.format())
     print(f"wrote {predictor.dataset} predictions for {len(preds)} frames to {args.out}")
+    timing = report.to_dict()
+    if args.latency > 0 and len(frames):
+        from lanebench.baselines.laneaf.latency import predictor_latency
+
+        latency = predictor_latency(predictor, ds[0]["image"], frames[0], warmup=args.warmup, runs=args.latency)
+        print(latency.format())
+        timing["latency"] = latency.to_dict()
     if args.timing_json:
         from lanebench.outputs import open_output
 
         with open_output(args.timing_json, "w", encoding="utf-8") as fh:
-            json.dump(report.to_dict(), fh, indent=2)
+            json.dump(timing, fh, indent=2)
     return 0
