@@ -65,8 +65,8 @@ from lanebench.frame import Frame
 
 __all__ = [
     "ATTRIBUTE_NAMES", "CATEGORY_NAMES", "DATASET", "IMAGE_SIZE", "SCENARIOS", "SCENARIO_TITLES", "SPLITS",
-    "VERSION", "frame_to_record", "laneaf_prediction", "label_path_for", "read_dataset", "read_label", "read_list", "record_to_frame",
-    "scenario_list_names", "write_dataset", "write_prediction_files", "write_predictions",
+    "VERSION", "frame_to_record", "laneaf_prediction", "label_path_for", "read_dataset", "read_label", "read_list",
+    "record_to_frame", "scenario_list_names", "write_dataset", "write_prediction_files", "write_predictions",
 ]
 
 DATASET = "openlane2d"

@@ -44,7 +44,7 @@ from lanebench.errors import LaneFormatError
 from lanebench.evaluation import summary_frame
 from lanebench.evaluators.culane import Counts, format_cpp, parse_iou_thresholds
 from lanebench.evaluators.culane_km import km_match
-from lanebench.evaluators.culane_raster import Rasteriser, iou_matrix, lane_vertices
+from lanebench.evaluators.culane_raster import LaneRaster, Rasteriser, iou_matrix, lane_vertices
 from lanebench.evaluators.culane_spline import interpolate_lanes
 from lanebench.evaluators.openlane2d_io import (
     INVALID,
@@ -65,7 +65,7 @@ from lanebench.parallel import run_chunked
 __all__ = [
     "DEFAULT_SIZE", "DEFAULT_THRESHOLDS", "DEFAULT_WIDTH", "SCENARIOS", "TOTAL", "VERSION", "FrameResult", "Result",
     "add_arguments", "evaluate", "evaluate_files", "evaluate_scenarios", "run_cli", "score_images", "show_matches",
-    "table_metrics", "validation_metrics",
+    "table_metrics", "validation_metrics", "result_metrics",
 ]
 
 VERSION = "1"
@@ -318,14 +318,86 @@ Image = tuple[Sequence[np.ndarray], Sequence[int], Sequence[np.ndarray], Sequenc
 _GROUP = 32  # images whose lanes are drawn together
 
 
-def _rasters(lanes: Sequence[np.ndarray], ras: Rasteriser, batch: int = 64, max_samples: int = 400_000) -> list:
-    """Rasters of lanes (each float32, at least 2 points) drawn as the C++ draws them, in bounded batches."""
+def _crop_raster(y0: int, x0: int, crop: np.ndarray) -> LaneRaster:
+    """A :class:`~lanebench.evaluators.culane_raster.LaneRaster` of a drawn crop (pixel ``(x0 + c, y0 + r)`` is
+    ``crop[r, c]``): one interval per row when every row is one, else the bitmap."""
+    area = int(np.count_nonzero(crop))
+    any_row = crop.any(axis=1)
+    first = np.argmax(crop, axis=1)
+    last = crop.shape[1] - 1 - np.argmax(crop[:, ::-1], axis=1)
+    count = np.count_nonzero(crop, axis=1)
+    if np.all(~any_row | (count == last - first + 1)):
+        lo = np.where(any_row, first + x0, 1).astype(np.int64)
+        hi = np.where(any_row, last + x0, 0).astype(np.int64)
+        return LaneRaster(y0, lo, hi, 0, None, area)
+    return LaneRaster(y0, None, None, x0, crop.astype(bool), area)
+
+
+def _cv2_raster(verts: np.ndarray, size: tuple[int, int], width: int) -> LaneRaster:
+    """The C++'s ``cv::line`` loop for a polyline whose vertices all lie inside the canvas, drawn by ``cv2`` in
+    one ``polylines`` call on a crop around the lane.
+
+    Why it is the same mask: ``PolyLine`` draws, per segment, the same ``ThickLine`` quadrilateral as ``cv::line``
+    and the round caps at the vertices (each once instead of twice); away from the canvas edges every primitive
+    only depends on differences of coordinates, so a crop whose edges are either the canvas's own or farther than
+    the lane's radius from every vertex draws the same pixels; and OpenCV 5.x's thick lines differ from 4.6's
+    only for segments that cross the canvas edge (never the case here).  Checked against OpenCV 4.6 itself on
+    2139 such lanes of the fixtures (and against lanebench's 4.6 emulation at the start of every scoring run,
+    :func:`_cv2_agrees`)."""
+    import cv2
+
+    h, w = size
+    r = (width + 1) // 2 + 3
+    xmin, ymin = (int(v) for v in verts.min(axis=0))
+    xmax, ymax = (int(v) for v in verts.max(axis=0))
+    x0, y0 = max(0, xmin - r), max(0, ymin - r)
+    x1, y1 = min(w, xmax + r + 1), min(h, ymax + r + 1)
+    canvas = np.zeros((y1 - y0, x1 - x0), dtype=np.uint8)
+    pts = (verts - np.array([x0, y0])).astype(np.int32).reshape(-1, 1, 2)
+    cv2.polylines(canvas, [pts], False, 1, int(width))
+    return _crop_raster(y0, x0, canvas.view(bool))
+
+
+def _inside(verts: np.ndarray, size: tuple[int, int]) -> bool:
+    return bool(verts[:, 0].min() >= 0 and verts[:, 1].min() >= 0 and verts[:, 0].max() < size[1]
+                and verts[:, 1].max() < size[0])
+
+
+def _cv2_agrees(ras: Rasteriser) -> bool:
+    """Whether the installed ``cv2`` draws like OpenCV 4.6 here: two polylines (steep and flat steps; one in a
+    corner, touching two canvas edges) drawn both ways.  When it does not, every lane is drawn by the 4.6
+    emulation alone."""
+    try:
+        import cv2  # noqa: F401
+    except ImportError:  # pragma: no cover - cv2 is a dependency
+        return False
+    h, w = ras.size
+    probes = [np.array([[w // 2, h - 1], [w // 2 + 3, h // 2], [w // 2 + 7, h // 2 - 2], [w // 2 + 12, h // 2 - 3],
+                        [w // 2 + 20, h // 2 - 5], [w // 2 + 21, h // 3]]),
+              np.array([[w - 1, h - 1], [w - 9, h - 3], [w - 40, h - 10], [w - 60, h - 30]])]
+    for p in probes:
+        p = np.clip(p, 0, [w - 1, h - 1]).astype(np.int64)
+        keep = np.ones(len(p), dtype=bool)
+        keep[1:] = np.any(p[1:] != p[:-1], axis=1)
+        p = p[keep]
+        a = _cv2_raster(p, ras.size, ras.thickness).to_bitmap(ras.size)
+        b = ras.draw(p).to_bitmap(ras.size)
+        if not np.array_equal(a, b):
+            return False
+    return True
+
+
+def _rasters(lanes: Sequence[np.ndarray], ras: Rasteriser, batch: int = 64, max_samples: int = 400_000,
+             use_cv2: bool = False) -> list:
+    """Rasters of lanes (each float32, at least 2 points) drawn as the C++ draws them, in bounded batches: lanes
+    whose vertices lie inside the canvas by ``cv2`` (:func:`_cv2_raster`) when ``use_cv2``, the others (and all
+    of them otherwise) by :class:`~lanebench.evaluators.culane_raster.Rasteriser`."""
     # the same lane (a prediction that copies its ground truth, a lane listed twice) is drawn once
     first: dict[bytes, int] = {}
     alias = [first.setdefault(lane.tobytes(), i) for i, lane in enumerate(lanes)]
     if len(first) < len(lanes):
         uniq = sorted(first.values())
-        drawn = dict(zip(uniq, _rasters([lanes[i] for i in uniq], ras, batch, max_samples), strict=True))
+        drawn = dict(zip(uniq, _rasters([lanes[i] for i in uniq], ras, batch, max_samples, use_cv2), strict=True))
         return [drawn[a] for a in alias]
     out: list = [None] * len(lanes)
     groups: list[list[int]] = []
@@ -340,8 +412,18 @@ def _rasters(lanes: Sequence[np.ndarray], ras: Rasteriser, batch: int = 64, max_
     for idx in groups:
         pts, offsets = interpolate_lanes([lanes[i] for i in idx])
         verts, voff = lane_vertices(pts, offsets)
-        for i, r in zip(idx, ras.draw_batch(verts, voff, deduplicated=True), strict=True):
-            out[i] = r
+        rest = []
+        for k, i in enumerate(idx):
+            v = verts[voff[k] : voff[k + 1]]
+            if use_cv2 and _inside(v, ras.size):
+                out[i] = _cv2_raster(v, ras.size, ras.thickness)
+            else:
+                rest.append(k)
+        if rest:
+            sub = np.concatenate([verts[voff[k] : voff[k + 1]] for k in rest])
+            soff = np.concatenate([[0], np.cumsum([voff[k + 1] - voff[k] for k in rest])])
+            for k, r in zip(rest, ras.draw_batch(sub, soff, deduplicated=True), strict=True):
+                out[idx[k]] = r
     return out
 
 
@@ -376,6 +458,7 @@ def score_images(images: Sequence[Image], *, width: int = DEFAULT_WIDTH, image_s
     ``(similarity, match)`` per image.
     """
     ras = Rasteriser((int(image_size[0]), int(image_size[1])), int(width))
+    use_cv2 = _cv2_agrees(ras)
     out = []
     for a in range(0, len(images), _GROUP):
         chunk = images[a : a + _GROUP]
@@ -390,7 +473,7 @@ def score_images(images: Sequence[Image], *, width: int = DEFAULT_WIDTH, image_s
             s1 = len(lanes)
             lanes.extend(p)
             spans.append((s0, s1, len(lanes)))
-        rasters = _rasters(lanes, ras)
+        rasters = _rasters(lanes, ras, use_cv2=use_cv2)
         for k, ((g, gc, p, pc), sp) in enumerate(zip(chunk, spans, strict=True)):
             if sp is None:
                 out.append((tuple(tuple(0.0 for _ in p) for _ in g), (-1,) * len(g)))
@@ -737,7 +820,15 @@ def validation_metrics(gt_frames: Iterable, pred_frames: Iterable, *,
     preds = list(pred_frames)
     if category is None:
         category = all("category" in a for f in preds for a in f.lane_attrs)
-    c = evaluate(gt_frames, preds, iou_thresholds=thresholds[:1], category=category).get(TOTAL, thresholds[0])
+    return result_metrics(evaluate(gt_frames, preds, iou_thresholds=thresholds[:1], category=category),
+                          iou_thresholds=thresholds)
+
+
+def result_metrics(result: Result, *, iou_thresholds: str | float | Sequence[float] = DEFAULT_THRESHOLDS
+                   ) -> dict[str, float]:
+    """:func:`validation_metrics` of a result already computed (e.g. merged across ranks by
+    :class:`lanebench.torch_metric.LaneMetric`), at the first threshold."""
+    c = result.get(TOTAL, parse_iou_thresholds(iou_thresholds)[0])
     return {"f1": _plain(c.f1), "precision": _plain(c.precision), "recall": _plain(c.recall), "tp": float(c.tp),
             "fp": float(c.fp), "fn": float(c.fn)}
 

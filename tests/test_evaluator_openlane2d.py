@@ -111,6 +111,11 @@ def test_frames_path_equals_files_path_on_the_example():
         assert [f.iou for f in a.frames] == [f.iou for f in b.frames]
 
 
+def _uv_doc(us: list[str], vs: list[str], category: int) -> str:
+    """A one-lane prediction file with the number literals written as given."""
+    return '{"lane_lines":[{"uv":[[' + ",".join(us) + "],[" + ",".join(vs) + ']],"category":' + str(category) + "}]}"
+
+
 def _edge_files(root: Path) -> list[str]:
     """Hand-made predictions the official binary was run on (one list entry each; GT three 12- or 30-point lanes).
 
@@ -124,18 +129,16 @@ def _edge_files(root: Path) -> list[str]:
     ties = [[float(100 + 40 * i) for i in range(24)], [float(900 + (i // 8) * 50) for i in range(24)]]
     raw = {
         # exponent literals (cJSON: base * 10^(scale + exp))
-        "e0": (gt, '{"lane_lines":[{"uv":[[%s],[%s]],"category":1}]}' % (
-            ",".join("%.6e" % u for u in l1[0]), ",".join("%.6e" % v for v in l1[1]))),
+        "e0": (gt, _uv_doc([f"{u:.6e}" for u in l1[0]], [f"{v:.6e}" for v in l1[1]], 1)),
         # an exponent without a fraction reads as 0 in cJSON (its base stays 0)
-        "e1": (gt, '{"lane_lines":[{"uv":[[%s],[%s]],"category":1}]}' % (
-            ",".join("%de0" % int(u) for u in l1[0]), ",".join("%de1" % int(v / 10) for v in l1[1]))),
+        "e1": (gt, _uv_doc([f"{int(u)}e0" for u in l1[0]], [f"{int(v / 10)}e1" for v in l1[1]], 1)),
         # keys are case-insensitive, first match wins
-        "e2": (gt, '{"Lane_Lines":[{"UV":%s,"Category":1,"category":2}],"lane_lines":[]}' % json.dumps(l1)),
+        "e2": (gt, '{"Lane_Lines":[{"UV":' + json.dumps(l1) + ',"Category":1,"category":2}],"lane_lines":[]}'),
         # text after the first value is ignored
         "e3": (gt, json.dumps({"lane_lines": [{"uv": l2, "category": 2}]}) + " garbage }}}"),
         # NaN is no JSON for cJSON: the whole file reads as empty
-        "e4": (gt, '{"lane_lines":[{"uv":[[NaN,1,2],[3,4,5]],"category":2}, {"uv":%s,"category":2}]}'
-               % json.dumps(l2)),
+        "e4": (gt, '{"lane_lines":[{"uv":[[NaN,1,2],[3,4,5]],"category":2}, {"uv":' + json.dumps(l2)
+               + ',"category":2}]}'),
         # equal v among more than 16 points: std::sort's order
         "e5": ({"lane_lines": [{"uv": ties, "category": 2}]},
                json.dumps({"lane_lines": [{"uv": [[u + 3 for u in ties[0]], ties[1]], "category": 2}]})),
@@ -413,3 +416,46 @@ def test_table_metrics_per_scenario():
     t = ev.table_metrics(m, iou=0.5)
     assert t == {"total_f1": pytest.approx(100 * 2 / 5), "curve": pytest.approx(100 * 2 / 3), "night": 0.0}
     assert ev.table_metrics({"groups": {}}) is None  # not an OpenLane result (no category parameter)
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# the two drawing paths
+# ---------------------------------------------------------------------------------------------------------------
+
+
+def _fixture_lanes(base: Path, variants: tuple[str, ...]) -> list[np.ndarray]:
+    files = sorted((base / "annotations").rglob("*.json"))
+    for v in variants:
+        files += sorted((base / "results" / v).rglob("*.json"))
+    return [lane for f in files for lane in io.read_lane_file(str(f)).lanes]
+
+
+def test_cv2_path_draws_what_the_opencv46_emulation_draws(shared_fixtures):
+    """Lanes whose vertices lie inside the canvas are drawn by cv2.polylines on a crop; every such fixture lane
+    (ground truth, noisy and shifted predictions) gives the CULane raster's (OpenCV 4.6) mask."""
+    from lanebench.evaluators.culane_raster import Rasteriser, lane_vertices
+    from lanebench.evaluators.culane_spline import interpolate_lanes
+
+    lanes = _fixture_lanes(shared_fixtures / "openlane2d" / "cases", ("noise_15", "partly_outside_right"))
+    pts, off = interpolate_lanes(lanes)
+    verts, voff = lane_vertices(pts, off)
+    ras = Rasteriser(SIZE, 30)
+    polys = [verts[voff[i] : voff[i + 1]] for i in range(len(lanes))]
+    inside = [p for p in polys if ev._inside(p, SIZE)][::3]
+    assert len(inside) > 150 and len(inside) < len(polys) // 3  # some lanes leave the canvas: the other path
+    for p in inside:
+        a, b = ev._cv2_raster(p, SIZE, 30), ras.draw(p)
+        assert a.area == b.area and np.array_equal(a.to_bitmap(SIZE), b.to_bitmap(SIZE))
+
+
+@pytest.mark.parametrize("variant", ["noise_15", "mixed"])
+def test_without_cv2_the_counts_are_the_same(shared_fixtures, monkeypatch, variant):
+    base = shared_fixtures / "openlane2d"
+    cases = base / "cases"
+    args = (f"{cases}/annotations/", f"{cases}/results/{variant}/", cases / "test_list.txt")
+    fast = ev.evaluate_files(*args, iou_thresholds=(0.3, 0.5, 0.75))
+    monkeypatch.setattr(ev, "_cv2_agrees", lambda ras: False)
+    slow = ev.evaluate_files(*args, iou_thresholds=(0.3, 0.5, 0.75))
+    assert [f.iou for f in fast.frames] == [f.iou for f in slow.frames]
+    exp = json.loads((base / "expected" / f"{variant}.json").read_text())
+    _check(slow.get("total", 0.5), exp["category_iou_0.5"])
