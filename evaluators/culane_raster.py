@@ -58,6 +58,9 @@ XY_ONE = 1 << XY_SHIFT
 HALF = XY_ONE >> 1
 INT_MIN = -(2**31)
 _DBL_EPSILON = 2.220446049250313e-16
+# the general (painting) path takes segments in chunks: bounded memory for a lane of any length
+_CHUNK_SEGMENTS = 16384
+_CHUNK_SPANS = 1 << 20
 
 
 def _i32(v: int) -> int:
@@ -566,6 +569,141 @@ def _make_template(d: tuple[int, int], thickness: int, hw: np.ndarray) -> _Templ
                      np.concatenate(his), outline[0], outline[1], tuple(edges), fill)
 
 
+def _cdiv_array(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """C integer division (truncation toward zero), element-wise."""
+    q = np.abs(a) // np.abs(b)
+    return np.where((a >= 0) == (b > 0), q, -q)
+
+
+def _fill_quads_unclipped(v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_fill_convex_spans` with ``size=None`` for many 4-vertex polygons at once (the same spans).
+
+    ``v``: int64 (Q, 4, 2) 16.16 vertices.  The edge walk runs for all polygons in lockstep (each one's state
+    masked in once its walk is over); it ends after at most a few rounds since the ``edges`` counter starts at 4.
+    Returns ``(polygon, rows, lo, hi)``.
+    """
+    nq = len(v)
+    vx, vy = v[:, :, 0], v[:, :, 1]
+    imin = np.argmin(vy, axis=1)  # the first vertex of smallest y, as the scan's strict "<"
+    y = (vy.min(axis=1) + HALF) >> XY_SHIFT
+    ylast = (vy.max(axis=1) + HALF) >> XY_SHIFT
+    ar = np.arange(nq)
+    e_idx = np.stack([imin, imin])
+    e_di = (1, 3)
+    e_x = np.full((2, nq), -XY_ONE, dtype=np.int64)
+    e_dx = np.zeros((2, nq), dtype=np.int64)
+    e_ye = np.stack([y, y])
+    edges = np.full(nq, 4, dtype=np.int64)
+    active = np.ones(nq, dtype=bool)
+    out_q, out_r, out_lo, out_hi = [], [], [], []
+    while active.any():
+        for side in (0, 1):
+            di = e_di[side]
+            search = active & (y >= e_ye[side])
+            idx0 = e_idx[side].copy()
+            idx = (idx0 + di) % 4
+            while search.any():
+                more = edges > 0
+                edges = np.where(search, edges - 1, edges)
+                search &= more
+                ty = (vy[ar, idx] + HALF) >> XY_SHIFT
+                found = search & (ty > y)
+                if found.any():
+                    f = np.flatnonzero(found)
+                    xs, xe = vx[f, idx0[f]], vx[f, idx[f]]
+                    span = ty[f] - y[f]
+                    e_ye[side, f] = ty[f]
+                    e_dx[side, f] = _cdiv_array((xe - xs) * 2 + span, 2 * span)
+                    e_x[side, f] = xs
+                    e_idx[side, f] = idx[f]
+                search &= ~found
+                idx0 = np.where(search, idx, idx0)
+                idx = np.where(search, (idx + di) % 4, idx)
+        active &= edges >= 0
+        if not active.any():
+            break
+        a = np.flatnonzero(active)
+        y_next = np.minimum(np.minimum(e_ye[0, a], e_ye[1, a]), ylast[a] + 1)
+        n = y_next - y[a]
+        cnt = np.maximum(n, 0)
+        if cnt.sum():
+            qq = np.repeat(a, cnt)
+            k = np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+            xa = e_x[0, qq] + k * e_dx[0, qq]
+            xb = e_x[1, qq] + k * e_dx[1, qq]
+            out_q.append(qq)
+            out_r.append(y[qq] + k)
+            out_lo.append((np.minimum(xa, xb) + HALF) >> XY_SHIFT)
+            out_hi.append((np.maximum(xa, xb) + HALF) >> XY_SHIFT)
+        e_x[:, a] += n * e_dx[:, a]
+        y[a] = y_next
+        active[a] &= ~(y_next > ylast[a])
+    if not out_q:
+        e = np.empty(0, np.int64)
+        return e, e, e, e
+    return np.concatenate(out_q), np.concatenate(out_r), np.concatenate(out_lo), np.concatenate(out_hi)
+
+
+def _make_templates(keys: list[tuple[int, int]], thickness: int, hw: np.ndarray) -> list[_Template]:
+    """:func:`_make_template` for many steps at once (vectorised quadrilaterals, fills and outlines)."""
+    radius = (len(hw) - 1) // 2
+    d = np.asarray(keys, dtype=np.int64).reshape(-1, 2)
+    # _quad with p0 = (0, 0): the same IEEE operations element-wise; np.rint is round half to even
+    fdx = (-(d[:, 0] << XY_SHIFT)).astype(np.float64) / XY_ONE
+    fdy = (d[:, 1] << XY_SHIFT).astype(np.float64) / XY_ONE
+    rr = fdx * fdx + fdy * fdy
+    has = np.abs(rr) > _DBL_EPSILON
+    odd = thickness & 1
+    with np.errstate(divide="ignore", invalid="ignore"):
+        scale = ((thickness << (XY_SHIFT - 1)) + odd * XY_ONE * 0.5) / np.sqrt(np.where(has, rr, 1.0))
+    dpx = np.rint(fdy * scale).astype(np.int64)
+    dpy = np.rint(fdx * scale).astype(np.int64)
+    x1, y1 = d[:, 0] << XY_SHIFT, d[:, 1] << XY_SHIFT
+    quad = np.stack([np.stack([dpx, dpy], 1), np.stack([-dpx, -dpy], 1), np.stack([x1 - dpx, y1 - dpy], 1),
+                     np.stack([x1 + dpx, y1 + dpy], 1)], axis=1)  # (K, 4, 2)
+    qi = np.flatnonzero(has)
+    fq, fr, flo, fhi = _fill_quads_unclipped(quad[qi])
+    # outlines: edge i joins vertex i - 1 to vertex i; drawn far inside a huge virtual image, where Line2 is
+    # never clipped, and shifted back (Line2 commutes with whole-pixel shifts)
+    off = 1 << 24
+    q = quad[qi] + (off << XY_SHIFT)
+    prev = np.roll(q, 1, axis=1)
+    big = (1 << 26, 1 << 26)
+    ex, ey, eidx = _line2_batch(prev[..., 0].ravel(), prev[..., 1].ravel(), q[..., 0].ravel(), q[..., 1].ravel(),
+                                big, with_index=True)
+    ex, ey = ex - off, ey - off
+    e_order = np.argsort(eidx, kind="stable")
+    ex, ey, eidx = ex[e_order], ey[e_order], eidx[e_order]
+    e_cut = np.searchsorted(eidx, np.arange(len(qi) * 4 + 1))
+    f_order = np.argsort(fq, kind="stable")
+    fq, fr, flo, fhi = fq[f_order], fr[f_order], flo[f_order], fhi[f_order]
+    f_cut = np.searchsorted(fq, np.arange(len(qi) + 1))
+    disc_rows = np.arange(-radius, radius + 1, dtype=np.int64)
+    out = []
+    pos = np.full(len(keys), -1, dtype=np.int64)
+    pos[qi] = np.arange(len(qi))
+    e0 = np.empty(0, np.int64)
+    for k, (dx, dy) in enumerate(keys):
+        rows = [disc_rows, dy + disc_rows]
+        los = [-hw, dx - hw]
+        his = [hw.copy(), dx + hw]
+        j = int(pos[k])
+        if j < 0:
+            out.append(_Template(None, np.concatenate(rows), np.concatenate(los), np.concatenate(his), e0, e0, (),
+                                 (e0, e0, e0)))
+            continue
+        fill = (fr[f_cut[j] : f_cut[j + 1]], flo[f_cut[j] : f_cut[j + 1]], fhi[f_cut[j] : f_cut[j + 1]])
+        rows.append(fill[0])
+        los.append(fill[1])
+        his.append(fill[2])
+        edges = tuple((ex[e_cut[4 * j + i] : e_cut[4 * j + i + 1]], ey[e_cut[4 * j + i] : e_cut[4 * j + i + 1]])
+                      for i in range(4))
+        a, b = e_cut[4 * j], e_cut[4 * j + 4]
+        out.append(_Template(tuple(map(tuple, quad[k].tolist())), np.concatenate(rows), np.concatenate(los),
+                             np.concatenate(his), ex[a:b], ey[a:b], edges, fill))
+    return out
+
+
 def _span_pixels(rows: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Every pixel ``(x, y)`` of row spans ``[lo, hi]``."""
     n = np.maximum(hi - lo + 1, 0)
@@ -836,6 +974,15 @@ class Rasteriser:
         self._templates: dict[tuple[int, int], _Template] = {}
         self._variants: dict[tuple[tuple[int, int], int], tuple] = {}
         self._capsules: dict[tuple[tuple[int, int], int], tuple] = {}
+        self._outline_extra: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+
+    def templates(self, keys: list[tuple[int, int]]) -> list[_Template]:
+        """:meth:`template` of many steps; the missing ones are made in one vectorised pass."""
+        missing = [k for k in dict.fromkeys(keys) if k not in self._templates]
+        if len(missing) > 4:
+            for k, t in zip(missing, _make_templates(missing, self.thickness, self._hw), strict=True):
+                self._templates[k] = t
+        return [self.template(k) for k in keys]
 
     def template(self, d: tuple[int, int]) -> _Template:
         t = self._templates.get(d)
@@ -1002,8 +1149,7 @@ class Rasteriser:
         """Quadrilateral vertex offsets (16.16) of the step vectors ``keys`` and whether each has one."""
         quad = np.zeros((len(keys), 4, 2), dtype=np.int64)
         has_quad = np.zeros(len(keys), dtype=bool)
-        for i, d in enumerate(keys):
-            t = self.template(d)
+        for i, t in enumerate(self.templates(keys)):
             if t.quad is not None:
                 quad[i] = np.asarray(t.quad, dtype=np.int64)
                 has_quad[i] = True
@@ -1347,11 +1493,12 @@ class Rasteriser:
                                        np.array([True]))
             if 0 in got:
                 return got[0]
-        keys = [tuple(x) for x in d_all.tolist()]
-        uniq = {}
-        for k in keys:
-            if k not in uniq:
-                uniq[k] = self.template(k)
+        # the distinct steps (a long lane of random points has one segment per sample, but far fewer steps)
+        code = (d_all[:, 0] << 32) + (d_all[:, 1] & 0xFFFFFFFF)
+        ukey, inv = np.unique(code, return_inverse=True)
+        ukeys = list(zip((ukey >> 32).tolist(), (((ukey & 0xFFFFFFFF) ^ 0x80000000) - 0x80000000).tolist(),
+                         strict=True))
+        temps = self.templates(ukeys)
         starts = pts[:-1]
         # which segments have a quadrilateral vertex outside the (16.16) image box: their outline is clipped
         margin = self.radius + 1
@@ -1362,23 +1509,127 @@ class Rasteriser:
             | (np.maximum(starts[:, 1], pts[1:, 1]) > h - 1 - margin)
         )
         clipped_outline = np.zeros(n_seg, dtype=bool)
-        ex = ey = np.empty(0, np.int64)
         border_idx = np.flatnonzero(near)
+        edge_px: list[tuple[np.ndarray, np.ndarray]] = []
         if border_idx.size:
-            quads = np.array([uniq[keys[k]].quad or ((0, 0),) * 4 for k in border_idx.tolist()], dtype=np.int64)
-            has_quad = np.array([uniq[keys[k]].quad is not None for k in border_idx.tolist()], dtype=bool)
-            quads = quads + (starts[border_idx] << XY_SHIFT)[:, None, :]
-            qx, qy = quads[..., 0], quads[..., 1]
-            inside = ((qx >= 0) & (qx <= (w << XY_SHIFT) - 1) & (qy >= 0) & (qy <= (h << XY_SHIFT) - 1)).all(axis=1)
-            sel = has_quad & ~inside
-            if sel.any():
-                clipped_outline[border_idx[sel]] = True
-                q = quads[sel]
-                # edges v3->v0, v0->v1, v1->v2, v2->v3 of every affected quadrilateral
-                prev = np.roll(q, 1, axis=1)
-                ex, ey = _line2_batch(prev[..., 0].ravel(), prev[..., 1].ravel(), q[..., 0].ravel(),
-                                      q[..., 1].ravel(), self.size)
-        return self._union_general(starts, keys, uniq, clipped_outline, ex, ey)
+            quad_u = np.array([t.quad or ((0, 0),) * 4 for t in temps], dtype=np.int64)
+            has_u = np.array([t.quad is not None for t in temps], dtype=bool)
+            for a in range(0, len(border_idx), _CHUNK_SEGMENTS):
+                bi = border_idx[a : a + _CHUNK_SEGMENTS]
+                quads = quad_u[inv[bi]] + (starts[bi] << XY_SHIFT)[:, None, :]
+                qx, qy = quads[..., 0], quads[..., 1]
+                inside = ((qx >= 0) & (qx <= (w << XY_SHIFT) - 1) & (qy >= 0)
+                          & (qy <= (h << XY_SHIFT) - 1)).all(axis=1)
+                sel = has_u[inv[bi]] & ~inside
+                if sel.any():
+                    clipped_outline[bi[sel]] = True
+                    q = quads[sel]
+                    # edges v3->v0, v0->v1, v1->v2, v2->v3 of every affected quadrilateral
+                    prev = np.roll(q, 1, axis=1)
+                    edge_px.append(_line2_batch(prev[..., 0].ravel(), prev[..., 1].ravel(), q[..., 0].ravel(),
+                                                q[..., 1].ravel(), self.size))
+        return self._paint_segments(pts, starts, inv, ukeys, temps, clipped_outline, edge_px)
+
+    def _paint_segments(self, pts, starts, inv, keys, temps, clipped_outline, edge_px) -> LaneRaster:
+        """Any path: paint every primitive's spans into a cropped bitmap (difference array per row).
+
+        Segments are taken step by step and in chunks of at most :data:`_CHUNK_SEGMENTS`, so the memory is the
+        crop (at most the image) plus a bounded buffer, whatever the number of points."""
+        h, w = self.size
+        r = self.radius
+        y0 = max(int(pts[:, 1].min()) - r - 1, 0)
+        y1 = min(int(pts[:, 1].max()) + r + 1, h - 1)
+        x0 = max(int(pts[:, 0].min()) - r - 1, 0)
+        x1 = min(int(pts[:, 0].max()) + r + 1, w - 1)
+        if y1 < y0 or x1 < x0:
+            return _EMPTY
+        hh, ww = y1 - y0 + 1, x1 - x0 + 1
+        size = hh * (ww + 1)
+        diff = np.zeros(size, dtype=np.int64)
+        crop_px = np.zeros((hh, ww), dtype=bool)
+
+        def put_spans(rows, lo, hi):
+            lo = np.maximum(lo, x0)
+            hi = np.minimum(hi, x1)
+            ok = (rows >= y0) & (rows <= y1) & (lo <= hi)
+            base = (rows[ok] - y0) * (ww + 1)
+            diff[:] += np.bincount(base + (lo[ok] - x0), minlength=size)
+            diff[:] -= np.bincount(base + (hi[ok] - x0 + 1), minlength=size)
+
+        def put_pixels(px, py):
+            ok = (px >= x0) & (px <= x1) & (py >= y0) & (py <= y1)
+            crop_px[py[ok] - y0, px[ok] - x0] = True
+
+        for ex, ey in edge_px:
+            put_pixels(ex, ey)
+        # the circles: one per vertex (each segment draws both of its ends; the union is one per vertex)
+        disc_r = np.arange(-r, r + 1)
+        hw = self._hw
+        per_v = max(1, _CHUNK_SPANS // len(disc_r))
+        for a in range(0, len(pts), per_v):
+            v = pts[a : a + per_v]
+            put_spans((v[:, 1:2] + disc_r[None, :]).ravel(), (v[:, 0:1] - hw[None, :]).ravel(),
+                      (v[:, 0:1] + hw[None, :]).ravel())
+        order = np.argsort(inv, kind="stable")
+        cut = np.flatnonzero(np.diff(inv[order])) + 1
+        buf_r, buf_lo, buf_hi, n_buf = [], [], [], 0
+        for grp in np.split(order, cut):
+            t = temps[int(inv[grp[0]])]
+            f_rows, f_lo, f_hi = t.fill
+            per = len(f_rows)
+            step = max(1, _CHUNK_SPANS // max(per, 1))
+            for a in range(0, len(grp), step):
+                sel = grp[a : a + step]
+                sx = starts[sel, 0][:, None]
+                sy = starts[sel, 1][:, None]
+                buf_r.append((sy + f_rows[None, :]).ravel())
+                buf_lo.append((sx + f_lo[None, :]).ravel())
+                buf_hi.append((sx + f_hi[None, :]).ravel())
+                n_buf += len(sel) * per
+                own = sel[~clipped_outline[sel]]
+                if own.size and t.out_x.size:
+                    ox, oy = self._outline_outside(keys[int(inv[grp[0]])], t)
+                    if ox.size:
+                        put_pixels((starts[own, 0][:, None] + ox[None, :]).ravel(),
+                                   (starts[own, 1][:, None] + oy[None, :]).ravel())
+                if n_buf >= _CHUNK_SPANS:
+                    put_spans(np.concatenate(buf_r), np.concatenate(buf_lo), np.concatenate(buf_hi))
+                    buf_r, buf_lo, buf_hi, n_buf = [], [], [], 0
+        if n_buf:
+            put_spans(np.concatenate(buf_r), np.concatenate(buf_lo), np.concatenate(buf_hi))
+        crop = np.cumsum(diff.reshape(hh, ww + 1), axis=1)[:, :ww] > 0
+        crop |= crop_px
+        ys = np.flatnonzero(crop.any(axis=1))
+        if ys.size == 0:
+            return _EMPTY
+        xs = np.flatnonzero(crop.any(axis=0))
+        crop = crop[ys[0] : ys[-1] + 1, xs[0] : xs[-1] + 1]
+        return self._bitmap_raster(y0 + int(ys[0]), x0 + int(xs[0]), crop)
+
+    def _outline_outside(self, d: tuple[int, int], t: _Template) -> tuple[np.ndarray, np.ndarray]:
+        """The outline pixels of the template of step ``d`` not already inside its discs or its fill (only those
+        need painting: the spans are painted anyway)."""
+        got = self._outline_extra.get(d)
+        if got is not None:
+            return got
+        r = self.radius
+        hw = self._hw
+        px, py = t.out_x, t.out_y
+        dx, dy = d
+        inside = np.zeros(px.shape, dtype=bool)
+        for cx, cy in ((0, 0), (dx, dy)):
+            o = py - cy
+            near = np.abs(o) <= r
+            inside |= near & (np.abs(px - cx) <= hw[np.clip(o + r, 0, 2 * r)])
+        fr, flo, fhi = t.fill
+        if fr.size:
+            order = np.argsort(fr, kind="stable")
+            k = np.clip(np.searchsorted(fr[order], py), 0, len(fr) - 1)
+            j = order[k]
+            inside |= (fr[j] == py) & (flo[j] <= px) & (px <= fhi[j])
+        res = (px[~inside], py[~inside])
+        self._outline_extra[d] = res
+        return res
 
     def _single_disc(self, cx: int, cy: int) -> LaneRaster:
         h, w = self.size
@@ -1421,46 +1672,3 @@ class Rasteriser:
             hi = np.where(any_row, last + x0, 0).astype(np.int64)
             return LaneRaster(y0, lo, hi, 0, None, area)
         return LaneRaster(y0, None, None, x0, crop, area)
-
-    def _union_general(self, starts, keys, uniq, clipped_outline, ex, ey) -> LaneRaster:
-        """Any path: paint every primitive's spans into a cropped bitmap (difference array per row)."""
-        h, w = self.size
-        groups: dict[tuple[int, int], list[int]] = {}
-        for i, k in enumerate(keys):
-            groups.setdefault(k, []).append(i)
-        rows_l, lo_l, hi_l, px_l, py_l = [], [], [], [ex], [ey]
-        for k, idx in groups.items():
-            t = uniq[k]
-            sel = np.asarray(idx, dtype=np.int64)
-            sx = starts[sel, 0][:, None]
-            sy = starts[sel, 1][:, None]
-            rows_l.append((sy + t.span_rows[None, :]).ravel())
-            lo_l.append((sx + t.span_lo[None, :]).ravel())
-            hi_l.append((sx + t.span_hi[None, :]).ravel())
-            own = sel[~clipped_outline[sel]]
-            if own.size and t.out_x.size:
-                px_l.append((starts[own, 0][:, None] + t.out_x[None, :]).ravel())
-                py_l.append((starts[own, 1][:, None] + t.out_y[None, :]).ravel())
-        rows = np.concatenate(rows_l)
-        lo = np.maximum(np.concatenate(lo_l), 0)
-        hi = np.minimum(np.concatenate(hi_l), w - 1)
-        ok = (rows >= 0) & (rows < h) & (lo <= hi)
-        rows, lo, hi = rows[ok], lo[ok], hi[ok]
-        px = np.concatenate(px_l)
-        py = np.concatenate(py_l)
-        ok = (px >= 0) & (px < w) & (py >= 0) & (py < h)
-        px, py = px[ok], py[ok]
-        if rows.size == 0 and px.size == 0:
-            return _EMPTY
-        all_y = np.concatenate([rows, py])
-        y0, y1 = int(all_y.min()), int(all_y.max())
-        x0 = int(min(lo.min(initial=w), px.min(initial=w)))
-        x1 = int(max(hi.max(initial=-1), px.max(initial=-1)))
-        hh, ww = y1 - y0 + 1, x1 - x0 + 1
-        base = (rows - y0) * (ww + 1)
-        size = hh * (ww + 1)
-        diff = np.bincount(base + (lo - x0), minlength=size) - np.bincount(base + (hi - x0 + 1), minlength=size)
-        crop = np.cumsum(diff.reshape(hh, ww + 1), axis=1)[:, :ww] > 0
-        if px.size:
-            crop[py - y0, px - x0] = True
-        return self._bitmap_raster(y0, x0, crop)

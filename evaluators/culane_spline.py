@@ -29,6 +29,7 @@ import numpy as np
 __all__ = ["interpolate_lane", "spline_coefficients"]
 
 _TIMES = 50
+_LONG_LANE = 256  # lanes of more points are interpolated one by one (the batch pads every lane to the longest)
 
 
 def spline_coefficients(points: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -243,6 +244,9 @@ def interpolate_lanes(lanes: list[np.ndarray], times: int = _TIMES) -> tuple[np.
     for i, n in enumerate(sizes.tolist()):
         if n == 2:
             out[offsets[i] : offsets[i] + 2] = np.asarray(lanes[i], dtype=np.float32)
+        elif n > _LONG_LANE:
+            # a very long lane on its own: the padded TDMA below loops over the longest lane of the batch
+            out[offsets[i] : offsets[i + 1]] = interpolate_lane(lanes[i], times)
         else:
             spline_idx.append(i)
     if not spline_idx:

@@ -63,3 +63,25 @@ def test_batch_equals_reference_on_mixed_lanes(thickness):
         got = r.to_bitmap(SIZE)
         assert r.area == int(want.sum()), (k, lane[:3].tolist())
         assert np.array_equal(got, want), (k, lane[:3].tolist(), int((got != want).sum()))
+
+
+def test_long_random_lane_has_bounded_memory():
+    """Issue 11 item 2: one prediction lane of 5,000 random points (250,000 spline samples, long steps in every
+    direction) took about 2.7 GB when every segment's spans were built at once; its painting now runs in chunks
+    (a crop of at most the image plus a bounded buffer)."""
+    from lanebench.evaluators.culane_spline import interpolate_lanes
+
+    rng = np.random.default_rng(11)
+    n = 5000
+    lane = np.stack([rng.uniform(0, 1640, n), rng.uniform(0, 590, n)], 1).astype(np.float32)
+    ras = Rasteriser(SIZE, 30)
+    tracemalloc.start()
+    try:
+        pts, offs = interpolate_lanes([lane])
+        verts, voff = lane_vertices(pts, offs)
+        (r,) = ras.draw_batch(verts, voff, deduplicated=True)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 400e6, f"peak {peak / 1e6:.0f} MB"
+    assert 0.9 * SIZE[0] * SIZE[1] < r.area <= SIZE[0] * SIZE[1]  # random segments everywhere cover the image
