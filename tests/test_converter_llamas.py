@@ -13,8 +13,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from lanebench.converters import llamas, llamas_lanes
-from lanebench.converters.llamas_lanes import DerivationError, LaneMarkers, OfficialToolError
-from lanebench.errors import LaneFormatError, SkipLog
+from lanebench.converters.llamas_lanes import DerivationError, LaneMarkers
+from lanebench.errors import LaneFormatError, OfficialToolError, SkipLog
 from lanebench.index import IndexHeader, iter_index, write_index
 from lanebench.stats import summarize
 
