@@ -67,6 +67,7 @@ __all__ = [
     "score_lanes",
     "show_matches",
     "table_metrics",
+    "result_metrics",
     "validation_metrics",
 ]
 
@@ -900,7 +901,14 @@ def validation_metrics(gt_frames: Iterable, pred_frames: Iterable, *,
     """Plain floats for a training loop's log, at the first threshold: ``f1``, ``precision``, ``recall``, ``tp``,
     ``fp``, ``fn`` (lane width 30; the C++'s NaN F of "no true positive" and its -1 ratios of empty sets are 0)."""
     thresholds = parse_iou_thresholds(iou_thresholds)
-    c = evaluate(gt_frames, pred_frames, iou_thresholds=thresholds[:1]).get(TOTAL, thresholds[0])
+    return result_metrics(evaluate(gt_frames, pred_frames, iou_thresholds=thresholds[:1]), iou_thresholds=thresholds)
+
+
+def result_metrics(result: Result, *, iou_thresholds: str | float | Sequence[float] = (0.5,)) -> dict[str, float]:
+    """:func:`validation_metrics` of a result already computed (e.g. merged across ranks by
+    :class:`lanebench.torch_metric.LaneMetric`), at its first threshold."""
+    t = parse_iou_thresholds(iou_thresholds)[0]
+    c = result.get(TOTAL, t)
     return {"f1": _plain(c.f1), "precision": _plain(c.precision), "recall": _plain(c.recall), "tp": float(c.tp),
             "fp": float(c.fp), "fn": float(c.fn)}
 

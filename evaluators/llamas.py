@@ -57,6 +57,7 @@ __all__ = [
     "SegmentationResult", "add_arguments", "check_metric_options", "evaluate", "evaluate_files",
     "evaluate_regression", "evaluate_regression_files", "evaluate_segmentation", "evaluate_segmentation_files",
     "frame_matches", "label_folder", "run_cli", "score_image", "show_matches", "table_metrics", "validation_metrics",
+    "result_metrics",
 ]
 
 VERSION = "1"
@@ -199,7 +200,14 @@ def validation_metrics(gt_frames: Iterable[Any], pred_frames: Iterable[Any], *,
     """Plain floats for a training loop's log, at the first threshold: lane F1 ``f1``, ``precision``, ``recall``,
     ``tp``, ``fp``, ``fn``."""
     t = parse_thresholds(iou_thresholds)[0]
-    c = evaluate(gt_frames, pred_frames, iou_thresholds=t).counts(t)
+    return result_metrics(evaluate(gt_frames, pred_frames, iou_thresholds=t), iou_thresholds=t)
+
+
+def result_metrics(result: Any, *, iou_thresholds: Any = (0.5,)) -> dict[str, float]:
+    """:func:`validation_metrics` of a lane-F1 result already computed (e.g. merged across ranks by
+    :class:`lanebench.torch_metric.LaneMetric`), at the first threshold."""
+    t = parse_thresholds(iou_thresholds)[0]
+    c = result.counts(t)
     return {"f1": float(c.f1), "precision": float(c.precision), "recall": float(c.recall), "tp": float(c.tp),
             "fp": float(c.fp), "fn": float(c.fn)}
 

@@ -73,6 +73,7 @@ __all__ = [
     "run_cli",
     "show_matches",
     "table_metrics",
+    "result_metrics",
     "validation_metrics",
 ]
 
@@ -454,10 +455,15 @@ def validation_metrics(gt_frames: Iterable[Frame], pred_frames: Iterable[Frame],
                        iou_thresholds: Any = None) -> dict[str, float]:
     """Plain floats for a training loop's log: ``f1`` (:func:`f1_rates`), ``accuracy``, ``fp``, ``fn``
     (``iou_thresholds`` is accepted and ignored: TuSimple has none)."""
-    r = evaluate(gt_frames, pred_frames)
-    f1 = float(r.f1_rates)
-    return {"f1": f1 if math.isfinite(f1) and f1 >= 0 else 0.0, "accuracy": float(r.accuracy), "fp": float(r.fp),
-            "fn": float(r.fn)}
+    return result_metrics(evaluate(gt_frames, pred_frames))
+
+
+def result_metrics(result: Result, *, iou_thresholds: Any = None) -> dict[str, float]:
+    """:func:`validation_metrics` of a result already computed (e.g. merged across ranks by
+    :class:`lanebench.torch_metric.LaneMetric`)."""
+    f1 = float(result.f1_rates)
+    return {"f1": f1 if math.isfinite(f1) and f1 >= 0 else 0.0, "accuracy": float(result.accuracy),
+            "fp": float(result.fp), "fn": float(result.fn)}
 
 
 def frame_matches(row: Mapping[str, Any], gt_lanes: Sequence[Any], pred_lanes: Sequence[Any]) -> Any:

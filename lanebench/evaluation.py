@@ -27,6 +27,9 @@ The module-level hooks of an evaluator module (``spec.evaluator`` of :mod:`laneb
     ``options`` holds the values of every benchmark's ``spec.table_options``; take yours, ignore the rest.
 ``validation_metrics(gt_frames, pred_frames, *, iou_thresholds=(0.5,)) -> dict[str, float]``
     A few plain floats (``f1`` first) for a training loop's validation log.
+``result_metrics(result, *, iou_thresholds=(0.5,)) -> dict[str, float]``
+    The same floats of a ``Result`` already computed: ``lanebench train`` scores its validation frames with
+    :class:`lanebench.torch_metric.LaneMetric` (per-image results synced across ranks) and logs these.
 ``show_matches(args) -> (list[(FrameMatches, image_path)], description)``
     For ``lanebench show lanes``: each image's ground-truth and predicted lanes with which ones matched
     (:class:`lanebench.matches.FrameMatches`), read from ``args.gt`` / ``args.pred`` as ``run_cli`` does.

@@ -45,8 +45,6 @@ import torch.distributed as dist
 from torch import nn
 from torch.utils.data import DataLoader, DistributedSampler, Subset
 
-from lanebench.frame import Frame
-
 from .config import TrainConfig, resolve_geometry
 from .data import Augmentation, CacheDataset, FrameDataset, LaneAFDataset
 from .losses import laneaf_loss
@@ -564,10 +562,20 @@ class Trainer:
                 **{f"train_{k}": v for k, v in means.items()}}
 
     def validate(self, epoch: int) -> dict[str, Any]:
-        """Decode the validation frames, score them with the benchmark's evaluator; every rank returns the same."""
+        """Decode the validation frames, score them with the benchmark's evaluator; every rank returns the same.
+
+        Each rank scores its own frames into a :class:`lanebench.torch_metric.LaneMetric` (the evaluator's
+        per-image partial results, synced over the process group and merged in dataset order), so the numbers are
+        those of one offline ``lanebench.evaluate`` call on all the validation frames, exactly.
+        """
+        import inspect
+
         from tqdm import tqdm
 
-        from .inference import Predictor, score_frames
+        from lanebench.benchmarks import hook, module_of
+        from lanebench.torch_metric import LaneMetric
+
+        from .inference import Predictor
 
         assert self.val_ds is not None and self.val_frames is not None
         cfg = self.cfg
@@ -582,7 +590,10 @@ class Trainer:
                               min_rows=cfg.eval.min_rows or None)
         pixel = torch.zeros(3, dtype=torch.float64)  # tp, fp, fn of the original's pixel F1 at 0.5
         loss_sum = torch.zeros(1, dtype=torch.float64)
-        preds: list[Any] = []
+        thresholds = (cfg.eval.iou_threshold,)
+        takes_iou = "iou_thresholds" in inspect.signature(module_of(cfg.data.dataset, "evaluator").evaluate).parameters
+        metric = LaneMetric(cfg.data.dataset, **({"iou_thresholds": thresholds} if takes_iou else {}))
+        metric = metric.to(self.device)  # nccl syncs CUDA tensors only
         for batch in tqdm(loader, desc=f"validate {epoch}", unit="batch", leave=False, file=sys.stderr,
                           disable=not (cfg.run.progress and self.ctx.is_main)):
             outputs = predictor.forward(batch["image"])
@@ -595,26 +606,17 @@ class Trainer:
             gt = (mask == 1) & valid
             pixel += torch.tensor([float((pred & gt).sum()), float((pred & ~gt & valid).sum()),
                                    float((~pred & gt).sum())], dtype=torch.float64)
-            frames = [self.val_frames[int(i)] for i in batch["index"]]
-            preds.extend(predictor.frames_from_outputs(outputs, frames))
+            index = [int(i) for i in batch["index"]]
+            frames = [self.val_frames[i] for i in index]
+            metric.update(predictor.frames_from_outputs(outputs, frames), frames, indexes=index)
         totals = torch.cat([pixel, loss_sum]).to(self.device)  # nccl reduces CUDA tensors only
         if self.ctx.distributed:
-            # Frame holds mapping proxies, which do not pickle: ship plain fields and rebuild
-            plain = [(p.image_path, p.image_size, [np.asarray(x) for x in p.lanes], dict(p.attrs)) for p in preds]
-            gathered: list[Any] = [None] * self.ctx.world_size
-            dist.all_gather_object(gathered, plain)
-            preds = [Frame(path, size, lanes, None, attrs) for part in gathered for path, size, lanes, attrs in part]
             dist.all_reduce(totals)
         tp, fp, fn, loss_total = totals.tolist()
         record: dict[str, Any] = {"epoch": epoch, "frames": n, "val_loss": loss_total / max(n, 1),
                                   "pixel_f1": 2 * tp / max(2 * tp + fp + fn, 1.0)}
-        if self.ctx.is_main:
-            record.update(score_frames(cfg.data.dataset, self.val_frames[:n], preds,
-                                       iou_thresholds=(cfg.eval.iou_threshold,)))
-        if self.ctx.distributed:
-            box = [record]
-            dist.broadcast_object_list(box, src=0)
-            record = box[0]
+        result = metric.result()  # collective: every rank gets the merged result of all ranks' frames
+        record.update(hook(cfg.data.dataset, "evaluator", "result_metrics")(result, iou_thresholds=thresholds))
         return record
 
     def fit(self) -> TrainResult:
