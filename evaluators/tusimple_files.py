@@ -4,11 +4,16 @@ lane.py reads both files with ``open(f).readlines()`` and one JSON document per 
 builds ``{raw_file: gt_line}`` (a repeated raw_file keeps the last line and shrinks the divisor) and then walks the
 prediction lines in order (:mod:`lanebench.evaluators.tusimple_rules` has the checks and their messages).
 
-Speed: a well-formed submission takes a fast path that converts all lanes with one ``np.array`` call per file.
-Anything the fast path is not sure about (a missing key, an unknown image, a lane of the wrong length, a value that
-is not a plain number, rows of different lengths, ...) sends the whole submission through the record-by-record
+Speed: a well-formed chunk of predictions takes a fast path that converts all its lanes with one ``np.array``
+call.  Anything the fast path is not sure about (a missing key, an unknown image, a lane of the wrong length, a
+value that is not a plain number, rows of different lengths, ...) sends the chunk through the record-by-record
 path, which applies lane.py's checks in lane.py's order and so raises what lane.py would raise.  Both paths give
 the same batch (tested).
+
+Memory: both files are streamed (lane.py's ``readlines()`` is reproduced line by line, its error order kept): the
+ground truth is held as compact arrays, the predictions are read, checked and scored :data:`CHUNK` lines at a
+time (:func:`iter_submission`), so the peak stays under twice the input size
+(``benchmarks/bench_tusimple_memory.py``: 100,000 frames).
 """
 
 from __future__ import annotations
@@ -16,7 +21,7 @@ from __future__ import annotations
 import json
 import re
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -37,32 +42,35 @@ from lanebench.evaluators.tusimple_rules import (
 )
 from lanebench.textio import iter_lines
 
-__all__ = ["GroundTruth", "Submission", "load_ground_truth", "load_predictions", "read_submission",
-           "submission_warnings"]
+__all__ = ["CHUNK", "GroundTruth", "Submission", "iter_submission", "load_ground_truth", "load_predictions",
+           "read_submission", "submission_warnings"]
 
 _KEYS = ("raw_file", "lanes", "run_time")
+#: Prediction lines read, checked and scored together by :func:`lanebench.evaluators.tusimple.evaluate_files`.
+CHUNK = 4096
 
 
-def _read_lines(path: str) -> list[str]:
-    # lane.py: open(f).readlines(), universal newlines; a byte that is not UTF-8 is a LaneFormatError at its line
-    return [line for _, line in iter_lines(path)]
+def _prediction_records(path: str) -> Iterator[tuple[int, Any]]:
+    """``(line, parsed record)`` of each prediction line, streamed; any failure is lane.py's ``MSG_LOAD`` (it
+    loads every line before it checks anything, so the first line that fails to load is the one reported)."""
+    try:
+        for i, text in iter_lines(path):
+            try:
+                rec = json.loads(text)
+            except (ValueError, RecursionError) as exc:
+                raise OfficialCheckError(path, i, MSG_LOAD, "blank line" if not text.strip() else str(exc)) from exc
+            yield i, rec
+    except OSError as exc:  # lane.py catches every exception while loading predictions
+        raise OfficialCheckError(path, None, MSG_LOAD, str(exc)) from exc
+    except OfficialCheckError:
+        raise
+    except LaneFormatError as exc:  # not UTF-8 (lane.py's open() fails the same way: MSG_LOAD)
+        raise OfficialCheckError(path, exc.line, MSG_LOAD, exc.reason) from exc
 
 
 def load_predictions(path: str) -> list[Any]:
     """The parsed prediction lines; any failure (a blank line included) is lane.py's ``MSG_LOAD``."""
-    try:
-        lines = _read_lines(path)
-    except OSError as exc:  # lane.py catches every exception while loading predictions
-        raise OfficialCheckError(path, None, MSG_LOAD, str(exc)) from exc
-    except LaneFormatError as exc:  # not UTF-8 (lane.py's open() fails the same way: MSG_LOAD)
-        raise OfficialCheckError(path, exc.line, MSG_LOAD, exc.reason) from exc
-    recs = []
-    for i, text in enumerate(lines, start=1):
-        try:
-            recs.append(json.loads(text))
-        except (ValueError, RecursionError) as exc:
-            raise OfficialCheckError(path, i, MSG_LOAD, "blank line" if not text.strip() else str(exc)) from exc
-    return recs
+    return [rec for _, rec in _prediction_records(path)]
 
 
 @dataclass(frozen=True, eq=False)
@@ -95,45 +103,85 @@ def _numeric(values: list, width: int) -> np.ndarray | None:
     return None
 
 
-def _fast_ground_truth(recs: list[Any]) -> GroundTruth | None:
-    if not recs or not all(type(r) is dict and "raw_file" in r and "lanes" in r and "h_samples" in r for r in recs):
+def _fast_gt_record(rec: Any) -> tuple[str, np.ndarray, np.ndarray] | None:
+    """``(raw_file, x (G, H), h_samples (H,))`` of a plain GT record (what :func:`gt_from_record` gives for it),
+    or None when :func:`gt_from_record` must look at it (and say what is wrong)."""
+    if type(rec) is not dict or "raw_file" not in rec or "lanes" not in rec or "h_samples" not in rec:
         return None
-    h_lists = [r["h_samples"] for r in recs]
-    if not all(type(h) is list for h in h_lists) or not all(type(r["raw_file"]) is str for r in recs):
+    raw, lanes, h_list = rec["raw_file"], rec["lanes"], rec["h_samples"]
+    if type(raw) is not str or type(h_list) is not list or not h_list or type(lanes) is not list:
         return None
-    rows = _numeric(h_lists, len(h_lists[0]))
-    lanes = [r["lanes"] for r in recs]
-    if rows is None or rows.shape[1] == 0 or not all(type(lane) is list for lane in lanes):
+    rows = _numeric([h_list], len(h_list))
+    if rows is None or not all(type(lane) is list for lane in lanes):
         return None
-    x = _numeric([v for lane in lanes for v in lane], rows.shape[1])
+    x = _numeric(lanes, len(h_list))
     if x is None or not np.isfinite(x).all() or not np.isfinite(rows).all():
         return None
-    n = np.fromiter((len(lane) for lane in lanes), dtype=np.intp, count=len(lanes))
-    index = {r["raw_file"]: i for i, r in enumerate(recs)}
-    return GroundTruth(len(recs), index, x, np.cumsum(n) - n, n, rows, np.full(len(recs), rows.shape[1]))
+    return raw, x, rows[0]
+
+
+def _compact(x: np.ndarray) -> np.ndarray:
+    """``x`` as int32 when that holds every value exactly (TuSimple's integer pixels: half the memory)."""
+    if x.size and np.abs(x).max() < 2**31 and (x == np.trunc(x)).all():
+        return x.astype(np.int32)
+    return x
 
 
 def load_ground_truth(path: str) -> GroundTruth:
-    """Parse and check a GT label file (a malformed line raises :class:`LaneFormatError` at its line)."""
-    lines = _read_lines(path)
-    recs = []
-    for i, text in enumerate(lines, start=1):
+    """Parse and check a GT label file, streamed (a malformed line raises :class:`LaneFormatError` at its line).
+
+    As before the streaming, a line that is not JSON is reported before a record that is malformed, wherever
+    they are; memory is the compact arrays (int32 where the values are integers) plus one line at a time.
+    """
+    raws: list[str] = []
+    xs: list[np.ndarray] = []
+    row_ids: list[int] = []
+    uniq_rows: dict[bytes, int] = {}
+    rows_list: list[np.ndarray] = []
+    record_error: LaneFormatError | None = None
+    count = 0
+    for i, text in iter_lines(path):
+        count += 1
         try:
-            recs.append(json.loads(text))
+            rec = json.loads(text)
         except (ValueError, RecursionError) as exc:
             raise LaneFormatError(path, i, f"ground truth is not valid JSON: {exc}") from exc
-    fast = _fast_ground_truth(recs)
-    if fast is not None:
-        return fast
-    parsed = [gt_from_record(rec, path=path, line=i) for i, rec in enumerate(recs, start=1)]
-    n_rows = np.fromiter((h.size for _, _, h in parsed), dtype=np.intp, count=len(parsed))
-    n = np.fromiter((len(x) for _, x, _ in parsed), dtype=np.intp, count=len(parsed))
-    h = int(n_rows.max(initial=1))
-    batch = pack([x for _, x, _ in parsed], [np.zeros((0, r)) for r in n_rows], [hs for _, _, hs in parsed],
-                 [0.0] * len(parsed))
-    index = {raw: i for i, (raw, _, _) in enumerate(parsed)}
-    return GroundTruth(len(recs), index, batch.gt.reshape(-1, h) if len(parsed) else np.zeros((0, h)),
-                       np.cumsum(n) - n, n, batch.rows, n_rows)
+        if record_error is not None:
+            continue  # keep reading: a later line that is not JSON is reported first
+        parsed = _fast_gt_record(rec)
+        if parsed is None:
+            try:
+                parsed = gt_from_record(rec, path=path, line=i)
+            except LaneFormatError as exc:
+                record_error = exc
+                continue
+        raw, x, h = parsed
+        key = h.tobytes()
+        if key not in uniq_rows:
+            uniq_rows[key] = len(rows_list)
+            rows_list.append(h)
+        raws.append(raw)
+        xs.append(_compact(x))
+        row_ids.append(uniq_rows[key])
+    if record_error is not None:
+        raise record_error
+    n_rows_u = np.fromiter((len(r) for r in rows_list), dtype=np.intp, count=len(rows_list))
+    h = int(n_rows_u.max(initial=1))
+    ids = np.asarray(row_ids, dtype=np.intp)
+    n_rows = n_rows_u[ids] if len(ids) else np.zeros(0, dtype=np.intp)
+    rows_u = np.full((len(rows_list), h), np.nan)
+    for k, r in enumerate(rows_list):
+        rows_u[k, : len(r)] = r
+    n = np.fromiter((len(x) for x in xs), dtype=np.intp, count=len(xs))
+    x_all = np.full((int(n.sum()), h), np.nan)  # filled record by record: no second copy of the lanes
+    o = 0
+    for x, w in zip(xs, n_rows, strict=True):
+        x_all[o:o + len(x), :w] = x
+        o += len(x)
+    del xs
+    index = {raw: i for i, raw in enumerate(raws)}
+    return GroundTruth(count, index, x_all, np.cumsum(n) - n, n, rows_u[ids] if len(ids) else np.zeros((0, h)),
+                       n_rows)
 
 
 @dataclass(frozen=True, eq=False)
@@ -183,9 +231,10 @@ def _fast_submission(recs: list[Any], gt: GroundTruth) -> Submission | None:
     return Submission(images, batch, len(index))
 
 
-def _checked_submission(recs: list[Any], gt: GroundTruth, path: str, max_run_time: float) -> Submission:
+def _checked_submission(recs: list[Any], gt: GroundTruth, path: str, max_run_time: float, *,
+                        first_line: int = 1) -> Submission:
     images, gx, px, rows, rts = [], [], [], [], []
-    for i, rec in enumerate(recs, start=1):
+    for i, rec in enumerate(recs, start=first_line):
         if not isinstance(rec, dict):
             if isinstance(rec, (list, str)) and not all(k in rec for k in _KEYS):
                 raise OfficialCheckError(path, i, MSG_KEYS, "not a JSON object")
@@ -212,24 +261,66 @@ def _checked_submission(recs: list[Any], gt: GroundTruth, path: str, max_run_tim
     return Submission(images, pack(gx, px, rows, rts), len(gt.index))
 
 
+def iter_submission(pred_path: str, gt_path: str, *, max_run_time: float = 200, fast: bool = True,
+                    chunk: int | None = None) -> Iterator[Submission]:
+    """Read and check a submission as :func:`read_submission`, ``chunk`` prediction lines at a time (None: all).
+
+    The chunks come in file order; scored one by one and concatenated they give the numbers of the whole file
+    (lane.py scores each line on its own), while memory holds the GT's compact arrays and one chunk.  The errors
+    are lane.py's, in lane.py's order: a prediction line that does not load (wherever it is), then a malformed
+    GT, then the line counts, then the first rejected record; so a chunk may be yielded before an error that a
+    later line raises.
+    """
+    try:
+        gt: GroundTruth | None = load_ground_truth(gt_path)
+        gt_error: Exception | None = None
+    except (LaneFormatError, OSError) as exc:  # lane.py loads the predictions first: their errors win
+        gt, gt_error = None, exc
+    lines = 0
+    pending: list[Any] = []
+    first = 1
+    record_error: LaneFormatError | None = None
+    yielded = False
+    for i, rec in _prediction_records(pred_path):
+        lines += 1
+        if gt is None or record_error is not None:
+            continue
+        pending.append(rec)
+        if chunk is not None and len(pending) >= chunk:
+            try:
+                sub = _chunk(pending, gt, pred_path, max_run_time, fast, first)
+            except LaneFormatError as exc:
+                record_error = exc  # reported after the line counts are known to agree
+            else:
+                yield sub
+                yielded = True
+            pending, first = [], i + 1
+    if gt_error is not None:
+        raise gt_error
+    assert gt is not None
+    if gt.lines != lines:
+        raise OfficialCheckError(pred_path, None, MSG_COUNT, f"{lines} prediction lines for {gt.lines} ground-truth "
+                                                             "lines")
+    if record_error is not None:
+        raise record_error
+    if pending or not yielded:
+        yield _chunk(pending, gt, pred_path, max_run_time, fast, first)
+
+
+def _chunk(recs: list[Any], gt: GroundTruth, path: str, max_run_time: float, fast: bool,
+           first_line: int) -> Submission:
+    sub = _fast_submission(recs, gt) if fast else None
+    return sub if sub is not None else _checked_submission(recs, gt, path, max_run_time, first_line=first_line)
+
+
 def read_submission(pred_path: str, gt_path: str, *, max_run_time: float = 200, fast: bool = True) -> Submission:
     """Read and check a prediction file against a GT file, in lane.py's order; ``fast=False`` skips the fast path.
 
     Raises :class:`~.tusimple_rules.OfficialCheckError` with lane.py's message where lane.py rejects the
     submission, :class:`LaneFormatError` for a malformed GT file.
     """
-    recs = load_predictions(pred_path)
-    gt = load_ground_truth(gt_path)
-    if gt.lines == 0:
-        # lane.py reports this as the prediction file's fault ('We do not get the predictions of all the test
-        # tasks'), or divides by zero when the predictions are empty too: the file to fix is the ground truth
-        raise LaneFormatError(gt_path, None, "the ground-truth file holds no labels (it is empty); the official "
-                              "lane.py cannot score against it (it blames the predictions, or divides by zero)")
-    if gt.lines != len(recs):
-        raise OfficialCheckError(pred_path, None, MSG_COUNT,
-                                 f"{len(recs)} prediction lines for {gt.lines} ground-truth lines")
-    sub = _fast_submission(recs, gt) if fast else None
-    return sub if sub is not None else _checked_submission(recs, gt, pred_path, max_run_time)
+    (sub,) = iter_submission(pred_path, gt_path, max_run_time=max_run_time, fast=fast)
+    return sub
 
 
 # ------------------------------------------------------------------------------------ what lane.py does silently

@@ -409,3 +409,42 @@ def test_cli_maps_os_and_memory_errors_to_one_line(monkeypatch, capsys, exc, exp
     monkeypatch.setenv("LANEBENCH_DEBUG", "1")
     with pytest.raises(type(exc)):
         main(["info", "x.jsonl"])
+
+
+# ------------------------------------------------------------------------------------------------ 14: memory
+def test_14_chunked_reading_gives_the_numbers_of_the_whole_file(shared_fixtures):
+    from lanebench.evaluators import tusimple as ev
+    from lanebench.evaluators import tusimple_files as tf
+
+    cases = shared_fixtures / "official/cases/tusimple"
+    gt = str(cases / "gt.json")
+    for pred in sorted((cases / "pred").glob("*.json")):
+        whole = tf.read_submission(str(pred), gt)
+        for size in (1, 5, 36):
+            got = []
+            for sub in tf.iter_submission(str(pred), gt, chunk=size):
+                got.extend(ev._result(sub.images, sub.batch, sub.num_gt, ev.OFFICIAL).frames)
+            assert got == list(ev._result(whole.images, whole.batch, whole.num_gt, ev.OFFICIAL).frames), (pred, size)
+
+
+def test_14_chunked_reading_keeps_lane_py_error_order(tmp_path):
+    from lanebench.evaluators import tusimple_files as tf
+    from lanebench.evaluators.tusimple_rules import MSG_COUNT, MSG_KEYS, MSG_LOAD, OfficialCheckError
+
+    gt, pred = tusimple_files(tmp_path, 6)
+    lines = pred.read_text(encoding="utf-8").splitlines()
+    bad_record = json.dumps({"raw_file": "clips/0/1/20.jpg", "lanes": []})  # no run_time: lane.py's MSG_KEYS
+
+    def first_error(pred_lines, chunk):
+        pred.write_text("\n".join(pred_lines) + "\n", encoding="utf-8")
+        with pytest.raises(OfficialCheckError) as info:
+            list(tf.iter_submission(str(pred), str(gt), chunk=chunk))
+        return info.value
+
+    for chunk in (None, 1, 2, 4):
+        err = first_error([lines[0], bad_record, *lines[2:]], chunk)
+        assert (err.message, err.line) == (MSG_KEYS, 2)
+        err = first_error([lines[0], bad_record, *lines[2:5], "not json"], chunk)  # a load error anywhere wins
+        assert (err.message, err.line) == (MSG_LOAD, 6)
+        err = first_error([lines[0], bad_record, *lines[2:5]], chunk)  # then the line counts
+        assert err.message == MSG_COUNT
