@@ -40,7 +40,7 @@ from lanebench.converters.tusimple import lanes_at_rows
 from lanebench.errors import LaneFormatError
 from lanebench.evaluation import Evaluation, summary_frame
 from lanebench.evaluators import tusimple_kernel as kernel
-from lanebench.evaluators.tusimple_files import read_submission
+from lanebench.evaluators.tusimple_files import CHUNK, iter_submission
 from lanebench.evaluators.tusimple_rules import (
     MSG_COUNT,
     MSG_FORMAT,
@@ -388,8 +388,13 @@ def evaluate_files(gt_file: str | os.PathLike[str], pred_file: str | os.PathLike
     LaneFormatError
         For a malformed GT file (naming the GT file and line).
     """
-    sub = read_submission(str(pred_file), str(gt_file), max_run_time=params.max_run_time)
-    return _result(sub.images, sub.batch, sub.num_gt, params)
+    # chunk by chunk (bounded memory; lane.py scores each line on its own, so the numbers are the whole file's)
+    frames: list[FrameScore] = []
+    num_gt = 0
+    for sub in iter_submission(str(pred_file), str(gt_file), max_run_time=params.max_run_time, chunk=CHUNK):
+        frames.extend(_result(sub.images, sub.batch, sub.num_gt, params).frames)
+        num_gt = sub.num_gt
+    return Result(tuple(frames), num_gt, params)
 
 
 # ------------------------------------------------------------------------------------ lanebench evaluate tusimple
