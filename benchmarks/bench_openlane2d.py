@@ -13,12 +13,14 @@ Recorded C++ (2026-12-21, the binary built unmodified from OpenDriveLab/OpenLane
 wall, 4.0-4.9 s CPU (user 2.0 s + sys 2.2 s: it allocates and sums two 1920x1280 images per lane pair, and writes a
 visualisation per frame).  The issue measured 15-25 s wall on this machine.  Target: >= 50x the C++.
 
-Measured the same day, same load, ``--cpp`` (best of 2): lanebench noise_15 2.6-2.8 s CPU (1.6-1.7x the C++ by CPU),
-mixed 1.0-1.1 s CPU (3.4-3.5x): far below the target.  Where the time goes (cProfile): about 90 % in
-``culane_raster.Rasteriser.draw_batch``, most of it in its one-lane fallback (``draw`` -> ``_union_general``) for the
-many OpenLane lanes that are flatter than CULane's (steps such as (4, 1), (5, 1), (8, 2) px, whose segment template
-the vectorised monotone path does not take).  The OpenLane code calls the CULane raster through its public functions
-only; extending that fast path is the raster's own work.
+Measured the same day, same load (~6), ``--cpp`` (best of 2), after lanes inside the canvas moved to cv2.polylines:
+lanebench noise_15 1.2-1.3 s CPU (3.1-3.3x the C++ by CPU), mixed 0.55-0.61 s CPU (5.5-5.9x; 4.9-11.5x by wall):
+far below the target.  Where the time goes (cProfile, noise_15): cv2.polylines itself (~1 ms per 30 px lane of
+~400 vertices: a disc and a quadrilateral per segment, as the C++ draws it), turning its crops into rasters, the
+CULane raster for lanes that leave the canvas (its one-lane fallback for steps such as (4, 1), (8, 2) px, which
+OpenLane's flat lanes have and CULane's rarely do), and pairwise bitmap intersections for lanes whose rows are not
+one interval.  A per-pixel raster in Python cannot be 50x faster than OpenCV drawing the same pixels: the C++ is
+slow by wall clock (allocating, summing and writing images), not by its drawing.
 """
 
 from __future__ import annotations
