@@ -512,3 +512,21 @@ def test_workers_change_no_number_and_the_earliest_crash_wins(cases: Path) -> No
     with pytest.raises(OriginalCrash, match="3cc37aeaeb65e7ec66c1de6f794122fd") as info:
         ev.evaluate_files(gt, cases / "cases" / "pred" / "three_points", workers=2, **run)
     assert info.value.original == "ValueError"
+
+
+def test_table_with_the_published_rows(cases: Path, tmp_path: Path, capsys) -> None:
+    from lanebench.cli import main
+
+    gt = cases / "cases" / "gt"
+    ours = tmp_path / "ours.json"
+    assert main(["evaluate", "curvelanes", "--gt", str(gt), "--pred", str(cases / "cases" / "pred" / "noise_5"),
+                 "--json", str(ours)]) == 0
+    published = Path(__file__).parent / "data" / "paper_tables" / "published_curvelanes.json"
+    capsys.readouterr()
+    assert main(["table", "--benchmark", "curvelanes", str(published), f"noise 5={ours}"]) == 0
+    out = capsys.readouterr().out
+    for row in ("| CondLaneNet-S (ResNet-18)  |     85.09 |", "| UFLDv2 (ResNet-34)         |     81.34 |",
+                "| CLRerNet (DLA-34)          |     86.47 |"):
+        assert row in out
+    # the fixture's noise_5 case: 561 TP of 571 predicted and 572 annotated lanes
+    assert "| noise 5                    | **98.16** |    98.25 |      98.08 |" in out
