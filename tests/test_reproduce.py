@@ -187,6 +187,25 @@ def test_shipped_recipes_are_the_papers_rows(name):
         assert round(100 * tp / (tp + fn), 2) == recipe.published["recall"]
 
 
+@pytest.mark.parametrize("name", sorted(lib.shipped_recipes()))
+def test_shipped_recipes_score_on_their_benchmark_under_the_stated_protocol(name, tmp_path, capsys):
+    """Each shipped recipe's evaluate step on a synthetic set of its benchmark, the ground truth written as
+    predictions by the converter's own hook: its arguments are the evaluator's, its cells are found, and the
+    protocol it states is the one the run records (same fingerprint)."""
+    from lanebench.benchmarks import hook
+
+    recipe = lib.load_recipe(name)
+    root, out = tmp_path / "data", tmp_path / "out"
+    assert main(["synth", recipe.benchmark, str(root), "--splits", f"{recipe.split}=2", "--no-progress"]) == 0
+    frames = list(hook(recipe.benchmark, "converter", "read_dataset")(root, split=recipe.split))
+    hook(recipe.benchmark, "converter", "write_prediction_files")(frames, out / "predictions", gt_frames=frames)
+    document, _ = lib.evaluate_predictions(recipe, str(root), out)
+    cells, published, reproduced = lib.compare(recipe, document)
+    assert published.fingerprint == reproduced.fingerprint == document["protocol"]["fingerprint"]
+    headline = cells[0]  # total F1 / F1 first in every recipe; the ground truth scores high on its own frames
+    assert headline.reproduced is not None and headline.reproduced > 90 and not headline.ok
+
+
 def test_reproduce_list(capsys):
     assert main(["reproduce", "--list"]) == 0
     out = capsys.readouterr().out

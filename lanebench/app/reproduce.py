@@ -334,9 +334,10 @@ def _write_json(path: Path, doc: Any) -> None:
         fh.write("\n")
 
 
-def kept_predictions(out: str | os.PathLike[str], recipe: Recipe, checkpoint_sha256: str) -> dict[str, Any] | None:
+def kept_predictions(out: str | os.PathLike[str], recipe: Recipe, checkpoint_sha256: str, *,
+                     amp: bool = False) -> dict[str, Any] | None:
     """The ``predict.json`` record of an earlier run when its predictions can be scored again (same recipe model
-    and frames, same checkpoint bytes, predictions still there), else None."""
+    and frames, same checkpoint bytes, same precision, predictions still there), else None."""
     marker = Path(out) / "predict.json"
     try:
         record = json.loads(marker.read_text(encoding="utf-8"))
@@ -345,7 +346,7 @@ def kept_predictions(out: str | os.PathLike[str], recipe: Recipe, checkpoint_sha
     if not isinstance(record, Mapping):
         return None
     same = (record.get("recipe_sha256") == recipe.digest() and record.get("checkpoint_sha256") == checkpoint_sha256
-            and (Path(out) / "predictions").exists())
+            and bool(record.get("amp")) == bool(amp) and (Path(out) / "predictions").exists())
     return dict(record) if same else None
 
 
@@ -378,7 +379,8 @@ def run_predictions(recipe: Recipe, data: str, checkpoint: str, out: str | os.Pa
 
         latency = predictor_latency(predictor, ds[0]["image"], frames[0], warmup=warmup, runs=latency_runs).to_dict()
     record = {"recipe": recipe.name, "recipe_sha256": recipe.digest(), "checkpoint": os.path.abspath(checkpoint),
-              "checkpoint_sha256": checkpoint_sha256, "frames": len(frames),
+              "checkpoint_sha256": checkpoint_sha256, "frames": len(frames), "amp": predictor.amp,
+              "device": str(predictor.device),
               "model": predictor.model.__class__.__name__, "geometry": predictor.geometry.name,
               "predict": report.to_dict(), "latency": latency}
     _write_json(marker, record)
@@ -539,7 +541,8 @@ def reproduce(recipe: Recipe, data: str | os.PathLike[str], checkpoint: str | os
     out_dir = Path(out if out is not None else f"reproduce-{recipe.name}")
     out_dir.mkdir(parents=True, exist_ok=True)
     digest = file_sha256(checkpoint)
-    record = None if force_predict else kept_predictions(out_dir, recipe, digest)
+    amp = bool(amp and getattr(device, "type", str(device)).startswith("cuda"))  # autocast runs on CUDA only
+    record = None if force_predict else kept_predictions(out_dir, recipe, digest, amp=amp)
     predicted = record is None
     if record is None:
         record = run_predictions(recipe, data, checkpoint, out_dir, checkpoint_sha256=digest, device=device, amp=amp,
