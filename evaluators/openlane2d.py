@@ -232,7 +232,7 @@ class Result:
     def warnings(self) -> list[str]:
         """One line per kind of input the official tool passes over silently (empty when there is none)."""
         n = len(self.frames)
-        out = []
+        out = [f"warning: {self.params['category_note']}"] if self.params.get("category_note") else []
         for side, what in (("gt", "annotation"), ("pred", "prediction")):
             for status in (MISSING, INVALID, NO_LANE_LINES):
                 k = sum(1 for f in self.frames if getattr(f, f"{side}_status") == status)
@@ -513,7 +513,7 @@ def _frame_lanes(frame: Any) -> tuple[list[np.ndarray], list[int], int]:
 
 def evaluate(gt_frames: Iterable, pred_frames: Iterable, *,
              iou_thresholds: str | float | Sequence[float] = DEFAULT_THRESHOLDS, width: int = DEFAULT_WIDTH,
-             image_size: Sequence[int] = DEFAULT_SIZE, category: bool = True, workers: int = 1) -> Result:
+             image_size: Sequence[int] = DEFAULT_SIZE, category: bool | None = None, workers: int = 1) -> Result:
     """Score predicted frames against ground-truth frames as the OpenLane 2D tool does.
 
     Parameters
@@ -529,7 +529,10 @@ def evaluate(gt_frames: Iterable, pred_frames: Iterable, *,
     width, image_size:
         ``-w`` and ``(-r, -c)``.
     category:
-        The category gate (default on, as the tool; ``False`` is ``-k``).
+        The category gate (on, as the tool's default; ``False`` is ``-k``).  ``None`` (default): on, unless the
+        ground truth or the predictions have no ``category`` on any lane (plain point lists, a detector that
+        predicts none), where the tool would compare uninitialised memory: then off, and
+        :meth:`Result.warnings` says so.
     workers:
         Processes (joblib); the result does not depend on it.
 
@@ -550,6 +553,15 @@ def evaluate(gt_frames: Iterable, pred_frames: Iterable, *,
     width, size = _check_params(width, image_size)
     gts = list(gt_frames)
     preds = frames_by_path(pred_frames)
+    note = None
+    if category is None:
+        missing = [what for what, frames in (("ground-truth", gts), ("predicted", preds.values()))
+                   if not any("category" in a for f in frames for a in f.lane_attrs)
+                   and any(f.num_lanes for f in frames)]
+        category = not missing
+        if missing:
+            note = (f"no {' and no '.join(missing)} lane has a category: scored with the category check off (the "
+                    f"official tool's -k; with the check on it would compare uninitialised memory)")
     images, meta = [], []
     for g in gts:
         gl, gc, gs = _frame_lanes(g)
@@ -563,7 +575,10 @@ def evaluate(gt_frames: Iterable, pred_frames: Iterable, *,
         score_images(images, width=width, image_size=size, category=category, names=names)
     frames = [FrameResult(g.image_path, groups, len(im[0]), len(im[2]), iou, match, OK, pstat, gs, ps)
               for g, im, (groups, gs, ps, pstat), (iou, match) in zip(gts, images, meta, scored, strict=True)]
-    return Result.from_frames(frames, thresholds, _params(thresholds, width, size, bool(category)))
+    params = _params(thresholds, width, size, bool(category))
+    if note:
+        params["category_note"] = note
+    return Result.from_frames(frames, thresholds, params)
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -814,13 +829,10 @@ def validation_metrics(gt_frames: Iterable, pred_frames: Iterable, *,
                        iou_thresholds: str | float | Sequence[float] = DEFAULT_THRESHOLDS,
                        category: bool | None = None) -> dict[str, float]:
     """Plain floats for a training loop's log at the first threshold: ``f1``, ``precision``, ``recall``, ``tp``,
-    ``fp``, ``fn`` (the tool's NaN and -1 ratios as 0).  ``category=None``: the category check is on when every
-    predicted lane has a category (a LaneAF model predicts none: then it is off, as ``--ignore-category``)."""
+    ``fp``, ``fn`` (the tool's NaN and -1 ratios as 0).  ``category=None``: as :func:`evaluate` (a LaneAF model
+    predicts no category: the check is then off, as ``--ignore-category``)."""
     thresholds = parse_iou_thresholds(iou_thresholds)
-    preds = list(pred_frames)
-    if category is None:
-        category = all("category" in a for f in preds for a in f.lane_attrs)
-    return result_metrics(evaluate(gt_frames, preds, iou_thresholds=thresholds[:1], category=category),
+    return result_metrics(evaluate(gt_frames, pred_frames, iou_thresholds=thresholds[:1], category=category),
                           iou_thresholds=thresholds)
 
 

@@ -292,8 +292,17 @@ def test_missing_category_with_the_gate_is_an_error():
     gt = _frame([_lane(600, -0.8)], [1])
     pred = Frame("s/a.jpg", SIZE, [_lane(600, -0.8)])
     with pytest.raises(LaneFormatError, match="no numeric 'category'.*--ignore-category"):
-        ev.evaluate([gt], [pred])
+        ev.evaluate([gt], [pred], category=True)
+    # some predicted lanes with a category, some without: the gate needs them all
+    mixed = Frame("s/a.jpg", SIZE, [_lane(600, -0.8), _lane(900, 0.1)], [{"category": 1}, {}])
+    with pytest.raises(LaneFormatError, match="no numeric 'category'"):
+        ev.evaluate([gt], [mixed])
     assert ev.evaluate([gt], [pred], category=False).get().tp == 1
+    # default: predictions that carry no category at all are scored with the check off, and it is said
+    r = ev.evaluate([gt], [pred])
+    assert r.get().tp == 1 and r.params["category"] is False
+    assert r.warnings() == ["warning: no predicted lane has a category: scored with the category check off (the "
+                            "official tool's -k; with the check on it would compare uninitialised memory)"]
 
 
 # ---------------------------------------------------------------------------------------------------------------
