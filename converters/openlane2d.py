@@ -380,11 +380,11 @@ def read_dataset(
 
 
 def _write_json(path: Path, obj: Any) -> None:
+    from lanebench.outputs import open_output  # atomic, never through a link, 'disk full' named
+
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w", encoding="utf-8", newline="\n") as fh:
+    with open_output(path, "w", encoding="utf-8", newline="\n") as fh:
         json.dump(obj, fh, separators=(",", ":"), allow_nan=False)
-    os.replace(tmp, path)
 
 
 def write_predictions(frames: Iterable[Frame], out_root: str | os.PathLike[str], *,
@@ -453,10 +453,12 @@ def write_dataset(frames: Iterable[Frame], out_root: str | os.PathLike[str]) -> 
                 raise ValueError(f"Frame {frame.image_path!r}: unknown OpenLane scenario {scenario!r}")
             by_scenario[scenario].append(frame.image_path)
         n += 1
+    from lanebench.outputs import write_text
+
     out_root.mkdir(parents=True, exist_ok=True)
-    (out_root / "list.txt").write_text("".join(p + "\n" for p in listed), encoding="utf-8")
+    write_text(out_root / "list.txt", "".join(p + "\n" for p in listed), newline=None)
     for s, entries in by_scenario.items():
         p = out_root / "test" / scenario_list_names(s)[0]
         p.parent.mkdir(parents=True, exist_ok=True)
-        p.write_text("".join(e + "\n" for e in entries), encoding="utf-8")
+        write_text(p, "".join(e + "\n" for e in entries), newline=None)
     return n
