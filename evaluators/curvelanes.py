@@ -27,6 +27,10 @@ lane that is not the last one, on a value ``float()`` refuses, on a lane of 3+ p
 identical points (NaN spline) when that image is drawn; UFLDv2's converter on a value ``float()`` refuses.  The
 first failing image in list order is the one reported, as the originals stop there.
 
+Image sizes: both originals scale by each image's own size.  Any size is scored, as the metric itself does
+(CondLaneNet's dataset loader would refuse images other than 2560 x 1440, 1570 x 660 and 1280 x 720 before the
+metric sees them; the probe ``size_1920x1080`` is scored as LaneMetricCore scores it).
+
 Entry points: :func:`evaluate` (pure, over frames), :func:`evaluate_files` (``ROOT/<split>/labels`` and a folder
 of ``<name>.lines.json`` predictions), and the ``lanebench evaluate curvelanes`` hooks.
 """
