@@ -335,6 +335,17 @@ class Result:
         return Result.from_frames(self.frames + other.frames, self.thresholds, self.params)
 
     @property
+    def protocol(self) -> Any:
+        """How these numbers were computed (:class:`lanebench.protocol.Protocol`): scorer, lane width, canvas,
+        thresholds; the list is filled in by ``lanebench evaluate`` from its inputs."""
+        from lanebench.protocol import Protocol
+
+        p = self.params
+        return Protocol("culane", scorer=str(p.get("impl", "official")), scorer_version=VERSION,
+                        lane_width=p.get("width", DEFAULT_WIDTH), image_size=tuple(p.get("image_size", DEFAULT_SIZE)),
+                        iou_thresholds=self.thresholds)
+
+    @property
     def missing_annotations(self) -> int:
         """Images whose annotation file could not be opened (counted as no lanes, as the C++ does)."""
         return sum(1 for f in self.frames if f.gt_missing)

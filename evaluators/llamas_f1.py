@@ -130,6 +130,17 @@ class F1Result:
         return F1Counts(tp, sum(im.n_pred for im in self.images) - tp, sum(im.n_gt for im in self.images) - tp)
 
     @property
+    def protocol(self) -> Any:
+        """How these numbers were computed (:class:`lanebench.protocol.Protocol`): scorer, lane width, thresholds
+        (the metric is the lane F1; the label folder is filled in by ``lanebench evaluate`` from its inputs)."""
+        from lanebench.evaluators.llamas import VERSION
+        from lanebench.protocol import Protocol
+
+        return Protocol("llamas", scorer=str(self.params.get("impl", "official")), scorer_version=VERSION,
+                        lane_width=self.params.get("width", DEFAULT_WIDTH), iou_thresholds=self.thresholds,
+                        options={"metric": "f1"})
+
+    @property
     def by_threshold(self) -> dict[float, F1Counts]:
         """``{threshold: F1Counts}``."""
         return {t: self.counts(t) for t in self.thresholds}

@@ -209,6 +209,16 @@ class Result:
             object.__setattr__(self, key, total / n if n else 0.0)
 
     @property
+    def protocol(self) -> Any:
+        """How these numbers were computed (:class:`lanebench.protocol.Protocol`): lane.py's thresholds and
+        run-time limit; the headline F1 is ``rates`` (``F1_rates``; ``F1_clrnet`` is reported beside it)."""
+        from lanebench.protocol import Protocol
+
+        return Protocol("tusimple", scorer="official", scorer_version=VERSION, f1_formula="rates",
+                        options={"pixel_thresh": self.params.pixel_thresh, "pt_thresh": self.params.pt_thresh,
+                                 "max_run_time": self.params.max_run_time})
+
+    @property
     def f1_rates(self) -> float:
         """:func:`f1_rates` of the dataset FP and FN."""
         return f1_rates(self.fp, self.fn)

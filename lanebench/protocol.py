@@ -183,8 +183,8 @@ def evaluation_protocol(benchmark: str, evaluator_version: str | None, evaluatio
     import os
 
     own = getattr(getattr(evaluation, "result", None), "protocol", None)
-    if isinstance(own, Protocol):
-        return own
+    if isinstance(own, Protocol):  # the evaluator's own record; the split scored comes from the inputs
+        return own if own.split is not None else own.replace(split=_split_of(getattr(evaluation, "inputs", None)))
     params = dict(getattr(evaluation, "parameters", None) or {})
     fields_: dict[str, Any] = {}
     options: dict[str, Any] = {}
@@ -199,13 +199,19 @@ def evaluation_protocol(benchmark: str, evaluator_version: str | None, evaluatio
             options[key] = value
     if fields_.get("iou_thresholds") is not None and not isinstance(fields_["iou_thresholds"], (list, tuple)):
         fields_["iou_thresholds"] = (fields_["iou_thresholds"],)
-    inputs = dict(getattr(evaluation, "inputs", None) or {})
-    split = None
-    for role in _SPLIT_ROLES:
-        value = inputs.get(role)
-        if isinstance(value, (str, os.PathLike)):
-            split = os.path.basename(os.path.normpath(os.fspath(value))) or None
-            break
+    split = _split_of(getattr(evaluation, "inputs", None))
     return Protocol(benchmark, scorer=str(fields_.pop("scorer", None) or "official"),
                     scorer_version=evaluator_version, split=split, options=options,
                     **{k: v for k, v in fields_.items() if v is not None})
+
+
+def _split_of(inputs: Any) -> str | None:
+    """The name of the list, split folder or ground-truth file an evaluation's ``inputs`` name (never a path)."""
+    import os
+
+    inputs = dict(inputs or {})
+    for role in _SPLIT_ROLES:
+        value = inputs.get(role)
+        if isinstance(value, (str, os.PathLike)):
+            return os.path.basename(os.path.normpath(os.fspath(value))) or None
+    return None

@@ -39,7 +39,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("results", nargs="+", metavar="[NAME=]FILE",
                    help="a results file: 'lanebench evaluate ... --json' output or the simple paper-numbers "
-                   "schema; NAME= names the method (repeat a NAME for several seeds); FILE may be a glob")
+                   "schema; NAME= names the method (repeat a NAME for several seeds); FILE may be a glob. A "
+                   "simple-schema file of several methods ({\"runs\": [...]}) names its own methods: give it "
+                   "without NAME=")
     p.add_argument("--benchmark", choices=benchmark_names("table"),
                    help="table layout (default: what the files say)")
     p.add_argument("--format", choices=("markdown", "csv", "latex"),
@@ -58,6 +60,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--caption", help="caption (LaTeX; default 'Results on the <benchmark> benchmark')")
     p.add_argument("--label", help="LaTeX label (default tab:<benchmark>)")
     p.add_argument("--no-best", action="store_true", help="do not mark the best value of each column")
+    p.add_argument("--allow-mixed", action="store_true",
+                   help="tabulate evaluator files computed under different protocols (scorer, its version, lane "
+                   "width, image size, list, ...: the fingerprint each 'lanebench evaluate --json' records); "
+                   "without it they are refused, as their numbers do not compare")
     p.set_defaults(func=run)
 
 
@@ -121,8 +127,11 @@ def table_options(args: argparse.Namespace) -> dict[str, str]:
     return {opt.dest: getattr(args, opt.dest) for spec in specs("table") for opt in spec.table_options}
 
 
-def load_runs(args: argparse.Namespace) -> list:
-    """Every run named on the command line, in order (reads the files; names and MACs applied)."""
+def load_runs(args: argparse.Namespace, protocols: list | None = None) -> list:
+    """Every run named on the command line, in order (reads the files; names and MACs applied).
+
+    ``protocols``, when given, gets one ``(method, Protocol or None)`` per run: the protocol its file records
+    (``lanebench evaluate --json``), None for a file without one (numbers copied from a paper)."""
     import os
 
     from lanebench.app.tables import Run, runs_from_document
@@ -139,9 +148,13 @@ def load_runs(args: argparse.Namespace) -> list:
             seen[key] = arg
             stem = os.path.basename(path)
             stem = stem[: -len(".json")] if stem.endswith(".json") else stem
-            found = runs_from_document(_read_json(path), benchmark=args.benchmark, method=name,
+            doc = _read_json(path)
+            found = runs_from_document(doc, benchmark=args.benchmark, method=name,
                                        default_method=stem, source=path, iou=args.iou, **table_options(args))
+            recorded = _column_protocol(doc, args.iou)
             for r in found:
+                if protocols is not None:
+                    protocols.append((r.method, recorded))
                 metrics = dict(r.metrics)
                 if r.method in macs and metrics.get("macs_g") is None:
                     metrics["macs_g"] = macs[r.method]
@@ -161,11 +174,13 @@ def run(args: argparse.Namespace) -> int:
     from lanebench.errors import LaneFormatError
 
     try:
-        runs = load_runs(args)
+        protocols: list = []
+        runs = load_runs(args, protocols)
         benchmarks = sorted({r.benchmark for r in runs})
         if len(benchmarks) > 1:
             raise ValueError(f"the files hold results of several benchmarks ({', '.join(benchmarks)}): one table "
                              "per benchmark, so tabulate them separately")
+        foot = protocol_foot(protocols, allow_mixed=args.allow_mixed)
         table = build_table(runs, caption=args.caption, mark_best=not args.no_best)
     except LaneFormatError:
         raise  # a bad results file: printed as FILE: reason by the CLI (exit 1)
@@ -175,6 +190,11 @@ def run(args: argparse.Namespace) -> int:
     fmt = args.format or _SUFFIX_FORMATS.get(os.path.splitext(args.out or "")[1].lower(), "markdown")
     text = render(table, fmt, **({"label": args.label} if fmt == "latex" else {}))
     text = text if text.endswith("\n") else text + "\n"
+    if foot and fmt == "csv":  # CSV stays data: how the numbers were computed goes to stderr
+        print("\n".join(foot), file=sys.stderr)
+    elif foot:  # how the numbers were computed, under the table (LaTeX: as comments)
+        mark = "% " if fmt == "latex" else ""
+        text += ("\n" if fmt == "markdown" else "") + "".join(f"{mark}{line}\n" for line in foot)
     if args.out:
         from lanebench.outputs import open_output  # atomic, never through a link
 
@@ -185,3 +205,47 @@ def run(args: argparse.Namespace) -> int:
     else:
         sys.stdout.write(text)
     return 0
+
+
+def _column_protocol(doc, iou: float):
+    """The protocol a results document records, as one column of the table sees it (the one threshold shown), or
+    None (a file without a record)."""
+    from lanebench.protocol import Protocol
+
+    record = doc.get("protocol") if isinstance(doc, dict) else None
+    if not isinstance(record, dict):
+        return None
+    p = Protocol.from_dict(record)
+    if p.iou_thresholds and any(abs(t - iou) < 1e-9 for t in p.iou_thresholds):
+        p = p.replace(iou_thresholds=(iou,))  # a file scored at 0.5:0.95 shows its 0.5 column like a 0.5 file
+    return p
+
+
+def protocol_foot(protocols, *, allow_mixed: bool = False) -> list[str]:
+    """The lines printed under a table: each protocol with its fingerprint and methods, and the methods whose files
+    record none.  More than one recorded protocol is refused (ValueError) unless ``allow_mixed``.
+
+    >>> from lanebench.protocol import Protocol
+    >>> a = Protocol("culane", scorer_version="3", lane_width=30, lanebench_version="0.1.0")
+    >>> protocol_foot([("A", a), ("B", a), ("SCNN", None)])[0].startswith("protocol " + a.fingerprint)
+    True
+    >>> protocol_foot([("A", a), ("B", a.replace(lane_width=15))])
+    Traceback (most recent call last):
+    ...
+    ValueError: the results were computed under 2 protocols, so their numbers do not compare: ...
+    """
+    from lanebench.protocol import mixed_protocols
+
+    groups = mixed_protocols(protocols)
+    known = {fp: names for fp, names in groups.items() if fp != "unknown"}
+    by_fp = {p.fingerprint: p for _, p in protocols if p is not None}
+    lines = []
+    for fp, names in known.items():
+        lines.append(f"protocol {fp}: {by_fp[fp].describe()} (lanebench {by_fp[fp].lanebench_version}; "
+                     f"{', '.join(dict.fromkeys(names))})")
+    if "unknown" in groups and known:
+        lines.append(f"no protocol recorded: {', '.join(dict.fromkeys(groups['unknown']))} (numbers from elsewhere)")
+    if len(known) > 1 and not allow_mixed:
+        raise ValueError(f"the results were computed under {len(known)} protocols, so their numbers do not compare: "
+                         + "; ".join(lines[:len(known)]) + " (--allow-mixed tabulates them anyway)")
+    return lines
