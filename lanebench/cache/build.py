@@ -12,10 +12,11 @@ Parallelism is a joblib backend switch: ``loky`` (processes, the default), ``thr
 Resume: the build writes ``manifest.json`` first (``complete: false``), every shard atomically, and the final
 manifest last.  A build started on a directory that holds an unfinished cache of the same config keeps every
 finished shard whose files still match their record (re-hashed) and builds the rest; the directory then ends
-byte-identical to one built without interruption.  A build started on a complete cache of the same config makes
-the cheap check of every shard (its record and its files exist, each file of the recorded size: no hashing, that
-is ``lanebench cache verify``'s job) and rebuilds the shards that fail it, saying which and why
-(:attr:`BuildReport.repaired`); with nothing to rebuild it does nothing.  A directory built with another config
+byte-identical to one built without interruption.  A build started on a complete cache of the same config checks
+every shard it would keep (no symbolic link on its way, its record and its files present with the sizes and the
+sha256 the manifest records: one sequential read, far cheaper than building, and a flipped byte is caught) and
+rebuilds the shards that fail, saying which and why (:attr:`BuildReport.repaired`); with nothing to rebuild it
+does nothing.  A directory built with another config
 is refused.
 """
 

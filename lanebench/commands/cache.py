@@ -28,8 +28,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     b = csub.add_parser("build", help="build a cache from an annotation index (resumes an interrupted build)",
                         description="Build a cache; run it again with the same options to resume an interrupted "
                         "build (finished shards are kept, the result is byte-identical to an uninterrupted build); "
-                        "on a complete cache it rebuilds the shards whose files are missing or of another size "
-                        "and names them ('cache verify' re-hashes every file). "
+                        "on a complete cache it re-hashes every shard against the sizes and sha256 of its manifest and "
+                        "rebuilds (and names) the ones that are missing, damaged or reached through a link. "
                         "A directory holding a cache of another config is refused.")
     b.add_argument("index", help="annotation index (.jsonl) written by 'lanebench convert'")
     b.add_argument("--geometry", required=True, metavar="PRESET|FILE",
