@@ -242,9 +242,25 @@ def _fill_gaps(values: np.ndarray, is_set: np.ndarray) -> None:
     flat[:] = vals
 
 
+def _out_of_rows(row: int, lane: int) -> DerivationError:
+    # rows >= 717: IndexError (the original then stops in pdb); negative rows: the original silently indexes
+    # from the end of its row list, which lanebench refuses (original=None: not a crash of the original)
+    return DerivationError(f"a marker reaches pixel row {row}, outside the image rows 0..716",
+                           original="IndexError" if row >= IMAGE_HEIGHT else None, lane=lane)
+
+
 def _sample(ps: np.ndarray, pe: np.ndarray, lane_of: np.ndarray, n_lanes: int) -> np.ndarray:
     height = ps[:, 1] - pe[:, 1]
     tall = np.flatnonzero(height > 2)
+    # the range check comes before any row is built (a marker at row 1e8 would otherwise allocate 1e8 samples):
+    # the first row out of range in the original's order is a start row, else the -1 that the first marker
+    # reaching above the image walks into (its rows go down from an in-range start)
+    bad = np.flatnonzero((ps[:, 1] < 0) | (ps[:, 1] >= IMAGE_HEIGHT))
+    if bad.size:
+        raise _out_of_rows(int(ps[bad[0], 1]), int(lane_of[bad[0]]))
+    up = tall[pe[tall, 1] < 0]
+    if up.size:
+        raise _out_of_rows(-1, int(lane_of[up[0]]))
     rows = [ps[:, 1]]
     xs = [ps[:, 0].astype(np.float64)]
     lanes = [lane_of]
@@ -259,13 +275,6 @@ def _sample(ps: np.ndarray, pe: np.ndarray, lane_of: np.ndarray, n_lanes: int) -
         lanes.append(lane_of[owner])
     all_rows = np.concatenate(rows)
     all_lanes = np.concatenate(lanes)
-    bad = np.flatnonzero((all_rows < 0) | (all_rows >= IMAGE_HEIGHT))
-    if bad.size:
-        row = int(all_rows[bad[0]])
-        # rows >= 717: IndexError (the original then stops in pdb); negative rows: the original silently indexes
-        # from the end of its row list, which lanebench refuses (original=None: not a crash of the original)
-        raise DerivationError(f"a marker reaches pixel row {row}, outside the image rows 0..716",
-                              original="IndexError" if row >= IMAGE_HEIGHT else None, lane=int(all_lanes[bad[0]]))
     cells = all_lanes * IMAGE_HEIGHT + all_rows
     size = n_lanes * IMAGE_HEIGHT
     counts = np.bincount(cells, minlength=size)
