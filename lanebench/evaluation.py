@@ -50,7 +50,8 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 if TYPE_CHECKING:  # pragma: no cover
     import pandas
 
-__all__ = ["REQUIRED_HOOKS", "Evaluation", "EvaluatorModule", "Result", "UsageError", "summary_frame"]
+__all__ = ["REQUIRED_HOOKS", "Evaluation", "EvaluatorModule", "Result", "UsageError", "describe_input",
+           "evaluation_document", "finite", "sha256_files", "sha256_path", "summary_frame"]
 
 
 class UsageError(ValueError):
@@ -158,3 +159,94 @@ def summary_frame(result: Result) -> pandas.DataFrame:
     import pandas
 
     return pandas.DataFrame(result.summary_rows())
+
+# ---------------------------------------------------------------------------------------------------------------
+# the --json document (``lanebench evaluate --json`` and ``lanebench reproduce`` write the same one)
+# ---------------------------------------------------------------------------------------------------------------
+
+
+def finite(value: Any) -> Any:
+    """``value`` with NaN and infinities replaced by None, recursively (JSON has no NaN)."""
+    if isinstance(value, float):
+        return value if value == value and value not in (float("inf"), float("-inf")) else None
+    if isinstance(value, Mapping):
+        return {str(k): finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [finite(v) for v in value]
+    if hasattr(value, "item") and callable(value.item):  # numpy scalars
+        return finite(value.item())
+    return value
+
+
+def _file_digest(path: str) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def sha256_files(paths: Iterable[str], *, root: str | None = None) -> str:
+    """One sha256 over several files: each file's name (relative to ``root`` if given) and content digest, in order.
+    A missing file counts as the name with an empty digest (an evaluator may read "missing" as "no lanes")."""
+    import hashlib
+    import os
+
+    h = hashlib.sha256()
+    for p in paths:
+        name = os.path.relpath(p, root).replace(os.sep, "/") if root else str(p)
+        h.update(f"{name}\0{_file_digest(p) if os.path.isfile(p) else ''}\n".encode())
+    return h.hexdigest()
+
+
+def sha256_path(path: str) -> str:
+    """sha256 of a file's bytes, or of a folder: its files' relative paths and contents, in sorted order."""
+    import os
+
+    if not os.path.isdir(path):
+        return _file_digest(path)
+    files = []
+    for dirpath, dirnames, filenames in os.walk(path):
+        dirnames.sort()
+        files += [os.path.join(dirpath, name) for name in sorted(filenames)]
+    return sha256_files(files, root=path)
+
+
+def describe_input(role: str, value: str | Sequence[str], known: Mapping[str, str]) -> dict[str, Any]:
+    """How ``--json`` records one input: its absolute path (or the number of files of a list) and its sha256
+    (``known[role]`` when the evaluator already has it)."""
+    import os
+
+    if isinstance(value, (str, os.PathLike)):
+        entry: dict[str, Any] = {"path": os.path.abspath(value)}
+        entry["sha256"] = known[role] if role in known else sha256_path(str(value))
+    else:
+        files = [str(v) for v in value]
+        entry = {"files": len(files), "sha256": known[role] if role in known else sha256_files(files)}
+    return entry
+
+
+def evaluation_document(benchmark: str, module: Any, evaluation: Evaluation) -> dict[str, Any]:
+    """The ``lanebench evaluate --json`` document of an evaluation (NaN and infinities as None): versions,
+    parameters, the protocol and its fingerprint (:func:`lanebench.protocol.evaluation_protocol`), the inputs with
+    their sha256, the metrics, the summary rows and the warnings."""
+    from lanebench import __version__
+    from lanebench.protocol import evaluation_protocol
+
+    ev, result = evaluation, evaluation.result
+    version = getattr(module, "VERSION", None)
+    return finite({
+        "lanebench_version": __version__,
+        "benchmark": benchmark,
+        "evaluator": module.__name__,
+        "evaluator_version": version,
+        "parameters": dict(ev.parameters),
+        # how the numbers were computed, and its fingerprint (lanebench reproduce compares the same record)
+        "protocol": evaluation_protocol(benchmark, version, ev).to_dict(),
+        "inputs": {role: describe_input(role, v, ev.input_sha256) for role, v in ev.inputs.items()},
+        "metrics": result.metrics(),
+        "summary": result.summary_rows(),
+        "warnings": list(ev.warnings),  # what was printed on stderr (duplicated frames, ...), kept with the numbers
+    })

@@ -199,7 +199,7 @@ def test_shipped_recipes_score_on_their_benchmark_under_the_stated_protocol(name
     assert main(["synth", recipe.benchmark, str(root), "--splits", f"{recipe.split}=2", "--no-progress"]) == 0
     frames = list(hook(recipe.benchmark, "converter", "read_dataset")(root, split=recipe.split))
     hook(recipe.benchmark, "converter", "write_prediction_files")(frames, out / "predictions", gt_frames=frames)
-    document, _ = lib.evaluate_predictions(recipe, str(root), out)
+    document, _, _ = lib.evaluate_predictions(recipe, str(root), out)
     cells, published, reproduced = lib.compare(recipe, document)
     assert published.fingerprint == reproduced.fingerprint == document["protocol"]["fingerprint"]
     headline = cells[0]  # total F1 / F1 first in every recipe; the ground truth scores high on its own frames

@@ -387,31 +387,40 @@ def run_predictions(recipe: Recipe, data: str, checkpoint: str, out: str | os.Pa
     return record
 
 
-def evaluate_predictions(recipe: Recipe, data: str, out: str | os.PathLike[str]) -> tuple[dict[str, Any], str]:
-    """Run ``lanebench evaluate BENCHMARK <recipe args> --json OUT/evaluation.json`` as that command runs, and
-    return the JSON document and what it printed."""
+def evaluate_predictions(recipe: Recipe, data: str, out: str | os.PathLike[str]) -> tuple[dict[str, Any], str,
+                                                                                      tuple[str, ...]]:
+    """Score ``OUT/predictions`` as ``lanebench evaluate BENCHMARK <recipe args> --json OUT/evaluation.json`` does
+    (the evaluator's own options and checks, its ``run_cli`` hook, the same document:
+    :func:`lanebench.evaluation.evaluation_document`) and return the document, the text the command would print
+    and its warnings."""
     import argparse
 
-    from lanebench.commands import evaluate as evaluate_command
+    from lanebench.benchmarks import module_of
+    from lanebench.evaluation import evaluation_document
+    from lanebench.options import check_shared_options
 
+    module = module_of(recipe.benchmark, "evaluator")
     pred = str(Path(out) / "predictions")
     argv = [a.replace("{data}", str(data).rstrip("/")).replace("{pred}", pred) for a in recipe.evaluate_args]
-    json_path = Path(out) / "evaluation.json"
-    parser = argparse.ArgumentParser(prog="lanebench", exit_on_error=False)
-    evaluate_command.add_parser(parser.add_subparsers(dest="command"))
+    parser = argparse.ArgumentParser(prog=f"lanebench evaluate {recipe.benchmark}", exit_on_error=False)
+    module.add_arguments(parser)
     printed = io.StringIO()
     try:
         with contextlib.redirect_stderr(printed):
-            args = parser.parse_args(["evaluate", recipe.benchmark, *argv, "--json", str(json_path)])
-    except (SystemExit, argparse.ArgumentError):
-        detail = printed.getvalue().strip().splitlines()
-        raise ValueError(f"{recipe.path}: [evaluate] args are not lanebench evaluate {recipe.benchmark} options"
-                         + (f" ({detail[-1]})" if detail else "")) from None
-    with contextlib.redirect_stdout(printed):
-        status = evaluate_command.run(args)
-    if status:
-        raise ValueError(f"lanebench evaluate {recipe.benchmark} failed (exit status {status})")
-    return json.loads(json_path.read_text(encoding="utf-8")), printed.getvalue()
+            args = parser.parse_args(argv)
+        args.benchmark = recipe.benchmark
+        check_shared_options(args)
+    except (SystemExit, argparse.ArgumentError, ValueError) as exc:
+        lines = printed.getvalue().strip().splitlines()
+        detail = lines[-1] if lines else str(exc)
+        raise ValueError(f"{recipe.path}: [evaluate] args are not lanebench evaluate {recipe.benchmark} options "
+                         f"({detail})") from None
+    ev = module.run_cli(args)
+    if ev.exit_message is not None:  # the official tool's own failure (e.g. TuSimple's prediction count)
+        raise ValueError(f"lanebench evaluate {recipe.benchmark}: {ev.exit_message}")
+    document = evaluation_document(recipe.benchmark, module, ev)
+    _write_json(Path(out) / "evaluation.json", document)
+    return document, ev.stdout if ev.stdout is not None else ev.result.format(), tuple(ev.warnings)
 
 
 @dataclass(frozen=True)
@@ -447,6 +456,7 @@ class Reproduction:
     predicted: bool
     out: str
     evaluator_text: str = ""
+    warnings: tuple[str, ...] = ()
 
     @property
     def protocol_differences(self) -> list[str]:
@@ -547,10 +557,10 @@ def reproduce(recipe: Recipe, data: str | os.PathLike[str], checkpoint: str | os
     if record is None:
         record = run_predictions(recipe, data, checkpoint, out_dir, checkpoint_sha256=digest, device=device, amp=amp,
                                  batch_size=batch_size, warmup=warmup, latency_runs=latency_runs, progress=progress)
-    document, text = evaluate_predictions(recipe, data, out_dir)
+    document, text, warnings = evaluate_predictions(recipe, data, out_dir)
     cells, published, reproduced = compare(recipe, document)
     result = Reproduction(recipe, tuple(cells), published, reproduced, record.get("latency"), predicted, str(out_dir),
-                          evaluator_text=text)
+                          evaluator_text=text, warnings=warnings)
     _write_json(out_dir / "reproduce.json", result.to_dict())
     return result
 

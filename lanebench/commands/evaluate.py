@@ -23,6 +23,9 @@ from collections.abc import Iterable, Iterator, Mapping, Sequence
 from typing import Any
 
 from lanebench.benchmarks import specs
+from lanebench.evaluation import describe_input as _describe_input  # noqa: F401 - the --json document and its
+from lanebench.evaluation import evaluation_document, sha256_files, sha256_path  # noqa: F401 - helpers are library
+from lanebench.evaluation import finite as _finite  # code (lanebench reproduce writes the same document)
 from lanebench.outputs import open_output  # every output file: atomic, never through a link
 
 
@@ -130,67 +133,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _finite(value: Any) -> Any:
-    """``value`` with NaN and infinities replaced by None, recursively (JSON has no NaN)."""
-    if isinstance(value, float):
-        return value if value == value and value not in (float("inf"), float("-inf")) else None
-    if isinstance(value, Mapping):
-        return {str(k): _finite(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_finite(v) for v in value]
-    if hasattr(value, "item") and callable(value.item):  # numpy scalars
-        return _finite(value.item())
-    return value
-
-
-def _file_digest(path: str) -> str:
-    import hashlib
-
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
-def sha256_files(paths: Iterable[str], *, root: str | None = None) -> str:
-    """One sha256 over several files: each file's name (relative to ``root`` if given) and content digest, in order.
-    A missing file counts as the name with an empty digest (an evaluator may read "missing" as "no lanes")."""
-    import hashlib
-    import os
-
-    h = hashlib.sha256()
-    for p in paths:
-        name = os.path.relpath(p, root).replace(os.sep, "/") if root else str(p)
-        h.update(f"{name}\0{_file_digest(p) if os.path.isfile(p) else ''}\n".encode())
-    return h.hexdigest()
-
-
-def sha256_path(path: str) -> str:
-    """sha256 of a file's bytes, or of a folder: its files' relative paths and contents, in sorted order."""
-    import os
-
-    if not os.path.isdir(path):
-        return _file_digest(path)
-    files = []
-    for dirpath, dirnames, filenames in os.walk(path):
-        dirnames.sort()
-        files += [os.path.join(dirpath, name) for name in sorted(filenames)]
-    return sha256_files(files, root=path)
-
-
-def _describe_input(role: str, value: str | Sequence[str], known: Mapping[str, str]) -> dict[str, Any]:
-    import os
-
-    if isinstance(value, (str, os.PathLike)):
-        entry: dict[str, Any] = {"path": os.path.abspath(value)}
-        entry["sha256"] = known[role] if role in known else sha256_path(str(value))
-    else:
-        files = [str(v) for v in value]
-        entry = {"files": len(files), "sha256": known[role] if role in known else sha256_files(files)}
-    return entry
-
-
 def _cell(value: Any) -> str:
     if isinstance(value, float):
         return f"{value:.6g}" if value == value else "nan"
@@ -228,7 +170,6 @@ def run(args: argparse.Namespace) -> int:
     """Evaluate, print the table and write the requested files."""
     import json
 
-    from lanebench import __version__
     from lanebench.benchmarks import module_of
     from lanebench.evaluation import Evaluation, UsageError
 
@@ -279,21 +220,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(result.format())
     if args.json:
-        from lanebench.protocol import evaluation_protocol
-
-        doc = {
-            "lanebench_version": __version__,
-            "benchmark": args.benchmark,
-            "evaluator": module.__name__,
-            "evaluator_version": getattr(module, "VERSION", None),
-            "parameters": dict(ev.parameters),
-            # how the numbers were computed, and its fingerprint (lanebench reproduce compares the same record)
-            "protocol": evaluation_protocol(args.benchmark, getattr(module, "VERSION", None), ev).to_dict(),
-            "inputs": {role: _describe_input(role, v, ev.input_sha256) for role, v in ev.inputs.items()},
-            "metrics": result.metrics(),
-            "summary": result.summary_rows(),
-            "warnings": list(ev.warnings),  # what was printed on stderr (duplicated frames, ...), kept with the numbers
-        }
+        doc = evaluation_document(args.benchmark, module, ev)
         with open_output(args.json, "w", encoding="utf-8") as fh:
             json.dump(_finite(doc), fh, indent=1, allow_nan=False)
             fh.write("\n")

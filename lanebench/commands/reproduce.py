@@ -82,6 +82,8 @@ def run(args: argparse.Namespace) -> int:
                            amp=args.amp, batch_size=args.batch_size, warmup=args.warmup,
                            latency_runs=args.latency_runs, force_predict=args.force_predict,
                            progress=not args.no_progress)
+    for warning in result.warnings:  # the evaluator's (missing prediction files, ...), as evaluate prints them
+        print(warning, file=sys.stderr)
     print(lib.format_reproduction(result))
     if args.json_path:
         import json
