@@ -101,6 +101,18 @@ def test_wheel_install_works_from_another_folder(wheel, tmp_path):
     assert "synth_small" in listing and str(tmp_path / "venv") in listing  # the installed copy, not the clone
     cfg = _run([cli, "train", "synth_small", "--threads", "1", "--print-config"], cwd=elsewhere).stdout
     assert '"enet-small"' in cfg
+    # the one-call API from the installed copy, on a synthetic set made by the installed CLI
+    _run([cli, "synth", "culane", "data", "--frames", "42", "--seed", "0"], cwd=elsewhere)
+    code = ("import lanebench; gt = lanebench.read('culane', 'data', split='test'); "
+            "pred = {f.image_path: [[(x + 3, y) for x, y in lane] for lane in f.lanes] for f in gt}; "
+            "row = lanebench.evaluate('culane', gt, pred).summary_rows()[0]; "
+            "files = lanebench.evaluate('culane', 'data/', 'data/', list_file='data/list/test.txt'); "
+            "print(lanebench.__file__); print(row['TP'], row['FN'], sum(f.num_lanes for f in gt)); "
+            "print(files.summary_rows()[0]['FP'])")
+    out = _run([str(py), "-c", code], cwd=elsewhere).stdout.splitlines()
+    assert out[0].startswith(str(tmp_path / "venv"))  # the wheel's copy, not the clone's
+    tp, fn, lanes = (int(v) for v in out[1].split())
+    assert tp + fn == lanes and tp > 0 and out[2] == "0"
     recipes = _run([cli, "reproduce", "--list"], cwd=elsewhere).stdout
     assert "laneaf-dla34-culane" in recipes and "LaneAF (DLA-34), LLAMAS valid" in recipes
 
