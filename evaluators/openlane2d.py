@@ -319,13 +319,15 @@ _GROUP = 32  # images whose lanes are drawn together
 
 
 def _crop_raster(y0: int, x0: int, crop: np.ndarray) -> LaneRaster:
-    """A :class:`~lanebench.evaluators.culane_raster.LaneRaster` of a drawn crop (pixel ``(x0 + c, y0 + r)`` is
-    ``crop[r, c]``): one interval per row when every row is one, else the bitmap."""
-    area = int(np.count_nonzero(crop))
-    any_row = crop.any(axis=1)
+    """A :class:`~lanebench.evaluators.culane_raster.LaneRaster` of a drawn 0/1 uint8 crop (pixel
+    ``(x0 + c, y0 + r)`` is ``crop[r, c]``): one interval per row when every row is one, else the bitmap."""
+    import cv2
+
+    count = cv2.reduce(crop, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel().astype(np.int64)
+    area = int(count.sum())
+    any_row = count > 0
     first = np.argmax(crop, axis=1)
-    last = crop.shape[1] - 1 - np.argmax(crop[:, ::-1], axis=1)
-    count = np.count_nonzero(crop, axis=1)
+    last = crop.shape[1] - 1 - np.argmax(cv2.flip(crop, 1), axis=1)
     if np.all(~any_row | (count == last - first + 1)):
         lo = np.where(any_row, first + x0, 1).astype(np.int64)
         hi = np.where(any_row, last + x0, 0).astype(np.int64)
@@ -355,7 +357,7 @@ def _cv2_raster(verts: np.ndarray, size: tuple[int, int], width: int) -> LaneRas
     canvas = np.zeros((y1 - y0, x1 - x0), dtype=np.uint8)
     pts = (verts - np.array([x0, y0])).astype(np.int32).reshape(-1, 1, 2)
     cv2.polylines(canvas, [pts], False, 1, int(width))
-    return _crop_raster(y0, x0, canvas.view(bool))
+    return _crop_raster(y0, x0, canvas)
 
 
 def _inside(verts: np.ndarray, size: tuple[int, int]) -> bool:
