@@ -90,6 +90,8 @@ def read_lane_file_or_none(path: str) -> list[np.ndarray] | None:
     >>> read_lane_file_or_none("/nonexistent/00000.lines.txt") is None
     True
     """
+    # ifstream(name.c_str()): the C++ opens the name up to its first NUL byte (a list entry can hold one)
+    path = path.split("\x00", 1)[0]
     try:
         with open(path, "rb") as fh:
             data = fh.read()

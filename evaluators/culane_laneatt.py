@@ -181,6 +181,9 @@ def read_lane_file(path: str | os.PathLike[str]) -> tuple[list[np.ndarray], tupl
                                  original=type(exc).__name__) from None
     except UnicodeDecodeError as exc:
         raise LaneATTMetricError(path, None, f"not UTF-8 text ({exc.reason})", original="UnicodeDecodeError") from None
+    except ValueError as exc:  # open() of a name with a NUL byte (from the list)
+        raise LaneATTMetricError(path.replace("\x00", "\\x00"), None, f"cannot open the lane file: {exc}",
+                                 original="ValueError") from None
     return _parse_lanes(text, path)
 
 
