@@ -157,6 +157,17 @@ def test_6_non_utf8_tusimple_and_llamas_files_name_the_file_and_line(tmp_path, c
         llamas.read_lines_txt(lines)
 
 
+def test_6_utf16_culane_list_is_read_as_the_cpp_reads_it_or_named(tmp_path, capsys):
+    """Found by the long fuzz run: a UTF-16 list puts NUL bytes into the names ('embedded null byte')."""
+    gt, pred, lst = culane_files(tmp_path)
+    lst.write_bytes("/d/1.jpg\n".encode("utf-16"))
+    rc, out, err = run_cli(["evaluate", "culane", "--gt", gt, "--pred", pred, "--list", lst], capsys)
+    assert rc == 0 and "2 of 2 annotation files" in err  # ifstream(c_str()): the names end at the NUL: no files
+    rc, _, err = run_cli(["evaluate", "culane", "--gt", gt, "--pred", pred, "--list", lst, "--impl", "laneatt"],
+                         capsys)
+    assert rc == 1 and str(lst) in one_error_line(err)
+
+
 # ------------------------------------------------------------------------------------------------ 7: not a checkpoint
 class _Payload:
     def __reduce__(self):
