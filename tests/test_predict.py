@@ -218,3 +218,27 @@ def test_predict_command(culane, checkpoint, tmp_path, capsys):
     assert args.func(args) == 0
     assert sorted(x.name for x in Path(tmp_path / "pred2").rglob("*.lines.txt")) == sorted(
         Path(f.image_path).with_suffix(".lines.txt").name for f in frames[:2])
+
+
+def test_predict_threads_follow_the_load(culane, checkpoint, tmp_path, monkeypatch, capsys):
+    """--threads unset: the cores the load leaves free (lanebench.threads, as demo and train); --threads N wins."""
+    import os
+
+    from lanebench.cli import main
+
+    root, _ = culane
+    path, index = checkpoint
+    before = torch.get_num_threads()
+    monkeypatch.setattr(os, "cpu_count", lambda: 4)
+    monkeypatch.setattr(os, "getloadavg", lambda: (1.2, 0.0, 0.0))
+    argv = ["predict", "--checkpoint", path, "--root", str(root), "--index", str(index), "--out",
+            str(tmp_path / "p"), "--limit", "2", "--no-progress", "--device", "cpu"]
+    try:
+        assert main(argv) == 0
+        assert torch.get_num_threads() == 3
+        assert "lanebench predict: 3 torch threads (the cores the load leaves free (load 1.2 on 4 cores)" in \
+            capsys.readouterr().err
+        assert main([*argv, "--threads", "1"]) == 0
+        assert torch.get_num_threads() == 1 and "chosen with --threads" in capsys.readouterr().err
+    finally:
+        torch.set_num_threads(before)
