@@ -65,8 +65,9 @@ from lanebench.frame import Frame
 
 __all__ = [
     "ATTRIBUTE_NAMES", "CATEGORY_NAMES", "DATASET", "IMAGE_SIZE", "SCENARIOS", "SCENARIO_TITLES", "SPLITS",
-    "VERSION", "frame_to_record", "laneaf_prediction", "label_path_for", "read_dataset", "read_label", "read_list",
-    "record_to_frame", "scenario_list_names", "write_dataset", "write_prediction_files", "write_predictions",
+    "VERSION", "frame_to_record", "laneaf_prediction", "label_path_for", "read_dataset", "read_image_list",
+    "read_label", "read_list", "record_to_frame", "scenario_list_names", "write_dataset", "write_prediction_files",
+    "write_predictions",
 ]
 
 DATASET = "openlane2d"
@@ -411,6 +412,12 @@ def write_prediction_files(frames: Iterable[Frame], out: str | os.PathLike[str],
     returns the folder.  ``gt_frames`` is not needed (every prediction file stands alone)."""
     write_predictions(frames, out)
     return Path(out)
+
+
+def read_image_list(path: str | os.PathLike[str]) -> list[Frame]:
+    """The images of a list file (a scenario list, ``test_list.txt``) as frames without lanes, to predict on (no
+    label is read; every OpenLane image is 1920 x 1280)."""
+    return [Frame.empty(entry, IMAGE_SIZE) for _, entry in read_list(path)]
 
 
 #: Rows a LaneAF lane is sampled at (original pixels, every 10 rows below the geometry's crop).

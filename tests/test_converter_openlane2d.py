@@ -175,3 +175,10 @@ def test_synthetic_set_layout_and_scenarios(tmp_path):
     assert all(c.fp == 0 and c.fn == 0 for by_t in r.counts.values() for c in by_t.values())
     tagged = [f.attrs["scenario"] for f in ol.read_dataset(tmp_path, split="test")]
     assert len(tagged) == len(val)
+
+
+def test_read_image_list_for_predict(tmp_path):
+    (tmp_path / "l.txt").write_text("validation/seg/1.jpg\n\n/validation/seg/2.jpg\n")
+    frames = ol.read_image_list(tmp_path / "l.txt")
+    assert [(f.image_path, f.image_size, f.num_lanes) for f in frames] == \
+        [("validation/seg/1.jpg", (1280, 1920), 0), ("validation/seg/2.jpg", (1280, 1920), 0)]
