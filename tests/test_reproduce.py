@@ -156,6 +156,32 @@ def test_reproduce_culane_end_to_end(culane, tmp_path, capsys, monkeypatch):
     assert lib.kept_predictions(out, lib.load_recipe(recipe), lib.file_sha256(checkpoint)) is not None
 
 
+def _lanebench_checkpoint(path: Path, model_name: str, state: dict) -> Path:
+    """A checkpoint as ``lanebench train`` writes it (the entries inference reads)."""
+    from lanebench.baselines.laneaf.config import TrainConfig
+    from lanebench.baselines.laneaf.registry import CHECKPOINT_FORMAT
+    from lanebench.geometry import get_geometry
+
+    cfg = TrainConfig()
+    cfg.model.name = model_name
+    torch.save({"format": CHECKPOINT_FORMAT, "config": cfg.to_dict(), "model_name": model_name, "model_options": {},
+                "geometry": get_geometry("laneaf-culane").to_dict(), "model": state, "epoch": 3}, path)
+    return path
+
+
+def test_reproduce_takes_lanebench_checkpoints(culane, tmp_path, capsys):
+    """The same weights in a lanebench checkpoint give the same predictions, byte for byte."""
+    root, original = culane
+    recipe = _recipe(tmp_path, "enet-synth")
+    ckpt = _lanebench_checkpoint(tmp_path / "best.pt", "enet", torch.load(original, weights_only=True))
+    assert _run(recipe, root, original, tmp_path / "a", "--latency-runs", "0") == lib.EXIT_MISSED
+    assert _run(recipe, root, ckpt, tmp_path / "b", "--latency-runs", "0") == lib.EXIT_MISSED
+    assert "predicted now" in capsys.readouterr().out
+    files = sorted(p.relative_to(tmp_path / "a") for p in (tmp_path / "a" / "predictions").rglob("*.lines.txt"))
+    assert files and files == sorted(p.relative_to(tmp_path / "b") for p in (tmp_path / "b").rglob("*.lines.txt"))
+    assert all((tmp_path / "a" / f).read_bytes() == (tmp_path / "b" / f).read_bytes() for f in files)
+
+
 def test_reproduce_names_the_recipe_that_fits(culane, tmp_path, capsys):
     root, _ = culane
     erfnet = tmp_path / "net_0040.pth"
@@ -166,6 +192,12 @@ def test_reproduce_names_the_recipe_that_fits(culane, tmp_path, capsys):
     assert re.fullmatch(r"lanebench reproduce: error: .*net_0040\.pth: weights of another architecture than 'enet': "
                         r"keys \d+ missing \(init\.conv\.weight, .*\); \d+ unexpected \(encoder\..*\) "
                         r"\(recipe enet-synth\); it fits recipe laneaf-erfnet-culane", err[1])
+    small = _lanebench_checkpoint(tmp_path / "last.pt", "enet-small", build_model("enet-small").state_dict())
+    assert _run(_recipe(tmp_path, "enet-synth"), root, small, tmp_path / "out") == 1
+    err = capsys.readouterr().err
+    assert "last.pt: weights of another architecture than 'enet': keys " in err and "of another shape" in err
+    assert err.rstrip().endswith("; the checkpoint holds model 'enet-small'; no shipped recipe fits it (lanebench "
+                                 "reproduce --list)")
     junk = tmp_path / "net_0001.pth"
     junk.write_bytes(b"not a checkpoint at all")
     assert _run(_recipe(tmp_path, "enet-synth"), root, junk, tmp_path / "out") == 1

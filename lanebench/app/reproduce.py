@@ -269,8 +269,9 @@ def fitting_recipes(state_keys_shapes: Mapping[str, tuple[int, ...]]) -> list[st
     return fits
 
 
-def _checkpoint_state(path: str) -> dict[str, tuple[int, ...]]:
-    """Key -> shape of the weights in a checkpoint, after the original-checkpoint key map."""
+def _checkpoint_state(path: str) -> tuple[dict[str, tuple[int, ...]], str | None]:
+    """Key -> shape of the weights in a checkpoint, after the original-checkpoint key map, and the model a
+    lanebench checkpoint says it holds (None for an original one)."""
     from lanebench.baselines.laneaf.registry import (
         CHECKPOINT_FORMAT,
         DROPPABLE_KEYS,
@@ -280,7 +281,9 @@ def _checkpoint_state(path: str) -> dict[str, tuple[int, ...]]:
     )
 
     obj = read_checkpoint(path)
+    model_name = None
     if isinstance(obj, Mapping) and obj.get("format") == CHECKPOINT_FORMAT:
+        model_name = obj.get("model_name")
         obj = obj.get("model", {})
     state = unwrap_checkpoint(obj)
     out = {}
@@ -289,7 +292,7 @@ def _checkpoint_state(path: str) -> dict[str, tuple[int, ...]]:
             key = key.removeprefix(prefix)
         if key not in DROPPABLE_KEYS:
             out[key] = tuple(value.shape)
-    return out
+    return out, (str(model_name) if model_name else None)
 
 
 def load_predictor(recipe: Recipe, checkpoint: str, *, device: Any = "cpu", amp: bool = False) -> Any:
@@ -306,9 +309,11 @@ def load_predictor(recipe: Recipe, checkpoint: str, *, device: Any = "cpu", amp:
         return Predictor.from_checkpoint(checkpoint, dataset=recipe.benchmark, model_name=model_name,
                                          model_options=options, geometry=geometry, device=device, amp=amp, **decoder)
     except ArchitectureMismatch as exc:
-        fits = [r for r in fitting_recipes(_checkpoint_state(checkpoint)) if r != recipe.name]
-        hint = (f"; it fits recipe {', '.join(fits)}" if fits else
-                "; no shipped recipe fits it (lanebench reproduce --list)")
+        shapes, holds = _checkpoint_state(checkpoint)
+        fits = [r for r in fitting_recipes(shapes) if r != recipe.name]
+        hint = f"; the checkpoint holds model {holds!r}" if holds else ""
+        hint += (f"; it fits recipe {', '.join(fits)}" if fits else
+                 "; no shipped recipe fits it (lanebench reproduce --list)")
         raise ValueError(f"{exc} (recipe {recipe.name}){hint}") from None
 
 
