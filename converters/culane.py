@@ -415,8 +415,9 @@ def frame_to_record(frame: Frame) -> NativeRecord:
 
 
 def _read_text(path: Path) -> str:
-    with open(path, encoding="utf-8", newline="") as fh:  # keep '\r' as C++ getline does (it is whitespace)
-        return fh.read()
+    from lanebench.textio import read_text  # a byte that is not UTF-8: an error naming the file and line
+
+    return read_text(path, newline="")  # keep '\r' as C++ getline does (it is whitespace)
 
 
 def read_categories(root: str | os.PathLike[str]) -> dict[str, str]:
@@ -745,7 +746,9 @@ def write_prediction_files(frames: Iterable[Frame], out: str | os.PathLike[str],
 def read_image_list(path: str | os.PathLike[str]) -> list[Frame]:
     """The images of a list file (``list/test.txt``) as frames without lanes, to predict on (no label is read)."""
     p = Path(path)
-    entries = parse_list(p.read_text(encoding="utf-8"), path=str(p))
+    from lanebench.textio import read_text
+
+    entries = parse_list(read_text(p), path=str(p))
     return [Frame.empty(e.image_path, IMAGE_SIZE) for e in entries]
 
 
