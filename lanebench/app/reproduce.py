@@ -41,7 +41,7 @@ works too)::
     total_f1 = 77.41
 
     [published_metrics]                         # optional: entries of the evaluator's metrics() by dotted path
-    # "f1.0.5.tp" = 71793                       # (what `evaluate --json` writes under "metrics")
+    # "thresholds.0.TP" = 71793                 # (what `evaluate --json` writes under "metrics"; lists by index)
 
     [tolerance]                                 # absolute, in the cell's units; `default` for the others
     default = 0.1
