@@ -1285,19 +1285,23 @@ class Rasteriser:
         sx, sy = x[:-1][same], y[:-1][same]
         sdx, sdy = x[1:][same] - sx, y[1:][same] - sy
         sl = vp[seg]
-        if len(sdx) and max(int(np.abs(sdx).max()), int(np.abs(sdy).max())) <= 7:
-            code = (sdx + 8) * 17 + (sdy + 8)
-            present = np.flatnonzero(np.bincount(code, minlength=289))
-            remap = np.zeros(289, dtype=np.int64)
-            remap[present] = np.arange(len(present))
-            dk = remap[code]
-            keys = [(int(c // 17) - 8, int(c % 17) - 8) for c in present]
-        else:
-            dkey = (sdx << 32) + (sdy & 0xFFFFFFFF)
-            ukey, dk = np.unique(dkey, return_inverse=True)
+        # steps of at most 7 px (nearly all) are coded on a 17 x 17 grid; the few longer ones (two-point lanes)
+        # are numbered after them
+        small = (np.abs(sdx) <= 7) & (np.abs(sdy) <= 7)
+        code = np.where(small, (sdx + 8) * 17 + (sdy + 8), 0)
+        present = np.flatnonzero(np.bincount(code[small], minlength=289))
+        remap = np.zeros(289, dtype=np.int64)
+        remap[present] = np.arange(len(present))
+        dk = remap[code]
+        keys = [(int(c // 17) - 8, int(c % 17) - 8) for c in present]
+        if not small.all():
+            large = np.flatnonzero(~small)
+            dkey = (sdx[large] << 32) + (sdy[large] & 0xFFFFFFFF)
+            ukey, inv_l = np.unique(dkey, return_inverse=True)
             udx = ukey >> 32
             udy = ((ukey & 0xFFFFFFFF) ^ 0x80000000) - 0x80000000
-            keys = list(zip(udx.tolist(), udy.tolist(), strict=True))
+            dk[large] = len(keys) + inv_l
+            keys += list(zip(udx.tolist(), udy.tolist(), strict=True))
         quad_off, has_quad = self._quads(keys)
         block = np.concatenate([[0], np.cumsum(offs[lanes + 1] - offs[lanes])])
         # a one-segment lane (two points) is its capsule alone: its per-row hull is used directly (its step is
@@ -1391,18 +1395,25 @@ class Rasteriser:
             ridx = (out_off[pl] - lane_row0[pl] + sy[part])[:, None] + rows_rel[None, :]
             np.minimum.at(lo, ridx.ravel(), (sx[part][:, None] + e_lo[None, :]).ravel())
             np.maximum.at(hi, ridx.ravel(), (sx[part][:, None] + e_hi[None, :]).ravel())
-        for s_ in np.flatnonzero(single).tolist():
-            rows_rel, e_lo, e_hi, convex = self.capsule(keys[int(dk[s_])], int(mask[s_]))
-            if not convex:
+        one = np.flatnonzero(single)
+        if one.size:
+            caps = [self.capsule(keys[k], m_) for k, m_ in zip(dk[one].tolist(), mask[one].tolist(), strict=True)]
+            convex = np.array([c_[3] for c_ in caps], dtype=bool)
+            for s_ in one[~convex].tolist():
                 if mask[s_] == 15:
                     lane_ok[sl[s_]] = False
                 else:
                     slow.append(s_)
-                continue
-            c = int(sl[s_])
-            ridx = out_off[c] - lane_row0[c] + sy[s_] + rows_rel
-            np.minimum.at(lo, ridx, sx[s_] + e_lo)
-            np.maximum.at(hi, ridx, sx[s_] + e_hi)
+            good = [c_ for c_, ok_ in zip(caps, convex.tolist(), strict=True) if ok_]
+            if good:
+                s1 = one[convex]
+                n_rows = np.array([len(c_[0]) for c_ in good], dtype=np.int64)
+                c1 = sl[s1]
+                base = np.repeat(out_off[c1] - lane_row0[c1] + sy[s1], n_rows)
+                xb = np.repeat(sx[s1], n_rows)
+                ridx = base + np.concatenate([c_[0] for c_ in good])
+                np.minimum.at(lo, ridx, xb + np.concatenate([c_[1] for c_ in good]))
+                np.maximum.at(hi, ridx, xb + np.concatenate([c_[2] for c_ in good]))
         extra_by_lane: dict[int, list[int]] = {}
         ex = ey = px_seg = np.empty(0, np.int64)
         si, ei_ = np.nonzero(e_cross)
