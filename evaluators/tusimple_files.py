@@ -298,6 +298,11 @@ def iter_submission(pred_path: str, gt_path: str, *, max_run_time: float = 200, 
     if gt_error is not None:
         raise gt_error
     assert gt is not None
+    if gt.lines == 0:
+        # lane.py reports this as the prediction file's fault ('We do not get the predictions of all the test
+        # tasks'), or divides by zero when the predictions are empty too: the file to fix is the ground truth
+        raise LaneFormatError(gt_path, None, "the ground-truth file holds no labels (it is empty); the official "
+                              "lane.py cannot score against it (it blames the predictions, or divides by zero)")
     if gt.lines != lines:
         raise OfficialCheckError(pred_path, None, MSG_COUNT, f"{lines} prediction lines for {gt.lines} ground-truth "
                                                              "lines")
