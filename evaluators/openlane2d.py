@@ -360,6 +360,49 @@ def _cv2_raster(verts: np.ndarray, size: tuple[int, int], width: int) -> LaneRas
     return _crop_raster(y0, x0, canvas)
 
 
+def _runs(flags: np.ndarray) -> list[tuple[int, int]]:
+    """``(start, stop)`` of the runs of True in a bool array."""
+    d = np.diff(np.concatenate([[0], flags.astype(np.int8), [0]]))
+    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist(), strict=True))
+
+
+def _window(rasters: Sequence[LaneRaster], size: tuple[int, int]) -> LaneRaster:
+    """The union of rasters (the pixels of any of them), as one raster."""
+    parts = [r for r in rasters if r.area]
+    if not parts:
+        return LaneRaster(0, np.empty(0, np.int64), np.empty(0, np.int64), 0, None, 0)
+    y0 = min(r.y0 for r in parts)
+    y1 = max(r.y0 + r.rows for r in parts)
+    x0 = min(int(r.lo[r.lo <= r.hi].min()) if r.bitmap is None else r.x0 for r in parts)
+    x1 = max(int(r.hi[r.lo <= r.hi].max()) + 1 if r.bitmap is None else r.x0 + r.bitmap.shape[1] for r in parts)
+    win = np.zeros((y1 - y0, x1 - x0), dtype=np.uint8)
+    cols = np.arange(x1 - x0)
+    for r in parts:
+        if r.bitmap is None:
+            m = (cols[None, :] >= (r.lo - x0)[:, None]) & (cols[None, :] <= (r.hi - x0)[:, None])
+            win[r.y0 - y0 : r.y0 - y0 + r.rows] |= m.view(np.uint8)
+        else:
+            h, w = r.bitmap.shape
+            win[r.y0 - y0 : r.y0 - y0 + h, r.x0 - x0 : r.x0 - x0 + w] |= r.bitmap.view(np.uint8)
+    return _crop_raster(y0, x0, win)
+
+
+def _split_at_border(verts: np.ndarray, size: tuple[int, int]) -> tuple[list[np.ndarray], list[np.ndarray]] | None:
+    """A polyline with vertices outside the canvas as sub-polylines: the runs of segments with both ends inside
+    (drawn by ``cv2``) and the runs of segments with an end outside (drawn by the 4.6 emulation).  The C++ draws
+    segment by segment, so the union of the pieces (which share their joining vertices) is the lane's mask.  None
+    for a lane with a vertex far outside (a NaN spline's INT_MIN points): drawn whole by the emulation."""
+    h, w = size
+    x, y = verts[:, 0], verts[:, 1]
+    if (np.abs(x) > 8 * w + 64).any() or (np.abs(y) > 8 * h + 64).any():
+        return None
+    ins = (x >= 0) & (x < w) & (y >= 0) & (y < h)
+    seg_in = ins[:-1] & ins[1:]
+    inner = [verts[a : b + 1] for a, b in _runs(seg_in)]
+    border = [verts[a : b + 1] for a, b in _runs(~seg_in)]
+    return inner, border
+
+
 def _inside(verts: np.ndarray, size: tuple[int, int]) -> bool:
     return bool(verts[:, 0].min() >= 0 and verts[:, 1].min() >= 0 and verts[:, 0].max() < size[1]
                 and verts[:, 1].max() < size[0])
@@ -414,18 +457,33 @@ def _rasters(lanes: Sequence[np.ndarray], ras: Rasteriser, batch: int = 64, max_
     for idx in groups:
         pts, offsets = interpolate_lanes([lanes[i] for i in idx])
         verts, voff = lane_vertices(pts, offsets)
-        rest = []
+        rest: list[np.ndarray] = []  # polylines for the emulation
+        owner: list[int] = []  # lane of each
+        split: dict[int, list[LaneRaster]] = {}  # lanes drawn in pieces: their cv2 pieces so far
         for k, i in enumerate(idx):
             v = verts[voff[k] : voff[k + 1]]
             if use_cv2 and _inside(v, ras.size):
                 out[i] = _cv2_raster(v, ras.size, ras.thickness)
-            else:
-                rest.append(k)
+                continue
+            pieces = _split_at_border(v, ras.size) if use_cv2 and len(v) > 2 else None
+            if pieces is None:
+                rest.append(v)
+                owner.append(i)
+                continue
+            inner, border = pieces
+            split[i] = [_cv2_raster(p, ras.size, ras.thickness) for p in inner]
+            rest.extend(border)
+            owner.extend([i] * len(border))
         if rest:
-            sub = np.concatenate([verts[voff[k] : voff[k + 1]] for k in rest])
-            soff = np.concatenate([[0], np.cumsum([voff[k + 1] - voff[k] for k in rest])])
-            for k, r in zip(rest, ras.draw_batch(sub, soff, deduplicated=True), strict=True):
-                out[idx[k]] = r
+            sub = np.concatenate(rest)
+            soff = np.concatenate([[0], np.cumsum([len(p) for p in rest])])
+            for i, r in zip(owner, ras.draw_batch(sub, soff, deduplicated=True), strict=True):
+                if i in split:
+                    split[i].append(r)
+                else:
+                    out[i] = r
+        for i, parts in split.items():
+            out[i] = _window(parts, ras.size)
     return out
 
 

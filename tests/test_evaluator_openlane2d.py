@@ -457,6 +457,24 @@ def test_cv2_path_draws_what_the_opencv46_emulation_draws(shared_fixtures):
         assert a.area == b.area and np.array_equal(a.to_bitmap(SIZE), b.to_bitmap(SIZE))
 
 
+def test_lanes_leaving_the_canvas_drawn_in_pieces_as_the_emulation_draws_them(shared_fixtures):
+    """A lane with vertices outside the canvas is cut into runs of inside segments (cv2) and runs of border
+    segments (the 4.6 emulation); the union is the emulation's mask of the whole lane."""
+    from lanebench.evaluators.culane_raster import Rasteriser, lane_vertices
+    from lanebench.evaluators.culane_spline import interpolate_lanes
+
+    lanes = _fixture_lanes(shared_fixtures / "openlane2d" / "cases", ("partly_outside_right", "noise_15"))
+    pts, off = interpolate_lanes(lanes)
+    verts, voff = lane_vertices(pts, off)
+    outside = [i for i in range(len(lanes)) if not ev._inside(verts[voff[i] : voff[i + 1]], SIZE)][::4]
+    assert len(outside) > 60
+    ras = Rasteriser(SIZE, 30)
+    pieces = ev._rasters([lanes[i] for i in outside], ras, use_cv2=True)
+    whole = ev._rasters([lanes[i] for i in outside], ras, use_cv2=False)
+    for a, b in zip(pieces, whole, strict=True):
+        assert a.area == b.area and np.array_equal(a.to_bitmap(SIZE), b.to_bitmap(SIZE))
+
+
 @pytest.mark.parametrize("variant", ["noise_15", "mixed"])
 def test_without_cv2_the_counts_are_the_same(shared_fixtures, monkeypatch, variant):
     base = shared_fixtures / "openlane2d"
