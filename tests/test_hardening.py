@@ -389,7 +389,7 @@ def test_13_convert_refuses_or_skips_a_duplicated_frame(tmp_path, capsys):
     argv = ["convert", "tusimple", "--root", tmp_path, "--list", "gt.json", "--out", tmp_path / "i.jsonl",
             "--no-progress"]
     rc, _, err = run_cli(argv, capsys)
-    assert rc == 1 and "image 'clips/0/0/20.jpg' appears a second time" in one_error_line(err)
+    assert rc == 1 and f"{gt}: image 'clips/0/0/20.jpg' appears a second time" in one_error_line(err)
     rc, out, _ = run_cli([*argv, "--on-error", "skip"], capsys)
     assert rc == 0 and "wrote 2 frames" in out and "1 x image listed twice" in out
 

@@ -53,7 +53,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run, convert_parser=p)
 
 
-def unique_frames(frames: Iterable[Frame], source: str, *, on_error: str, log: SkipLog | None) -> Iterator[Frame]:
+def unique_frames(frames: Iterable[Frame], source: str, *, on_error: str, log: SkipLog | None,
+                  root: str | None = None) -> Iterator[Frame]:
     """``frames`` with a second frame of an image already seen refused (``on_error="raise"``) or skipped and
     recorded in ``log`` (``"skip"``): an index holds each image once (the evaluators pair frames by image)."""
     from lanebench.errors import LaneFormatError, handle
@@ -61,7 +62,8 @@ def unique_frames(frames: Iterable[Frame], source: str, *, on_error: str, log: S
     seen: set[str] = set()
     for frame in frames:
         if frame.image_path in seen:
-            where = frame.attrs.get("label_file") or str(source)
+            label_file = frame.attrs.get("label_file")  # relative to the dataset root
+            where = str(Path(root, label_file)) if label_file and root else str(label_file or source)
             handle(LaneFormatError(where, None, f"image {frame.image_path!r} appears a second time (the first frame "
                                    "is kept with --on-error skip)", kind="image listed twice"),
                    on_error, log)  # type: ignore[arg-type]
@@ -90,7 +92,8 @@ def run(args: argparse.Namespace) -> int:
     log = SkipLog()
     frames = conv.read_dataset(args.root, list_path=args.list_path, split=args.split,
                                on_error=args.on_error, log=log, **options)
-    frames = unique_frames(frames, str(args.list_path or args.root), on_error=args.on_error, log=log)
+    source = str(Path(args.root, args.list_path)) if args.list_path else str(args.root)
+    frames = unique_frames(frames, source, on_error=args.on_error, log=log, root=str(args.root))
     frames = tqdm(frames, desc=f"convert {args.dataset}", unit="frame", disable=args.no_progress or None,
                   file=sys.stderr)
     split = args.split
