@@ -9,7 +9,7 @@ TORCH_SPEC ?= torch==2.13.0
 STAMP := $(VENV)/.lanebench-installed
 CLUSTER_STAMP := $(VENV)/.lanebench-cluster-installed
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test lint bench bench-all clean
 
 # The editable install is "strict" (a tree of links under build/ on sys.path) rather than setuptools' default
 # import hook: with the hook, Python started in the folder that contains the clone (a clone named lanebench)
@@ -41,7 +41,12 @@ test: $(STAMP) $(CLUSTER_STAMP)
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 
+# the speed table of issue 12 (ms per item and the ratio to each original tool's recorded time), a few minutes
 bench: $(STAMP)
+	$(PY) benchmarks/bench_speed.py
+
+# every benchmark script with its defaults (long: training, models, fuzzing)
+bench-all: $(STAMP)
 	for b in benchmarks/bench_*.py; do $(PY) $$b || exit 1; done
 
 clean:

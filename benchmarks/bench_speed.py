@@ -1,0 +1,182 @@
+"""The speed table of issue 12: each row in ms per item and as a ratio to the original tool's recorded time.
+
+Run: ``.venv/bin/python benchmarks/bench_speed.py [--repeat R] [--only NAME ...]`` (``make bench``; about 2-4 min on
+a quiet 2-core machine, more under load).
+
+Every row is timed in CPU seconds of this process (best of ``--repeat`` runs, one worker) except ``culane_cli``,
+which times a whole ``lanebench evaluate culane`` child process (start-up included) by its own CPU seconds.  The
+load average is printed at the start and at the end: on a shared machine CPU seconds are inflated by contention
+(hyper-threads, caches), so compare ratios measured in one run.
+
+The inputs are the official timing sets of ``../shared/fixtures/official/make_cases.py`` where they can be made
+(CULane ``mixed``: ``--big --only culane --culane-images 2000``; TuSimple: ``--big --only tusimple``, 2,782 frames),
+the fixture-like LLAMAS set of ``bench_llamas.py`` (2,000 labels from the 24 fixture labels, ``mixed``
+predictions) and the 60 LaneAF golden cases of ``../shared/fixtures/laneaf`` (the 30 CULane-size cases x 3
+variants, 72 x 208, decoded as one stack).
+
+The originals' times (:data:`ORIGINAL`) were measured side by side with lanebench on the same inputs, alternating
+the tools in one run, on the 2-core development machine shared with other jobs (load 2-6), CPU seconds of the whole
+process with one worker (issue 12's table): SCNN's C++ ``lane_evaluation`` built with g++ 12 and Debian 12's OpenCV
+4.6.0; LaneATT's ``utils/culane_metric.py``; unsupervised_llamas ``culane_metric/evaluate.py --sequential``;
+TuSimple's ``evaluate/lane.py``; LaneAF's ``generateAFs`` / ``decodeAFs`` (sel118/LaneAF 8cf6dd6) per frame.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+from _timing import best_of
+
+SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "fixtures"
+MAKE_CASES = SHARED / "official" / "make_cases.py"
+
+# item, ms per item of the original, what was measured, goal (ratio original / lanebench, or None)
+ORIGINAL: dict[str, tuple[str, float, str, float | None]] = {
+    "culane_1t": ("image", 37.3, "SCNN C++ evaluate, IoU 0.5 (74.7 s / 2,000 images)", None),
+    "culane_10t": ("image", 37.3, "one C++ run at IoU 0.5 (the lanebench row does 10 thresholds + 9 lists + total; "
+                   "10 C++ runs would be 10x this)", 124.0),
+    "culane_cli": ("image", 37.3, "one C++ run at IoU 0.5 (lanebench: the whole CLI process, 10 thresholds, "
+                   "9 lists + total)", 74.6),
+    "culane_laneatt": ("image", 62.2, "LaneATT culane_metric.py --official, IoU 0.5 (124.3 s / 2,000); lanebench "
+                       "official scorer, IoU 0.5", 100.0),
+    "llamas_f1": ("label", 27.9, "culane_metric/evaluate.py --sequential (55.8 s / 2,000 labels)", 30.0),
+    "tusimple": ("frame", 5.82, "lane.py (16.2 s / 2,782 frames)", 60.0),
+    "generate_afs": ("frame", 31.3, "LaneAF generateAFs per frame", None),
+    "decode_stack": ("frame", 141.0, "LaneAF decodeAFs per frame (lanebench: one stack of 90 72x208 frames)", 564.0),
+    "decode_single": ("frame", 141.0, "LaneAF decodeAFs per frame (lanebench: frame by frame)", None),
+}
+
+
+def _uptime() -> str:
+    try:
+        return "load average " + " ".join(Path("/proc/loadavg").read_text().split()[:3])
+    except OSError:
+        return "load average unknown"
+
+
+def _make_cases(args: list[str], out: Path) -> bool:
+    if not MAKE_CASES.is_file():
+        return False
+    r = subprocess.run([sys.executable, str(MAKE_CASES), "--big", *args, "--out", str(out)], capture_output=True,
+                       text=True)
+    return r.returncode == 0
+
+
+def _cpu(fn: Callable[[], object], repeat: int) -> float:
+    return best_of(fn, repeat)[1]
+
+
+def culane_rows(tmp: Path, repeat: int) -> dict[str, tuple[int, float]]:
+    from lanebench.evaluators import culane
+
+    if not _make_cases(["--only", "culane", "--culane-images", "2000"], tmp / "c"):
+        return {}
+    root = tmp / "c" / "culane"
+    data, pred = f"{root}/data/", f"{root}/pred/mixed/"
+    lst, split = f"{data}list/test.txt", f"{data}list/test_split"
+    n = len(Path(lst).read_text().splitlines())
+    t10 = "0.5:0.95:0.05"
+    out = {"culane_1t": (n, _cpu(lambda: culane.evaluate_files(data, pred, lst), repeat)),
+           "culane_10t": (n, _cpu(lambda: culane.evaluate_splits(data, pred, split, iou_thresholds=t10), repeat))}
+    out["culane_laneatt"] = out["culane_1t"]
+    best = float("inf")
+    for _ in range(repeat):
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cmd = [sys.executable, "-m", "lanebench", "evaluate", "culane", "--gt", data, "--pred", pred,
+               "--split-dir", split, "--iou", t10]
+        if subprocess.run([*cmd, "--no-progress"], capture_output=True).returncode:
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)  # an older CLI without --no-progress
+            subprocess.run(cmd, check=True, capture_output=True)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        best = min(best, after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime)
+    out["culane_cli"] = (n, best)
+    return out
+
+
+def llamas_rows(tmp: Path, repeat: int) -> dict[str, tuple[int, float]]:
+    import bench_llamas
+
+    from lanebench.evaluators import llamas_f1
+
+    root = tmp / "l"
+    if not bench_llamas.fixture_like(root, 2000, "mixed"):
+        return {}
+    labels, pred = root / "labels" / "valid", root / "pred"
+    return {"llamas_f1": (2000, _cpu(lambda: llamas_f1.evaluate_files(labels, pred), repeat))}
+
+
+def tusimple_rows(tmp: Path, repeat: int) -> dict[str, tuple[int, float]]:
+    from lanebench.evaluators import tusimple
+
+    if not _make_cases(["--only", "tusimple", "--tusimple-frames", "2782"], tmp / "t"):
+        return {}
+    gt, pred = tmp / "t" / "tusimple" / "gt.json", tmp / "t" / "tusimple" / "pred" / "mixed.json"
+    n = len(gt.read_text().splitlines())
+    return {"tusimple": (n, _cpu(lambda: tusimple.evaluate_files(gt_file=gt, pred_file=pred), repeat))}
+
+
+def laneaf_rows(tmp: Path, repeat: int) -> dict[str, tuple[int, float]]:
+    from lanebench.affinity import affinity_fields
+    from lanebench.decode import decode
+
+    out = {}
+    aff = SHARED / "laneaf" / "affinity"
+    masks = [np.load(p)["mask"] for p in sorted(aff.glob("*.npz"))]
+    if masks:
+        out["generate_afs"] = (len(masks), _cpu(lambda: [affinity_fields(m) for m in masks], repeat))
+    dec = SHARED / "laneaf" / "decode"
+    index = dec / "index.json"
+    if index.is_file():
+        cases = [c["name"] for c in json.loads(index.read_text())["cases"] if c["res"] == "culane"]
+        zs = [np.load(dec / f"{name}.npz") for name in cases]
+        bw = np.stack([z[f"{v}_BW"] for v in "abc" for z in zs])
+        haf = np.stack([z[f"{v}_haf"] for v in "abc" for z in zs])
+        vaf = np.stack([z[f"{v}_vaf"] for v in "abc" for z in zs])
+        want = np.stack([z[f"{v}_out"] for v in "abc" for z in zs])
+        assert np.array_equal(decode(bw, haf, vaf), want), "the stacked decode differs from the golden outputs"
+        out["decode_stack"] = (len(bw), _cpu(lambda: decode(bw, haf, vaf), repeat))
+        out["decode_single"] = (len(bw), _cpu(lambda: [decode(bw[i], haf[i], vaf[i]) for i in range(len(bw))],
+                                              repeat))
+    return out
+
+
+SECTIONS = {"culane": culane_rows, "llamas": llamas_rows, "tusimple": tusimple_rows, "laneaf": laneaf_rows}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--repeat", type=int, default=2)
+    p.add_argument("--only", nargs="*", choices=sorted(SECTIONS), default=None)
+    args = p.parse_args(argv)
+    print(f"start: {_uptime()}, {os.cpu_count()} CPUs, {time.strftime('%Y-%m-%d %H:%M:%S')}")
+    got: dict[str, tuple[int, float]] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in args.only or SECTIONS:
+            got.update(SECTIONS[name](Path(tmp), args.repeat))
+    print(f"{'row':<15} {'items':>6} {'CPU s':>7} {'ms/item':>8} {'orig ms':>8} {'ratio':>7} {'goal':>6}  original")
+    for key, (item, orig_ms, what, goal) in ORIGINAL.items():
+        if key not in got:
+            print(f"{key:<15} {'-':>6}  (inputs absent)")
+            continue
+        n, cpu = got[key]
+        ms = 1000 * cpu / n
+        ratio = orig_ms / ms
+        g = "" if goal is None else f"{goal:.0f}x"
+        mark = "" if goal is None else (" ok" if ratio >= goal else " MISSED")
+        print(f"{key:<15} {n:>6} {cpu:>7.3f} {ms:>8.3f} {orig_ms:>8.2f} {ratio:>6.1f}x {g:>6}{mark}  per {item}: {what}")
+    print(f"end: {_uptime()}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
