@@ -13,9 +13,10 @@ Recorded C++ (2026-12-21, the binary built unmodified from OpenDriveLab/OpenLane
 wall, 4.0-4.9 s CPU (user 2.0 s + sys 2.2 s: it allocates and sums two 1920x1280 images per lane pair, and writes a
 visualisation per frame).  The issue measured 15-25 s wall on this machine.  Target: >= 50x the C++.
 
-Measured the same day, same load (~6), ``--cpp`` (best of 2), after lanes inside the canvas moved to cv2.polylines:
-lanebench noise_15 1.2-1.3 s CPU (3.1-3.3x the C++ by CPU), mixed 0.55-0.61 s CPU (5.5-5.9x; 4.9-11.5x by wall):
-far below the target.  Where the time goes (cProfile, noise_15): cv2.polylines itself (~1 ms per 30 px lane of
+Measured the same day (load ~9), ``--cpp``, best of 3, with lanes inside the canvas drawn by cv2.polylines and
+lanes leaving it in pieces: lanebench noise_15 0.96-1.01 s CPU (4.2-4.3x the C++ by CPU, 3.8-4.5x by wall), mixed
+0.48-0.49 s CPU (7.0-7.1x by CPU, 6.4-7.3x by wall): far below the 50x target.  Before the cv2 path: 1.6-3.5x.
+Where the time goes (cProfile, noise_15): cv2.polylines itself (~1 ms per 30 px lane of
 ~400 vertices: a disc and a quadrilateral per segment, as the C++ draws it), turning its crops into rasters, the
 CULane raster for lanes that leave the canvas (its one-lane fallback for steps such as (4, 1), (8, 2) px, which
 OpenLane's flat lanes have and CULane's rarely do), and pairwise bitmap intersections for lanes whose rows are not
