@@ -24,7 +24,8 @@ def test_empty_tusimple_ground_truth_blames_the_ground_truth(tmp_path, capsys):
 
 @pytest.mark.parametrize(("argv", "prefix"), [
     (["cache", "verify", "{missing}"], "lanebench cache verify: error: "),
-    (["cache", "build", "{missing}", "--geometry", "laneaf-culane", "--out", "{out}"], "lanebench cache build: error: "),
+    (["cache", "build", "{missing}", "--geometry", "laneaf-culane", "--out", "{out}"],
+     "lanebench cache build: error: "),
     (["info", "{missing}"], "lanebench info: error: "),
 ])
 def test_errors_name_the_full_command(tmp_path, capsys, argv, prefix):
