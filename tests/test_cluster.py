@@ -220,12 +220,12 @@ def test_scheduler_that_never_answers_fails_after_the_connect_timeout(dataset, t
         silent.listen(8)
         address = f"127.0.0.1:{silent.getsockname()[1]}"
         proc, seconds = _cli(*build_args(dataset, tmp_path / "cache", "--backend", backend, "--scheduler", address,
-                                         "--connect-timeout", "2"))
+                                         "--connect-timeout", "1"))
     assert proc.returncode == 1
     lines = proc.stderr.splitlines()
     assert len(lines) == 1 and f"backend '{backend}'" in lines[0] and address in lines[0], proc.stderr
-    assert "gave no answer within 2 s (--connect-timeout)" in lines[0]
-    assert 2 <= seconds < 2 + 8, f"{seconds:.1f} s"  # the timeout, plus starting Python and importing the client
+    assert "gave no answer within 1 s (--connect-timeout)" in lines[0]
+    assert 1 <= seconds < 1 + 8, f"{seconds:.1f} s"  # the timeout, plus starting Python and importing the client
 
 
 def test_connect_timeout_defaults_to_10_s_for_cache_build_and_evaluate():
@@ -243,21 +243,30 @@ def test_connect_timeout_defaults_to_10_s_for_cache_build_and_evaluate():
 # evaluation on a cluster
 
 
-def _pid_chunk(items: list[int]) -> list[tuple[int, int]]:
-    return [(x * x, os.getpid()) for x in items]
-
-
 def test_chunks_run_on_the_dask_workers_in_item_order(dask_cluster):
-    from lanebench.parallel import parallel_backend, run_chunked
+    from distributed import get_task_stream
+
+    from lanebench.parallel import chunks, map_chunks, run_chunked
 
     cluster, client = dask_cluster
-    workers = set(client.run(os.getpid).values())
-    with parallel_backend("dask", scheduler=cluster.scheduler_address) as n_jobs:
-        got = run_chunked(_pid_chunk, list(range(50)), 1)  # --workers 1: the cluster's 2 cores still get chunks
+    workers = set(client.scheduler_info()["workers"])
+    items = list(range(50))
+    # builtins only: the workers cannot import this test module, and Dask pickles the tasks by reference
+    with get_task_stream(client) as stream, parallel_backend_dask(cluster) as n_jobs:
+        sizes = map_chunks(len, items, 1)  # --workers 1: the cluster's 2 cores still get 4 chunks each
+        same = run_chunked(list, items, 1)
     assert n_jobs == -1
-    assert [v for v, _ in got] == [x * x for x in range(50)]
-    assert {pid for _, pid in got} <= workers and os.getpid() not in {pid for _, pid in got}
-    assert run_chunked(_pid_chunk, [3], 1) == [(9, os.getpid())]  # outside the block: this process again
+    assert sizes == [b - a for a, b in chunks(50, 2)] and len(sizes) == 8
+    assert same == items  # chunk results concatenated in item order
+    ran_on = {task["worker"] for task in stream.data}
+    assert len(stream.data) >= 2 and ran_on <= workers, (ran_on, workers)
+    assert map_chunks(len, items, 1) == [50]  # outside the block: one chunk in this process again
+
+
+def parallel_backend_dask(cluster):
+    from lanebench.parallel import parallel_backend
+
+    return parallel_backend("dask", scheduler=cluster.scheduler_address)
 
 
 def write_culane(root: Path, n: int = 30, seed: int = 5) -> None:
@@ -294,7 +303,8 @@ def test_evaluate_culane_on_a_dask_cluster_gives_the_local_numbers(dask_cluster,
     assert capsys.readouterr().out == local_out
     local, dask = (json.loads((tmp_path / f"{k}.json").read_text()) for k in ("local", "dask"))
     assert dask["metrics"] == local["metrics"] and dask["summary"] == local["summary"]
-    print(json.dumps(local["metrics"])[:2000])
+    counts = [local["metrics"]["groups"]["total"][t] for t in ("0.3", "0.5", "0.7")]
+    assert all(c["tp"] > 0 and c["fp"] > 0 and c["fn"] > 0 for c in counts)  # numbers worth comparing
     assert (tmp_path / "dask.jsonl").read_text() == (tmp_path / "local.jsonl").read_text()
 
 
@@ -306,9 +316,9 @@ def test_evaluate_on_a_dask_scheduler_where_nothing_listens_is_one_line(tmp_path
     code = run_cli("evaluate", "culane", "--gt", f"{tmp_path}/gt/", "--pred", f"{tmp_path}/pred/", "--backend", "dask",
                    "--scheduler", address)
     assert code == 1 and time.monotonic() - t0 < 10
-    assert capsys.readouterr().err.splitlines() == [f"lanebench evaluate culane: error: backend 'dask': cannot reach the "
-                                                    f"Dask scheduler at {address}: nothing listens there (connection "
-                                                    "refused)"]
+    assert capsys.readouterr().err.splitlines() == [
+        f"lanebench evaluate culane: error: backend 'dask': cannot reach the Dask scheduler at {address}: nothing "
+        "listens there (connection refused)"]
 
 
 def test_evaluate_refuses_a_cluster_for_an_evaluator_without_workers(tmp_path, capsys):
