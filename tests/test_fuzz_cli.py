@@ -19,6 +19,7 @@ import contextlib
 import io
 import json
 import os
+import re
 import resource
 import shutil
 import tempfile
@@ -238,8 +239,6 @@ def _mutate(data: bytes, op: str, a: int, b: int, token: str, is_list: bool) -> 
     if op == "insert":
         return data[:pos] + token.encode("utf-8", "surrogatepass") + data[pos:]
     if op == "number":
-        import re
-
         spans = [m.span() for m in re.finditer(rb"-?\d+(\.\d+)?", data)]
         if spans:
             s, e = spans[a % len(spans)]
@@ -306,7 +305,10 @@ def _check(rc: int, stdout: str, stderr: str, box: Path, work: Path, argv: list[
     last = lines[-1]
     assert last.startswith(("lanebench", "usage:")) or "error" in last, where
     if rc == 1:
-        assert str(work) in last, "the error line names no input file: " + where
+        # the file is named: one under the example's folder, or the path the original tool itself would open
+        # (LaneATT's os.path.join(DIR, '/abs/entry') is '/abs/entry')
+        named = str(work) in last or re.search(r"error: /[^:]*[^/:]\.\w+(:\d+)?: ", last) is not None
+        assert named, "the error line names no input file: " + where
         return "error"
     return "usage"
 
