@@ -64,8 +64,9 @@ from lanebench.frame import Frame
 
 __all__ = [
     "DATASET", "IMAGE_SIZES", "IMAGE_SIZES_FILE", "SPLITS", "SPLIT_LISTS", "VERSION", "format_lines_json",
-    "frame_to_record", "image_name", "label_path_for", "parse_lines_json", "parse_list", "read_dataset",
-    "record_to_frame", "write_dataset", "write_prediction_files", "write_predictions",
+    "frame_to_record", "image_name", "label_path_for", "laneaf_lanes", "laneaf_prediction", "parse_lines_json",
+    "parse_list", "read_dataset", "read_image_list", "record_to_frame", "write_dataset", "write_prediction_files",
+    "write_predictions",
 ]
 
 DATASET = "curvelanes"
@@ -475,3 +476,80 @@ def write_prediction_files(frames: Iterable[Frame], out: str | os.PathLike[str],
     returns the folder.  ``gt_frames`` is not needed: every frame is written under its image's name."""
     write_predictions(frames, out)
     return Path(out)
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# LaneAF: the list of images to predict, and the lane writer
+# ---------------------------------------------------------------------------------------------------------------
+def read_image_list(path: str | os.PathLike[str]) -> list[Frame]:
+    """The images of a CurveLanes list file (``ROOT/<split>/<split>.txt``) as frames without lanes, for
+    ``lanebench predict --list``: ``image_path`` ``<split>/images/<name>.jpg``, ``image_size`` from the JPEG
+    header (or ``ROOT/image_sizes.json`` where the image is absent); no label is read."""
+    path = Path(path)
+    folder = path.parent
+    root, split = folder.parent, folder.name
+    rows = parse_list(_read_text(path), path=str(path), prefix=split)
+    fallback_file = root / IMAGE_SIZES_FILE
+    fallback = read_image_sizes(fallback_file) if fallback_file.is_file() else None
+    frames = []
+    for image_path, lineno in rows:
+        image_file = root / image_path
+        sizes = fallback if fallback is not None and not image_file.exists() else None
+        w, h = _image_size(image_name(image_path), image_file, sizes, listed_at=f" (listed at {path}:{lineno})")
+        frames.append(Frame(image_path, (h, w), [], None, {"split": split}))
+    return frames
+
+
+def laneaf_lanes(instance: np.ndarray, geometry: Any, *, min_rows: int = 2) -> list[np.ndarray]:
+    """The lanes of a decoded LaneAF instance map, in the original pixels of the geometry's image size.
+
+    There is no LaneAF original for CurveLanes; the resampling is this one: for every id (ascending), one point
+    per output row that holds it, its mean column (as LaneAF's writers take it), mapped to the original image by
+    the continuous output -> original map of the frame's geometry (``x = j * 8 * wc / ws``,
+    ``y = i * 8 * hc / hs + crop_top``: :meth:`lanebench.geometry.Geometry.map_points`, the inverse of the
+    nearest-neighbour label chain) -- no spline, no truncation; points from the bottom row up (as CurveLanes
+    labels run); ids on fewer than ``min_rows`` rows are dropped.
+
+    >>> from lanebench.geometry import get_geometry
+    >>> g = get_geometry("laneaf-curvelanes").at_size((720, 1280))
+    >>> seg = np.zeros(g.output_size, np.uint8); seg[78:80, 100:102] = 1
+    >>> laneaf_lanes(seg, g)[0].tolist()
+    [[643.2, 711.0], [643.2, 702.0]]
+    """
+    seg = np.asarray(instance)
+    if seg.shape != tuple(geometry.output_size) or not np.issubdtype(seg.dtype, np.integer):
+        raise ValueError(f"instance: expected an integer map of shape {geometry.output_size} (the output of "
+                         f"geometry {geometry.name!r}), got {seg.dtype} {seg.shape}")
+    rows, cols = np.nonzero(seg)
+    if not len(rows):
+        return []
+    ids = seg[rows, cols].astype(np.int64)
+    height = seg.shape[0]
+    key = ids * height + rows  # one group per (id, row); np.unique sorts by id, then row
+    groups, inv = np.unique(key, return_inverse=True)
+    mean_col = np.bincount(inv, weights=cols) / np.bincount(inv)
+    g_id, g_row = groups // height, groups % height
+    lanes = []
+    starts = np.flatnonzero(np.r_[True, g_id[1:] != g_id[:-1]])
+    for a, b in zip(starts, np.r_[starts[1:], len(groups)], strict=True):
+        if b - a < max(int(min_rows), 1):
+            continue
+        pts = np.stack([mean_col[a:b], g_row[a:b].astype(np.float64)], axis=1)[::-1]  # bottom row first
+        lanes.append(geometry.map_points(pts, "output", "original"))
+    return lanes
+
+
+def laneaf_prediction(instance: np.ndarray, frame: Frame, geometry: Any, *, min_rows: int | None = None,
+                      run_time: float | None = None) -> Frame:
+    """The registry's LaneAF lane writer for CurveLanes: a decoded instance map -> a prediction frame in the
+    frame's own image pixels (:func:`laneaf_lanes`, ``min_rows`` default 2), whatever its size: a geometry for
+    frames of any size is resolved for ``frame.image_size`` here (``run_time`` is not used)."""
+    from lanebench.geometry import get_geometry
+
+    g = get_geometry(geometry)
+    g = g.at_size(frame.image_size) if g.per_frame else g
+    if tuple(g.image_size) != tuple(frame.image_size):
+        raise ValueError(f"frame {frame.image_path!r} is {frame.image_size} but geometry {g.name!r} is for "
+                         f"{g.image_size}")
+    lanes = laneaf_lanes(instance, g, min_rows=2 if min_rows is None else min_rows)
+    return Frame(frame.image_path, frame.image_size, lanes)

@@ -285,7 +285,16 @@ register(BenchmarkSpec(
 register(BenchmarkSpec(
     name="curvelanes", title="CurveLanes",
     converter="lanebench.converters.curvelanes", evaluator="lanebench.evaluators.curvelanes",
-    synth="lanebench.synth.curvelanes",
+    synth="lanebench.synth.curvelanes", geometry="laneaf-curvelanes",
+    # No LaneAF original: CondLaneNet's CurveLanes setting (configs/condlanenet/curvelanes/*: the whole image
+    # resized to 800x320, no crop), in LaneAF's chain: every frame, whatever its size, crop_fraction 0 of its
+    # height -> resize (1600, 640) from its own size -> x0.5 = 800x320 input -> /4 = 200x80 output.  x and y
+    # scales differ per size (2560x1440: 0.625 / 0.444; 1570x660: 1.019 / 0.970).  26 px lines at 2560 wide
+    # (about 2 output pixels, as CULane's 16 at 1640), scaled with the width (13 at 1280, 16 at 1570); ids in
+    # label order (CurveLanes has up to ~10 lanes).
+    geometry_fields={"image_size": (1440, 2560), "crop_top": 0, "resize_to": (640, 1600), "line_width": 26,
+                     "label_style": "order", "x_truncation": "before_scale", "crop_fraction": 0.0},
+    lane_writer="lanebench.converters.curvelanes:laneaf_prediction",
     splits=("train", "valid", "test"), image_sizes=((1440, 2560), (660, 1570), (720, 1280)),
     table_columns=(_f1("f1", "F1 (%)"), _f1("precision", "Prec (%)"), _f1("recall", "Recall (%)")),
     source_help="CurveLanes <split>/<split>.txt + labels/*.lines.json",

@@ -11,6 +11,16 @@ Labels take the same path with ``INTER_NEAREST`` and are then resized by 1/4 (``
 grid.  Nearest-neighbour resizing only *selects* pixels, so the whole label path is an index selection: output
 pixel ``(i, j)`` holds original pixel ``(rows[i], cols[j])`` (:meth:`Geometry.label_index`).
 
+**Frames of several sizes** (CurveLanes: 2560x1440, 1570x660 and 1280x720, three aspect ratios): a geometry
+with ``crop_fraction`` set takes any image size.  Its network input is fixed (``resize_to`` scaled by
+``input_scale``); each frame is cropped by ``round(crop_fraction * H)`` rows of *its own* height and the rest is
+resized to ``resize_to`` from *its own* size, so x and y get their own scales per frame.
+:meth:`Geometry.at_size` gives the concrete, fixed-size geometry of one frame size (name ``<name>@HxW``; its
+crop, scales and coordinate maps are those of that frame, so predictions map back to the frame's own pixels);
+callers resolve it once where a frame meets the geometry (:mod:`lanebench.masks`, :mod:`lanebench.targets`, the
+cache, the datasets, the predictor).  A fixed-size geometry (``crop_fraction=None``, every LaneAF original)
+returns itself, and its own checks still refuse frames of another size.
+
 Coordinate convention of the maps below: the one of the original code and of ``cv2.INTER_NEAREST`` (an output
 pixel index times the scale factor gives the original pixel it came from; no half-pixel shift).  Spaces:
 ``"original"`` (image pixels, the :class:`~lanebench.frame.Frame` convention), ``"input"`` (network input pixels)
@@ -90,6 +100,13 @@ class Geometry:
         Where the original's output-to-image map (``coord_op_to_ip``) truncates x to an integer:
         ``"before_scale"`` (CULane: ``int(8 x) * 1640 / 1664``) or ``"after_scale"`` (LLAMAS:
         ``int(8 x * 1276 / 1280)``).  TuSimple has no resize, where both give the same numbers.
+    crop_fraction:
+        ``None`` (default): the geometry is for ``image_size`` images only.  A fraction in ``[0, 1)``: frames of
+        any size are taken (see the module docstring): ``crop_top`` is derived, ``round(crop_fraction * H)``
+        (half to even) of the frame's height (for ``image_size`` itself too: a given ``crop_top`` is replaced),
+        ``resize_to`` is required (it fixes the network input), ``image_size`` is the reference size and
+        ``line_width`` is in its pixels (a frame of width ``W`` draws ``round(line_width * W / image_size[1])``,
+        at least 1).  :meth:`at_size` makes a frame's geometry.
 
     Examples
     --------
@@ -100,6 +117,9 @@ class Geometry:
     Traceback (most recent call last):
     ...
     ValueError: Geometry 'bad': crop_top must be in [0, 590), got 600
+    >>> mixed = Geometry("mixed", (1440, 2560), 0, (640, 1600), crop_fraction=0.25)
+    >>> mixed.crop_top, mixed.input_size, mixed.at_size((660, 1570)).name, mixed.at_size((660, 1570)).crop_top
+    (360, (320, 800), 'mixed@660x1570', 165)
     """
 
     name: str
@@ -111,6 +131,7 @@ class Geometry:
     line_width: int = 16
     label_style: LabelStyle = "order"
     x_truncation: Literal["before_scale", "after_scale"] = "before_scale"
+    crop_fraction: float | None = None
 
     def __post_init__(self) -> None:
         who = f"Geometry {self.name!r}"
@@ -118,6 +139,15 @@ class Geometry:
             raise ValueError("Geometry: name must be a non-empty string")
         object.__setattr__(self, "image_size", _size(self.image_size, f"{who}: image_size"))
         h, _ = self.image_size
+        if self.crop_fraction is not None:
+            f = self.crop_fraction
+            if isinstance(f, bool) or not isinstance(f, (int, float)) or not 0 <= f < 1:
+                raise ValueError(f"{who}: crop_fraction must be None or in [0, 1), got {f!r}")
+            if self.resize_to is None:
+                raise ValueError(f"{who}: crop_fraction (frames of any size) needs resize_to, the size every "
+                                 "cropped frame is resized to")
+            object.__setattr__(self, "crop_fraction", float(f))
+            object.__setattr__(self, "crop_top", _crop_rows(float(f), h))
         if not isinstance(self.crop_top, (int, np.integer)) or not 0 <= self.crop_top < h:
             raise ValueError(f"{who}: crop_top must be in [0, {h}), got {self.crop_top!r}")
         object.__setattr__(self, "crop_top", int(self.crop_top))
@@ -137,6 +167,51 @@ class Geometry:
             raise ValueError(f"{who}: x_truncation must be one of {_X_TRUNCATION}, got {self.x_truncation!r}")
         if min(self.output_size) < 1:
             raise ValueError(f"{who}: the output grid is empty ({self.output_size})")
+
+    # ----------------------------------------------------------------------------------------- frame sizes
+    @property
+    def per_frame(self) -> bool:
+        """Whether frames of any size are taken (``crop_fraction`` is set); see :meth:`at_size`."""
+        return self.crop_fraction is not None
+
+    def at_size(self, image_size: tuple[int, int]) -> Geometry:
+        """The geometry of a frame of ``image_size`` ``(H, W)``.
+
+        A per-frame geometry (:attr:`per_frame`) gives a fixed-size one for that size, named ``<name>@HxW``: the
+        crop ``round(crop_fraction * H)``, the same ``resize_to`` (so the same network input and output grid),
+        ``line_width`` scaled by ``W / image_size[1]`` (``image_size`` itself too: the result is always fixed-size,
+        ``crop_fraction=None``).  A fixed-size geometry returns ``self`` whatever the size (its own size checks
+        then refuse another one).
+
+        >>> g = get_geometry("laneaf-culane")
+        >>> g.at_size((720, 1280)) is g
+        True
+        >>> m = Geometry("m", (1440, 2560), 0, (640, 1600), line_width=26, crop_fraction=0.0)
+        >>> f = m.at_size((720, 1280))
+        >>> f.image_size, f.line_width, f.input_size, f.per_frame
+        ((720, 1280), 13, (320, 800), False)
+        """
+        if self.crop_fraction is None:
+            return self
+        return self._at_size_cached(_size(image_size, f"Geometry {self.name!r}: image_size"))
+
+    @functools.cached_property
+    def _per_size(self) -> dict[tuple[int, int], Geometry]:
+        return {}
+
+    def _at_size_cached(self, size: tuple[int, int]) -> Geometry:
+        # memoised on the instance: a geometry is immutable, and each size's cv2 index maps are made once
+        got = self._per_size.get(size)
+        if got is None:
+            got = self._per_size[size] = self._make_at_size(size)
+        return got
+
+    def _make_at_size(self, size: tuple[int, int]) -> Geometry:
+        assert self.crop_fraction is not None
+        width = max(1, _cv_round(self.line_width * size[1] / self.image_size[1]))
+        return dataclasses.replace(self, name=f"{self.name}@{size[0]}x{size[1]}", image_size=size,
+                                   crop_top=_crop_rows(self.crop_fraction, size[0]), line_width=min(width, 255),
+                                   crop_fraction=None)
 
     # ----------------------------------------------------------------------------------------- sizes
     @property
@@ -273,6 +348,8 @@ class Geometry:
         d = dataclasses.asdict(self)
         d["image_size"] = list(self.image_size)
         d["resize_to"] = None if self.resize_to is None else list(self.resize_to)
+        if d["crop_fraction"] is None:  # fixed-size geometries keep the dict (and the caches' configs) they had
+            del d["crop_fraction"]
         return d
 
     @classmethod
@@ -287,6 +364,12 @@ class Geometry:
         if kw.get("resize_to") is not None:
             kw["resize_to"] = tuple(kw["resize_to"])
         return cls(**kw)
+
+
+def _crop_rows(fraction: float, height: int) -> int:
+    """Rows a per-frame geometry crops from a frame ``height`` rows tall: ``round(fraction * height)``, half to
+    even, kept below ``height``."""
+    return min(_cv_round(fraction * height), height - 1)
 
 
 def _size(v: Any, what: str) -> tuple[int, int]:

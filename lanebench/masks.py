@@ -195,7 +195,8 @@ def label_image(frame: Frame, geometry: str | Geometry) -> np.ndarray:
     Parameters
     ----------
     frame:
-        Lanes in original image pixels.  ``frame.image_size`` must equal ``geometry.image_size``.
+        Lanes in original image pixels.  ``frame.image_size`` must equal ``geometry.image_size``, unless the
+        geometry takes frames of any size (``crop_fraction``), which is then resolved for the frame's size.
     geometry:
         A :class:`~lanebench.geometry.Geometry` or a registered name; gives the line width and label style.
 
@@ -204,7 +205,7 @@ def label_image(frame: Frame, geometry: str | Geometry) -> np.ndarray:
     ndarray of shape (H, W), uint8
         0 = background, lane ids as :func:`lane_ids` gives them.
     """
-    return _label_image(frame, get_geometry(geometry))
+    return _label_image(frame, _for_frame(frame, geometry))
 
 
 def _label_image(frame: Frame, g: Geometry) -> np.ndarray:
@@ -261,7 +262,9 @@ def downsample_label(label: np.ndarray, geometry: str | Geometry, *, stage: str 
     >>> downsample_label(lab, g)[:2, :3].tolist()
     [[0, 3, 0], [0, 0, 0]]
     """
-    return _downsample(label, get_geometry(geometry), stage)
+    g = get_geometry(geometry)
+    shape = np.shape(label)
+    return _downsample(label, g.at_size(shape) if g.per_frame and len(shape) == 2 else g, stage)
 
 
 def _downsample(label: np.ndarray, g: Geometry, stage: str) -> np.ndarray:
@@ -287,5 +290,12 @@ def instance_mask(frame: Frame, geometry: str | Geometry) -> np.ndarray:
     >>> m.shape, m.dtype.name, sorted(set(m.ravel().tolist()))
     ((72, 208), 'uint8', [0, 1])
     """
-    g = get_geometry(geometry)  # resolved once here; the steps below take the Geometry
+    g = _for_frame(frame, geometry)  # resolved once here; the steps below take the Geometry
     return _downsample(_label_image(frame, g), g, "output")
+
+
+def _for_frame(frame: Frame, geometry: str | Geometry) -> Geometry:
+    """The geometry of ``frame``'s size (:meth:`~lanebench.geometry.Geometry.at_size`: a per-frame geometry's
+    geometry for that size, a fixed-size one itself)."""
+    g = get_geometry(geometry)
+    return g.at_size(frame.image_size) if g.per_frame and isinstance(frame, Frame) else g

@@ -34,7 +34,8 @@ def network_input(image: np.ndarray, geometry: str | Geometry, *, bgr: bool = Tr
     Parameters
     ----------
     image:
-        ndarray of shape ``geometry.image_size + (3,)``, uint8, as ``cv2.imread`` returns it (BGR).
+        ndarray of shape ``geometry.image_size + (3,)``, uint8, as ``cv2.imread`` returns it (BGR); any size for
+        a geometry with ``crop_fraction`` (:meth:`~lanebench.geometry.Geometry.at_size`).
     geometry:
         A :class:`~lanebench.geometry.Geometry` or a registered name.
     bgr:
@@ -52,6 +53,8 @@ def network_input(image: np.ndarray, geometry: str | Geometry, *, bgr: bool = Tr
     ((352, 640, 3), [0, 0, 200])
     """
     g = get_geometry(geometry)
+    if g.per_frame and isinstance(image, np.ndarray) and image.ndim == 3:
+        g = g.at_size(image.shape[:2])  # a geometry for frames of any size: this image's own crop and scales
     if not isinstance(image, np.ndarray) or image.dtype != np.uint8:
         raise ValueError(f"image: expected a uint8 numpy array, got {getattr(image, 'dtype', type(image).__name__)}")
     if image.shape != g.image_size + (3,):
@@ -74,7 +77,8 @@ def laneaf_sample(frame: Frame, image: np.ndarray, geometry: str | Geometry) -> 
     Parameters
     ----------
     frame:
-        The frame's lanes in original pixels; ``frame.image_size`` must equal ``geometry.image_size``.
+        The frame's lanes in original pixels; ``frame.image_size`` must equal ``geometry.image_size`` (any size
+        for a geometry with ``crop_fraction``: the frame's own geometry is used, :meth:`Geometry.at_size`).
     image:
         ndarray of shape ``frame.image_size + (3,)``, uint8 BGR (``cv2.imread``).
     geometry:
@@ -94,6 +98,7 @@ def laneaf_sample(frame: Frame, image: np.ndarray, geometry: str | Geometry) -> 
     (((88, 160, 2), 'float32'), 2)
     """
     g = get_geometry(geometry)
+    g = g.at_size(frame.image_size) if g.per_frame else g  # resolved once: the frame's own crop and scales
     inst = instance_mask(frame, g)
     inp = network_input(image, g)
     haf, vaf = affinity_fields(inst)

@@ -28,7 +28,8 @@ def test_presets(name):
         size, crop, resize, inp, out, width)
     assert g.samp_factor == 8.0
     assert g.label_style == {"laneaf-openlane2d": "order"}.get(name, name.split("-")[1])
-    assert set(GEOMETRIES) == set(PRESETS)
+    # laneaf-curvelanes takes frames of any size (crop_fraction): tests/test_curvelanes_laneaf.py
+    assert set(GEOMETRIES) == set(PRESETS) | {"laneaf-curvelanes"}
 
 
 def _original_coord_op_to_ip(name: str, x: float, y: float) -> tuple[float, float]:

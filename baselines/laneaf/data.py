@@ -372,7 +372,8 @@ class FrameDataset(LaneAFDataset):
     Parameters
     ----------
     frames : sequence of Frame
-        Frames whose ``image_size`` is the geometry's (e.g. from :func:`lanebench.index.read_index`).
+        Frames whose ``image_size`` is the geometry's (e.g. from :func:`lanebench.index.read_index`), or of any
+        size for a geometry with ``crop_fraction`` (each frame cropped and resized from its own size).
     root : path-like
         Dataset root; ``root / frame.image_path`` is read with ``cv2.imread``.
     geometry, augment, seed
@@ -384,7 +385,7 @@ class FrameDataset(LaneAFDataset):
         super().__init__(geometry, augment=augment, seed=seed)
         self.frames = list(frames)
         self.root = str(root)
-        for f in self.frames:
+        for f in self.frames if not self.geometry.per_frame else ():  # a per-frame geometry takes every size
             if tuple(f.image_size) != self.geometry.image_size:
                 raise ValueError(f"Frame {f.image_path!r} has image_size {f.image_size}, but geometry "
                                  f"{self.geometry.name!r} is for {self.geometry.image_size}")
@@ -418,8 +419,9 @@ class FrameDataset(LaneAFDataset):
             arr = laneaf_sample(frame, bgr, self.geometry)
             return to_sample(arr["image"], arr["instance"], arr.get("haf"), arr.get("vaf"), j)
         rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
-        image, inst = augment_arrays(rgb, label_image(frame, self.geometry), self.params(j), self.geometry,
-                                     source="original")
+        # the frame's own crop and scales (a per-frame geometry); the draw depends only on the fixed sizes
+        g = self.geometry.at_size(frame.image_size)
+        image, inst = augment_arrays(rgb, label_image(frame, g), self.params(j), g, source="original")
         return to_sample(image, inst, None, None, j)
 
     def __repr__(self) -> str:

@@ -203,7 +203,9 @@ class Predictor:
         if len(instances) != len(frames):
             raise ValueError(f"{len(instances)} instance maps for {len(frames)} frames")
         rts = list(run_times) if run_times is not None else [None] * len(frames)
-        return [lanes_from_instance(inst, f, self.dataset, self.geometry, min_rows=self.min_rows, run_time=rt)
+        g = self.geometry  # a per-frame geometry is resolved for each frame's size: its own map back
+        return [lanes_from_instance(inst, f, self.dataset, g.at_size(f.image_size) if g.per_frame else g,
+                                    min_rows=self.min_rows, run_time=rt)
                 for inst, f, rt in zip(instances, frames, rts, strict=True)]
 
     def frames_from_outputs(self, outputs: Mapping[str, Tensor], frames: Sequence[Frame]) -> list[Frame]:
