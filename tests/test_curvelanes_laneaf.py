@@ -208,7 +208,16 @@ def test_synth_convert_cache_train_predict_evaluate_through_the_cli(tmp_path, ca
                ["Lines"] for p in lane]
         h, w = f.image_size
         assert all(0 <= x < w and 0 <= y < h for x, y in pts), name
+    # show fields: the network input of a 1570x660 frame, made from its own size (checkpoint and index alike)
+    wide = next(f for f in gt.values() if f.image_size == (660, 1570)).image_path
     capsys.readouterr()
+    assert main(["show", "fields", "--checkpoint", str(run / "checkpoints" / "last.pt"), "--root", str(root),
+                 "--image", wide, "--out", str(tmp_path / "pred_fields.png")]) == 0
+    assert "predicted HAF and VAF on the 50 x 20 output grid" in capsys.readouterr().out
+    assert main(["show", "fields", "--index", str(tmp_path / "valid.jsonl"), "--root", str(root), "--image", wide,
+                 "--out", str(tmp_path / "target_fields.png")]) == 0
+    out = capsys.readouterr().out
+    assert "target HAF and VAF on the 200 x 80 output grid" in out and " 0 lane instance(s)" not in out
     assert main(["evaluate", "curvelanes", "--gt", str(root), "--pred", str(pred), "--split", "valid",
                  "--json", str(tmp_path / "eval.json")]) == 0
     result = json.loads((tmp_path / "eval.json").read_text())
