@@ -61,6 +61,8 @@ _DBL_EPSILON = 2.220446049250313e-16
 # the general (painting) path takes segments in chunks: bounded memory for a lane of any length
 _CHUNK_SEGMENTS = 16384
 _CHUNK_SPANS = 1 << 20
+# cached templates of steps longer than 7 px kept at most (per cache) before they are dropped
+_LONG_CACHE = 512
 
 
 def _i32(v: int) -> int:
@@ -975,20 +977,36 @@ class Rasteriser:
         self._variants: dict[tuple[tuple[int, int], int], tuple] = {}
         self._capsules: dict[tuple[tuple[int, int], int], tuple] = {}
         self._outline_extra: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+        self._long: dict[str, list] = {}  # keys of long steps in each cache, dropped in bulk past _LONG_CACHE
+
+    def _put(self, cache: dict, name: str, key, d: tuple[int, int], value) -> None:
+        """Cache ``value``.  Steps of at most 7 px (a few hundred, reused all the time) stay; longer ones (one per
+        two-point lane, mostly unique) are dropped in bulk past :data:`_LONG_CACHE`, so memory stays bounded
+        however many lanes one rasteriser draws."""
+        if max(abs(d[0]), abs(d[1])) > 7:
+            keys = self._long.setdefault(name, [])
+            if len(keys) >= _LONG_CACHE:
+                for k in keys:
+                    cache.pop(k, None)
+                keys.clear()
+            keys.append(key)
+        cache[key] = value
 
     def templates(self, keys: list[tuple[int, int]]) -> list[_Template]:
         """:meth:`template` of many steps; the missing ones are made in one vectorised pass."""
         missing = [k for k in dict.fromkeys(keys) if k not in self._templates]
+        made: dict[tuple[int, int], _Template] = {}
         if len(missing) > 4:
             for k, t in zip(missing, _make_templates(missing, self.thickness, self._hw), strict=True):
-                self._templates[k] = t
-        return [self.template(k) for k in keys]
+                made[k] = t
+                self._put(self._templates, "templates", k, k, t)
+        return [made[k] if k in made else self.template(k) for k in keys]
 
     def template(self, d: tuple[int, int]) -> _Template:
         t = self._templates.get(d)
         if t is None:
             t = _make_template(d, self.thickness, self._hw)
-            self._templates[d] = t
+            self._put(self._templates, "templates", d, d, t)
         return t
 
     def variant(self, d: tuple[int, int], mask: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
@@ -1016,7 +1034,7 @@ class Rasteriser:
         ox, oy = _outside_discs(d, hw, [fr], [flo], [fhi], (px, py))
         ok = convex and bool(np.all((np.abs(oy) <= r) | (np.abs(oy - d[1]) <= r)))
         v = (*_row_hull(ox, oy), ok)
-        self._variants[key] = v
+        self._put(self._variants, "variants", key, d, v)
         return v
 
     def capsule(self, d: tuple[int, int], mask: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
@@ -1050,7 +1068,7 @@ class Rasteriser:
         starts = np.flatnonzero(first)
         ends = np.r_[starts[1:], len(rows)] - 1
         v = (rows[starts], los[starts], reach[ends], convex)
-        self._capsules[key] = v
+        self._put(self._capsules, "capsules", key, d, v)
         return v
 
     def draw(self, points: np.ndarray) -> LaneRaster:
@@ -1639,7 +1657,7 @@ class Rasteriser:
             j = order[k]
             inside |= (fr[j] == py) & (flo[j] <= px) & (px <= fhi[j])
         res = (px[~inside], py[~inside])
-        self._outline_extra[d] = res
+        self._put(self._outline_extra, "outline", d, d, res)
         return res
 
     def _single_disc(self, cx: int, cy: int) -> LaneRaster:

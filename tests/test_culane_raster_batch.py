@@ -85,3 +85,28 @@ def test_long_random_lane_has_bounded_memory():
         tracemalloc.stop()
     assert peak < 400e6, f"peak {peak / 1e6:.0f} MB"
     assert 0.9 * SIZE[0] * SIZE[1] < r.area <= SIZE[0] * SIZE[1]  # random segments everywhere cover the image
+
+
+def test_memory_does_not_grow_with_the_number_of_lanes_drawn():
+    """A rasteriser keeps the templates of long steps (one per two-point lane, mostly unique) only up to a bound:
+    drawing more images must not grow its memory (the peak RSS of an evaluation is independent of the image
+    count)."""
+    rng = np.random.default_rng(3)
+    ras = Rasteriser(SIZE, 30)
+
+    def batch():
+        lanes = [np.rint(np.stack([rng.uniform(0, 1640, 2), rng.uniform(0, 590, 2)], 1)).astype(np.int64)
+                 for _ in range(50)]
+        ras.draw_batch(np.concatenate(lanes), np.arange(0, 101, 2))
+
+    tracemalloc.start()
+    try:
+        for _ in range(6):
+            batch()
+        early = tracemalloc.get_traced_memory()[0]
+        for _ in range(12):
+            batch()
+        late = tracemalloc.get_traced_memory()[0]
+    finally:
+        tracemalloc.stop()
+    assert late - early < 10e6, f"{(late - early) / 1e6:.1f} MB more after 600 more lanes"
