@@ -63,7 +63,7 @@ from lanebench.frame import frames_by_path
 from lanebench.parallel import run_chunked
 
 __all__ = [
-    "DEFAULT_SIZE", "DEFAULT_THRESHOLDS", "DEFAULT_WIDTH", "SCENARIOS", "TOTAL", "VERSION", "FrameResult", "Result",
+    "DEFAULT_SIZE", "DEFAULT_THRESHOLDS", "DEFAULT_WIDTH", "SCENARIOS", "TOTAL", "VERSION", "FrameScore", "Result",
     "add_arguments", "evaluate", "evaluate_files", "evaluate_scenarios", "run_cli", "score_images", "show_matches",
     "table_metrics", "validation_metrics", "result_metrics",
 ]
@@ -96,7 +96,7 @@ def _json_float(v: float) -> float | None:
 
 
 @dataclass(frozen=True)
-class FrameResult:
+class FrameScore:
     """One list entry: the similarity matrix (GT x predictions, after the category gate), the KM match, the
     groups it counts in, and what the reader met.
 
@@ -157,11 +157,11 @@ class Result:
 
     thresholds: tuple[float, ...]
     counts: Mapping[str, Mapping[float, Counts]]
-    frames: tuple[FrameResult, ...] = ()
+    frames: tuple[FrameScore, ...] = ()
     params: Mapping[str, Any] = field(default_factory=dict)
 
     @classmethod
-    def from_frames(cls, frames: Iterable[FrameResult], thresholds: Sequence[float],
+    def from_frames(cls, frames: Iterable[FrameScore], thresholds: Sequence[float],
                     params: Mapping[str, Any] | None = None) -> Result:
         """Sum per-entry results (groups: ``total``, then the scenarios in :data:`SCENARIOS` order, then others)."""
         frames = tuple(frames)
@@ -272,7 +272,7 @@ class Result:
     to_dict = metrics
 
     def per_frame_rows(self) -> list[dict[str, Any]]:
-        """One row per list entry (see :meth:`FrameResult.record`)."""
+        """One row per list entry (see :meth:`FrameScore.record`)."""
         return [f.record(self.thresholds) for f in self.frames]
 
     def to_frame(self):
@@ -633,7 +633,7 @@ def evaluate(gt_frames: Iterable, pred_frames: Iterable, *,
     names = [g.image_path for g in gts]
     scored = run_chunked(_score_chunk, images, workers, width, size, bool(category), names) if workers != 1 else \
         score_images(images, width=width, image_size=size, category=category, names=names)
-    frames = [FrameResult(g.image_path, groups, len(im[0]), len(im[2]), iou, match, OK, pstat, gs, ps)
+    frames = [FrameScore(g.image_path, groups, len(im[0]), len(im[2]), iou, match, OK, pstat, gs, ps)
               for g, im, (groups, gs, ps, pstat), (iou, match) in zip(gts, images, meta, scored, strict=True)]
     params = _params(thresholds, width, size, bool(category))
     if note:
@@ -705,7 +705,7 @@ def _score_entries(groups: Sequence[tuple[tuple[str, ...], list[str]]], anno_dir
     for entry, grp, k in plan:
         g, p = read[k]
         iou, match = scored[k]
-        frames.append(FrameResult(entry.rstrip("\r"), grp, len(g.lanes), len(p.lanes), iou, match, g.status,
+        frames.append(FrameScore(entry.rstrip("\r"), grp, len(g.lanes), len(p.lanes), iou, match, g.status,
                                   p.status, g.skipped, p.skipped))
     return Result.from_frames(frames, thresholds, _params(thresholds, width, size, category))
 
