@@ -208,6 +208,23 @@ def test_synth_convert_cache_train_predict_evaluate_through_the_cli(tmp_path, ca
                ["Lines"] for p in lane]
         h, w = f.image_size
         assert all(0 <= x < w and 0 <= y < h for x, y in pts), name
+    # from the training cache: its recorded sizes must be the frames' ones
+    from lanebench.index import IndexHeader, iter_index, write_index
+
+    capsys.readouterr()
+    assert main(["predict", "--checkpoint", str(run / "checkpoints" / "last.pt"), "--root", str(root), "--index",
+                 str(tmp_path / "train.jsonl"), "--cache", str(tmp_path / "cache"), "--out", str(tmp_path / "tp"),
+                 "--no-progress", "--threads", "1"]) == 0
+    assert len(list((tmp_path / "tp").iterdir())) == 4
+    train = list(iter_index(tmp_path / "train.jsonl"))
+    k = next(i for i, f in enumerate(train) if f.image_size == (660, 1570))
+    train[k] = Frame(train[k].image_path, (720, 1280), [])
+    write_index(tmp_path / "wrong.jsonl", IndexHeader("curvelanes", "train", conv.VERSION, str(root)), train)
+    assert main(["predict", "--checkpoint", str(run / "checkpoints" / "last.pt"), "--root", str(root), "--index",
+                 str(tmp_path / "wrong.jsonl"), "--cache", str(tmp_path / "cache"), "--out", str(tmp_path / "tp2"),
+                 "--no-progress", "--threads", "1"]) == 2
+    assert (f"the cache made {train[k].image_path!r} from a 660x1570 image, but it is 720x1280 (HxW) now"
+            in capsys.readouterr().err)
     # show fields: the network input of a 1570x660 frame, made from its own size (checkpoint and index alike)
     wide = next(f for f in gt.values() if f.image_size == (660, 1570)).image_path
     capsys.readouterr()

@@ -351,6 +351,16 @@ class CacheDataset(LaneAFDataset):
     def image_path(self, i: int) -> str:
         return self.reader.image_path(self._check_index(i))
 
+    def image_size(self, i: int) -> tuple[int, int] | None:
+        """``(H, W)`` of the image frame ``i`` was made from, as a cache of a per-frame geometry records it
+        (:data:`lanebench.cache.laneaf.IMAGE_SIZE_KEY`); None for a cache that records none (a fixed size)."""
+        from lanebench.cache.laneaf import IMAGE_SIZE_KEY
+
+        if IMAGE_SIZE_KEY not in self.reader.arrays:
+            return None
+        h, w = (int(v) for v in self.reader[self._check_index(i)][IMAGE_SIZE_KEY])
+        return (h, w)
+
     def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
         j = self._check_index(i)
         arr = self.reader[j]

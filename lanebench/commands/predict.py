@@ -92,6 +92,12 @@ def run(args: argparse.Namespace) -> int:
                   file=sys.stderr)
             return 2
         frames = [by_path[p] for p in paths[: len(frames)]]
+        other = next((f for i, f in enumerate(frames) if ds.image_size(i) not in (None, f.image_size)), None)
+        if other is not None:  # a per-frame cache maps back with the sizes it was made from
+            print(f"lanebench predict: error: the cache made {other.image_path!r} from a "
+                  f"{'x'.join(map(str, ds.image_size(frames.index(other))))} image, but it is "
+                  f"{other.image_size[0]}x{other.image_size[1]} (HxW) now", file=sys.stderr)
+            return 2
         if len(frames) < len(ds):
             from torch.utils.data import Subset
 
