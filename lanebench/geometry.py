@@ -21,6 +21,18 @@ callers resolve it once where a frame meets the geometry (:mod:`lanebench.masks`
 cache, the datasets, the predictor).  A fixed-size geometry (``crop_fraction=None``, every LaneAF original)
 returns itself, and its own checks still refuse frames of another size.
 
+The CurveLanes preset ``laneaf-curvelanes`` (no LaneAF original) takes CondLaneNet's CurveLanes setting, the
+whole image resized to 800 x 320, in LaneAF's chain: ``crop_fraction = 0``, ``resize_to = (640, 1600)``, x0.5 ->
+800 x 320 input, 200 x 80 output.  No sky crop, because one fraction need not fit the three aspect ratios: in
+the synthetic set (:mod:`lanebench.synth.curvelanes`, whose 1570 x 660 frames are bottom crops) the horizon lies
+at 8-15 % of the height of a 1570 x 660 frame and at 31-37 % of a 2560 x 1440 one, so a LaneAF-style crop of the
+top quarter would cut the wide frames' lanes; the papers' numbers come from CondLaneNet's uncropped input.  The
+crop is one option away (``derive_geometry("laneaf-curvelanes", {"crop_fraction": 0.25})``).
+
+>>> c = get_geometry("laneaf-curvelanes").at_size((660, 1570))
+>>> c.crop_top, c.input_size, c.map_points([[100.0, 40.0]], "output", "original").round(2).tolist()
+(0, (320, 800), [[785.0, 330.0]])
+
 Coordinate convention of the maps below: the one of the original code and of ``cv2.INTER_NEAREST`` (an output
 pixel index times the scale factor gives the original pixel it came from; no half-pixel shift).  Spaces:
 ``"original"`` (image pixels, the :class:`~lanebench.frame.Frame` convention), ``"input"`` (network input pixels)
