@@ -406,3 +406,36 @@ def pd_records(rows: list[dict]) -> list[dict]:
 
 def _same_numbers(a: list[dict], b: list[dict]) -> bool:
     return json.dumps(a, sort_keys=True, default=str) == json.dumps(b, sort_keys=True, default=str)
+
+
+# ------------------------------------------------------------------------------------------------ evaluate and show
+@pytest.mark.parametrize("name", [n for n in benchmark_names("evaluator")
+                                  if get_benchmark(n).has("synth") and hasattr(module_of(n, "synth"),
+                                                                               "evaluation_inputs")])
+def test_evaluate_and_show_on_the_cli_for_every_benchmark(name, tmp_path, capsys):
+    """For every benchmark whose synthetic writer says where its evaluation inputs are (``EVAL_SPLIT``,
+    ``evaluation_inputs``): synthetic data, predictions written by the converter's ``write_prediction_files``
+    (the ground truth, one lane dropped in every other frame), then ``lanebench evaluate`` and ``lanebench show
+    lanes`` on the CLI."""
+    from lanebench.frame import Frame
+    from lanebench.synth import generate
+
+    syn, conv = module_of(name, "synth"), module_of(name, "converter")
+    root = tmp_path / "data"
+    generate(name, root, frames=None, seed=4, splits={syn.EVAL_SPLIT: 6})
+    gt = list(conv.read_dataset(root, split=syn.CONVERT_SPLITS[syn.EVAL_SPLIT]))
+    preds = [Frame(f.image_path, f.image_size, f.lanes[:-1] if k % 2 and f.num_lanes else f.lanes, None,
+                   {**f.attrs, "run_time": 1.0}) for k, f in enumerate(gt)]
+    pred = conv.write_prediction_files(preds, tmp_path / "pred", gt_frames=gt)
+    inputs = syn.evaluation_inputs(root, pred)
+    out, rows = tmp_path / "r.json", tmp_path / "rows.jsonl"
+    assert main(["evaluate", name, *inputs, "--json", str(out), "--per-frame", str(rows)]) == 0
+    doc = json.loads(out.read_text())
+    assert doc["benchmark"] == name and doc["evaluator"] == get_benchmark(name).evaluator
+    per_frame = [json.loads(line) for line in rows.read_text().splitlines()]
+    assert len(per_frame) == len(gt) and all(isinstance(r["image_path"], str) for r in per_frame)
+    capsys.readouterr()
+    pics = tmp_path / "pics"
+    assert main(["show", "lanes", "--dataset", name, *inputs, "--out", str(pics), "--worst", "2"]) == 0
+    assert f"scored {len(gt)} images" in capsys.readouterr().out
+    assert sorted(p.suffix for p in pics.iterdir()) == [".png"] * 3

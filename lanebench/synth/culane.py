@@ -55,6 +55,15 @@ SPLIT_WEIGHTS: Mapping[str, float] = {"train": 0.6, "val": 0.2, "test": 0.2}
 SPLIT_ALIASES: Mapping[str, str] = {"valid": "val"}
 #: Synthetic split -> the ``read_dataset(split=...)`` name that reads it back (the round-trip test uses it).
 CONVERT_SPLITS: Mapping[str, str] = {"train": "train", "val": "val", "test": "test"}
+#: The synthetic split the CLI tests evaluate, and the ``lanebench evaluate`` / ``lanebench show lanes`` inputs of
+#: that split under ``root`` with the predictions ``pred`` (what ``write_prediction_files`` returned).
+EVAL_SPLIT = "test"
+
+
+def evaluation_inputs(root: str | os.PathLike[str], pred: str | os.PathLike[str]) -> list[str]:
+    """``--gt ROOT/ --pred PRED/ --list ROOT/list/test.txt`` (folders with their ``/``: the C++ joins strings)."""
+    return ["--gt", f"{os.fspath(root)}/", "--pred", f"{os.fspath(pred)}/", "--list",
+            os.path.join(os.fspath(root), "list", "test.txt")]
 #: The split whose frames carry a test category (``list/test_split/``).
 CATEGORY_SPLIT = "test"
 #: Driver folders of each split in the real dataset.

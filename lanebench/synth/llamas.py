@@ -52,6 +52,14 @@ SPLIT_WEIGHTS: Mapping[str, float] = {"train": 0.6, "valid": 0.2, "test": 0.2}
 SPLIT_ALIASES: Mapping[str, str] = {"val": "valid"}
 #: Synthetic split -> the ``read_dataset(split=...)`` name that reads it back (the round-trip test uses it).
 CONVERT_SPLITS: Mapping[str, str] = {"train": "train", "valid": "valid", "test": "test"}
+#: The synthetic split the CLI tests evaluate (the test split has no labels), and the ``lanebench evaluate`` /
+#: ``lanebench show lanes`` inputs of that split under ``root`` with the predictions ``pred``.
+EVAL_SPLIT = "valid"
+
+
+def evaluation_inputs(root: str | os.PathLike[str], pred: str | os.PathLike[str]) -> list[str]:
+    """``--gt ROOT --split valid --pred PRED``."""
+    return ["--gt", os.fspath(root), "--split", EVAL_SPLIT, "--pred", os.fspath(pred)]
 _ROUTES = ("280S_ramps", "280S_2nd_lane", "280S_4th_lane", "280N_3rd_lane", "101S_2nd_lane")
 _SAMPLES = 33  # points along a marker used to cut it to the image
 

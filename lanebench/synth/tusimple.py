@@ -50,6 +50,14 @@ SPLIT_WEIGHTS: Mapping[str, float] = {"train": 0.6, "val": 0.2, "test": 0.2}
 SPLIT_ALIASES: Mapping[str, str] = {"valid": "val"}
 #: Synthetic split -> the ``read_dataset(split=...)`` name that reads it back (the round-trip test uses it).
 CONVERT_SPLITS: Mapping[str, str] = {"train": "train_0313_0601", "val": "val_0531", "test": "test"}
+#: The synthetic split the CLI tests evaluate, and the ``lanebench evaluate`` / ``lanebench show lanes`` inputs of
+#: that split under ``root`` with the predictions ``pred`` (what ``write_prediction_files`` returned).
+EVAL_SPLIT = "test"
+
+
+def evaluation_inputs(root: str | os.PathLike[str], pred: str | os.PathLike[str]) -> list[str]:
+    """``--gt ROOT/test_label.json --pred PRED`` (the images are relative to the label file's folder)."""
+    return ["--gt", os.path.join(os.fspath(root), SPLIT_FILES["test"][0]), "--pred", os.fspath(pred)]
 H_SAMPLES = list(range(160, 711, 10))
 H_SAMPLES_0313 = list(range(240, 711, 10))
 TASKS_FILE = "test_tasks_0627.json"
