@@ -327,3 +327,14 @@ def test_evaluate_refuses_a_cluster_for_an_evaluator_without_workers(tmp_path, c
     code = run_cli("evaluate", "tusimple", "--gt", str(gt), "--pred", str(gt), "--backend", "dask")
     assert code == 1
     assert "--backend dask: the tusimple evaluator runs in one process" in capsys.readouterr().err
+
+
+def test_evaluate_culane_on_ray_gives_the_local_numbers(ray_local, tmp_path, capsys):
+    write_culane(tmp_path, n=12, seed=6)
+    common = ["evaluate", "culane", "--gt", f"{tmp_path}/gt/", "--pred", f"{tmp_path}/pred/"]
+    assert run_cli(*common, "--json", str(tmp_path / "local.json")) == 0
+    local_out = capsys.readouterr().out
+    assert run_cli(*common, "--backend", "ray", "--json", str(tmp_path / "ray.json")) == 0  # the Ray of this process
+    assert capsys.readouterr().out == local_out
+    local, ray = (json.loads((tmp_path / f"{k}.json").read_text()) for k in ("local", "ray"))
+    assert ray["metrics"] == local["metrics"] and local["metrics"]["groups"]["total"]["0.5"]["tp"] > 0
