@@ -39,6 +39,12 @@ Prediction formats written here: the lane-F1 layout ``PRED/<sequence>/<timestamp
 ``x y x y ...`` lines, :func:`write_predictions`) and the lane-regression JSON ``{"<sequence>/<timestamp>.json":
 {"l1": [...], "l0": [...], "r0": [...], "r1": [...]}}`` (:func:`write_regression_json`).
 
+A frame read from labels keeps every lane ``read_json`` keeps (``l2``, ``r2``, ... too), but the official lane F1
+and lane regression take only ``l1, l0, r0, r1`` as ground truth (``get_horizontal_values_for_four_lanes``): as a
+prediction, another lane could only be a false positive.  So the lane-F1 writer writes :func:`prediction_lanes`, which leaves out the
+lanes whose ``lane_id`` the official ground truth cannot have (a detector's lanes, which carry no ``lane_id``, are
+all written), and ground truth written as predictions scores F1 = 1.
+
 Examples
 --------
 >>> rec = {"image_name": "seq/1", "projection_matrix": [[1000, 0, 638], [0, 1000, 300], [0, 0, 1]],
@@ -87,7 +93,8 @@ __all__ = [
     "DATASET", "IMAGE_SIZE", "SPLITS", "SPLIT_FOLDERS", "VERSION", "LabelLane", "ParsedLabel", "format_lines_txt",
     "frame_key",
     "frame_to_record", "image_path_for_label", "label_key", "label_markers", "label_path_for_image",
-    "parse_label", "parse_lines_txt", "read_dataset", "read_label", "read_lines_txt", "read_predictions",
+    "parse_label", "parse_lines_txt", "prediction_lanes", "read_dataset", "read_label", "read_lines_txt",
+    "read_predictions",
     "read_regression_json", "record_to_frame", "regression_record", "write_dataset", "write_predictions",
     "write_regression_json",
 ]
@@ -720,16 +727,39 @@ def format_lines_txt(lanes: Iterable[np.ndarray]) -> str:
     return "".join(" ".join(_format_number(v) for v in np.asarray(lane).reshape(-1)) + "\n" for lane in lanes)
 
 
-def write_predictions(frames: Iterable[Frame], pred_dir: str | os.PathLike[str]) -> int:
+def prediction_lanes(frame: Frame) -> list[np.ndarray]:
+    """The lanes of ``frame`` that can be predictions for the official lane F1, in order.
+
+    A lane whose ``lane_attrs["lane_id"]`` is not one of ``l1, l0, r0, r1`` is left out, and so is a lane followed
+    by another one with the same id: the official ground truth holds only these four ids
+    (``get_horizontal_values_for_four_lanes``), one lane each (the last one of an id, as
+    :func:`lanebench.evaluators.llamas_f1.gt_polylines`), so such a lane of a label could only be a false positive.
+    Lanes without a ``lane_id`` (a detector's output) are all kept.
+
+    >>> f = Frame("color_images/valid/s/1_color_rect.png", (717, 1276), [[(1, 700), (2, 716)]] * 4,
+    ...           lane_attrs=[{"lane_id": "l0"}, {"lane_id": "l2"}, {}, {"lane_id": "r0"}])
+    >>> len(prediction_lanes(f)), len(prediction_lanes(Frame(f.image_path, f.image_size, f.lanes)))
+    (3, 4)
+    """
+    ids = [attrs.get("lane_id") for attrs in frame.lane_attrs]
+    last = {lane_id: k for k, lane_id in enumerate(ids) if lane_id is not None}
+    return [lane for k, (lane, lane_id) in enumerate(zip(frame.lanes, ids, strict=True))
+            if lane_id is None or (lane_id in FOUR_LANES and last[lane_id] == k)]
+
+
+def write_predictions(frames: Iterable[Frame], pred_dir: str | os.PathLike[str], *, all_lanes: bool = False) -> int:
     """Write ``PRED/<sequence>/<timestamp>.lines.txt`` per frame, the layout the official lane F1 reads.
 
-    Lanes are written as they are, in order.  Returns the number of files written.
+    The lanes written are :func:`prediction_lanes` (a label's lanes other than ``l1, l0, r0, r1`` are left out, so
+    that ground truth written as predictions scores F1 = 1), in order; ``all_lanes=True`` writes every lane of the
+    frame as it is.  Returns the number of files written.
     """
     pred_dir = Path(pred_dir)
     count = 0
     for frame in frames:
+        lanes = frame.lanes if all_lanes else prediction_lanes(frame)
         _write_text(pred_dir, _output_path(pred_dir, frame, frame_key(frame) + ".lines.txt"),
-                    format_lines_txt(frame.lanes))
+                    format_lines_txt(lanes))
         count += 1
     return count
 
@@ -835,7 +865,8 @@ def export_dataset(frames: Iterable[Frame], out_root: str | os.PathLike[str], **
 def write_prediction_files(frames: Iterable[Frame], out: str | os.PathLike[str], *,
                            gt_frames: Iterable[Frame] | None = None) -> Path:
     """Prediction frames as ``OUT/<sequence>/<timestamp>.lines.txt`` (what ``lanebench evaluate llamas --pred``
-    reads); returns the folder.  ``gt_frames`` is not needed."""
+    reads; the lanes of :func:`prediction_lanes`, so frames read from labels score F1 = 1); returns the folder.
+    ``gt_frames`` is not needed."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     write_predictions(frames, out)

@@ -46,6 +46,7 @@ from lanebench.converters.llamas import (
     frame_key,
     image_path_for_label,
     label_key,
+    prediction_lanes,
     read_lines_txt,
     walk_labels,
 )
@@ -448,7 +449,10 @@ def evaluate(
     pred_frames:
         Predicted lanes, paired with the labels by ``<sequence>/<timestamp>`` (the last two components of the
         image path, as the original pairs ``.lines.txt`` files with labels).  Every label needs a prediction:
-        a missing one raises :class:`OfficialToolError` (``FileNotFoundError`` in the original).
+        a missing one raises :class:`OfficialToolError` (``FileNotFoundError`` in the original).  A frame's lanes are
+        scored as ``write_predictions`` writes them (:func:`lanebench.converters.llamas.prediction_lanes`: a
+        label's lanes other than ``l1, l0, r0, r1`` are left out), so ground truth given as predictions scores
+        F1 = 1, as its files would.
     iou_thresholds:
         One threshold or several (``0.5``, ``(0.5, 0.75)``, ``"0.5:0.95:0.05"``; a result per threshold, one
         pass).
@@ -470,7 +474,7 @@ def evaluate(
         if p is None:
             raise OfficialToolError(f"{key}.lines.txt", None, f"no prediction for label {key}",
                                     original="FileNotFoundError")
-        items.append((key, lanes, ids, list(p.lanes)))
+        items.append((key, lanes, ids, prediction_lanes(p)))
     images = run_chunks(items, thresholds=thresholds, width=width, impl=impl, workers=workers)
     images = [replace(im, image_path=p) for im, p in zip(images, paths, strict=True)]
     return F1Result(thresholds, images, {"impl": impl, "width": width, "iou_thresholds": list(thresholds)})

@@ -15,6 +15,7 @@ from hypothesis import strategies as st
 from lanebench.converters import llamas, llamas_lanes
 from lanebench.converters.llamas_lanes import DerivationError, LaneMarkers
 from lanebench.errors import LaneFormatError, OfficialToolError, SkipLog
+from lanebench.frame import Frame
 from lanebench.index import IndexHeader, iter_index, write_index
 from lanebench.stats import summarize
 
@@ -439,12 +440,28 @@ def test_lines_txt_round_trip_and_errors(tmp_path):
 
 def test_prediction_writer_uses_the_official_layout(shared_fixtures, tmp_path):
     frames = list(llamas.read_dataset(shared_fixtures.joinpath(*CASES, "labels", "valid")))
-    assert llamas.write_predictions(frames, tmp_path) == 24
+    assert llamas.write_predictions(frames, tmp_path, all_lanes=True) == 24
     for f in frames:
         assert (tmp_path / (llamas.frame_key(f) + ".lines.txt")).is_file()
     back = {llamas.frame_key(f): f for f in llamas.read_predictions(tmp_path)}
     for f in frames:
         assert all(np.array_equal(a, b) for a, b in zip(f.lanes, back[llamas.frame_key(f)].lanes, strict=True))
+    # by default only the lanes the official ground truth can hold (l1, l0, r0, r1), in order
+    assert llamas.write_predictions(frames, tmp_path / "scored") == 24
+    back = {llamas.frame_key(f): f for f in llamas.read_predictions(tmp_path / "scored")}
+    for f in frames:
+        kept = [lane for lane, a in zip(f.lanes, f.lane_attrs, strict=True) if a["lane_id"] in llamas_lanes.FOUR_LANES]
+        got = back[llamas.frame_key(f)].lanes
+        assert len(kept) <= 4 and all(np.array_equal(a, b) for a, b in zip(kept, got, strict=True))
+
+
+def test_prediction_lanes_keep_the_last_lane_of_an_id_and_unnamed_lanes():
+    # the official derivation keys lanes by id: a repeated id keeps its last lane (fix_lane_names(["l0", "l0"]))
+    lanes = [np.array([[float(k), 700.0], [float(k), 716.0]]) for k in range(5)]
+    f = Frame("color_images/valid/s/1_color_rect.png", (717, 1276), lanes,
+              lane_attrs=[{"lane_id": "l1"}, {"lane_id": "r2"}, {"lane_id": "l1"}, {}, {"lane_id": "r0"}])
+    assert [lane[0, 0] for lane in llamas.prediction_lanes(f)] == [2.0, 3.0, 4.0]
+    assert len(llamas.prediction_lanes(Frame(f.image_path, f.image_size, lanes))) == 5
 
 
 def test_regression_record_interpolates_and_fills():

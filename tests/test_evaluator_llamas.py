@@ -356,6 +356,51 @@ def test_perfect_prediction_scores_f1_one(gt_frames):
     assert result.counts(0.5).f1 == 1.0 and result.counts(0.5).tp == sum(len(f1.gt_polylines(f)[0]) for f in frames)
 
 
+def test_ground_truth_through_the_prediction_hook_scores_as_the_official_gt_exact(shared_fixtures, gt_frames,
+                                                                                   tmp_path):
+    # The fixture labels hold l2 / r2 lanes, which the official ground truth (l1, l0, r0, r1) leaves out; written
+    # as predictions they were false positives (FP 4).  The hook writes what the official evaluation can match, and
+    # the counts are the original's on its own GT-derived submission (cases/llamas/pred/gt_exact).
+    from lanebench.benchmarks import hook
+
+    extra = sum(a["lane_id"] not in ("l1", "l0", "r0", "r1") for f in gt_frames for a in f.lane_attrs)
+    assert extra == 4
+    pred = hook("llamas", "converter", "write_prediction_files")(gt_frames, tmp_path / "pred", gt_frames=gt_frames)
+    expected = _expected(shared_fixtures, "llamas", "f1", "gt_exact.json")["result"]["official"]
+    _check(f1.evaluate_files(_labels(shared_fixtures), pred), expected)
+    _check(f1.evaluate(gt_frames, gt_frames), expected)  # in memory: the lanes the files hold
+    written = sum(len(conv.read_lines_txt(p)) for p in pred.rglob("*.lines.txt"))
+    assert written == expected["TP"] == sum(len(f.lanes) for f in gt_frames) - extra
+    conv.write_predictions(gt_frames, tmp_path / "all", all_lanes=True)  # every lane, on request
+    assert sum(len(conv.read_lines_txt(p)) for p in (tmp_path / "all").rglob("*.lines.txt")) == written + extra
+
+
+def test_synthetic_ground_truth_written_as_predictions_scores_f1_one(tmp_path, capsys):
+    # The reported path: synth -> convert -> the converter's prediction hook on the GT frames -> evaluate
+    # (CLI and lanebench.evaluate).  Seed 0's two valid frames hold an r2 lane, which scored FP 1 (F1 0.941).
+    import lanebench
+    from lanebench.benchmarks import hook
+    from lanebench.cli import main
+    from lanebench.index import read_index
+
+    root, index = tmp_path / "ll", tmp_path / "valid.jsonl"
+    assert main(["synth", "llamas", str(root), "--splits", "valid=2", "--seed", "0", "--no-progress"]) == 0
+    assert main(["convert", "llamas", "--root", str(root), "--split", "valid", "--out", str(index),
+                 "--no-progress"]) == 0
+    _, frames = read_index(index)
+    assert any(a["lane_id"] not in ("l1", "l0", "r0", "r1") for f in frames for a in f.lane_attrs)
+    pred = hook("llamas", "converter", "write_prediction_files")(frames, tmp_path / "pred", gt_frames=frames)
+    assert main(["evaluate", "llamas", "--gt", str(root), "--split", "valid", "--pred", str(pred),
+                 "--json", str(tmp_path / "r.json"), "--no-progress"]) == 0
+    capsys.readouterr()
+    row = json.loads((tmp_path / "r.json").read_text())["metrics"]["thresholds"][0]
+    n_gt = sum(len(f1.gt_polylines(f)[0]) for f in frames)
+    assert (row["TP"], row["FP"], row["FN"], row["F1"]) == (n_gt, 0, 0, 1.0)
+    for gt in (str(root / "labels" / "valid"), frames):
+        c = lanebench.evaluate("llamas", gt, str(pred) if isinstance(gt, str) else frames).counts(0.5)
+        assert (c.tp, c.fp, c.fn) == (n_gt, 0, 0)
+
+
 def test_independent_of_worker_count_and_file_order(shared_fixtures, gt_frames):
     preds = list(conv.read_predictions(shared_fixtures / "official" / "cases" / "llamas" / "pred" / "mixed"))
     serial = f1.evaluate(gt_frames, preds, iou_thresholds=(0.5, 0.75))
