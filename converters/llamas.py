@@ -41,9 +41,9 @@ Prediction formats written here: the lane-F1 layout ``PRED/<sequence>/<timestamp
 
 A frame read from labels keeps every lane ``read_json`` keeps (``l2``, ``r2``, ... too), but the official lane F1
 and lane regression take only ``l1, l0, r0, r1`` as ground truth (``get_horizontal_values_for_four_lanes``): as a
-prediction, another lane could only be a false positive.  So the lane-F1 writer writes :func:`prediction_lanes`, which leaves out the
-lanes whose ``lane_id`` the official ground truth cannot have (a detector's lanes, which carry no ``lane_id``, are
-all written), and ground truth written as predictions scores F1 = 1.
+prediction, another lane could only be a false positive.  So the lane-F1 writer writes :func:`prediction_lanes`,
+which leaves out the lanes whose ``lane_id`` the official ground truth cannot have (a detector's lanes, which carry
+no ``lane_id``, are all written), and ground truth written as predictions scores F1 = 1.
 
 Examples
 --------
