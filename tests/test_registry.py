@@ -409,11 +409,10 @@ def _same_numbers(a: list[dict], b: list[dict]) -> bool:
 
 
 # ------------------------------------------------------------------------------------------------ evaluate and show
-@pytest.mark.parametrize("name", [n for n in benchmark_names("evaluator")
-                                  if get_benchmark(n).has("synth") and hasattr(module_of(n, "synth"),
-                                                                               "evaluation_inputs")])
+@pytest.mark.parametrize("name", [n for n in benchmark_names("evaluator") if get_benchmark(n).has("synth")])
 def test_evaluate_and_show_on_the_cli_for_every_benchmark(name, tmp_path, capsys):
-    """For every benchmark whose synthetic writer says where its evaluation inputs are (``EVAL_SPLIT``,
+    """For every benchmark with an evaluator and a synthetic writer (which must say where its evaluation inputs are:
+    ``EVAL_SPLIT``,
     ``evaluation_inputs``): synthetic data, predictions written by the converter's ``write_prediction_files``
     (the ground truth, one lane dropped in every other frame), then ``lanebench evaluate`` and ``lanebench show
     lanes`` on the CLI."""
@@ -421,6 +420,9 @@ def test_evaluate_and_show_on_the_cli_for_every_benchmark(name, tmp_path, capsys
     from lanebench.synth import generate
 
     syn, conv = module_of(name, "synth"), module_of(name, "converter")
+    missing = [h for h in ("EVAL_SPLIT", "CONVERT_SPLITS", "evaluation_inputs") if not hasattr(syn, h)]
+    assert not missing, f"{syn.__name__} lacks {missing}: a benchmark with an evaluator and a synth writer must say " \
+                        "what to evaluate (fails rather than skips, so no registered benchmark goes untested)"
     root = tmp_path / "data"
     generate(name, root, frames=None, seed=4, splits={syn.EVAL_SPLIT: 6})
     gt = list(conv.read_dataset(root, split=syn.CONVERT_SPLITS[syn.EVAL_SPLIT]))

@@ -33,8 +33,8 @@ from lanebench.frame import Frame
 from lanebench.synth.base import FrameSpec, Sample, contiguous_run, encode_image, plan_rng
 from lanebench.synth.scene import Profile, Scene, lane_rows
 
-__all__ = ["CONVERT_SPLITS", "DATASET", "PROFILE", "SIZES", "SPLIT_ALIASES", "SPLIT_WEIGHTS", "Writer", "crop_box",
-           "label", "plan"]
+__all__ = ["CONVERT_SPLITS", "DATASET", "EVAL_SPLIT", "PROFILE", "SIZES", "SPLIT_ALIASES", "SPLIT_WEIGHTS", "Writer",
+           "crop_box", "evaluation_inputs", "label", "plan"]
 
 DATASET = "curvelanes"
 #: The render size (2560 x 1440) and camera/road statistics: strongly curved roads most of the time, up to six
@@ -52,6 +52,16 @@ SPLIT_WEIGHTS: Mapping[str, float] = {"train": 0.6, "valid": 0.2, "test": 0.2}
 SPLIT_ALIASES: Mapping[str, str] = {"val": "valid"}
 #: Synthetic split -> the ``read_dataset(split=...)`` name that reads it back.
 CONVERT_SPLITS: Mapping[str, str] = {"train": "train", "valid": "valid", "test": "test"}
+#: The synthetic split the CLI tests evaluate, and the ``lanebench evaluate`` / ``lanebench show lanes`` inputs of
+#: that split under ``root`` with the predictions ``pred`` (what ``write_prediction_files`` returned).
+EVAL_SPLIT = "valid"
+
+
+def evaluation_inputs(root: str | os.PathLike[str], pred: str | os.PathLike[str]) -> list[str]:
+    """``--gt ROOT --pred PRED --split valid`` (the list is ``ROOT/valid/valid.txt``)."""
+    return ["--gt", os.fspath(root), "--pred", os.fspath(pred), "--split", EVAL_SPLIT]
+
+
 #: Key points: a row every 25 to 90 px of the 2560 x 1440 render, from the bottom row up to the lane's end.
 ROW_STEP = (25.0, 90.0)
 

@@ -34,8 +34,8 @@ from lanebench.frame import Frame
 from lanebench.synth.base import FrameSpec, Sample, contiguous_run, encode_image, plan_rng
 from lanebench.synth.scene import Profile, Scene, lane_rows
 
-__all__ = ["CONVERT_SPLITS", "DATASET", "PROFILE", "SPLIT_ALIASES", "SPLIT_WEIGHTS", "Writer", "category_of",
-           "label", "plan"]
+__all__ = ["CONVERT_SPLITS", "DATASET", "EVAL_SPLIT", "PROFILE", "SPLIT_ALIASES", "SPLIT_WEIGHTS", "Writer",
+           "category_of", "evaluation_inputs", "label", "plan"]
 
 DATASET = "openlane2d"
 #: The Waymo front camera (focal about 2060 px, principal point near the centre) on urban and highway roads.
@@ -52,6 +52,18 @@ SPLIT_WEIGHTS: Mapping[str, float] = {"training": 0.7, "validation": 0.3}
 SPLIT_ALIASES: Mapping[str, str] = {"train": "training", "val": "validation", "valid": "validation"}
 #: Synthetic split -> the ``read_dataset(split=...)`` name that reads it back.
 CONVERT_SPLITS: Mapping[str, str] = {"training": "training", "validation": "validation"}
+#: The synthetic split the CLI tests evaluate, and the ``lanebench evaluate`` / ``lanebench show lanes`` inputs of
+#: that split under ``root`` with the predictions ``pred`` (what ``write_prediction_files`` returned).
+EVAL_SPLIT = "validation"
+
+
+def evaluation_inputs(root: str | os.PathLike[str], pred: str | os.PathLike[str]) -> list[str]:
+    """``--gt ROOT/validation/ --pred PRED/validation/`` (folders with their ``/``: the tool joins strings; with no
+    ``--list`` every label under ``--gt`` is scored, so the whole validation split)."""
+    return ["--gt", os.path.join(os.fspath(root), EVAL_SPLIT, ""),
+            "--pred", os.path.join(os.fspath(pred), EVAL_SPLIT, "")]
+
+
 #: Frames per segment.
 SEGMENT_FRAMES = 20
 _STYLE_SCENARIO = {"curve": "curve", "night": "night", "cross": "intersection", "hlight": "extreme_weather"}
