@@ -277,7 +277,7 @@ def _dask_client(workers: int | None, scheduler: str | None, timeout: float) -> 
     t0 = time.monotonic()
     if address is None:
         client = distributed.Client(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                                    processes=True, dashboard_address=None)
+                                    processes=True, dashboard_address=":0")  # any free port, never a clash
     else:
         _probe("dask", address, timeout)
         left = max(0.5, timeout - (time.monotonic() - t0))

@@ -115,7 +115,7 @@ def kill_env(kill_once: Path) -> dict[str, str]:
 def dask_cluster(kill_once):
     """A LocalCluster of 2 worker processes (1 thread each) and a client of it."""
     distributed = require("distributed")
-    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0",
                                        env=kill_env(kill_once))
     client = distributed.Client(cluster)
     client.wait_for_workers(2)
