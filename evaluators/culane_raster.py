@@ -18,8 +18,10 @@ Two implementations live here:
   with the image; outline edges that OpenCV clips at the border are computed exactly.  For a lane whose points are
   monotone in y (every interpolated lane in practice) the union is one ``[lo, hi]`` interval per row: the ends are
   a min-plus pass of the vertices' x ranges with the disc's half-widths plus the few template pixels outside the
-  discs (see :meth:`Rasteriser._monotone_batch` for why that is exact).  A two-point lane is drawn directly; any
-  other lane is painted into a cropped bitmap.
+  discs (see :meth:`Rasteriser._monotone_batch` for why that is exact).  A two-point lane is its one capsule's
+  per-row hull (checked to be one interval per row); a lane that goes up and down (short steps) is the union of
+  its monotone pieces, drawn in the same batch; any other lane is painted into one cropped bitmap, its segments in
+  chunks (memory bounded whatever the number of points).
 
 Notes on what is reproduced (SCNN lane_evaluation + OpenCV 4.6.0 as shipped by Debian 12, checked against that
 library with a test program on random lanes, including segments far outside the image):

@@ -27,7 +27,8 @@ the cluster starts a new id), and a NaN HAF counts as 0 instead of dropping pixe
 Speed: all per-pixel and per-pair arithmetic is vectorised (the costs between the clusters of consecutive
 non-empty rows are computed in one batch before the row loop; those of lanes that skipped rows are computed in a
 batch when first needed); only the tiny greedy assignment per row runs in Python.  A stack of frames shares the
-vectorised work.
+vectorised work, and a stack of 4 or more frames runs the row loop once for all its frames (the greedy pass as a
+per-cluster argmin over a dense frame x lane x cluster cost array, :func:`_assign_lockstep`).
 """
 
 from __future__ import annotations
