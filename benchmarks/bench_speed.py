@@ -173,7 +173,8 @@ def main(argv: list[str] | None = None) -> int:
         ratio = orig_ms / ms
         g = "" if goal is None else f"{goal:.0f}x"
         mark = "" if goal is None else (" ok" if ratio >= goal else " MISSED")
-        print(f"{key:<15} {n:>6} {cpu:>7.3f} {ms:>8.3f} {orig_ms:>8.2f} {ratio:>6.1f}x {g:>6}{mark}  per {item}: {what}")
+        print(f"{key:<15} {n:>6} {cpu:>7.3f} {ms:>8.3f} {orig_ms:>8.2f} {ratio:>6.1f}x {g:>6}{mark}  "
+              f"per {item}: {what}")
     print(f"end: {_uptime()}")
     return 0
 
