@@ -800,17 +800,18 @@ def _missing_warning(result: Result, folder: str, option: str, missing: str, wha
         return None
     text = (f"warning: {len(lost)} of {len(result.frames)} {what} files were not found under {folder} (the official "
             f"tool counts them as images without {'lanes' if what == 'annotation' else 'detections'})")
-    if 2 * len(lost) > len(result.frames) and os.path.isdir(folder):
-        # most are missing: the folder is probably the wrong one, or was written for another list
-        held = sum(1 for _, _, names in os.walk(folder) for n in names if n.endswith(".lines.txt"))
-        text += (f"; the folder holds {held} .lines.txt file{'' if held == 1 else 's'} in all"
-                 + (f", the list is {listed}" if listed else ""))
+    fixed = 0
     if not folder.endswith("/"):
         # evaluate.cpp builds DIR + entry by string concatenation: an entry without a leading '/' needs DIR/
         fixed = sum(1 for e in lost if not e.startswith("/") and os.path.isfile(folder + "/" + annotation_name(e)))
         if fixed:
             text += (f"; the list entries have no leading '/' and {fixed} of these exist with one: did you mean "
                      f"{option} {folder}/ ?")
+    if what == "prediction" and not fixed and 2 * len(lost) > len(result.frames) and os.path.isdir(folder):
+        # most are missing, and not for want of a '/': the wrong folder, or predictions made for another list
+        held = sum(1 for _, _, names in os.walk(folder) for n in names if n.endswith(".lines.txt"))
+        text += (f"; the folder holds {held} .lines.txt file{'' if held == 1 else 's'} in all"
+                 + (f", the list is {listed}" if listed else ""))
     return text
 
 
