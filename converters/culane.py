@@ -241,6 +241,8 @@ exist=(1, 1, 1, 0), line=1)
     if len(tokens) not in (1, 2, 6):
         raise LaneFormatError(path, line, f"expected 'image', 'image seg' or 'image seg e1 e2 e3 e4', "
                                           f"got {len(tokens)} fields")
+    if "\x00" in text:  # no file name holds one (a UTF-16 list, a damaged file)
+        raise LaneFormatError(path, line, "a NUL byte in the row: not a list of file names")
     image = _relative(tokens[0])
     if not posixpath.splitext(posixpath.basename(image))[1]:
         raise LaneFormatError(path, line, f"image path {tokens[0]!r} has no file extension")

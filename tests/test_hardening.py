@@ -166,6 +166,12 @@ def test_6_utf16_culane_list_is_read_as_the_cpp_reads_it_or_named(tmp_path, caps
     rc, _, err = run_cli(["evaluate", "culane", "--gt", gt, "--pred", pred, "--list", lst, "--impl", "laneatt"],
                          capsys)
     assert rc == 1 and str(lst) in one_error_line(err)
+    (tmp_path / "list").mkdir()
+    (tmp_path / "list/test.txt").write_bytes(b"/d/1\x00x.jpg\n")
+    rc, _, err = run_cli(["convert", "culane", "--root", tmp_path, "--list", "list/test.txt", "--out",
+                          tmp_path / "i.jsonl", "--no-progress"], capsys)
+    assert rc == 1 and one_error_line(err).endswith(f"{tmp_path / 'list/test.txt'}:1: a NUL byte in the row: not a "
+                                                    "list of file names")
 
 
 # ------------------------------------------------------------------------------------------------ 7: not a checkpoint
