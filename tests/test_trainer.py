@@ -242,3 +242,81 @@ def test_small_config_learns(synth, tmp_path):
     assert last < 0.7 * first, (first, last)
     f1 = _f1_of(result.last_checkpoint, synth)
     assert f1 > f1_untrained + 0.3, (f1, f1_untrained)  # 0.50 vs 0.0 here (CULane evaluator, 8 frames)
+
+
+# ------------------------------------------------------------------------------------------------ reproducibility
+def _state_dicts_equal(a: dict, b: dict) -> list[str]:
+    """Names of the state-dict tensors that differ in dtype, shape or any bit (empty: bit-identical)."""
+    assert list(a) == list(b)
+    return [k for k in a if a[k].dtype != b[k].dtype or a[k].shape != b[k].shape
+            or not torch.equal(a[k].view(-1).view(torch.uint8) if a[k].numel() else a[k],
+                               b[k].view(-1).view(torch.uint8) if b[k].numel() else b[k])]
+
+
+def test_training_twice_gives_bit_identical_weights_and_scores(synth, tmp_path):
+    """The promise of issue 18: the same config and seed train to the same bits and the same F1 (CPU, 2 threads,
+    augmentation on, validation every epoch); a different seed does not."""
+    runs = [train(_tiny(synth, tmp_path / name, "--threads", "2", "--augment", "true", "--seed", seed, *extra))
+            for name, seed, extra in (("a", "5", ()), ("b", "5", ()),
+                                      ("c", "6", ("--epochs", "1", "--val_every", "0")))]
+    ckpts = [torch.load(r.last_checkpoint, weights_only=True) for r in runs]
+    assert _state_dicts_equal(ckpts[0]["model"], ckpts[1]["model"]) == []
+    assert _state_dicts_equal(ckpts[0]["model"], ckpts[2]["model"]) != []  # the comparison can fail
+    vals = [[r["f1"] for r in run.history if r["event"] == "val"] for run in runs]
+    assert len(vals[0]) == 2 and vals[0] == vals[1]
+    assert _f1_of(runs[0].last_checkpoint, synth) == _f1_of(runs[1].last_checkpoint, synth)
+    assert _without_times(runs[0].history) == _without_times(runs[1].history)
+    env = [json.loads((tmp_path / n / "run.json").read_text(encoding="utf-8")) for n in "ac"]
+    for key in ("lanebench", "lanebench_commit", "torch", "numpy", "opencv", "threads", "seed", "config_sha256",
+                "data_sha256"):
+        assert key in env[0], key
+    assert env[0]["threads"] == 2 and env[0]["seed"] == 5 and env[1]["seed"] == 6
+    assert env[0]["config_sha256"] != env[1]["config_sha256"]  # the seed is part of the config
+    assert env[0]["data_sha256"] == env[1]["data_sha256"] and set(env[0]["data_sha256"]) == {
+        "data.train_index", "data.val_index"}
+    assert ckpts[0]["environment"]["config_sha256"] == env[0]["config_sha256"]
+
+
+def test_resume_under_another_environment_warns(synth, tmp_path, capsys):
+    from lanebench.baselines.laneaf.trainer import compare_environments, config_digest, data_digest
+
+    cfg = _tiny(synth, tmp_path / "r", "--threads", "1")
+    with pytest.raises(_Crash):
+        train(cfg, callbacks=[_crash_after_first_epoch])
+    capsys.readouterr()
+    train(cfg, resume=True)  # same environment: silent
+    assert "different environment" not in capsys.readouterr().err
+    cfg2 = _tiny(synth, tmp_path / "r2", "--threads", "1")
+    with pytest.raises(_Crash):
+        train(cfg2, callbacks=[_crash_after_first_epoch])
+    capsys.readouterr()
+    train(apply_overrides(cfg2, ["threads=2"]), resume=True)
+    err = capsys.readouterr().err
+    assert "warning: resuming under a different environment" in err and "threads: 1 -> 2" in err
+    runs = json.loads((tmp_path / "r2" / "run.json").read_text(encoding="utf-8"))
+    assert runs[-1]["environment_changes"] == ["threads: 1 -> 2"]
+
+    # the hashes: paths and resume-free keys do not count, content and seeds do
+    assert config_digest(cfg) == config_digest(apply_overrides(cfg, ["out_dir=elsewhere", "epochs=9", "threads=2"]))
+    assert config_digest(cfg) != config_digest(apply_overrides(cfg, ["lr=2e-3"]))
+    moved = tmp_path / "moved"
+    moved.mkdir()
+    lines = (synth / "train.jsonl").read_text(encoding="utf-8").splitlines(keepends=True)
+    head = json.loads(lines[0])
+    head["source_root"] = "/somewhere/else"
+    (moved / "train.jsonl").write_text(json.dumps(head) + "\n" + "".join(lines[1:]), encoding="utf-8")
+    (moved / "cut.jsonl").write_text(json.dumps(head) + "\n" + "".join(lines[1:-1]), encoding="utf-8")
+    digest = data_digest(cfg)["data.train_index"]
+    assert data_digest(apply_overrides(cfg, [f"train_index={moved / 'train.jsonl'}"]))["data.train_index"] == digest
+    assert data_digest(apply_overrides(cfg, [f"train_index={moved / 'cut.jsonl'}"]))["data.train_index"] != digest
+    assert compare_environments({"seed": 1, "torch": "2.1"}, {"seed": 1, "torch": "2.2"})[0] == \
+        "torch: '2.1' -> '2.2'"
+
+
+def test_cosine_schedule_warms_up_and_decays_per_step(synth, tmp_path):
+    result = train(_tiny(synth, tmp_path / "cos", "--schedule", "cosine", "--warmup_steps", "2",
+                         "--min_lr_ratio", "0.1", "--val_every", "0"))
+    lrs = [r["lr"] for r in result.history if r["event"] == "train"]
+    assert lrs == pytest.approx([5e-4, 1e-3, 1e-3, 1e-4])  # 2 warm-up steps, then cosine from 1 to 0.1 over 2
+    with pytest.raises(ValueError, match="optim.schedule must be one of"):
+        apply_overrides(TrainConfig(), ["schedule=linear"])

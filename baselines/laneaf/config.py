@@ -49,6 +49,8 @@ __all__ = ["LOSS_TYPES", "SECTIONS", "DataConfig", "EvalConfig", "ModelConfig", 
 DEFAULT_GEOMETRY = "laneaf-culane"
 #: Classification losses of :func:`lanebench.baselines.laneaf.losses.laneaf_loss` (``optim.loss_type``).
 LOSS_TYPES: tuple[str, ...] = ("wbce", "bce", "focal")
+#: Learning-rate schedules (``optim.schedule``).
+SCHEDULES: tuple[str, ...] = ("step", "cosine")
 
 
 def _datasets() -> tuple[str, ...]:
@@ -127,6 +129,14 @@ class OptimConfig:
     loss_type: str = "wbce"
     #: Stop each epoch after this many optimiser steps (0: the whole training set); for bounded smoke runs.
     max_steps_per_epoch: int = 0
+    #: Learning-rate schedule: ``step`` (the original's ``StepLR(lr_step, lr_gamma)``, stepped once per epoch) or
+    #: ``cosine`` (stepped every optimiser step: linear warm-up from 0 over ``warmup_steps``, then a cosine decay to
+    #: ``lr * min_lr_ratio`` at the last step; ``lr_step`` / ``lr_gamma`` are then unused).
+    schedule: str = "step"
+    #: Linear warm-up length of the ``cosine`` schedule, in optimiser steps.
+    warmup_steps: int = 0
+    #: Final learning rate of the ``cosine`` schedule, as a fraction of ``lr``.
+    min_lr_ratio: float = 0.0
 
 
 @dataclass
@@ -159,8 +169,16 @@ class RunConfig:
     device: str = "auto"
     #: Mixed precision (``torch.amp`` float16 autocast + ``GradScaler``) on CUDA; ignored on CPU.
     amp: bool = True
-    #: Reproducible kernels: on CUDA ``torch.use_deterministic_algorithms`` (warn-only) and no cuDNN autotuning; on
-    #: CPU results are already deterministic for a fixed ``threads``.
+    #: Reproducible kernels.  On CUDA: ``cudnn.deterministic = True``, ``cudnn.benchmark = False`` (no autotuning),
+    #: ``torch.use_deterministic_algorithms(True, warn_only=True)`` and ``CUBLAS_WORKSPACE_CONFIG=:4096:8`` (unless
+    #: already set).  The cost, from PyTorch's reproducibility notes (NOT measured here: no GPU was available when
+    #: this was written): cuDNN no longer picks the fastest convolution algorithm per shape (slower convolutions;
+    #: how much depends on the shapes and the GPU), cuBLAS keeps a fixed workspace (a few MiB more memory), and
+    #: atomics-based kernels (the backward of bilinear upsampling, scatter / index_add) use slower deterministic
+    #: versions.  Ops with no deterministic CUDA version only warn (``warn_only``): ENet's ``max_unpool2d`` is one,
+    #: so an ENet run on CUDA is not guaranteed bit-identical even with this set.  On CPU nothing is set: torch's
+    #: CPU kernels are already deterministic for a fixed ``threads`` (tests/test_trainer.py checks two runs give
+    #: bit-identical weights), and the global flag would refuse ``max_unpool2d`` although it is deterministic here.
     deterministic: bool = False
     #: ``torch.set_num_threads`` (0: leave torch's default).
     threads: int = 0
@@ -235,6 +253,9 @@ class TrainConfig:
             (o.batch_size >= 1, "optim.batch_size", ">= 1"),
             (o.loss_type in LOSS_TYPES, "optim.loss_type", f"one of {list(LOSS_TYPES)}"),
             (o.max_steps_per_epoch >= 0, "optim.max_steps_per_epoch", ">= 0"),
+            (o.schedule in SCHEDULES, "optim.schedule", f"one of {list(SCHEDULES)}"),
+            (o.warmup_steps >= 0, "optim.warmup_steps", ">= 0"),
+            (0 <= o.min_lr_ratio <= 1, "optim.min_lr_ratio", "in [0, 1]"),
             (e.val_every >= 0, "eval.val_every", ">= 0"),
             (0 <= e.fg_thresh <= 255, "eval.fg_thresh", "in [0, 255]"),
             (e.err_thresh > 0, "eval.err_thresh", "> 0"),

@@ -21,6 +21,12 @@ What lanebench adds:
   original selects by is logged too.
 * **Run folder**: ``config.json`` (the full config, seed included), ``run.json`` (environment), ``metrics.jsonl``
   (one JSON record per logged step, epoch and validation).
+* **Reproducibility record** (:func:`environment`, in ``run.json`` and every checkpoint): lanebench version and git
+  commit, torch / NumPy / OpenCV / Python versions, torch threads, seed, device, world size, ``config_sha256``,
+  ``data_sha256``.  Resuming under a record that differs in any of :data:`REPRODUCIBILITY_KEYS` prints a warning
+  naming each difference.  On CPU, equal records give bit-identical weights (``tests/test_trainer.py``).
+* **Schedules**: ``optim.schedule = "step"`` is the original's; ``"cosine"`` (linear warm-up, cosine decay) steps
+  after every optimiser step.
 """
 
 from __future__ import annotations
@@ -50,8 +56,9 @@ from .data import Augmentation, CacheDataset, FrameDataset, LaneAFDataset
 from .losses import laneaf_loss
 from .registry import CHECKPOINT_FORMAT, build_model, load_pretrained
 
-__all__ = ["CHECKPOINT_FORMAT", "DistContext", "TrainResult", "Trainer", "capture_rng", "init_distributed",
-           "launch", "model_digest", "read_metrics", "resolve_device", "restore_rng", "train"]
+__all__ = ["CHECKPOINT_FORMAT", "DistContext", "TrainResult", "Trainer", "capture_rng", "compare_environments",
+           "config_digest", "data_digest", "environment", "init_distributed", "launch", "model_digest",
+           "read_metrics", "resolve_device", "restore_rng", "train"]
 
 #: ``format`` field of lanebench training checkpoints (``version`` 1).
 CHECKPOINT_VERSION = 1
@@ -276,6 +283,113 @@ RESUME_FREE_KEYS = frozenset({"optim.epochs", "run.progress", "data.workers", "r
                               "run.keep_epoch_checkpoints"})
 
 
+#: Config keys left out of ``config_sha256``: those free on resume, the paths (the data's content is hashed
+#: separately, in ``data_sha256``; where a run writes does not change its result), and the thread count and device,
+#: which the environment records as they took effect (``threads``, ``device``).
+HASH_FREE_KEYS = RESUME_FREE_KEYS | {"run.out_dir", "data.root", "data.train_index", "data.val_index",
+                                     "data.train_cache", "data.val_cache", "run.threads", "run.device"}
+
+#: ``run.json`` fields a result depends on; ``lanebench train`` warns when a resumed run's differ (see
+#: :func:`compare_environments`).
+REPRODUCIBILITY_KEYS = ("lanebench", "lanebench_commit", "torch", "numpy", "opencv", "python", "threads", "seed",
+                        "world_size", "device", "amp", "deterministic", "config_sha256", "data_sha256")
+
+
+def config_digest(cfg: TrainConfig) -> str:
+    """sha256 of the config's canonical JSON without :data:`HASH_FREE_KEYS`: equal for two runs that train alike."""
+    d = cfg.to_dict()
+    kept = {sec: {k: v for k, v in d[sec].items() if f"{sec}.{k}" not in HASH_FREE_KEYS} for sec in d}
+    return hashlib.sha256(json.dumps(kept, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+
+
+def _index_digest(path: Path) -> str:
+    # the header's source_root is where the data lay when the index was written, not what it holds
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for i, line in enumerate(fh):
+            if i == 0:
+                try:
+                    head = json.loads(line)
+                except ValueError:
+                    head = None
+                if isinstance(head, dict) and "lanebench_index" in head:
+                    head.pop("source_root", None)
+                    line = json.dumps(head, sort_keys=True).encode()
+            h.update(line.rstrip(b"\r\n") + b"\n")
+    return h.hexdigest()
+
+
+def data_digest(cfg: TrainConfig) -> dict[str, str]:
+    """sha256 of every data source the config reads, by config key: an index file's frame records (its header
+    without ``source_root``), a cache's ``manifest.json`` (which holds its index's hash and every shard file's).
+
+    A source that does not exist maps to ``"missing"``; the images under ``data.root`` are not read (an index run
+    trusts them, as the index's own hash does)."""
+    from lanebench.cache.manifest import MANIFEST_NAME
+
+    out: dict[str, str] = {}
+    d = cfg.data
+    for key in ("train_index", "val_index", "train_cache", "val_cache"):
+        value = getattr(d, key)
+        if not value:
+            continue
+        path = Path(value)
+        if key.endswith("cache"):
+            path = path / MANIFEST_NAME
+        if not path.is_file():
+            out[f"data.{key}"] = "missing"
+        elif key.endswith("cache"):
+            manifest = json.loads(path.read_text(encoding="utf-8"))
+            out[f"data.{key}"] = hashlib.sha256(json.dumps(manifest, sort_keys=True).encode()).hexdigest()
+        else:
+            out[f"data.{key}"] = _index_digest(path)
+    return out
+
+
+def _git_commit() -> str | None:
+    """``<sha>`` of the lanebench checkout (``<sha>+dirty`` with uncommitted changes to tracked files), or ``None``
+    for an installed package or when git is absent."""
+    import subprocess
+
+    import lanebench
+
+    where = Path(lanebench.__file__).resolve().parent
+    try:
+        sha = subprocess.run(["git", "-C", str(where), "rev-parse", "HEAD"], capture_output=True, text=True,
+                             timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(where), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=10, check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return f"{sha}+dirty" if dirty else sha or None
+
+
+def environment(cfg: TrainConfig) -> dict[str, Any]:
+    """Everything a training result depends on besides the code paths taken: versions (lanebench and its git
+    commit, torch, NumPy, OpenCV, Python), torch's thread count, the seed, the config and data hashes.
+
+    ``device``, ``world_size``, ``amp`` and ``deterministic`` are added by the trainer (they are the run's)."""
+    import cv2
+
+    from lanebench import __version__
+
+    return {"lanebench": __version__, "lanebench_commit": _git_commit(), "torch": str(torch.__version__),
+            "numpy": str(np.__version__), "opencv": str(cv2.__version__), "python": sys.version.split()[0],
+            "threads": torch.get_num_threads(), "seed": cfg.run.seed, "config_sha256": config_digest(cfg),
+            "data_sha256": data_digest(cfg)}
+
+
+def compare_environments(before: dict[str, Any], now: dict[str, Any]) -> list[str]:
+    """``"key: old -> new"`` for every :data:`REPRODUCIBILITY_KEYS` field that differs (absent fields count as
+    ``None``); empty when the two records promise the same result."""
+    out = []
+    for key in REPRODUCIBILITY_KEYS:
+        a, b = before.get(key), now.get(key)
+        if a != b:
+            out.append(f"{key}: {a!r} -> {b!r}")
+    return out
+
+
 def _build_dataset(cfg: TrainConfig, split: str, geometry: Any) -> LaneAFDataset | None:
     d = cfg.data
     index, cache = (d.train_index, d.train_cache) if split == "train" else (d.val_index, d.val_cache)
@@ -291,6 +405,21 @@ def _build_dataset(cfg: TrainConfig, split: str, geometry: Any) -> LaneAFDataset
     if split == "train":
         raise ValueError("the config names no training data: set data.train_cache or data.train_index")
     return None
+
+
+def _warmup_cosine(warmup: int, total: int, min_ratio: float) -> Callable[[int], float]:
+    """``LambdaLR`` factor of step ``i`` (0-based): ``(i + 1) / warmup`` during the warm-up, then a cosine from 1
+    down to ``min_ratio`` at step ``total - 1``.  A plain function, so the scheduler's state dict holds no closure
+    values and a resumed run recomputes them from its config."""
+    import math
+
+    def factor(i: int) -> float:
+        if i < warmup:
+            return (i + 1) / warmup
+        t = min(max(i - warmup, 0) / max(total - 1 - warmup, 1), 1.0)
+        return min_ratio + (1 - min_ratio) * 0.5 * (1 + math.cos(math.pi * t))
+
+    return factor
 
 
 # ------------------------------------------------------------------------------------------------ the trainer
@@ -340,6 +469,10 @@ class Trainer:
         elif self.device.type == "cuda":
             torch.backends.cudnn.benchmark = True
         self.use_amp = bool(r.amp and self.device.type == "cuda")
+        #: What the result depends on (:func:`environment`), written to ``run.json`` and every checkpoint.
+        self.environment: dict[str, Any] = {**environment(cfg), "world_size": self.ctx.world_size,
+                                            "device": str(self.device), "amp": self.use_amp,
+                                            "deterministic": r.deterministic}
 
         seed_everything(r.seed + self.ctx.rank)
         self.geometry = resolve_geometry(cfg.data)
@@ -360,7 +493,18 @@ class Trainer:
             self.model = nn.parallel.DistributedDataParallel(model, device_ids=ids, find_unused_parameters=unused)
         o = cfg.optim
         self.optimizer = torch.optim.Adam(model.parameters(), lr=o.lr, weight_decay=o.weight_decay)
-        self.scheduler = torch.optim.lr_scheduler.StepLR(self.optimizer, step_size=o.lr_step, gamma=o.lr_gamma)
+        #: ``cosine`` steps the learning rate after every optimiser step, ``step`` after every epoch.
+        self.per_step_schedule = o.schedule == "cosine"
+        if self.per_step_schedule:
+            # the loader's length: DistributedSampler(drop_last=False) gives each rank ceil(n / world) frames
+            import math
+
+            loader_len = math.ceil(math.ceil(len(self.train_ds) / self.ctx.world_size) / o.batch_size)
+            per_epoch = min(o.max_steps_per_epoch or loader_len, loader_len)
+            lam = _warmup_cosine(o.warmup_steps, o.epochs * per_epoch, o.min_lr_ratio)
+            self.scheduler: Any = torch.optim.lr_scheduler.LambdaLR(self.optimizer, lam)
+        else:
+            self.scheduler = torch.optim.lr_scheduler.StepLR(self.optimizer, step_size=o.lr_step, gamma=o.lr_gamma)
         self.scaler = torch.amp.GradScaler(self.device.type, enabled=self.use_amp)
         self.sampler = DistributedSampler(self.train_ds, num_replicas=self.ctx.world_size, rank=self.ctx.rank,
                                           shuffle=True, seed=r.seed, drop_last=False)
@@ -391,14 +535,8 @@ class Trainer:
         from lanebench import __version__
 
         info = {
-            "seed": self.cfg.run.seed,
-            "world_size": self.ctx.world_size,
-            "device": str(self.device),
-            "amp": self.use_amp,
-            "deterministic": self.cfg.run.deterministic,
-            "torch": torch.__version__,
+            **self.environment,
             "lanebench": __version__,
-            "python": sys.version.split()[0],
             "host": socket.gethostname(),
             "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
             "geometry": self.geometry.to_dict(),
@@ -466,6 +604,7 @@ class Trainer:
             "step": self.step,
             "world_size": self.ctx.world_size,
             "best": {"metric": "f1", "value": self.best_value, "epoch": self.best_epoch},
+            "environment": self.environment,
         }
 
     def _save_checkpoint(self, improved: bool) -> None:
@@ -491,6 +630,11 @@ class Trainer:
         if changed and self.ctx.is_main:
             print(f"lanebench train: resuming with changed config keys {changed}; the run will not continue "
                   "exactly", file=sys.stderr)
+        # a checkpoint older than the environment record compares as all-unknown, so it warns too
+        env_changes = compare_environments(ckpt.get("environment", {}), self.environment)
+        if env_changes and self.ctx.is_main:
+            print("lanebench train: warning: resuming under a different environment; the result may differ from "
+                  "an uninterrupted run's (" + "; ".join(env_changes) + ")", file=sys.stderr)
         _unwrap(self.model).load_state_dict(ckpt["model"])
         self.optimizer.load_state_dict(ckpt["optimizer"])
         self.scheduler.load_state_dict(ckpt["scheduler"])
@@ -506,7 +650,7 @@ class Trainer:
             kept = [r for r in read_metrics(self.metrics_path) if int(r.get("epoch", 0)) <= self.epoch]
             _write_text(self.metrics_path, "".join(json.dumps(r) + "\n" for r in kept))
             self._write_run_json({"resumed_from": str(path), "resumed_at_epoch": self.epoch,
-                                  "changed_keys": changed})
+                                  "changed_keys": changed, "environment_changes": env_changes})
 
     # -------------------------------------------------------------------------------- training
     def _autocast(self) -> Any:
@@ -543,6 +687,9 @@ class Trainer:
             self.scaler.update()
             self.step += 1
             n += 1
+            if self.per_step_schedule:
+                lr = self.optimizer.param_groups[0]["lr"]  # the rate this step used
+                self.scheduler.step()
             values = {"loss": loss.detach(), **{k: v.detach() for k, v in parts.items()}}
             for k, v in values.items():
                 sums[k] = sums.get(k, torch.zeros((), device=self.device)) + v.float()
@@ -637,7 +784,8 @@ class Trainer:
                         self.best_value, self.best_epoch = float(value), epoch
                     self._log({"event": "val", **val, "best": improved})
                     rec["val"] = val
-                self.scheduler.step()
+                if not self.per_step_schedule:
+                    self.scheduler.step()
                 self.epoch = epoch
                 self._save_checkpoint(improved)
                 for cb in self.callbacks:
