@@ -9,7 +9,7 @@ CLI reports escapes ``main`` and fails the test), no signal (a segfault would ta
 (the address space is capped while the test runs: a runaway allocation becomes "out of memory", which fails), no
 temporary file left behind, nothing written outside the example's folder.
 
-CI runs a bounded number of examples (about a minute on 2 cores); ``LANEBENCH_FUZZ_EXAMPLES=N`` runs more and
+CI runs 250 examples (about 40 s on 2 busy cores); ``LANEBENCH_FUZZ_EXAMPLES=N`` runs more and
 ``LANEBENCH_FUZZ_REPORT=FILE`` writes what was tried (``benchmarks/bench_fuzz_cli.py`` does both).
 """
 
@@ -34,7 +34,7 @@ from hypothesis import strategies as st
 
 from lanebench.cli import main
 
-EXAMPLES = int(os.environ.get("LANEBENCH_FUZZ_EXAMPLES", "120"))
+EXAMPLES = int(os.environ.get("LANEBENCH_FUZZ_EXAMPLES", "250"))
 REPORT = os.environ.get("LANEBENCH_FUZZ_REPORT")
 FIXTURES = Path(__file__).resolve().parents[1].parent / "shared" / "fixtures"
 OFFICIAL = FIXTURES / "official" / "cases"
