@@ -24,7 +24,11 @@ Behaviour of ``utils/affinity_fields.py:decodeAFs`` (sel118/LaneAF) as called by
 ``compat=False`` fixes the quirks and changes nothing else: a NaN cost never matches (the lane is finished and
 the cluster starts a new id), and a NaN HAF counts as 0 instead of dropping pixels.
 
-Speed: all per-pixel and per-pair arithmetic is vectorised (the costs between the clusters of consecutive
+Speed: :func:`decode` runs a numba-compiled scalar transcription of the algorithm (:mod:`lanebench._decode_jit`,
+imported on the first decode, compiled once and cached on disk), about 0.12 ms per 72 x 208 frame, a stack of
+frames in one call.  The vectorised NumPy path below (:func:`decode_numpy`) gives the same labels; it is the
+reference of the kernel's differential tests and the fallback where numba is not installed.  In it, all per-pixel
+and per-pair arithmetic is vectorised (the costs between the clusters of consecutive
 non-empty rows are computed in one batch before the row loop; those of lanes that skipped rows are computed in a
 batch when first needed); only the tiny greedy assignment per row runs in Python.  A stack of frames shares the
 vectorised work, and a stack of 4 or more frames runs the row loop once for all its frames (the greedy pass as a
@@ -202,6 +206,42 @@ def decode(fg: np.ndarray, haf: np.ndarray, vaf: np.ndarray, *, fg_thresh: float
     [[0, 1, 1, 0], [0, 1, 1, 0], [0, 1, 1, 0], [0, 1, 1, 0]]
     """
     fg3, haf3, vaf3, single = _check(fg, haf, vaf, fg_thresh, err_thresh)
+    try:
+        from lanebench import _decode_jit
+    except ModuleNotFoundError as exc:  # no numba wheel for this Python: the NumPy path gives the same labels
+        if exc.name != "numba":
+            raise
+        return _decode_numpy(fg3, haf3, vaf3, single, fg_thresh, err_thresh, compat)
+    fgm = np.ascontiguousarray(fg3 if fg3.dtype == np.bool_ else fg3 > fg_thresh)
+    hf = np.ascontiguousarray(haf3, dtype=haf3.dtype if haf3.dtype in (np.float32, np.float64) else np.float64)
+    out = np.zeros(fg3.shape, dtype=np.uint8)
+    bad, n_lanes = _decode_jit.decode_stack(fgm, hf, np.ascontiguousarray(vaf3, dtype=np.float32),
+                                            float(err_thresh), bool(compat), out)
+    if bad >= 0:
+        raise ValueError(f"decode: {n_lanes} lanes in frame {bad} do not fit the uint8 output (the original "
+                         "fails on this too)")
+    return out[0] if single else out
+
+
+def decode_numpy(fg: np.ndarray, haf: np.ndarray, vaf: np.ndarray, *, fg_thresh: float = 128,
+                 err_thresh: float = 5, compat: bool = True) -> np.ndarray:
+    """:func:`decode` by the vectorised NumPy path only (no numba): the same labels, the reference that
+    ``tests/test_decode.py`` compares the compiled kernel with, and the fallback where numba is not installed.
+
+    Parameters and return value as :func:`decode`.
+
+    >>> fg = np.zeros((4, 8), np.uint8); fg[:, 2:4] = 255
+    >>> haf = np.zeros((4, 8), np.float32); haf[:, 2], haf[:, 3] = 1, -1
+    >>> vaf = np.zeros((4, 8, 2), np.float32); vaf[1:, 2:4] = (0, -1)
+    >>> bool(np.array_equal(decode_numpy(fg, haf, vaf), decode(fg, haf, vaf)))
+    True
+    """
+    fg3, haf3, vaf3, single = _check(fg, haf, vaf, fg_thresh, err_thresh)
+    return _decode_numpy(fg3, haf3, vaf3, single, fg_thresh, err_thresh, compat)
+
+
+def _decode_numpy(fg3: np.ndarray, haf3: np.ndarray, vaf3: np.ndarray, single: bool, fg_thresh: float,
+                  err_thresh: float, compat: bool) -> np.ndarray:
     nb, h, w = fg3.shape
     out = np.zeros(nb * h * w, dtype=np.uint8)
     fgm = fg3 if fg3.dtype == np.bool_ else fg3 > fg_thresh

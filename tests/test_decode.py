@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from lanebench.affinity import affinity_fields
-from lanebench.decode import decode, pairwise_mean
+from lanebench.decode import decode, decode_numpy, pairwise_mean
 
 VARIANTS = ("a", "b", "c")
 
@@ -251,3 +251,107 @@ def test_bad_thresholds():
     z = np.zeros((3, 3), np.uint8)
     with pytest.raises(ValueError, match="err_thresh"):
         decode(z, np.zeros((3, 3)), np.zeros((3, 3, 2)), err_thresh=float("nan"))
+
+
+# --------------------------------------------------------------------------------------------------------------
+# the numba kernel (lanebench/_decode_jit.py) against the vectorised NumPy path: exact labels
+
+
+def _wild_fields(rng, h, w):
+    """Dense random foreground (many clusters and lanes), random HAF signs, noisy VAF with exact zeros, NaN and
+    underflowing vectors, and sometimes a band wider than 128 px (pairwise sums above NumPy's block size)."""
+    bw = np.where(rng.random((h, w)) < rng.uniform(0.01, 0.2), 255, 0).astype(np.uint8)
+    haf = rng.normal(0, 1, (h, w, 1)).astype(np.float32)
+    vaf = rng.normal(0, 1, (h, w, 2)).astype(np.float32)
+    if rng.random() < 0.5:
+        lo = int(rng.integers(0, w // 4))
+        bw[:, lo:lo + 140] = 255
+        haf[:, lo:lo + 140] = 1
+        vaf[:, lo:lo + 140] = (0, -1)
+    vaf[rng.random((h, w)) < 0.05] = 0
+    if rng.random() < 0.5:
+        haf[rng.random((h, w)) < 0.03] = np.nan
+        vaf[rng.random((h, w)) < 0.02] = np.nan
+        vaf[rng.random((h, w)) < 0.02] = np.float32(1e-30)
+    return bw, haf, vaf
+
+
+def _both(fn, *args, **kw):
+    try:
+        return fn(*args, **kw)
+    except ValueError as exc:
+        return str(exc)
+
+
+@pytest.mark.parametrize("compat", [True, False])
+def test_jit_equals_numpy_path_on_random_fields(compat):
+    """Single frames and stacks (the NumPy path's lockstep branch too) of wild and lane-like fields, float32 and
+    float64 HAF, 72 x 208 and 160 px wide: the compiled kernel gives the NumPy path's labels (or its error)."""
+    rng = np.random.default_rng(99 + compat)
+    frames = [_wild_fields(rng, 72, int(rng.choice([208, 160]))) for _ in range(24)]
+    frames += [_random_fields(rng) for _ in range(24)]
+    for i, (bw, haf, vaf) in enumerate(frames):
+        for hf in (haf, haf.astype(np.float64)):
+            got = _both(decode, bw, hf, vaf, compat=compat)
+            want = _both(decode_numpy, bw, hf, vaf, compat=compat)
+            assert type(got) is type(want), f"frame {i}: {got!r} vs {want!r}"
+            if isinstance(want, str):
+                assert got == want
+            else:
+                assert got.dtype == want.dtype == np.uint8
+                assert np.array_equal(got, want), f"frame {i}: {(got != want).sum()} pixels differ"
+    shape_groups: dict[tuple[int, ...], list[int]] = {}
+    for i, f in enumerate(frames):
+        shape_groups.setdefault(f[0].shape, []).append(i)
+    for idx in shape_groups.values():
+        stack = [np.stack([frames[i][j] for i in idx]) for j in range(3)]
+        got = _both(decode, *stack, compat=compat)
+        want = _both(decode_numpy, *stack, compat=compat)
+        if isinstance(want, str):
+            assert got == want
+        else:
+            assert np.array_equal(got, want)
+
+
+def test_jit_pairwise_sum_is_numpy_mean_bit_for_bit():
+    from lanebench._decode_jit import pairwise_sum
+
+    rng = np.random.default_rng(8)
+    for n in [*range(1, 300), 511, 512, 1000, 1031, 4097]:
+        v = rng.random(n) * 10.0 ** rng.integers(-4, 7, n)
+        assert pairwise_sum(v, n) / n == np.mean(v), n
+
+
+def test_numba_is_imported_only_when_decoding():
+    import subprocess
+    import sys
+
+    code = ("import sys, numpy as np, lanebench, lanebench.decode as d; a = 'numba' in sys.modules; "
+            "d.decode(np.zeros((2, 3), np.uint8), np.zeros((2, 3)), np.zeros((2, 3, 2))); "
+            "print(a, 'numba' in sys.modules)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert r.stdout.split() == ["False", "True"]
+
+
+def test_without_numba_the_numpy_path_decodes(monkeypatch):
+    import sys
+
+    import lanebench
+    import lanebench.decode as d
+
+    bw, haf, vaf = _random_fields(np.random.default_rng(5))
+    want = decode(bw, haf, vaf)
+    assert want.max() > 0
+    calls = []
+
+    def spy(*args):
+        calls.append(1)
+        return numpy_path(*args)
+
+    numpy_path = d._decode_numpy
+    monkeypatch.setattr(d, "_decode_numpy", spy)
+    monkeypatch.delitem(sys.modules, "lanebench._decode_jit", raising=False)
+    monkeypatch.delattr(lanebench, "_decode_jit", raising=False)
+    monkeypatch.setitem(sys.modules, "numba", None)  # import numba -> ModuleNotFoundError
+    assert np.array_equal(decode(bw, haf, vaf), want)
+    assert calls == [1]
