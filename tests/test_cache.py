@@ -515,6 +515,27 @@ def test_cli_geometry_may_be_a_json_or_toml_file(culane_like, tmp_path):
     assert not np.array_equal(CacheReader(tmp_path / "cache-w32.json")[0]["instance"], preset)  # lines 32 px wide
 
 
+def test_cli_geometry_file_may_derive_from_a_preset(culane_like, tmp_path):
+    """A file with "base" is a preset with fields replaced, made as a training config makes it
+    (lanebench.geometry.derive_geometry)."""
+    from lanebench.errors import LaneFormatError
+    from lanebench.geometry import derive_geometry
+
+    index = culane_like / "train.jsonl"
+    (tmp_path / "q.json").write_text(json.dumps({"base": "laneaf-culane", "input_scale": 0.25}))
+    out = tmp_path / "cache"
+    assert run_cli("build", str(index), "--geometry", str(tmp_path / "q.json"), "--out", str(out), "--shard-size",
+                   "3", "--no-progress") == 0
+    want = derive_geometry("laneaf-culane", {"input_scale": 0.25})
+    assert CacheReader(out).config["sample"]["geometry"] == want.to_dict()
+    assert want.name == "laneaf-culane+input_scale=0.25" and want.output_size == (36, 104)
+    (tmp_path / "bad.json").write_text(json.dumps({"base": "laneaf-culane", "colour": 1}))
+    from lanebench.commands.cache import load_geometry_file
+
+    with pytest.raises(LaneFormatError, match=r"bad.json: unknown geometry field\(s\) 'colour'"):
+        load_geometry_file(tmp_path / "bad.json")
+
+
 @pytest.mark.parametrize("name, text, match", [
     ("bad.json", '{\n "name": "x",\n "crop_top": 14,,\n}', r"bad\.json:3: not valid JSON"),
     ("bad.toml", 'name = "x"\ncrop_top = \n', r"bad\.toml: not valid TOML"),

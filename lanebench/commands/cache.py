@@ -37,7 +37,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    ".toml file holding one object of lanebench.geometry.Geometry fields: name, image_size [H, W], "
                    "crop_top, resize_to [H, W] (left out or null: no resize), and optionally input_scale, "
                    "output_stride, line_width, label_style, x_truncation (the form a cache's manifest.json "
-                   "records under config.sample.geometry)")
+                   "records under config.sample.geometry); or \"base\": a preset with the fields to replace (as "
+                   "a training config's geometry + geometry_options)")
     b.add_argument("--root", help="dataset root the images are read from (default: the index header's source_root)")
     b.add_argument("--out", required=True, help="cache directory to create (or to resume)")
     b.add_argument("--workers", type=positive_int, default=None,
@@ -124,6 +125,14 @@ def load_geometry_file(path: str | Path) -> Any:
             raise LaneFormatError(where, None, f"not valid TOML: {exc}") from None
     if not isinstance(data, dict):
         raise LaneFormatError(where, None, f"expected one object of geometry fields, got {type(data).__name__}")
+    if "base" in data:  # a preset with some fields replaced: the one way to derive a geometry
+        from lanebench.geometry import derive_geometry
+
+        options = {k: v for k, v in data.items() if k != "base"}
+        try:
+            return derive_geometry(data["base"], options)
+        except (TypeError, ValueError) as exc:
+            raise LaneFormatError(where, None, str(exc)) from None
     fields = [f.name for f in dataclasses.fields(Geometry)]
     unknown = sorted(set(data) - set(fields))
     if unknown:
