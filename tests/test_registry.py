@@ -412,9 +412,9 @@ def _same_numbers(a: list[dict], b: list[dict]) -> bool:
 @pytest.mark.parametrize("name", [n for n in benchmark_names("evaluator") if get_benchmark(n).has("synth")])
 def test_evaluate_and_show_on_the_cli_for_every_benchmark(name, tmp_path, capsys):
     """For every benchmark with an evaluator and a synthetic writer (which must say where its evaluation inputs
-    are: ``EVAL_SPLIT``, ``evaluation_inputs``): synthetic data, predictions written by the converter's ``write_prediction_files``
-    (the ground truth, one lane dropped in every other frame), then ``lanebench evaluate`` and ``lanebench show
-    lanes`` on the CLI."""
+    are: ``EVAL_SPLIT``, ``evaluation_inputs``): synthetic data, predictions written by the converter's
+    ``write_prediction_files`` (the ground truth, one lane dropped in every other frame), then ``lanebench
+    evaluate`` and ``lanebench show lanes`` on the CLI."""
     from lanebench.frame import Frame
     from lanebench.synth import generate
 

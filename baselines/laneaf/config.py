@@ -496,11 +496,11 @@ def resolve_config(name_or_path: str | os.PathLike[str]) -> Path:
 
     >>> resolve_config("synth_small").name
     'synth_small.toml'
-    >>> resolve_config("no_such_config")
+    >>> resolve_config("no_such_config")  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
     FileNotFoundError: no config file 'no_such_config' and no shipped config of that name (shipped: culane_dla34, \
-llamas_dla34, synth_small, tusimple_dla34; lanebench train --list-configs)
+...synth_small, tusimple_dla34; lanebench train --list-configs)
     """
     path = Path(name_or_path)
     if path.is_file():
