@@ -15,8 +15,9 @@ column's key, header, direction and decimals): percentages for F1, accuracy, pre
 TuSimple FP and FN, a count for the CULane Cross column, giga-MACs.  A *run* (:class:`Run`) is one method's
 numbers on one benchmark; runs of the same method (several seeds) are aggregated into one row as mean and sample
 standard deviation (``ddof=1``).  The best value of each column is marked (bold in Markdown and LaTeX, a ``best``
-list in CSV): the highest F1, accuracy, precision and recall, the lowest FP, FN, Cross FP and MACs.  Values are compared as printed, so two values that
-print the same are both marked; a column with fewer than two values marks nothing.
+list in CSV): the highest F1, accuracy, precision and recall, the lowest FP, FN, Cross FP and MACs.  Values are
+compared as printed, so two values that print the same are both marked; a column with fewer than two values marks
+nothing.
 
 Two results-file schemas are read (:func:`runs_from_document`):
 
