@@ -297,8 +297,9 @@ def test_resume_under_another_environment_warns(synth, tmp_path, capsys):
     assert runs[-1]["environment_changes"] == ["threads: 1 -> 2"]
 
     # the hashes: paths and resume-free keys do not count, content and seeds do
-    assert config_digest(cfg) == config_digest(apply_overrides(cfg, ["out_dir=elsewhere", "epochs=9", "threads=2"]))
+    assert config_digest(cfg) == config_digest(apply_overrides(cfg, ["out_dir=elsewhere", "log_every=3", "threads=2"]))
     assert config_digest(cfg) != config_digest(apply_overrides(cfg, ["lr=2e-3"]))
+    assert config_digest(cfg) != config_digest(apply_overrides(cfg, ["epochs=9"]))
     moved = tmp_path / "moved"
     moved.mkdir()
     lines = (synth / "train.jsonl").read_text(encoding="utf-8").splitlines(keepends=True)

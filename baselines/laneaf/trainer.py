@@ -283,11 +283,13 @@ RESUME_FREE_KEYS = frozenset({"optim.epochs", "run.progress", "data.workers", "r
                               "run.keep_epoch_checkpoints"})
 
 
-#: Config keys left out of ``config_sha256``: those free on resume, the paths (the data's content is hashed
-#: separately, in ``data_sha256``; where a run writes does not change its result), and the thread count and device,
-#: which the environment records as they took effect (``threads``, ``device``).
-HASH_FREE_KEYS = RESUME_FREE_KEYS | {"run.out_dir", "data.root", "data.train_index", "data.val_index",
-                                     "data.train_cache", "data.val_cache", "run.threads", "run.device"}
+#: Config keys left out of ``config_sha256``: those that cannot change the weights (progress bars, logging, loader
+#: workers: augmentation is seeded per frame), the paths (the data's content is hashed separately, in
+#: ``data_sha256``; where a run writes does not change its result), and the thread count and device, which the
+#: environment records as they took effect (``threads``, ``device``).  ``optim.epochs`` counts: it is the result.
+HASH_FREE_KEYS = (RESUME_FREE_KEYS - {"optim.epochs"}) | {
+    "run.out_dir", "data.root", "data.train_index", "data.val_index", "data.train_cache", "data.val_cache",
+    "run.threads", "run.device"}
 
 #: ``run.json`` fields a result depends on; ``lanebench train`` warns when a resumed run's differ (see
 #: :func:`compare_environments`).
@@ -379,11 +381,12 @@ def environment(cfg: TrainConfig) -> dict[str, Any]:
             "data_sha256": data_digest(cfg)}
 
 
-def compare_environments(before: dict[str, Any], now: dict[str, Any]) -> list[str]:
-    """``"key: old -> new"`` for every :data:`REPRODUCIBILITY_KEYS` field that differs (absent fields count as
-    ``None``); empty when the two records promise the same result."""
+def compare_environments(before: dict[str, Any], now: dict[str, Any], *, ignore: Iterable[str] = ()) -> list[str]:
+    """``"key: old -> new"`` for every :data:`REPRODUCIBILITY_KEYS` field not in ``ignore`` that differs (absent
+    fields count as ``None``); empty when the two records promise the same result."""
     out = []
-    for key in REPRODUCIBILITY_KEYS:
+    skip = set(ignore)
+    for key in (k for k in REPRODUCIBILITY_KEYS if k not in skip):
         a, b = before.get(key), now.get(key)
         if a != b:
             out.append(f"{key}: {a!r} -> {b!r}")
@@ -626,12 +629,15 @@ class Trainer:
         if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
             raise ValueError(f"{path} is not a lanebench training checkpoint (no format {CHECKPOINT_FORMAT!r}); "
                              "to start from other weights use model.pretrained")
-        changed = [k for k in _diff_keys(self.cfg.to_dict(), ckpt["config"]) if k not in RESUME_FREE_KEYS]
+        # under the per-step cosine schedule the epoch count shapes every step's learning rate: not free there
+        free = RESUME_FREE_KEYS - ({"optim.epochs"} if self.per_step_schedule else set())
+        changed = [k for k in _diff_keys(self.cfg.to_dict(), ckpt["config"]) if k not in free]
         if changed and self.ctx.is_main:
             print(f"lanebench train: resuming with changed config keys {changed}; the run will not continue "
                   "exactly", file=sys.stderr)
-        # a checkpoint older than the environment record compares as all-unknown, so it warns too
-        env_changes = compare_environments(ckpt.get("environment", {}), self.environment)
+        # a checkpoint older than the environment record compares as all-unknown, so it warns too; the config is
+        # compared key by key above (extending optim.epochs is a legitimate resume), not by its hash
+        env_changes = compare_environments(ckpt.get("environment", {}), self.environment, ignore=("config_sha256",))
         if env_changes and self.ctx.is_main:
             print("lanebench train: warning: resuming under a different environment; the result may differ from "
                   "an uninterrupted run's (" + "; ".join(env_changes) + ")", file=sys.stderr)
