@@ -212,11 +212,14 @@ def decode(fg: np.ndarray, haf: np.ndarray, vaf: np.ndarray, *, fg_thresh: float
         if exc.name != "numba":
             raise
         return _decode_numpy(fg3, haf3, vaf3, single, fg_thresh, err_thresh, compat)
-    fgm = np.ascontiguousarray(fg3 if fg3.dtype == np.bool_ else fg3 > fg_thresh)
-    hf = np.ascontiguousarray(haf3, dtype=haf3.dtype if haf3.dtype in (np.float32, np.float64) else np.float64)
+    # C-contiguous, writeable, native: the kernel is compiled (and cached) for two argument types only, float32 and
+    # float64 HAF (a read-only or strided array would be a new specialisation, compiled on its first use)
+    req = ("C", "W")
+    fgm = np.require(fg3 if fg3.dtype == np.bool_ else fg3 > fg_thresh, np.bool_, req)
+    hf = np.require(haf3, haf3.dtype if haf3.dtype in (np.float32, np.float64) else np.float64, req)
     out = np.zeros(fg3.shape, dtype=np.uint8)
-    bad, n_lanes = _decode_jit.decode_stack(fgm, hf, np.ascontiguousarray(vaf3, dtype=np.float32),
-                                            float(err_thresh), bool(compat), out)
+    bad, n_lanes = _decode_jit.decode_stack(fgm, hf, np.require(vaf3, np.float32, req), float(err_thresh),
+                                            bool(compat), out)
     if bad >= 0:
         raise ValueError(f"decode: {n_lanes} lanes in frame {bad} do not fit the uint8 output (the original "
                          "fails on this too)")

@@ -355,3 +355,21 @@ def test_without_numba_the_numpy_path_decodes(monkeypatch):
     monkeypatch.setitem(sys.modules, "numba", None)  # import numba -> ModuleNotFoundError
     assert np.array_equal(decode(bw, haf, vaf), want)
     assert calls == [1]
+
+
+def test_kernel_has_two_specialisations_only():
+    """Read-only, strided, big-endian, float16 and integer inputs are normalised before the kernel: it is
+    compiled (and cached) for float32 and float64 HAF only, and decodes all of them like the NumPy path."""
+    from lanebench import _decode_jit
+
+    bw, haf, vaf = _random_fields(np.random.default_rng(11))
+    ro = [a.copy() for a in (bw, haf, vaf)]
+    for a in ro:
+        a.flags.writeable = False
+    variants = [ro, (bw > 128, haf[..., 0], vaf.astype(">f8")), (bw.astype(np.float32), haf.astype(np.float16), vaf),
+                (np.asfortranarray(bw), np.sign(np.nan_to_num(haf)).astype(np.int8), vaf[::1, ::1].astype(np.float64))]
+    for args in variants:
+        assert np.array_equal(decode(*args), decode_numpy(*args))
+    sigs = _decode_jit.decode_stack.signatures
+    assert 1 <= len(sigs) <= 2
+    assert all(t.layout == "C" and t.mutable for sig in sigs for t in (sig[0], sig[1], sig[2], sig[5]))
