@@ -251,8 +251,8 @@ class FrameScore:
 
     def record(self, thresholds: Sequence[float]) -> dict[str, Any]:
         """A JSON-serialisable row: counts per threshold, matches with their IoU, the IoU matrix (NaN -> None)."""
-        row: dict[str, Any] = {"image_path": self.image_path, "category": self.category, "gt_lanes": self.num_gt,
-                               "pred_lanes": self.num_pred}
+        row: dict[str, Any] = {"image_path": self.image_path, "gt_lanes": self.num_gt, "pred_lanes": self.num_pred,
+                               "category": self.category}
         for t in thresholds:
             c = self.counts(t)
             key = _tkey(t)

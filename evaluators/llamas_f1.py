@@ -216,8 +216,8 @@ class F1Result:
         assignment's pairs."""
         out = []
         for im in self.images:
-            rec: dict[str, Any] = {"image_path": im.image_path or im.key, "key": im.key, "n_pred": im.n_pred,
-                                   "n_gt": im.n_gt, "gt_ids": list(im.gt_ids)}
+            rec: dict[str, Any] = {"image_path": im.image_path or im.key, "gt_lanes": im.n_gt,
+                                   "pred_lanes": im.n_pred, "key": im.key, "gt_ids": list(im.gt_ids)}
             for i, t in enumerate(self.thresholds):
                 c = im.counts(i)
                 rec[f"tp@{t:g}"], rec[f"fp@{t:g}"], rec[f"fn@{t:g}"] = c.tp, c.fp, c.fn

@@ -128,8 +128,8 @@ class FrameScore:
     def record(self, thresholds: Sequence[float]) -> dict[str, Any]:
         """A JSON-serialisable row (``image_path`` first): counts per threshold, file status, matches, IoUs."""
         scen = [g for g in self.groups if g != TOTAL]
-        row: dict[str, Any] = {"image_path": self.image_path, "scenario": ",".join(scen) or None,
-                               "gt_lanes": self.num_gt, "pred_lanes": self.num_pred}
+        row: dict[str, Any] = {"image_path": self.image_path, "gt_lanes": self.num_gt, "pred_lanes": self.num_pred,
+                               "scenario": ",".join(scen) or None}
         for t in thresholds:
             c = self.counts(t)
             k = _tkey(t)

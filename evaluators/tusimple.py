@@ -162,7 +162,10 @@ class FrameScore:
 
     def to_row(self, pt_thresh: float = OFFICIAL.pt_thresh) -> dict[str, Any]:
         """A JSON-ready row (what ``--per-frame`` writes), with one ``matches`` entry per GT lane."""
-        row = {k: v for k, v in asdict(self).items() if k not in ("line_accs", "best_pred", "thresholds")}
+        fields = {k: v for k, v in asdict(self).items() if k not in ("line_accs", "best_pred", "thresholds")}
+        # the keys every benchmark's per-frame rows share (lanebench.evaluation.PER_FRAME_KEYS) come first
+        row = {"image_path": fields.pop("image_path"), "gt_lanes": fields.pop("n_gt"),
+               "pred_lanes": fields.pop("n_pred"), **fields}
         row["matches"] = [
             {"gt": i, "pred": p, "acc": a, "matched": a >= pt_thresh, "thresh": t}
             for i, (a, p, t) in enumerate(zip(self.line_accs, self.best_pred, self.thresholds, strict=True))

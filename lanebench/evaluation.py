@@ -37,7 +37,8 @@ The module-level hooks of an evaluator module (``spec.evaluator`` of :mod:`laneb
 The :class:`Result` protocol
 ----------------------------
 Every evaluator's result is a frozen dataclass with the methods of :class:`Result`.  ``to_frame()`` means the same
-for every benchmark: the summary rows as a pandas DataFrame (per-image rows are ``per_frame_rows()``).
+for every benchmark: the summary rows as a pandas DataFrame.  Per-image rows are ``per_frame_rows()`` (as a
+DataFrame: :func:`per_frame_frame`); every benchmark's rows start with the same keys, :data:`PER_FRAME_KEYS`.
 """
 
 from __future__ import annotations
@@ -50,8 +51,9 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 if TYPE_CHECKING:  # pragma: no cover
     import pandas
 
-__all__ = ["REQUIRED_HOOKS", "Evaluation", "EvaluatorModule", "Result", "UsageError", "describe_input",
-           "evaluation_document", "finite", "sha256_files", "sha256_path", "summary_frame"]
+__all__ = ["PER_FRAME_KEYS", "REQUIRED_HOOKS", "Evaluation", "EvaluatorModule", "Result", "UsageError",
+           "describe_input", "evaluation_document", "finite", "per_frame_frame", "sha256_files", "sha256_path",
+           "summary_frame"]
 
 
 class UsageError(ValueError):
@@ -72,7 +74,7 @@ class Result(Protocol):
         ...
 
     def per_frame_rows(self) -> Iterable[dict[str, Any]]:
-        """One JSON-serialisable row per image, keyed ``image_path`` first (``--per-frame``)."""
+        """One JSON-serialisable row per image, starting with :data:`PER_FRAME_KEYS` (``--per-frame``)."""
         ...
 
     def to_frame(self) -> pandas.DataFrame:
@@ -159,6 +161,21 @@ def summary_frame(result: Result) -> pandas.DataFrame:
     import pandas
 
     return pandas.DataFrame(result.summary_rows())
+
+
+#: The keys every benchmark's per-frame rows start with, in this order: the image, its ground-truth lanes and its
+#: predicted lanes as the scorer counted them.  Benchmark-specific keys follow (per-threshold ``tp@T`` / ``fp@T`` /
+#: ``fn@T`` where the scorer has IoU thresholds, TuSimple's per-frame ``acc`` / ``fp`` / ``fn`` rates, ...), and
+#: ``matches`` (a list) where the scorer pairs lanes.
+PER_FRAME_KEYS: tuple[str, ...] = ("image_path", "gt_lanes", "pred_lanes")
+
+
+def per_frame_frame(result: Result) -> pandas.DataFrame:
+    """``result.per_frame_rows()`` as a pandas DataFrame, one row per image (the same for every benchmark: the
+    columns start with :data:`PER_FRAME_KEYS`); list-valued cells such as ``matches`` are kept as lists."""
+    import pandas
+
+    return pandas.DataFrame(list(result.per_frame_rows()))
 
 # ---------------------------------------------------------------------------------------------------------------
 # the --json document (``lanebench evaluate --json`` and ``lanebench reproduce`` write the same one)

@@ -60,7 +60,7 @@ def test_table_and_every_output_file(case, shared_fixtures, tmp_path, capsys):
     rows = [json.loads(line) for line in out["pf"].read_text().splitlines()]
     assert len(rows) == 37 and rows[0]["matches"][0]["matched"] is True
     _run(["evaluate", "tusimple", "--gt", str(gt), "--pred", str(pred), "--per-frame", str(out["pfc"])])
-    assert out["pfc"].read_text().splitlines()[0].startswith("image_path,acc,fp,fn")
+    assert out["pfc"].read_text().splitlines()[0].startswith("image_path,gt_lanes,pred_lanes,acc,fp,fn")
 
 
 def test_markdown_and_official_output(case, shared_fixtures, capsys):

@@ -16,7 +16,7 @@ import pytest
 from lanebench import benchmarks
 from lanebench.benchmarks import BenchmarkSpec, benchmark_names, get_benchmark, module_of, resolve_reference
 from lanebench.cli import main
-from lanebench.evaluation import REQUIRED_HOOKS
+from lanebench.evaluation import PER_FRAME_KEYS, REQUIRED_HOOKS, per_frame_frame
 
 REPO = Path(__file__).resolve().parents[1]
 CONVERTER_HOOKS = ("DATASET", "VERSION", "SPLITS", "read_dataset")
@@ -390,6 +390,12 @@ def test_every_result_keeps_the_contract(name):
     assert isinstance(r, Result)
     rows = list(r.per_frame_rows())
     assert len(rows) == len(gt) and all(isinstance(row["image_path"], str) for row in rows)
+    # one per-frame schema: every benchmark's rows start with the same keys, and count the lanes scored
+    assert all(tuple(row)[:len(PER_FRAME_KEYS)] == PER_FRAME_KEYS for row in rows), list(rows[0])
+    assert [row["gt_lanes"] for row in rows] == [row["pred_lanes"] for row in rows]  # pred = gt here
+    assert sum(row["gt_lanes"] for row in rows) > 0
+    table = per_frame_frame(r)
+    assert list(table.columns[:len(PER_FRAME_KEYS)]) == list(PER_FRAME_KEYS) and len(table) == len(gt)
     assert sorted(row["image_path"] for row in rows) == sorted(f.image_path for f in gt)
     assert _same_numbers(r.to_frame().to_dict("records"), pd_records(r.summary_rows()))  # summary rows, always
     json.dumps(r.metrics(), allow_nan=True)
