@@ -23,6 +23,10 @@ Two implementations live here:
   its monotone pieces, drawn in the same batch; any other lane is painted into one cropped bitmap, its segments in
   chunks (memory bounded whatever the number of points).
 
+With numba importable, :meth:`Rasteriser.draw_batch` draws monotone lanes of small steps and two-point lanes with
+the scalar kernels of :mod:`.culane_raster_jit` (the same rasters; a lane they cannot finish as one interval per row
+goes through the numpy path above, which stays the reference: ``Rasteriser(..., jit=False)``).
+
 Notes on what is reproduced (SCNN lane_evaluation + OpenCV 4.6.0 as shipped by Debian 12, checked against that
 library with a test program on random lanes, including segments far outside the image):
 
@@ -40,6 +44,7 @@ library with a test program on random lanes, including segments far outside the 
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -966,9 +971,14 @@ class Rasteriser:
         ``(H, W)`` of the evaluation image.
     thickness:
         Lane width in pixels (the C++ ``-w``), > 1.
+    jit:
+        Draw monotone lanes with the numba kernels of :mod:`.culane_raster_jit` (the same rasters, several times
+        faster): ``None`` (default) when numba can be imported, ``False`` never (the numpy path, the reference the
+        kernels are tested against; also the default when the environment sets ``LANEBENCH_JIT=0``), ``True``
+        always (ImportError without numba).
     """
 
-    def __init__(self, size: tuple[int, int], thickness: int) -> None:
+    def __init__(self, size: tuple[int, int], thickness: int, *, jit: bool | None = None) -> None:
         if thickness < 2:
             raise ValueError(f"lane width must be at least 2 (thick-line drawing), got {thickness}")
         self.size = (int(size[0]), int(size[1]))
@@ -980,6 +990,26 @@ class Rasteriser:
         self._capsules: dict[tuple[tuple[int, int], int], tuple] = {}
         self._outline_extra: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
         self._long: dict[str, list] = {}  # keys of long steps in each cache, dropped in bulk past _LONG_CACHE
+        self._jit = jit
+        self._jit_tables = None  # culane_raster_jit.Tables, made on the first draw_batch that uses the kernels
+
+    def _kernels(self):
+        """The :mod:`.culane_raster_jit` module and this rasteriser's tables, or ``None`` for the numpy path (numba
+        imported here, on first use, so importing the evaluators stays light)."""
+        if self._jit is False or (self._jit is None and os.environ.get("LANEBENCH_JIT") == "0"):
+            return None
+        if self._jit_tables is None:
+            try:
+                from lanebench.evaluators import culane_raster_jit
+            except ImportError:
+                if self._jit:
+                    raise
+                self._jit = False
+                return None
+            self._jit_tables = culane_raster_jit.Tables(self)
+        from lanebench.evaluators import culane_raster_jit
+
+        return culane_raster_jit, self._jit_tables
 
     def _put(self, cache: dict, name: str, key, d: tuple[int, int], value) -> None:
         """Cache ``value``.  Steps of at most 7 px (a few hundred, reused all the time) stay; longer ones (one per
@@ -1212,6 +1242,21 @@ class Rasteriser:
         lane_down = np.bincount(seg_lane, weights=seg_ok & (dy < 0), minlength=n_l) > 0
         fast = (counts >= 2) & ~lane_far & ~(lane_up & lane_down)
         out: list[LaneRaster | None] = [None] * n_l
+        kern = self._kernels() if fast.any() else None
+        if kern is not None:
+            # lanes of 3 or more points (two-point lanes are capsules, left to _monotone_batch) by the kernels;
+            # a lane they flag is left in `fast`
+            jl = np.flatnonzero(fast & (counts >= 3))
+            tl = np.flatnonzero(fast & (counts == 2))
+            fast = fast.copy()
+            if jl.size:
+                self._jit_batch(kern, pts, offs, jl, out, fast)
+            if tl.size:
+                a, b = pts[offs[tl]], pts[offs[tl] + 1]
+                lo, hi, *res = kern[0].single_segments(
+                    *(np.ascontiguousarray(v, np.int64) for v in (a[:, 0], a[:, 1], b[:, 0], b[:, 1])),
+                    self.thickness, self._hw, self.radius, w, h)
+                self._jit_results(tl, lo, hi, *res, out, fast)
         if fast.any():
             out_fast = self._monotone_batch(pts, lane_of, offs, fast)
             for i, r in out_fast.items():
@@ -1236,6 +1281,33 @@ class Rasteriser:
             if out[i] is None:
                 out[i] = self.draw(pts[offs[i] : offs[i + 1]])
         return out  # type: ignore[return-value]
+
+    def _jit_batch(self, kern, pts: np.ndarray, offs: np.ndarray, lanes: np.ndarray, out: list,
+                   fast: np.ndarray) -> None:
+        """Monotone lanes ``lanes`` drawn by the numba kernels into ``out`` (their ``fast`` flag cleared); a lane
+        they leave (long or zero step, union not one interval, ...) keeps its flag for :meth:`_monotone_batch`."""
+        mod, tables = kern
+        n = offs[lanes + 1] - offs[lanes]
+        if len(lanes) == len(offs) - 1:
+            x, y, vstart = pts[:, 0], pts[:, 1], offs
+        else:
+            idx = np.repeat(offs[lanes] - np.cumsum(n) + n, n) + np.arange(int(n.sum()))
+            x, y, vstart = pts[idx, 0], pts[idx, 1], np.concatenate([[0], np.cumsum(n)])
+        got, status, top, lo, hi, first, last, area = mod.monotone_lanes(
+            self, tables, np.ascontiguousarray(x, np.int64), np.ascontiguousarray(y, np.int64),
+            np.ascontiguousarray(vstart, np.int64))
+        self._jit_results(lanes[got], lo, hi, status, top, first, last, area, out, fast)
+
+    @staticmethod
+    def _jit_results(lanes, lo, hi, status, top, first, last, area, out: list, fast: np.ndarray) -> None:
+        """The kernels' rasters into ``out`` (status 0: rows ``top ..`` are ``lo[first:last]``, 2: empty); a lane of
+        status 1 keeps its ``fast`` flag (drawn by the numpy path)."""
+        for c, st, t_, a_, b_, ar in zip(lanes.tolist(), status.tolist(), top.tolist(), first.tolist(),
+                                         last.tolist(), area.tolist(), strict=True):
+            if st == 1:
+                continue
+            out[c] = _EMPTY if st == 2 else LaneRaster(t_, lo[a_:b_], hi[a_:b_], 0, None, ar)
+            fast[c] = False
 
     def _union(self, rasters: list[LaneRaster]) -> LaneRaster:
         """The union of lane rasters: one interval per row where the pieces' intervals touch, else a bitmap."""

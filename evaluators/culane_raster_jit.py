@@ -1,0 +1,714 @@
+"""numba kernels behind :meth:`~lanebench.evaluators.culane_raster.Rasteriser.draw_batch` (monotone lanes).
+
+They compute what ``Rasteriser._monotone_batch`` computes (OpenCV 4.6 ``cv::line`` thick lines, LINE_8, the
+union of a lane's segments as one ``[lo, hi]`` interval per row), with scalar loops per lane instead of array
+bookkeeping per batch:
+
+* :func:`step_codes`: each segment's step on the 17 x 17 grid of steps of at most 7 px (lanes with a longer step
+  are left to the numpy path);
+* :func:`segment_masks`: which outline edges of each segment's quadrilateral lie inside the 16.16 image box
+  (drawn from the cached template) and which cross its border (drawn here by ``clipLine`` + ``Line2``, as OpenCV
+  4.6 clips them);
+* :func:`draw_lanes`: the min-plus pass of the end discs, the template pixels outside the discs (per-step
+  ``variant`` hulls made by the numpy code and cached), the clipped outline pixels attached where they touch the
+  interval.  A lane whose pixels would not be one interval per row, or that needs the numpy path's exact
+  per-segment handling, is flagged and drawn by ``Rasteriser.draw`` (the numpy reference path) instead.
+
+numba is imported only by this module, which :mod:`.culane_raster` imports when a rasteriser first draws; compiled
+kernels are cached on disk (``cache=True``).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+XY_SHIFT = 16
+XY_ONE = 1 << XY_SHIFT
+HALF = XY_ONE >> 1
+BIG = 1 << 30  # as _monotone_batch's int32 sentinels
+
+__all__ = ["draw_lanes", "segment_masks", "step_codes"]
+
+
+@numba.njit(cache=True, nogil=True)
+def step_codes(x, y, vstart):  # pragma: no cover - compiled
+    """Per segment of every lane: step code ``(dx + 8) * 17 + (dy + 8)``; per lane: whether all steps are small
+    (and none is zero)."""
+    n_l = len(vstart) - 1
+    n_s = len(x) - n_l
+    codes = np.empty(max(n_s, 0), np.int64)
+    ok = np.ones(n_l, np.bool_)
+    j = 0
+    for c in range(n_l):
+        for i in range(vstart[c], vstart[c + 1] - 1):
+            dx = x[i + 1] - x[i]
+            dy = y[i + 1] - y[i]
+            if dx < -7 or dx > 7 or dy < -7 or dy > 7 or (dx == 0 and dy == 0):
+                ok[c] = False
+                codes[j] = 0
+            else:
+                codes[j] = (dx + 8) * 17 + (dy + 8)
+            j += 1
+    return codes, ok
+
+
+@numba.njit(cache=True, nogil=True)
+def segment_masks(x, y, vstart, codes, quad_off, w, h, r):  # pragma: no cover - compiled
+    """``_monotone_batch``'s edge masks: bit i of ``mask`` when edge i (vertex i - 1 -> i) is wholly inside the
+    16.16 image box, bit i of ``cross`` when it crosses the border (clipped by OpenCV)."""
+    n_s = len(codes)
+    mask = np.full(n_s, 15, np.int64)
+    cross = np.zeros(n_s, np.int64)
+    m = r + 2 + 8
+    right = (w << XY_SHIFT) - 1
+    bottom = (h << XY_SHIFT) - 1
+    code = np.empty(4, np.int64)
+    j = 0
+    for c in range(len(vstart) - 1):
+        for i in range(vstart[c], vstart[c + 1] - 1):
+            sx = x[i]
+            sy = y[i]
+            if sx < m or sx > w - 1 - m or sy < m or sy > h - 1 - m:
+                k = codes[j]
+                for v in range(4):
+                    qx = quad_off[k, v, 0] + (sx << XY_SHIFT)
+                    qy = quad_off[k, v, 1] + (sy << XY_SHIFT)
+                    code[v] = (qx < 0) * 1 + (qx > right) * 2 + (qy < 0) * 4 + (qy > bottom) * 8
+                mk = 0
+                cr = 0
+                for e in range(4):
+                    a = code[(e + 3) % 4]
+                    b = code[e]
+                    if a == 0 and b == 0:
+                        mk |= 1 << e
+                    elif (a & b) == 0:
+                        cr |= 1 << e
+                mask[j] = mk
+                cross[j] = cr
+            j += 1
+    return mask, cross
+
+
+@numba.njit(cache=True, inline="always")
+def _cdiv(a, b):  # pragma: no cover - compiled
+    q = abs(a) // abs(b)
+    if (a >= 0) == (b > 0):
+        return q
+    return -q
+
+
+@numba.njit(cache=True, nogil=True)
+def _edge_pixels(x1, y1, x2, y2, w, h, out):  # pragma: no cover - compiled
+    """OpenCV 4.6 ``Line2`` of 16.16 end points clipped by ``clipLine`` to the image (as ``_line2`` with a size);
+    writes in-image pixels ``(x, y)`` to ``out`` and returns their number (``out`` is large enough)."""
+    right = (w << XY_SHIFT) - 1
+    bottom = (h << XY_SHIFT) - 1
+    c1 = (x1 < 0) * 1 + (x1 > right) * 2 + (y1 < 0) * 4 + (y1 > bottom) * 8
+    c2 = (x2 < 0) * 1 + (x2 > right) * 2 + (y2 < 0) * 4 + (y2 > bottom) * 8
+    if (c1 & c2) == 0 and (c1 | c2) != 0:
+        if c1 & 12:
+            a = 0 if c1 < 8 else bottom
+            x1 += np.int64(float(a - y1) * float(x2 - x1) / float(y2 - y1))
+            y1 = a
+            c1 = (x1 < 0) * 1 + (x1 > right) * 2
+        if c2 & 12:
+            a = 0 if c2 < 8 else bottom
+            x2 += np.int64(float(a - y2) * float(x2 - x1) / float(y2 - y1))
+            y2 = a
+            c2 = (x2 < 0) * 1 + (x2 > right) * 2
+        if (c1 & c2) == 0 and (c1 | c2) != 0:
+            if c1:
+                a = 0 if c1 == 1 else right
+                y1 += np.int64(float(a - x1) * float(y2 - y1) / float(x2 - x1))
+                x1 = a
+                c1 = 0
+            if c2:
+                a = 0 if c2 == 1 else right
+                y2 += np.int64(float(a - x2) * float(y2 - y1) / float(x2 - x1))
+                x2 = a
+                c2 = 0
+    if c1 | c2:
+        return 0
+    dx = x2 - x1
+    dy = y2 - y1
+    n = 0
+    if abs(dx) > abs(dy):
+        if dx < 0:
+            dy = -dy
+            x1, x2 = x2, x1
+            y1, y2 = y2, y1
+        step = _cdiv(dy * XY_ONE, abs(dx) | 1)
+        ecount = (x2 - x1) >> XY_SHIFT
+        px0 = (x1 + HALF) >> XY_SHIFT
+        for i in range(ecount + 1):
+            px = px0 + i
+            py = (y1 + HALF + i * step) >> XY_SHIFT
+            if px >= 0 and px < w and py >= 0 and py < h:
+                out[n, 0] = px
+                out[n, 1] = py
+                n += 1
+    else:
+        if dy < 0:
+            dx = -dx
+            x1, x2 = x2, x1
+            y1, y2 = y2, y1
+        step = _cdiv(dx * XY_ONE, abs(dy) | 1)
+        ecount = (y2 - y1) >> XY_SHIFT
+        py0 = (y1 + HALF) >> XY_SHIFT
+        for i in range(ecount + 1):
+            px = (x1 + HALF + i * step) >> XY_SHIFT
+            py = py0 + i
+            if px >= 0 and px < w and py >= 0 and py < h:
+                out[n, 0] = px
+                out[n, 1] = py
+                n += 1
+    px = (x2 + HALF) >> XY_SHIFT
+    py = (y2 + HALF) >> XY_SHIFT
+    if px >= 0 and px < w and py >= 0 and py < h:
+        out[n, 0] = px
+        out[n, 1] = py
+        n += 1
+    return n
+
+
+@numba.njit(cache=True, nogil=True)
+def draw_lanes(x, y, vstart, codes, mask, cross, quad_off, full_ok, full_ext, gtab, g_off, g_rows, g_lo, g_hi,
+               g_ok, hw, r, w, h):  # pragma: no cover - compiled
+    """Monotone lanes with small steps as one interval per row (``_monotone_batch``'s result).
+
+    Returns ``(out_off, lo, hi, status, top, first, last, area)``: lane ``c``'s rows ``top[c] ..`` are
+    ``lo[first[c]:last[c]]`` / ``hi[...]`` (clipped to the image); ``status`` 0 ok, 1 to be drawn by the numpy
+    path, 2 empty.
+    """
+    n_l = len(vstart) - 1
+    out_off = np.zeros(n_l + 1, np.int64)
+    for c in range(n_l):
+        ya = y[vstart[c]]
+        yb = y[vstart[c + 1] - 1]
+        out_off[c + 1] = out_off[c] + abs(yb - ya) + 1 + 2 * r
+    total = out_off[n_l]
+    lo = np.empty(total, np.int64)
+    hi = np.empty(total, np.int64)
+    status = np.zeros(n_l, np.int64)
+    top = np.zeros(n_l, np.int64)
+    first = np.zeros(n_l, np.int64)
+    last = np.zeros(n_l, np.int64)
+    area = np.zeros(n_l, np.int64)
+    edge = np.empty((4 * (w + h) + 64, 2), np.int64)
+    buf = np.empty(64, np.int64)
+    n_max = 0
+    for c in range(n_l):
+        n_max = max(n_max, out_off[c + 1] - out_off[c])
+    gl = np.empty(n_max + 2 * r, np.int32)
+    gh = np.empty(n_max + 2 * r, np.int32)
+    wl = np.empty(n_max, np.int32)
+    wh = np.empty(n_max, np.int32)
+    hw32 = hw.astype(np.int32)
+    j0 = 0
+    for c in range(n_l):
+        v0 = vstart[c]
+        v1 = vstart[c + 1]
+        s0 = j0
+        j0 += v1 - v0 - 1
+        base = out_off[c]
+        n = out_off[c + 1] - base
+        row0 = min(y[v0], y[v1 - 1]) - r
+        # the end discs (one per vertex): per vertex row the x range of its vertices, then a min-plus pass over
+        # the disc's row offsets (hw is symmetric), row-contiguous so that it vectorises
+        for k in range(n + 2 * r):
+            gl[k] = BIG
+            gh[k] = -BIG
+        for i in range(v0, v1):
+            k = y[i] - row0 + r
+            xi = np.int32(x[i])
+            if xi < gl[k]:
+                gl[k] = xi
+            if xi > gh[k]:
+                gh[k] = xi
+        for k in range(n):
+            wl[k] = BIG
+            wh[k] = -BIG
+        for t in range(2 * r + 1):
+            c_ = hw32[t]
+            for k in range(n):
+                wl[k] = min(wl[k], gl[k + t] - c_)
+                wh[k] = max(wh[k], gh[k + t] + c_)
+        for k in range(n):
+            lo[base + k] = wl[k]
+            hi[base + k] = wh[k]
+        bad = False
+        # template pixels of each capsule outside its discs (the variant hulls)
+        for j in range(s0, j0):
+            d = codes[j]
+            mk = mask[j]
+            if mk == 15 and not full_ok[d]:
+                bad = True
+                break
+            if mk != 15 or full_ext[d]:
+                g = gtab[d * 16 + mk]
+                if g < 0 or not g_ok[g]:
+                    bad = True
+                    break
+                sx = x[v0 + (j - s0)]
+                sy = y[v0 + (j - s0)]
+                for t in range(g_off[g], g_off[g + 1]):
+                    k = sy + g_rows[t] - row0
+                    if k < 0 or k >= n:
+                        bad = True
+                        break
+                    a = sx + g_lo[t]
+                    b = sx + g_hi[t]
+                    if a < lo[base + k]:
+                        lo[base + k] = a
+                    if b > hi[base + k]:
+                        hi[base + k] = b
+                if bad:
+                    break
+        if bad:
+            status[c] = 1
+            continue
+        for k in range(n):
+            if lo[base + k] < 0:
+                lo[base + k] = 0
+            if hi[base + k] > w - 1:
+                hi[base + k] = w - 1
+        # outline edges that OpenCV clips at the image border: their pixels outside the interval
+        n_buf = 0
+        for j in range(s0, j0):
+            cr = cross[j]
+            if cr == 0:
+                continue
+            d = codes[j]
+            sx = x[v0 + (j - s0)] << XY_SHIFT
+            sy = y[v0 + (j - s0)] << XY_SHIFT
+            for e in range(4):
+                if not (cr >> e) & 1:
+                    continue
+                pa = (e + 3) % 4
+                cnt = _edge_pixels(quad_off[d, pa, 0] + sx, quad_off[d, pa, 1] + sy, quad_off[d, e, 0] + sx,
+                                   quad_off[d, e, 1] + sy, w, h, edge)
+                for t in range(cnt):
+                    px = edge[t, 0]
+                    k = edge[t, 1] - row0
+                    if k < 0 or k >= n:
+                        bad = True
+                        break
+                    if px < lo[base + k] or px > hi[base + k]:
+                        if n_buf == len(buf):
+                            nb = np.empty(2 * len(buf), np.int64)
+                            nb[:n_buf] = buf[:n_buf]
+                            buf = nb
+                        buf[n_buf] = k * (1 << 32) + px
+                        n_buf += 1
+                if bad:
+                    break
+            if bad:
+                break
+        if bad:
+            status[c] = 1
+            continue
+        ra = min(max(0, -row0), n)
+        rb = min(n, h - row0)
+        if n_buf:
+            keys = np.sort(buf[:n_buf])
+            t = 0
+            while t < n_buf:
+                k = keys[t] >> 32
+                a = lo[base + k]
+                b = hi[base + k]
+                if a > b:
+                    bad = True
+                    break
+                nl = 0
+                nr = 0
+                mn = a
+                mx = b
+                prev = -1
+                while t < n_buf and (keys[t] >> 32) == k:
+                    if keys[t] != prev:
+                        px = keys[t] & 0xFFFFFFFF
+                        if px < a:
+                            nl += 1
+                            if px < mn:
+                                mn = px
+                        else:
+                            nr += 1
+                            if px > mx:
+                                mx = px
+                        prev = keys[t]
+                    t += 1
+                if (nl and mn != a - nl) or (nr and mx != b + nr):
+                    bad = True
+                    break
+                lo[base + k] = mn
+                hi[base + k] = mx
+            if bad:
+                status[c] = 1
+                continue
+        ar = 0
+        for k in range(ra, max(ra, rb)):
+            wd = hi[base + k] - lo[base + k] + 1
+            if wd > 0:
+                ar += wd
+        if rb <= ra or ar == 0:
+            status[c] = 2
+            continue
+        top[c] = row0 + ra
+        first[c] = base + ra
+        last[c] = base + rb
+        area[c] = ar
+    return out_off, lo, hi, status, top, first, last, area
+
+
+@numba.njit(cache=True, nogil=True)
+def _fill_quad(vx, vy, w, h, rows, los, his):  # pragma: no cover - compiled
+    """OpenCV 4.6 ``FillConvexPoly`` of 4 vertices (16.16, LINE_8) clipped to the image, as
+    ``_fill_convex_spans`` with a size: writes row spans to ``rows``/``los``/``his``, returns their number."""
+    npts = 4
+    xmin = vx[0]
+    xmax = vx[0]
+    ymin = vy[0]
+    ymax = vy[0]
+    imin = 0
+    for i in range(npts):
+        if vy[i] < ymin:
+            ymin = vy[i]
+            imin = i
+        ymax = max(ymax, vy[i])
+        xmax = max(xmax, vx[i])
+        xmin = min(xmin, vx[i])
+    xmin = (xmin + HALF) >> XY_SHIFT
+    xmax = (xmax + HALF) >> XY_SHIFT
+    ymin = (ymin + HALF) >> XY_SHIFT
+    ymax = (ymax + HALF) >> XY_SHIFT
+    if xmax < 0 or ymax < 0 or xmin >= w or ymin >= h:
+        return 0
+    ymax = min(ymax, h - 1)
+    y = ymin
+    ylast = ymax
+    e_idx = np.array([imin, imin], np.int64)
+    e_di = np.array([1, npts - 1], np.int64)
+    e_x = np.array([-XY_ONE, -XY_ONE], np.int64)
+    e_dx = np.zeros(2, np.int64)
+    e_ye = np.array([y, y], np.int64)
+    edges = npts
+    cnt = 0
+    while True:
+        for sd in range(2):
+            if y >= e_ye[sd]:
+                idx0 = e_idx[sd]
+                di = e_di[sd]
+                idx = idx0 + di
+                if idx >= npts:
+                    idx -= npts
+                while True:
+                    more = edges > 0
+                    edges -= 1
+                    if not more:
+                        break
+                    ty = (vy[idx] + HALF) >> XY_SHIFT
+                    if ty > y:
+                        xs = vx[idx0]
+                        xe = vx[idx]
+                        e_ye[sd] = ty
+                        e_dx[sd] = _cdiv((xe - xs) * 2 + (ty - y), 2 * (ty - y))
+                        e_x[sd] = xs
+                        e_idx[sd] = idx
+                        break
+                    idx0 = idx
+                    idx += di
+                    if idx >= npts:
+                        idx -= npts
+        if edges < 0:
+            break
+        y_next = min(e_ye[0], e_ye[1], ylast + 1)
+        n = y_next - y
+        for k in range(max(0, -y), max(n, 0)):
+            xa = e_x[0] + k * e_dx[0]
+            xb = e_x[1] + k * e_dx[1]
+            lo = (min(xa, xb) + HALF) >> XY_SHIFT
+            hi = (max(xa, xb) + HALF) >> XY_SHIFT
+            if hi >= 0 and lo < w:
+                rows[cnt] = y + k
+                los[cnt] = max(lo, 0)
+                his[cnt] = min(hi, w - 1)
+                cnt += 1
+        e_x[0] += n * e_dx[0]
+        e_x[1] += n * e_dx[1]
+        y = y_next
+        if y > ylast:
+            break
+    return cnt
+
+
+@numba.njit(cache=True, nogil=True)
+def single_segments(ax, ay, bx, by, thickness, hw, r, w, h):  # pragma: no cover - compiled
+    """Two-point lanes as ``Rasteriser._single_segment`` draws them (discs, clipped fill, clipped outline attached),
+    one interval per row.  Returns ``(lo, hi, status, top, first, last, area)`` as :func:`draw_lanes`."""
+    n_l = len(ax)
+    out_off = np.zeros(n_l + 1, np.int64)
+    for c in range(n_l):
+        out_off[c + 1] = out_off[c] + abs(by[c] - ay[c]) + 2 * r + 3
+    total = out_off[n_l]
+    lo = np.empty(total, np.int64)
+    hi = np.empty(total, np.int64)
+    status = np.zeros(n_l, np.int64)
+    top = np.zeros(n_l, np.int64)
+    first = np.zeros(n_l, np.int64)
+    last = np.zeros(n_l, np.int64)
+    area = np.zeros(n_l, np.int64)
+    big = np.int64(1) << 40
+    edge = np.empty((4 * (w + h) + 64, 2), np.int64)
+    buf = np.empty(64, np.int64)
+    fr = np.empty(h + 8, np.int64)
+    fl = np.empty(h + 8, np.int64)
+    fh = np.empty(h + 8, np.int64)
+    lo3 = np.empty(3, np.int64)
+    hi3 = np.empty(3, np.int64)
+    vx = np.empty(4, np.int64)
+    vy = np.empty(4, np.int64)
+    odd = thickness & 1
+    for c in range(n_l):
+        x0 = ax[c] << XY_SHIFT
+        y0 = ay[c] << XY_SHIFT
+        x1 = bx[c] << XY_SHIFT
+        y1 = by[c] << XY_SHIFT
+        fdx = float(x0 - x1) / XY_ONE
+        fdy = float(y1 - y0) / XY_ONE
+        rr = fdx * fdx + fdy * fdy
+        if not abs(rr) > 2.220446049250313e-16:
+            status[c] = 1
+            continue
+        sc = ((thickness << (XY_SHIFT - 1)) + odd * XY_ONE * 0.5) / np.sqrt(rr)
+        dpx = np.int64(np.rint(fdy * sc))
+        dpy = np.int64(np.rint(fdx * sc))
+        vx[0] = x0 + dpx
+        vy[0] = y0 + dpy
+        vx[1] = x0 - dpx
+        vy[1] = y0 - dpy
+        vx[2] = x1 - dpx
+        vy[2] = y1 - dpy
+        vx[3] = x1 + dpx
+        vy[3] = y1 + dpy
+        y_lo = min(ay[c], by[c]) - r - 1
+        y_hi = max(ay[c], by[c]) + r + 1
+        t0 = max(y_lo, 0)
+        bot = min(y_hi, h - 1)
+        if bot < t0:
+            status[c] = 2
+            continue
+        n = bot - t0 + 1
+        base = out_off[c]
+        nf = _fill_quad(vx, vy, w, h, fr, fl, fh)
+        bad = False
+        for i in range(nf):
+            if fr[i] < t0 or fr[i] > bot or (i and fr[i] <= fr[i - 1]):
+                bad = True
+        if bad:
+            status[c] = 1
+            continue
+        i_f = 0
+        for k in range(n):
+            row = t0 + k
+            for col in range(3):
+                lo3[col] = big
+                hi3[col] = -big
+            for col in range(2):
+                cx = ax[c] if col == 0 else bx[c]
+                cy = ay[c] if col == 0 else by[c]
+                o = row - cy
+                if o >= -r and o <= r:
+                    a_ = max(cx - hw[o + r], 0)
+                    b_ = min(cx + hw[o + r], w - 1)
+                    if a_ <= b_:
+                        lo3[col] = a_
+                        hi3[col] = b_
+            if i_f < nf and fr[i_f] == row:
+                if fl[i_f] <= fh[i_f]:
+                    lo3[2] = fl[i_f]
+                    hi3[2] = fh[i_f]
+                i_f += 1
+            # sort the three spans by lo (stable as np.argsort on 3 is not needed: ties give the same union)
+            for p_ in range(3):
+                for q_ in range(2 - p_):
+                    if lo3[q_] > lo3[q_ + 1]:
+                        lo3[q_], lo3[q_ + 1] = lo3[q_ + 1], lo3[q_]
+                        hi3[q_], hi3[q_ + 1] = hi3[q_ + 1], hi3[q_]
+            reach = hi3[0]
+            for q_ in range(1, 3):
+                if lo3[q_] < big and lo3[q_] > reach + 1:
+                    bad = True
+                reach = max(reach, hi3[q_])
+            if lo3[0] >= big:
+                lo[base + k] = 1
+                hi[base + k] = 0
+            else:
+                lo[base + k] = lo3[0]
+                hi[base + k] = reach
+        if bad:
+            status[c] = 1
+            continue
+        n_buf = 0
+        for e in range(4):
+            pa = (e + 3) % 4
+            cnt = _edge_pixels(vx[pa], vy[pa], vx[e], vy[e], w, h, edge)
+            for t in range(cnt):
+                px = edge[t, 0]
+                k = edge[t, 1] - t0
+                if k < 0 or k >= n:
+                    bad = True
+                    break
+                if px < lo[base + k] or px > hi[base + k]:
+                    if n_buf == len(buf):
+                        nb = np.empty(2 * len(buf), np.int64)
+                        nb[:n_buf] = buf[:n_buf]
+                        buf = nb
+                    buf[n_buf] = k * (1 << 32) + px
+                    n_buf += 1
+            if bad:
+                break
+        if not bad and n_buf:
+            bad = _attach(buf, n_buf, lo, hi, base)
+        if bad:
+            status[c] = 1
+            continue
+        ka = -1
+        kb = -1
+        ar = 0
+        for k in range(n):
+            if lo[base + k] <= hi[base + k]:
+                if ka < 0:
+                    ka = k
+                kb = k
+                ar += hi[base + k] - lo[base + k] + 1
+        if ka < 0:
+            status[c] = 2
+            continue
+        top[c] = t0 + ka
+        first[c] = base + ka
+        last[c] = base + kb + 1
+        area[c] = ar
+    return lo, hi, status, top, first, last, area
+
+
+@numba.njit(cache=True, nogil=True)
+def _attach(buf, n_buf, lo, hi, base):  # pragma: no cover - compiled
+    """``_attach_pixels``: add the outside pixels ``buf`` (row * 2**32 + x) to the intervals ``lo``/``hi`` from
+    ``base``; True (and nothing reliable left) when one would leave a gap."""
+    keys = np.sort(buf[:n_buf])
+    t = 0
+    while t < n_buf:
+        k = keys[t] >> 32
+        a = lo[base + k]
+        b = hi[base + k]
+        if a > b:
+            return True
+        nl = 0
+        nr = 0
+        mn = a
+        mx = b
+        prev = -1
+        while t < n_buf and (keys[t] >> 32) == k:
+            if keys[t] != prev:
+                px = keys[t] & 0xFFFFFFFF
+                if px < a:
+                    nl += 1
+                    mn = min(mn, px)
+                else:
+                    nr += 1
+                    mx = max(mx, px)
+                prev = keys[t]
+            t += 1
+        if (nl and mn != a - nl) or (nr and mx != b + nr):
+            return True
+        lo[base + k] = mn
+        hi[base + k] = mx
+    return False
+
+
+class Tables:
+    """Per-rasteriser step tables the kernels read, filled lazily from the numpy templates (which stay cached in
+    the :class:`~lanebench.evaluators.culane_raster.Rasteriser`): quadrilateral offsets, whether a step's full
+    capsule is one interval per row on its discs' rows (``full_ok``) and has pixels outside its discs
+    (``full_ext``), and the ``variant`` hulls of (step, edge mask) pairs in CSR form."""
+
+    def __init__(self, ras) -> None:
+        self.ras = ras
+        self.quad = np.zeros((289, 4, 2), np.int64)
+        self.known = np.zeros(289, np.bool_)
+        self.full_ok = np.ones(289, np.bool_)
+        self.full_ext = np.zeros(289, np.bool_)
+        self.gtab = np.full(289 * 16, -1, np.int64)
+        self._rows: list[np.ndarray] = []
+        self._lo: list[np.ndarray] = []
+        self._hi: list[np.ndarray] = []
+        self._ok: list[bool] = []
+        self.csr = self._pack()
+
+    @staticmethod
+    def key(code: int) -> tuple[int, int]:
+        return code // 17 - 8, code % 17 - 8
+
+    def steps(self, codes: np.ndarray) -> None:
+        present = np.flatnonzero(np.bincount(codes, minlength=289))
+        new = present[~self.known[present]]
+        if not new.size:
+            return
+        keys = [self.key(int(c)) for c in new]
+        quad, has = self.ras._quads(keys)
+        self.quad[new] = quad
+        for c, k in zip(new.tolist(), keys, strict=True):
+            f = self.ras.variant(k, 15)
+            self.full_ok[c] = f[3]
+            self.full_ext[c] = f[0].size > 0
+        self.known[new] = True
+
+    def pairs(self, codes: np.ndarray, mask: np.ndarray) -> None:
+        need = (mask != 15) | self.full_ext[codes]
+        pk = np.unique(codes[need] * 16 + mask[need])
+        new = pk[self.gtab[pk] < 0]
+        if not new.size:
+            return
+        for p in new.tolist():
+            rows, lo, hi, ok = self.ras.variant(self.key(p // 16), p % 16)
+            self.gtab[p] = len(self._ok)
+            self._rows.append(np.asarray(rows, np.int64))
+            self._lo.append(np.asarray(lo, np.int64))
+            self._hi.append(np.asarray(hi, np.int64))
+            self._ok.append(bool(ok))
+        self.csr = self._pack()
+
+    def _pack(self):
+        n = np.array([len(r) for r in self._rows], np.int64)
+        off = np.concatenate([[0], np.cumsum(n)]).astype(np.int64)
+        e = np.empty(0, np.int64)
+        cat = (lambda v: np.concatenate(v).astype(np.int64)) if self._rows else (lambda v: e)
+        return off, cat(self._rows), cat(self._lo), cat(self._hi), np.array(self._ok, np.bool_)
+
+
+def monotone_lanes(ras, tables: Tables, x: np.ndarray, y: np.ndarray, vstart: np.ndarray):
+    """Rasters of monotone lanes (>= 3 vertices each) drawn by the kernels.
+
+    Returns ``(lanes, status, top, lo, hi, first, last, area)``: the kernels' results for the lanes ``lanes``
+    (indices into ``vstart``'s lanes; those with a step over 7 px or a zero step are left out, for numpy).
+    """
+    codes, small = step_codes(x, y, vstart)
+    lanes = np.arange(len(vstart) - 1)
+    if not small.all():
+        lanes = np.flatnonzero(small)
+        n = np.diff(vstart)[lanes]
+        idx = np.repeat(vstart[lanes] - np.cumsum(n) + n, n) + np.arange(int(n.sum()))
+        x, y = x[idx], y[idx]
+        vstart = np.concatenate([[0], np.cumsum(n)]).astype(np.int64)
+        codes, _ = step_codes(x, y, vstart)
+    h, w = ras.size
+    r = ras.radius
+    tables.steps(codes)
+    mask, cross = segment_masks(x, y, vstart, codes, tables.quad, w, h, r)
+    tables.pairs(codes, mask)
+    g_off, g_rows, g_lo, g_hi, g_ok = tables.csr
+    _, lo, hi, status, top, first, last, area = draw_lanes(
+        x, y, vstart, codes, mask, cross, tables.quad, tables.full_ok, tables.full_ext, tables.gtab, g_off, g_rows,
+        g_lo, g_hi, g_ok, ras._hw, r, w, h)
+    return lanes, status, top, lo, hi, first, last, area

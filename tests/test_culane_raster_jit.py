@@ -1,0 +1,116 @@
+"""The numba kernels of culane_raster_jit (issue 12): the rasters Rasteriser.draw_batch makes with them equal the
+slow step-by-step OpenCV 4.6 emulation and the numpy path (``jit=False``), lane by lane, on monotone lanes across
+the border, two-point lanes and spline-interpolated CULane-like lanes; numba is imported only when drawing."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from lanebench.evaluators.culane_raster import Rasteriser, draw_polyline_reference, lane_vertices
+from lanebench.evaluators.culane_spline import interpolate_lanes
+
+pytest.importorskip("numba")
+
+SIZE = (590, 1640)
+
+
+def _same(a, b) -> bool:
+    return a.area == b.area and np.array_equal(a.to_bitmap(SIZE), b.to_bitmap(SIZE))
+
+
+def _culane_like(rng: np.random.Generator, n: int, x0: tuple[float, float] = (-300, 1940)
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Interpolated lanes as the evaluator draws them: a few control points from below the image to the horizon,
+    many leaving it at the sides or the bottom."""
+    lanes = []
+    for _ in range(n):
+        k = int(rng.integers(2, 8))
+        y = np.sort(rng.uniform(-60, 680, k))[::-1]
+        x = rng.uniform(*x0) + np.cumsum(rng.normal(0, 90, k))
+        lanes.append(np.stack([x, y], 1).astype(np.float32))
+    pts, offs = interpolate_lanes(lanes)
+    return lane_vertices(pts, offs)
+
+
+def _two_point(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
+    lanes = []
+    for _ in range(n):
+        lo, hi = ((0, 1640), (0, 590)) if rng.random() < 0.5 else ((-400, 2040), (-200, 790))
+        p = np.stack([rng.uniform(*lo, 2), rng.uniform(*hi, 2)], 1)
+        if rng.random() < 0.3:
+            p[1] = p[0] + rng.integers(-9, 10, 2)
+        lanes.append(np.rint(p).astype(np.int64))
+    return np.concatenate(lanes), np.cumsum([0] + [len(v) for v in lanes])
+
+
+@pytest.mark.parametrize("thickness", [30, 7, 31])
+def test_kernels_equal_numpy_path_on_interpolated_lanes(thickness):
+    rng = np.random.default_rng(40 + thickness)
+    verts, offs = _culane_like(rng, 150)
+    ref = Rasteriser(SIZE, thickness, jit=False).draw_batch(verts, offs, deduplicated=True)
+    ras = Rasteriser(SIZE, thickness, jit=True)
+    got = ras.draw_batch(verts, offs, deduplicated=True)
+    assert ras._jit_tables is not None  # the kernels were used
+    bad = [i for i, (a, b) in enumerate(zip(ref, got, strict=True)) if not _same(a, b)]
+    assert bad == []
+
+
+def test_kernels_draw_the_lanes_themselves():
+    """Most lanes that start in the image are finished by the kernels (status 0 or 2), not handed back to numpy
+    (on the 2,000-image CULane timing set: 26 of 9,709 lanes handed back)."""
+    from lanebench.evaluators import culane_raster_jit
+
+    verts, offs = _culane_like(np.random.default_rng(7), 80, (100, 1540))
+    counts = np.diff(offs)
+    mono = [np.all(np.diff(verts[a:b, 1]) <= 0) or np.all(np.diff(verts[a:b, 1]) >= 0)
+            for a, b in zip(offs[:-1], offs[1:], strict=True)]
+    sel = np.flatnonzero((counts >= 3) & np.array(mono))  # the kernels' input: monotone lanes (draw_batch's split)
+    n = counts[sel]
+    idx = np.repeat(offs[sel] - np.cumsum(n) + n, n) + np.arange(int(n.sum()))
+    ras = Rasteriser(SIZE, 30, jit=True)
+    lanes, status, *_ = culane_raster_jit.monotone_lanes(
+        ras, culane_raster_jit.Tables(ras), np.ascontiguousarray(verts[idx, 0]), np.ascontiguousarray(verts[idx, 1]),
+        np.concatenate([[0], np.cumsum(n)]).astype(np.int64))
+    assert len(sel) >= 40 and len(lanes) >= 0.6 * len(sel)  # the others have a step over 7 px
+    # (handed back: segments outside the image whose clipped outline is not one interval per row, drawn exactly
+    # by the numpy path's per-segment handling)
+    assert np.mean(status != 1) >= 0.6
+
+
+@pytest.mark.parametrize("thickness", [30, 31, 3])
+def test_kernels_equal_opencv46_emulation(thickness):
+    rng = np.random.default_rng(90 + thickness)
+    verts, offs = _culane_like(rng, 14)
+    tp, to = _two_point(rng, 14)
+    # (a two-point lane from outside the right border to just left of the left one, width 31: the numpy batch path
+    # misses pixel (0, 344) of its clipped outline here, the kernels and the emulation draw it)
+    tp = np.concatenate([tp, [[2035, 703], [-2, 360]]])
+    to = np.concatenate([to, [to[-1] + 2]])
+    pts = np.concatenate([verts, tp])
+    offs = np.concatenate([offs, to[1:] + offs[-1]])
+    got = Rasteriser(SIZE, thickness, jit=True).draw_batch(pts, offs)
+    for i, r in enumerate(got):
+        lane = pts[offs[i] : offs[i + 1]]
+        want = draw_polyline_reference(lane, SIZE, thickness)
+        assert r.area == int(want.sum()), i
+        assert np.array_equal(r.to_bitmap(SIZE), want), i
+
+
+def test_two_point_lanes_equal_numpy_path():
+    pts, offs = _two_point(np.random.default_rng(5), 300)
+    ref = Rasteriser(SIZE, 30, jit=False).draw_batch(pts, offs)
+    got = Rasteriser(SIZE, 30, jit=True).draw_batch(pts, offs)
+    assert [i for i, (a, b) in enumerate(zip(ref, got, strict=True)) if not _same(a, b)] == []
+
+
+def test_numba_imported_only_when_drawing():
+    code = ("import sys; import lanebench.evaluators.culane, lanebench.evaluators.culane_raster as cr; "
+            "assert 'numba' not in sys.modules; r = cr.Rasteriser((590, 1640), 30, jit=False); "
+            "import numpy as np; r.draw_batch(np.array([[1, 1], [5, 9], [7, 20]]), np.array([0, 3])); "
+            "assert 'numba' not in sys.modules; cr.Rasteriser((590, 1640), 30).draw_batch("
+            "np.array([[1, 1], [5, 9], [7, 20]]), np.array([0, 3])); assert 'numba' in sys.modules")
+    subprocess.run([sys.executable, "-c", code], check=True)
