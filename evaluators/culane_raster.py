@@ -102,7 +102,8 @@ def cv_round(values: np.ndarray) -> np.ndarray:
     return out
 
 
-def lane_vertices(points: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def lane_vertices(points: np.ndarray, offsets: np.ndarray, *, jit: bool | None = None
+                  ) -> tuple[np.ndarray, np.ndarray]:
     """``cvRound`` of float32 polylines and removal of consecutive duplicate pixels, lane by lane.
 
     A repeated point only draws the circle already drawn at its neighbour, so dropping it changes no pixel.
@@ -113,6 +114,9 @@ def lane_vertices(points: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray, 
         float32 (M, 2), lane ``i`` being ``points[offsets[i]:offsets[i + 1]]`` (each lane at least one point).
     offsets:
         int (L + 1,).
+    jit:
+        As :class:`Rasteriser`'s: the numba loop of :func:`.culane_raster_jit.vertices` when numba can be
+        imported (``None``), never (``False``, the numpy reference), always (``True``).
 
     Returns
     -------
@@ -125,6 +129,20 @@ def lane_vertices(points: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray, 
     pts = np.asarray(points, dtype=np.float32)
     offsets = np.asarray(offsets, dtype=np.int64)
     n = len(pts)
+    if jit is not False and not (jit is None and os.environ.get("LANEBENCH_JIT") == "0"):
+        try:
+            from lanebench.evaluators import culane_raster_jit
+        except ImportError:
+            if jit:
+                raise
+        else:
+            xs, ys, counts, ok = culane_raster_jit.vertices(np.ascontiguousarray(pts[:, 0]),
+                                                            np.ascontiguousarray(pts[:, 1]), offsets)
+            if ok:
+                verts = np.empty((len(xs), 2), dtype=np.int64, order="F")
+                verts[:, 0] = xs
+                verts[:, 1] = ys
+                return verts, np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
     start = np.zeros(n, dtype=bool)
     start[offsets[:-1][offsets[:-1] < n]] = True
     rx, ry = np.rint(pts[:, 0]), np.rint(pts[:, 1])

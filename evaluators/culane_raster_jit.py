@@ -28,7 +28,7 @@ XY_ONE = 1 << XY_SHIFT
 HALF = XY_ONE >> 1
 BIG = 1 << 30  # as _monotone_batch's int32 sentinels
 
-__all__ = ["draw_lanes", "segment_masks", "step_codes"]
+__all__ = ["draw_lanes", "monotone_lanes", "segment_masks", "single_segments", "step_codes", "vertices", "Tables"]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -625,6 +625,37 @@ def _attach(buf, n_buf, lo, hi, base):  # pragma: no cover - compiled
         lo[base + k] = mn
         hi[base + k] = mx
     return False
+
+
+@numba.njit(cache=True, nogil=True)
+def vertices(px, py, offsets):  # pragma: no cover - compiled
+    """``lane_vertices``' fast branch: rounded points without consecutive repeats, per lane.  Returns
+    ``(x, y, counts, ok)``; ``ok`` False when a kept value is not finite or beyond ``2**31 - 256`` (the caller then
+    takes the ``cvRound`` path)."""
+    n_l = len(offsets) - 1
+    n = len(px)
+    xs = np.empty(n, np.int64)
+    ys = np.empty(n, np.int64)
+    counts = np.zeros(n_l, np.int64)
+    lim = 2.0**31 - 256
+    k = 0
+    for c in range(n_l):
+        prx = 0.0
+        pry = 0.0
+        for i in range(offsets[c], min(offsets[c + 1], n)):
+            rx = np.rint(np.float64(px[i]))
+            ry = np.rint(np.float64(py[i]))
+            if i > offsets[c] and rx == prx and ry == pry:
+                continue
+            prx = rx
+            pry = ry
+            if not (abs(rx) < lim and abs(ry) < lim):  # NaN too
+                return xs[:0], ys[:0], counts, False
+            xs[k] = np.int64(rx)
+            ys[k] = np.int64(ry)
+            counts[c] += 1
+            k += 1
+    return xs[:k], ys[:k], counts, True
 
 
 class Tables:

@@ -114,3 +114,22 @@ def test_numba_imported_only_when_drawing():
             "assert 'numba' not in sys.modules; cr.Rasteriser((590, 1640), 30).draw_batch("
             "np.array([[1, 1], [5, 9], [7, 20]]), np.array([0, 3])); assert 'numba' in sys.modules")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_lane_vertices_kernel_equals_numpy():
+    """Rounding (half to even) and run removal per lane; NaN and huge values go through the cvRound path."""
+    rng = np.random.default_rng(3)
+    for trial in range(120):
+        n = int(rng.integers(1, 300))
+        pts = np.round(rng.normal(0, 3, (n, 2)) * rng.choice([0.3, 1, 10, 100]) * 2) / 2
+        pts[rng.random(n) < 0.3] = pts[0]
+        if trial % 20 == 0:
+            pts[rng.integers(n)] = np.nan
+        if trial % 33 == 0:
+            pts[rng.integers(n)] = 3e9
+        offs = np.unique(np.concatenate([[0], rng.integers(0, n, int(rng.integers(0, 5))), [n]]))
+        pts = pts.astype(np.float32)
+        want = lane_vertices(pts, offs, jit=False)
+        got = lane_vertices(pts, offs, jit=True)
+        assert got[0].dtype == want[0].dtype and np.array_equal(got[0], want[0]), trial
+        assert np.array_equal(got[1], want[1]), trial
