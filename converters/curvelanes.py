@@ -61,6 +61,7 @@ from lanebench.converters.curvelanes_sizes import image_size as _image_size
 from lanebench.converters.curvelanes_sizes import read_image_sizes, write_image_sizes
 from lanebench.errors import LaneFormatError, OnError, SkipLog, handle
 from lanebench.frame import Frame
+from lanebench.textio import read_text
 
 __all__ = [
     "DATASET", "IMAGE_SIZES", "IMAGE_SIZES_FILE", "SPLITS", "SPLIT_LISTS", "VERSION", "format_lines_json",
@@ -303,8 +304,7 @@ def _resolve(root: Path, list_path: str | os.PathLike[str] | None, split: str | 
 
 
 def _read_text(path: Path) -> str:
-    with open(path, encoding="utf-8") as fh:
-        return fh.read()
+    return read_text(path)  # a byte that is not UTF-8: LaneFormatError naming file and line
 
 
 def read_dataset(
@@ -389,13 +389,14 @@ def read_dataset(
             except FileNotFoundError:
                 raise LaneFormatError(str(label_file), None, f"label file not found{where}",
                                       kind="label file not found") from None
-            except UnicodeDecodeError as exc:
-                raise LaneFormatError(str(label_file), None, f"not UTF-8 text: {exc.reason}") from None
             try:
                 doc = json.loads(text)
             except json.JSONDecodeError as exc:
                 raise LaneFormatError(str(label_file), exc.lineno, f"not valid JSON: {exc.msg}",
                                       kind="not valid JSON") from None
+            except RecursionError:
+                raise LaneFormatError(str(label_file), None, "JSON nested too deeply",
+                                      kind="JSON nested too deep") from None
             yield record_to_frame(doc, image_path=image_path, image_size=(h, w), split=split,
                                   label_path=str(label_file), text=text)
         except LaneFormatError as exc:

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import BinaryIO
 
 from lanebench.errors import LaneFormatError
+from lanebench.textio import read_text
 
 __all__ = ["image_size", "jpeg_size", "jpeg_size_of", "png_size_of", "read_image_sizes", "write_image_sizes"]
 
@@ -99,10 +100,11 @@ def read_image_sizes(path: str | os.PathLike[str]) -> dict[str, tuple[int, int]]
     """A ``{name: [width, height]}`` JSON file (names are image stems, as in ``valid/images/<name>.jpg``)."""
     spath = str(path)
     try:
-        with open(path, encoding="utf-8") as fh:
-            doc = json.load(fh)
+        doc = json.loads(read_text(path))
     except json.JSONDecodeError as exc:
         raise LaneFormatError(spath, exc.lineno, f"not valid JSON: {exc.msg}") from None
+    except RecursionError:
+        raise LaneFormatError(spath, None, "JSON nested too deeply", kind="JSON nested too deep") from None
     if not isinstance(doc, dict):
         raise LaneFormatError(spath, None, "expected an object {name: [width, height]}")
     out: dict[str, tuple[int, int]] = {}

@@ -256,6 +256,9 @@ def _iter_xml(chunks: Iterator[bytes | str], *, path: str, split: str | None, on
     except expat.ExpatError as exc:
         raise LaneFormatError(path, exc.lineno, f"invalid XML: {expat.ErrorString(exc.code)} at column "
                                                 f"{exc.offset + 1}", kind="invalid XML") from None
+    except LookupError as exc:  # <?xml encoding="..."?> names no codec Python knows: expat's handler raises it
+        raise LaneFormatError(path, parser.CurrentLineNumber, f"invalid XML: {exc}"[:200],
+                              kind="invalid XML") from None
     yield from drain()
 
 

@@ -50,6 +50,7 @@ from typing import Any
 
 from lanebench.errors import LaneFormatError, OnError, SkipLog, handle
 from lanebench.frame import Frame
+from lanebench.textio import iter_lines, loads_json, read_text
 
 __all__ = ["DATASET", "EXPORT_OPTIONS", "LANE_SHAPES", "SPLITS", "VERSION", "export_dataset", "frame_to_record",
            "read_dataset", "read_file", "record_to_frame", "write_dataset"]
@@ -174,16 +175,8 @@ def record_to_frame(record: Any, *, json_path: str, path: str | None = None, tex
 def read_file(path: str | os.PathLike[str], *, root: str | os.PathLike[str], split: str | None = None) -> Frame:
     """Read one labelme JSON file below ``root``."""
     spath = str(path)
-    try:
-        with open(path, encoding="utf-8") as fh:
-            text = fh.read()
-    except UnicodeDecodeError as exc:
-        raise LaneFormatError(spath, None, f"not UTF-8 text: {exc.reason}") from None
-    try:
-        rec = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise LaneFormatError(spath, exc.lineno, f"invalid JSON: {exc.msg} at column {exc.colno}",
-                              kind="invalid JSON") from None
+    text = read_text(path)  # a byte that is not UTF-8: LaneFormatError naming file and line
+    rec = loads_json(text, path=spath, line=None)  # malformed or nested too deeply: file and line
     rel = Path(os.path.relpath(Path(path).resolve(), Path(root).resolve())).as_posix()
     return record_to_frame(rec, json_path=rel, path=spath, text=text, split=split)
 
@@ -221,8 +214,7 @@ def read_dataset(
         raise ValueError("give list_path or split, not both")
     if list_path is not None:
         lp = Path(list_path) if Path(list_path).is_absolute() else root / list_path
-        with open(lp, encoding="utf-8") as fh:
-            names = [(i, line.strip()) for i, line in enumerate(fh, start=1) if line.strip()]
+        names = [(i, line.strip()) for i, line in iter_lines(lp) if line.strip()]
         items: list[tuple[Path, str | None, tuple[str, int] | None]] = [
             (root / name, None, (str(lp), i)) for i, name in names]
     elif split is not None:

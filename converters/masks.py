@@ -51,6 +51,7 @@ import numpy as np
 
 from lanebench.errors import LaneFormatError, OnError, SkipLog, handle
 from lanebench.frame import Frame
+from lanebench.textio import iter_lines
 
 __all__ = ["DATASET", "INSTANCE_MODES", "MIN_ROWS", "READ_OPTIONS", "SPLITS", "VERSION", "mask_to_lanes",
            "read_dataset", "read_mask", "row_centres", "smooth_x"]
@@ -253,8 +254,7 @@ def read_dataset(
         raise ValueError("give list_path or split, not both")
     if list_path is not None:
         lp = Path(list_path) if Path(list_path).is_absolute() else root / list_path
-        with open(lp, encoding="utf-8") as fh:
-            items = [(folder / line.strip(), (str(lp), i)) for i, line in enumerate(fh, start=1) if line.strip()]
+        items = [(folder / line.strip(), (str(lp), i)) for i, line in iter_lines(lp) if line.strip()]
     else:
         if split is not None:
             folder = folder / split

@@ -62,6 +62,7 @@ import numpy as np
 
 from lanebench.errors import LaneFormatError, OnError, SkipLog, handle
 from lanebench.frame import Frame
+from lanebench.textio import loads_json, read_text
 
 __all__ = [
     "ATTRIBUTE_NAMES", "CATEGORY_NAMES", "DATASET", "IMAGE_SIZE", "SCENARIOS", "SCENARIO_TITLES", "SPLITS",
@@ -266,25 +267,18 @@ def read_label(path: str | os.PathLike[str], **kwargs: Any) -> Frame:
     """Read one label file strictly (:func:`record_to_frame`'s keywords; ``image_path`` is required)."""
     spath = str(path)
     try:
-        with open(spath, encoding="utf-8") as fh:
-            text = fh.read()
+        text = read_text(spath)  # a byte that is not UTF-8: LaneFormatError naming file and line
     except FileNotFoundError:
         raise LaneFormatError(spath, None, "label file not found", kind="label file not found") from None
-    except UnicodeDecodeError as exc:
-        raise LaneFormatError(spath, None, f"not UTF-8 text: {exc.reason}", kind="not UTF-8") from None
-    try:
-        record = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise LaneFormatError(spath, exc.lineno, f"invalid JSON: {exc.msg} (column {exc.colno})",
-                              kind="invalid JSON") from None
+    # finite: the record's other values (intrinsic, extrinsic, xyz, ...) are kept in the index, strict JSON
+    record = loads_json(text, path=spath, line=None, finite=True)
     return record_to_frame(record, path=spath, **kwargs)
 
 
 def read_list(path: str | os.PathLike[str]) -> list[tuple[int, str]]:
     """``(line number, entry)`` of a list file: entries stripped of whitespace and a leading ``/``; blank lines
     are passed over (``FileNotFoundError`` when the file does not exist)."""
-    with open(path, encoding="utf-8") as fh:
-        text = fh.read()
+    text = read_text(path)  # universal newlines, as open() read it; bytes that are not UTF-8 name their line
     out = []
     for lineno, row in enumerate(text.split("\n"), start=1):
         entry = row.strip().lstrip("/")

@@ -56,6 +56,7 @@ from lanebench.evaluators.culane import format_cpp, parse_iou_thresholds
 from lanebench.evaluators.culane_raster import Rasteriser
 from lanebench.evaluators.curvelanes_io import OriginalCrash, condlanenet_lanes, load_json, ufld_lanes
 from lanebench.frame import Frame, frames_by_path
+from lanebench.textio import read_text
 
 __all__ = ["DEFAULT_IMPL", "IMPLS", "VERSION", "Counts", "FrameScore", "Result", "add_arguments", "evaluate",
            "evaluate_files", "read_lanes", "run_cli", "score_images", "show_matches", "table_metrics",
@@ -540,8 +541,7 @@ def evaluate_files(gt: str | os.PathLike[str], pred: str | os.PathLike[str], *, 
             raise LaneFormatError(str(folder), None, f"{option} is not a folder")
     lst = _list_file(root, split, list_path)
     try:
-        with open(lst, encoding="utf-8") as fh:
-            rows = parse_list(fh.read(), path=str(lst))
+        rows = parse_list(read_text(lst), path=str(lst))
     except FileNotFoundError:
         raise LaneFormatError(str(lst), None, f"list file not found (split {split!r})") from None
     sizes = read_image_sizes(image_sizes) if isinstance(image_sizes, (str, os.PathLike)) else image_sizes

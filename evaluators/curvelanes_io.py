@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from lanebench.errors import LaneFormatError, OfficialToolError
+from lanebench.textio import read_text
 
 __all__ = ["OriginalCrash", "condlanenet_lanes", "condlanenet_text", "load_json", "ufld_lanes"]
 
@@ -52,12 +53,11 @@ def _rebuild_crash(path: str, line: int | None, reason: str, original: str, kind
 def load_json(path: str) -> Any:
     """A label or prediction file as ``json.load`` reads it; malformed JSON raises ``LaneFormatError``."""
     try:
-        with open(path, encoding="utf-8") as fh:
-            return json.load(fh)
+        return json.loads(read_text(path))  # read_text: a byte that is not UTF-8 names its line
     except json.JSONDecodeError as exc:
         raise LaneFormatError(path, exc.lineno, f"not valid JSON: {exc.msg}", kind="not valid JSON") from None
-    except UnicodeDecodeError as exc:
-        raise LaneFormatError(path, None, f"not UTF-8 text: {exc.reason}") from None
+    except RecursionError:
+        raise LaneFormatError(path, None, "JSON nested too deeply", kind="JSON nested too deep") from None
 
 
 def _lines_of(doc: Any, path: str, who: str) -> list:

@@ -486,7 +486,9 @@ def read_lane_file(path: str) -> LaneFile:
     """Read one lane file (annotation or prediction) as the C++ does; a file that cannot be opened is
     :data:`MISSING` (no lanes)."""
     try:
-        with open(path, "rb") as fh:
+        # the C++ opens the path's c_str(): a NUL byte in a list entry ends the path there (Python's open()
+        # would refuse it with "embedded null byte")
+        with open(path.split("\0", 1)[0], "rb") as fh:
             data = fh.read()
     except OSError:
         return _EMPTY_STATUS[MISSING]

@@ -56,11 +56,38 @@ def iter_lines(path: str | os.PathLike[str]) -> Iterator[tuple[int, str]]:
             raise utf8_error(path) from None
 
 
-def loads_json(text: str, *, path: str, line: int | None) -> Any:
+class _NotFinite(ValueError):
+    """A number ``json.loads`` would turn into NaN or an infinity (raised from its number hooks)."""
+
+    def __init__(self, literal: str) -> None:
+        super().__init__(literal)
+        self.literal = literal
+
+
+def _finite_float(literal: str) -> float:
+    value = float(literal)
+    if value != value or value in (float("inf"), float("-inf")):  # 1e309 overflows to inf
+        raise _NotFinite(literal)
+    return value
+
+
+def _no_constant(literal: str) -> float:
+    raise _NotFinite(literal)  # NaN, Infinity, -Infinity
+
+
+def loads_json(text: str, *, path: str, line: int | None, finite: bool = False) -> Any:
     """``json.loads(text)``; malformed or too deeply nested JSON raises :class:`LaneFormatError` at ``path:line``.
 
     The standard parser recurses once per ``[`` / ``{`` and stops with ``RecursionError`` (it checks the depth,
-    it does not overflow the stack), which is reported here like any other malformed line.
+    it does not overflow the stack), which is reported here like any other malformed line.  With ``finite`` a
+    number that is not finite (``NaN``, ``Infinity``, or one too large for a float such as ``1e309``) is an
+    error too, at the line it is on (``line`` when given): for readers that keep the raw values of a record,
+    which the index writer (strict JSON) could not write.
+
+    >>> loads_json('[1e309]', path="f.json", line=None, finite=True)
+    Traceback (most recent call last):
+    ...
+    lanebench.errors.LaneFormatError: f.json:1: number 1e309 is not finite (NaN or too large for a float)
 
     >>> loads_json('{"a": [1, 2]}', path="f.json", line=3)
     {'a': [1, 2]}
@@ -70,7 +97,13 @@ def loads_json(text: str, *, path: str, line: int | None) -> Any:
     lanebench.errors.LaneFormatError: f.json:3: JSON nested too deeply
     """
     try:
+        if finite:
+            return json.loads(text, parse_float=_finite_float, parse_constant=_no_constant)
         return json.loads(text)
+    except _NotFinite as exc:
+        at = line if line is not None else text.count("\n", 0, max(text.find(exc.literal), 0)) + 1
+        raise LaneFormatError(path, at, f"number {exc.literal[:40]} is not finite (NaN or too large for a float)",
+                              kind="number not finite") from None
     except json.JSONDecodeError as exc:
         at = line if line is not None else exc.lineno
         raise LaneFormatError(path, at, f"invalid JSON: {exc.msg} at column {exc.colno}", kind="invalid JSON") from None

@@ -465,3 +465,153 @@ def test_14_chunked_reading_keeps_lane_py_error_order(tmp_path):
         assert (err.message, err.line) == (MSG_LOAD, 6)
         err = first_error([lines[0], bad_record, *lines[2:5]], chunk)  # then the line counts
         assert err.message == MSG_COUNT
+
+
+# ------------------------------------------------------------------ the newer readers (CurveLanes, OpenLane, own data)
+@pytest.fixture(scope="module")
+def synth_roots(tmp_path_factory):
+    """Two-frame synthetic CurveLanes and OpenLane 2D datasets (``lanebench synth``), built once."""
+    from lanebench.synth import generate
+
+    root = tmp_path_factory.mktemp("newer_readers")
+    generate("curvelanes", root / "curvelanes", frames=None, seed=0, splits={"valid": 2})
+    generate("openlane2d", root / "openlane2d", frames=None, seed=0, splits={"validation": 2})
+    return root
+
+
+def _copy(src: Path, dst: Path) -> Path:
+    import shutil
+
+    shutil.copytree(src, dst)
+    return dst
+
+
+def test_11_curvelanes_list_with_non_utf8_bytes_names_file_and_line(synth_roots, tmp_path, capsys):
+    """Before: ``'utf-8' codec can't decode byte 0xff in position 5`` from convert and evaluate, no file name."""
+    root = _copy(synth_roots / "curvelanes", tmp_path / "cl")
+    lst = root / "valid/valid.txt"
+    lines = lst.read_bytes().splitlines(keepends=True)
+    lst.write_bytes(lines[0] + b"valid/images/\xff" + lines[1])
+    rc, _, err = run_cli(["convert", "curvelanes", "--root", root, "--split", "valid", "--out", tmp_path / "i.jsonl",
+                          "--no-progress"], capsys)
+    assert rc == 1 and f"{lst}:2: not UTF-8 text (byte 0xff at column 14" in one_error_line(err)
+    rc, _, err = run_cli(["evaluate", "curvelanes", "--gt", root, "--pred", tmp_path, "--split", "valid"], capsys)
+    assert rc == 1 and f"{lst}:2: not UTF-8 text (byte 0xff" in one_error_line(err)
+
+
+def test_11_newer_json_readers_report_deep_nesting_and_bad_bytes_at_the_file(synth_roots, tmp_path):
+    """Before: a file of 200,000 ``[`` escaped as ``RecursionError`` from every one of these readers."""
+    from lanebench.converters import curvelanes_sizes, labelme, openlane2d
+    from lanebench.evaluators import curvelanes_io
+
+    deep = tmp_path / "deep.json"
+    deep.write_text("[" * 200_000, encoding="utf-8")
+    readers = {
+        "curvelanes_io.load_json": lambda p: curvelanes_io.load_json(str(p)),
+        "curvelanes_sizes.read_image_sizes": curvelanes_sizes.read_image_sizes,
+        "openlane2d.read_label": lambda p: openlane2d.read_label(p, image_path="a.jpg"),
+        "labelme.read_file": lambda p: labelme.read_file(p, root=tmp_path),
+    }
+    for name, read in readers.items():
+        with pytest.raises(LaneFormatError, match="JSON nested too deeply") as info:
+            read(deep)
+        assert info.value.path == str(deep), name
+    bad = tmp_path / "bad.json"
+    bad.write_bytes(b'{\n"a": "\xe9"}')
+    for name, read in readers.items():
+        with pytest.raises(LaneFormatError, match=r"bad\.json:2: not UTF-8 text \(byte 0xe9 at column 7") as info:
+            read(bad)
+        assert info.value.path == str(bad), name
+    # the CurveLanes converter reads its label files itself
+    root = _copy(synth_roots / "curvelanes", tmp_path / "cl")
+    label = sorted((root / "valid/labels").glob("*.lines.json"))[0]
+    label.write_text("[" * 200_000, encoding="utf-8")
+    from lanebench.converters import curvelanes
+
+    with pytest.raises(LaneFormatError, match="JSON nested too deeply") as info:
+        list(curvelanes.read_dataset(root, split="valid"))
+    assert info.value.path == str(label)
+
+
+def test_11_list_files_of_openlane_labelme_masks_name_non_utf8_lines(tmp_path):
+    """Before: a bare ``UnicodeDecodeError`` from each list reader."""
+    from lanebench.converters import labelme, masks, openlane2d
+
+    lst = tmp_path / "list.txt"
+    lst.write_bytes(b"a.json\nb\x80.json\n")
+    for read in (lambda: openlane2d.read_list(lst), lambda: list(labelme.read_dataset(tmp_path, list_path=lst)),
+                 lambda: list(masks.read_dataset(tmp_path, list_path=lst))):
+        with pytest.raises(LaneFormatError, match=r"list\.txt:2: not UTF-8 text \(byte 0x80 at column 2"):
+            read()
+
+
+def test_11_openlane_number_too_large_for_a_float_is_an_error_at_its_line(synth_roots, tmp_path, capsys):
+    """Before: ``1e309`` in a label's ``intrinsic`` became ``inf``, kept in the frame's attributes, and the index
+    writer stopped with ``Out of range float values are not JSON compliant`` (no file named)."""
+    root = _copy(synth_roots / "openlane2d", tmp_path / "ol")
+    label = sorted((root / "validation").rglob("*.json"))[0]
+    doc = json.loads(label.read_text(encoding="utf-8"))
+    text = json.dumps(doc, indent=1).replace(str(doc["intrinsic"][0][0]), "1e309", 1)
+    label.write_text(text, encoding="utf-8")
+    line = text[:text.index("1e309")].count("\n") + 1
+    rc, _, err = run_cli(["convert", "openlane2d", "--root", root, "--split", "validation", "--out",
+                          tmp_path / "i.jsonl", "--no-progress"], capsys)
+    assert rc == 1
+    assert one_error_line(err).endswith(f"{label}:{line}: number 1e309 is not finite (NaN or too large for a float)")
+    assert not (tmp_path / "i.jsonl").exists()
+
+
+def test_11_cvat_unknown_encoding_and_entity_expansion_are_one_error_line(tmp_path, capsys):
+    """Before: an ``encoding`` no codec has escaped as ``LookupError``.  Entities: expat expands internal ones
+    (billion laughs), so the DOCTYPE that declares them is refused before any expansion."""
+    xml = tmp_path / "annotations.xml"
+    xml.write_text('<?xml version="1.0" encoding="utf9999"?>\n<annotations></annotations>\n', encoding="utf-8")
+    rc, _, err = run_cli(["convert", "cvat", "--root", tmp_path, "--out", tmp_path / "i.jsonl", "--no-progress"],
+                         capsys)
+    assert rc == 1 and f"{xml}:1: invalid XML: unknown encoding: utf9999" in one_error_line(err)
+    ents = "".join(f'<!ENTITY l{k} "{f"&l{k - 1};" * 10}">' for k in range(1, 10))
+    xml.write_text(f'<?xml version="1.0"?>\n<!DOCTYPE annotations [<!ENTITY l0 "lol">{ents}]>\n'
+                   '<annotations><image id="0" name="&l9;" width="4" height="4"/></annotations>\n', encoding="utf-8")
+    rc, _, err = run_cli(["convert", "cvat", "--root", tmp_path, "--out", tmp_path / "i.jsonl", "--no-progress"],
+                         capsys)
+    assert rc == 1 and f"{xml}:2:" in one_error_line(err) and "DOCTYPE" in one_error_line(err)
+
+
+def test_11_mask_that_is_not_a_decodable_png_names_the_file(tmp_path, capsys):
+    import cv2
+
+    good = np.zeros((16, 16), np.uint8)
+    good[:, 4:7] = 1
+    ok, buf = cv2.imencode(".png", good)
+    (tmp_path / "m").mkdir()
+    bad = tmp_path / "m/0.png"
+    bad.write_bytes(buf.tobytes()[:40])  # truncated in the image data
+    rc, _, err = run_cli(["convert", "masks", "--root", tmp_path, "--mask-dir", "m", "--out", tmp_path / "i.jsonl",
+                          "--no-progress"], capsys)
+    assert rc == 1 and one_error_line(err).endswith(f"{bad}: not a readable PNG image")
+
+
+def test_11_openlane_list_entry_with_a_nul_byte_is_opened_as_the_cpp_opens_it(synth_roots, tmp_path, capsys):
+    """Before: ``embedded null byte`` (a ValueError from ``open``, no file named).  The C++ opens the path's
+    ``c_str()``, which ends at the NUL: here a file that does not exist, so the frame scores as unreadable."""
+    root = synth_roots / "openlane2d"
+    labels = sorted(p.relative_to(root / "validation").as_posix() for p in (root / "validation").rglob("*.json"))
+    lst = tmp_path / "list.txt"
+    lst.write_bytes(b"".join(e[:-5].encode() + (b"\0x" if k == 0 else b"") + b".jpg\n" for k, e in enumerate(labels)))
+    gt = os.path.join(str(root / "validation"), "")
+    rc, out, err = run_cli(["evaluate", "openlane2d", "--gt", gt, "--pred", gt, "--list", lst], capsys)
+    assert rc == 0 and "Traceback" not in err
+    assert f"1 of {len(labels)} annotation files could not be opened" in err
+
+
+@pytest.mark.parametrize(("suffix", "text", "message"), [(".json", "[" * 200_000, "JSON nested too deeply"),
+                                                         (".toml", "a = " + "[" * 200_000, "TOML nested too deeply")])
+def test_4_deeply_nested_cache_geometry_file_is_one_error_line(tmp_path, suffix, text, message):
+    """Before: ``cache build --geometry`` of 200,000 ``[`` escaped as ``RecursionError`` (found by the long fuzz)."""
+    from lanebench.commands.cache import load_geometry_file
+
+    path = tmp_path / f"g{suffix}"
+    path.write_text(text, encoding="utf-8")
+    with pytest.raises(LaneFormatError, match=message) as info:
+        load_geometry_file(path)
+    assert info.value.path == str(path)

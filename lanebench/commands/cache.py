@@ -114,6 +114,8 @@ def load_geometry_file(path: str | Path) -> Any:
             data = json.loads(text)
         except json.JSONDecodeError as exc:
             raise LaneFormatError(where, exc.lineno, f"not valid JSON: {exc.msg}") from None
+        except RecursionError:  # the parser recurses once per [ or {: a file of 200,000 [
+            raise LaneFormatError(where, None, "JSON nested too deeply", kind="JSON nested too deep") from None
     else:
         try:
             from lanebench import _toml as tomllib
@@ -123,6 +125,8 @@ def load_geometry_file(path: str | Path) -> Any:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
             raise LaneFormatError(where, None, f"not valid TOML: {exc}") from None
+        except RecursionError:
+            raise LaneFormatError(where, None, "TOML nested too deeply", kind="TOML nested too deep") from None
     if not isinstance(data, dict):
         raise LaneFormatError(where, None, f"expected one object of geometry fields, got {type(data).__name__}")
     if "base" in data:  # a preset with some fields replaced: the one way to derive a geometry
