@@ -9,7 +9,12 @@ CLI reports escapes ``main`` and fails the test), no signal (a segfault would ta
 (the address space is capped while the test runs: a runaway allocation becomes "out of memory", which fails), no
 temporary file left behind, nothing written outside the example's folder.
 
-CI runs 250 examples (about 40 s on 2 busy cores); ``LANEBENCH_FUZZ_EXAMPLES=N`` runs more and
+Besides the hand-made scenarios of TuSimple, CULane, LLAMAS and the cache, every registered benchmark is fuzzed
+from the registry (:func:`_registry_scenarios`): its convert entry point and, with an evaluator, its evaluate one,
+on the benchmark's synthetic writer (``lanebench synth NAME``) or its converter's ``write_dataset``, plus the
+CurveLanes and OpenLane 2D fixture cases when present; a new benchmark with a synthetic writer needs no test code.
+
+CI runs 500 examples (about 45 s on 2 busy cores); ``LANEBENCH_FUZZ_EXAMPLES=N`` runs more and
 ``LANEBENCH_FUZZ_REPORT=FILE`` writes what was tried (``benchmarks/bench_fuzz_cli.py`` does both).
 """
 
@@ -19,6 +24,7 @@ import contextlib
 import io
 import json
 import os
+import posixpath
 import re
 import resource
 import shutil
@@ -34,7 +40,7 @@ from hypothesis import strategies as st
 
 from lanebench.cli import main
 
-EXAMPLES = int(os.environ.get("LANEBENCH_FUZZ_EXAMPLES", "250"))
+EXAMPLES = int(os.environ.get("LANEBENCH_FUZZ_EXAMPLES", "500"))
 REPORT = os.environ.get("LANEBENCH_FUZZ_REPORT")
 FIXTURES = Path(__file__).resolve().parents[1].parent / "shared" / "fixtures"
 OFFICIAL = FIXTURES / "official" / "cases"
@@ -113,6 +119,135 @@ def _synthetic_seeds(root: Path) -> list[tuple[str, Path]]:
                                              "resize_to": None, "output_stride": 4, "line_width": 1}))
     out.append(("syn_cache", ca))
     return out
+
+
+# Hand-made seeds of the annotation formats that have neither a synthetic writer nor a ``write_dataset`` (a new
+# benchmark with either needs no entry here; test_every_registered_benchmark_is_fuzzed fails for one with neither).
+_CVAT_SEED = """<?xml version="1.0" encoding="utf-8"?>
+<annotations>
+  <version>1.1</version>
+  <image id="0" name="seq/0001.jpg" subset="test" width="64" height="32">
+    <polyline label="lane" occluded="0" points="10.0,31.0;20.5,16.0;30.0,2.0" z_order="0">
+      <attribute name="type">solid</attribute>
+    </polyline>
+    <polyline label="lane" occluded="1" points="40,31;44,16;50,2"/>
+  </image>
+  <image id="1" name="seq/0002.jpg" subset="test" width="64" height="32">
+  </image>
+</annotations>
+"""
+
+
+def _masks_seed(d: Path) -> None:
+    import cv2
+
+    for i in range(2):
+        m = np.zeros((32, 64), np.uint8)
+        cv2.polylines(m, [np.array([[8 + 4 * i, 31], [24, 2]], np.int32)], False, 1, 3)
+        cv2.polylines(m, [np.array([[50, 31], [40 - 2 * i, 2]], np.int32)], False, 2, 3)
+        (d / "cam").mkdir(parents=True, exist_ok=True)
+        assert cv2.imwrite(str(d / "cam" / f"{i}.png"), m)
+
+
+HAND_SEEDS = {"cvat": lambda d: _write(d / "annotations.xml", _CVAT_SEED), "masks": _masks_seed}
+
+
+def _files_of(d: Path) -> tuple[str, ...]:
+    return tuple(sorted(p.relative_to(d).as_posix() for p in d.rglob("*") if p.is_file()))
+
+
+def _registry_scenarios(root: Path) -> list[tuple[Scenario, Path]]:
+    """One convert scenario per registered benchmark and one evaluate scenario per evaluator, from the registry:
+    the benchmark's synthetic writer (``lanebench synth NAME``: ``EVAL_SPLIT``, ``CONVERT_SPLITS``,
+    ``evaluation_inputs``) with predictions from its converter's ``write_prediction_files``; a format without a
+    writer gets synthetic frames through its converter's ``write_dataset``, or a :data:`HAND_SEEDS` folder."""
+    from lanebench.benchmarks import benchmark_names, get_benchmark, module_of
+    from lanebench.frame import Frame
+    from lanebench.synth import generate
+
+    sc: list[tuple[Scenario, Path]] = []
+    donor: list[Frame] = []
+    for name in benchmark_names():
+        spec, conv = get_benchmark(name), module_of(name, "converter")
+        d = root / f"reg_{name}"
+        d.mkdir(parents=True)
+        convert = ("convert", name, "--root", "{d}", "--out", "{d}/out/i.jsonl", "--no-progress")
+        if spec.has("synth"):
+            syn = module_of(name, "synth")
+            data = d / "data"
+            generate(name, data, frames=None, seed=0, splits={syn.EVAL_SPLIT: 2})
+            gt = list(conv.read_dataset(data, split=syn.CONVERT_SPLITS[syn.EVAL_SPLIT]))
+            donor = donor or gt
+            convert = ("convert", name, "--root", "{d}/data", "--split", syn.CONVERT_SPLITS[syn.EVAL_SPLIT],
+                       "--out", "{d}/out/i.jsonl", "--no-progress")
+            if spec.has("evaluator"):
+                preds = [Frame(f.image_path, f.image_size, f.lanes[:-1] if k % 2 and f.num_lanes else f.lanes, None,
+                               {**f.attrs, "run_time": 1.0}) for k, f in enumerate(gt)]
+                pred = conv.write_prediction_files(preds, d / "pred", gt_frames=gt)
+                inputs = [a.replace(str(d), "{d}") for a in syn.evaluation_inputs(data, pred)]
+                files = _files_of(d)
+                sc.append((Scenario(f"reg_{name}/evaluate", ("evaluate", name, *inputs, "--json", "{d}/out/r.json",
+                                                             "--per-frame", "{d}/out/f.jsonl"), files), d))
+        elif hasattr(conv, "write_dataset") and donor:
+            conv.write_dataset(donor, d)
+        elif name in HAND_SEEDS:
+            HAND_SEEDS[name](d)
+        else:
+            continue
+        files = tuple(f for f in _files_of(d) if not f.startswith("pred/"))
+        sc.append((Scenario(f"reg_{name}/convert", convert, files), d))
+        (d / "out").mkdir(exist_ok=True)
+    return sc
+
+
+def _new_fixture_seeds(root: Path) -> list[tuple[Scenario, Path]]:
+    """Scenarios on the CurveLanes and OpenLane 2D fixture cases (first few frames, ``mixed`` predictions), when
+    ``../shared/fixtures`` has them."""
+    sc: list[tuple[Scenario, Path]] = []
+    cl_cases = FIXTURES / "curvelanes" / "cases"
+    if cl_cases.is_dir():
+        d = root / "fx_curvelanes"
+        entries = (cl_cases / "gt/valid/valid.txt").read_text(encoding="utf-8").splitlines(keepends=True)[:3]
+        _write(d / "gt/valid/valid.txt", "".join(entries))
+        stems = [posixpath.splitext(posixpath.basename(e.strip()))[0] for e in entries]
+        sizes = json.loads((cl_cases / "gt/image_sizes.json").read_text(encoding="utf-8"))
+        _write(d / "gt/image_sizes.json", json.dumps({s: sizes[s] for s in stems if s in sizes}))
+        for s in stems:
+            for src, dst in ((cl_cases / "gt/valid/labels", d / "gt/valid/labels"),
+                             (cl_cases / "pred/mixed", d / "pred")):
+                if (src / f"{s}.lines.json").is_file():
+                    _write(dst / f"{s}.lines.json", (src / f"{s}.lines.json").read_bytes())
+        files = _files_of(d)
+        for impl in ("condlanenet", "ufldv2"):
+            sc.append((Scenario(f"fx_curvelanes/evaluate-{impl}", (
+                "evaluate", "curvelanes", "--gt", "{d}/gt", "--pred", "{d}/pred", "--impl", impl, "--image-sizes",
+                "{d}/gt/image_sizes.json", "--json", "{d}/out/r.json"), files, ("gt/valid/valid.txt",)), d))
+        sc.append((Scenario("fx_curvelanes/convert", (
+            "convert", "curvelanes", "--root", "{d}/gt", "--split", "valid", "--image-sizes", "{d}/gt/image_sizes.json",
+            "--out", "{d}/out/i.jsonl", "--no-progress"), tuple(f for f in files if f.startswith("gt/")),
+            ("gt/valid/valid.txt",)), d))
+    ol_cases = FIXTURES / "openlane2d" / "cases"
+    if ol_cases.is_dir():
+        d = root / "fx_openlane2d"
+        entries = (ol_cases / "test_list.txt").read_text(encoding="utf-8").splitlines(keepends=True)[:2]
+        _write(d / "test_list.txt", "".join(entries))
+        for e in entries:
+            rel = posixpath.splitext(e.strip())[0] + ".json"
+            for src, dst in ((ol_cases / "annotations", d / "annotations"),
+                             (ol_cases / "results/mixed", d / "results")):
+                if (src / rel).is_file():
+                    _write(dst / rel, (src / rel).read_bytes())
+        files = _files_of(d)
+        sc.append((Scenario("fx_openlane2d/evaluate", (
+            "evaluate", "openlane2d", "--gt", "{d}/annotations/", "--pred", "{d}/results/", "--list",
+            "{d}/test_list.txt", "--json", "{d}/out/r.json"), files, ("test_list.txt",)), d))
+        sc.append((Scenario("fx_openlane2d/convert", (
+            "convert", "openlane2d", "--root", "{d}/annotations", "--list", "{d}/test_list.txt", "--out",
+            "{d}/out/i.jsonl", "--no-progress"), tuple(f for f in files if not f.startswith("results/")),
+            ("test_list.txt",)), d))
+    for _, d in sc:
+        (d / "out").mkdir(exist_ok=True)
+    return sc
 
 
 def _fixture_seeds(root: Path) -> list[tuple[str, Path]]:
@@ -340,10 +475,21 @@ def scenarios(tmp_path_factory):
     seeds.update(_fixture_seeds(root))
     for seed in seeds.values():
         (seed / "out").mkdir(exist_ok=True)
-    found = _scenarios(seeds)
+    found = _scenarios(seeds) + _registry_scenarios(root / "registry") + _new_fixture_seeds(root / "fixtures")
     if not OFFICIAL.is_dir():
         print(f"fuzz: {FIXTURES} absent, synthetic seeds only")
     return found
+
+
+def test_every_registered_benchmark_is_fuzzed(scenarios):
+    """Each registry entry has a convert scenario, and each evaluator an evaluate one (a new benchmark with a
+    synthetic writer or a ``write_dataset`` is fuzzed with no new test code; one with neither fails here)."""
+    from lanebench.benchmarks import benchmark_names
+
+    names = {sc.name for sc, _ in scenarios}
+    missing = [f"reg_{n}/convert" for n in benchmark_names() if f"reg_{n}/convert" not in names]
+    missing += [f"reg_{n}/evaluate" for n in benchmark_names("evaluator") if f"reg_{n}/evaluate" not in names]
+    assert not missing, f"not fuzzed: {missing}"
 
 
 def test_every_seed_runs_clean(scenarios, tmp_path):
