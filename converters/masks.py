@@ -192,11 +192,46 @@ def mask_to_lanes(mask: np.ndarray, *, instances: str = "values", min_rows: int 
     return lanes, attrs, ({REASON_SHORT: dropped} if dropped else {})
 
 
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def png_damage(data: bytes) -> str | None:
+    """Why ``data`` (a file that starts with the PNG signature) is not a whole PNG, or None: a chunk that runs
+    past the end, a chunk whose CRC does not match, no ``IEND``.  Checked before decoding, so that libpng never
+    sees a damaged file (it prints its own ``libpng error: ...`` lines to stderr before failing).
+
+    >>> png_damage(_PNG_SIGNATURE + bytes(4))
+    'truncated in a chunk header at byte 8'
+    """
+    import struct
+    import zlib
+
+    pos, n = len(_PNG_SIGNATURE), len(data)
+    while True:
+        if pos + 8 > n:
+            return f"truncated in a chunk header at byte {pos}"
+        length, kind = struct.unpack(">I4s", data[pos:pos + 8])
+        end = pos + 8 + length + 4
+        if end > n:
+            return f"truncated in chunk {kind!r} at byte {pos}"
+        crc = struct.unpack(">I", data[end - 4:end])[0]
+        if zlib.crc32(data[pos + 4:end - 4]) != crc:
+            return f"chunk {kind!r} at byte {pos} is damaged (CRC mismatch)"
+        if kind == b"IEND":
+            return None
+        pos = end
+
+
 def read_mask(path: str | os.PathLike[str]) -> np.ndarray:
     """A mask PNG as a 2-d integer array (LaneFormatError naming the file if it is not one)."""
     import cv2
 
     data = np.fromfile(str(path), dtype=np.uint8)
+    raw = data.tobytes()
+    if raw.startswith(_PNG_SIGNATURE):
+        damage = png_damage(raw)
+        if damage is not None:
+            raise LaneFormatError(str(path), None, f"not a readable PNG image: {damage}", kind="unreadable mask")
     img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
     if img is None:
         raise LaneFormatError(str(path), None, "not a readable PNG image", kind="unreadable mask")

@@ -577,18 +577,25 @@ def test_11_cvat_unknown_encoding_and_entity_expansion_are_one_error_line(tmp_pa
     assert rc == 1 and f"{xml}:2:" in one_error_line(err) and "DOCTYPE" in one_error_line(err)
 
 
-def test_11_mask_that_is_not_a_decodable_png_names_the_file(tmp_path, capsys):
+@pytest.mark.parametrize("damage", ["truncate", "flip"])
+def test_11_mask_that_is_not_a_decodable_png_is_one_line_naming_the_file(tmp_path, capfd, damage):
+    """Before: the error named the file, but libpng first printed its own ``libpng error: IDAT: CRC error`` /
+    OpenCV ``[ WARN ...] PNG input buffer is incomplete`` lines to the process's stderr (captured here at the fd)."""
     import cv2
 
-    good = np.zeros((16, 16), np.uint8)
-    good[:, 4:7] = 1
+    good = np.zeros((64, 64), np.uint8)
+    good[:, 4:9] = 1
     ok, buf = cv2.imencode(".png", good)
+    data = buf.tobytes()
+    idat = data.index(b"IDAT")
+    data = data[:idat + 12] if damage == "truncate" else data[:idat + 6] + bytes([data[idat + 6] ^ 4]) + data[idat + 7:]
     (tmp_path / "m").mkdir()
     bad = tmp_path / "m/0.png"
-    bad.write_bytes(buf.tobytes()[:40])  # truncated in the image data
+    bad.write_bytes(data)
     rc, _, err = run_cli(["convert", "masks", "--root", tmp_path, "--mask-dir", "m", "--out", tmp_path / "i.jsonl",
-                          "--no-progress"], capsys)
-    assert rc == 1 and one_error_line(err).endswith(f"{bad}: not a readable PNG image")
+                          "--no-progress"], capfd)
+    assert rc == 1 and f"{bad}: not a readable PNG image: " in one_error_line(err)
+    assert len([ln for ln in err.splitlines() if ln.strip()]) == 1, err
 
 
 def test_11_openlane_list_entry_with_a_nul_byte_is_opened_as_the_cpp_opens_it(synth_roots, tmp_path, capsys):
