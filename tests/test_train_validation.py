@@ -52,9 +52,19 @@ def test_validation_uses_the_metric_and_equals_one_offline_call(synth, tmp_path,
         return real(self, preds, targets, indexes)
 
     monkeypatch.setattr(LaneMetric, "update", counting)
+    made = []
+    real_init = LaneMetric.__init__
+
+    def recording(self, benchmark, **params):
+        made.append(params)
+        real_init(self, benchmark, **params)
+
+    monkeypatch.setattr(LaneMetric, "__init__", recording)
     result = train(cfg)
     frames = list(iter_index(synth / "val.jsonl"))
     assert sum(updates) == len(frames) and len(updates) == 2  # two batches of the 6 validation frames
+    # the canvas is the validation frames' own size (own data exported at another size is not cut to 590 x 1640)
+    assert made and all(p["image_size"] == frames[0].image_size for p in made)
     (val,) = [json.loads(line) for line in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()
               if json.loads(line).get("event") == "val"]
     # offline: the same weights (the checkpoint written after this validation), the same decoder settings

@@ -744,8 +744,14 @@ class Trainer:
         pixel = torch.zeros(3, dtype=torch.float64)  # tp, fp, fn of the original's pixel F1 at 0.5
         loss_sum = torch.zeros(1, dtype=torch.float64)
         thresholds = (cfg.eval.iou_threshold,)
-        takes_iou = "iou_thresholds" in inspect.signature(module_of(cfg.data.dataset, "evaluator").evaluate).parameters
-        metric = LaneMetric(cfg.data.dataset, **({"iou_thresholds": thresholds} if takes_iou else {}))
+        evaluate_params = inspect.signature(module_of(cfg.data.dataset, "evaluator").evaluate).parameters
+        params: dict[str, Any] = {"iou_thresholds": thresholds} if "iou_thresholds" in evaluate_params else {}
+        sizes = {tuple(f.image_size) for f in self.val_frames}
+        if "image_size" in evaluate_params and len(sizes) == 1:
+            # an evaluator that draws on one canvas (CULane's -r/-c) draws on the validation frames' own size, so
+            # own data of another size (lanebench export --to culane) is not cut to the benchmark's default canvas
+            (params["image_size"],) = sizes
+        metric = LaneMetric(cfg.data.dataset, **params)
         metric = metric.to(self.device)  # nccl syncs CUDA tensors only
         for batch in tqdm(loader, desc=f"validate {epoch}", unit="batch", leave=False, file=sys.stderr,
                           disable=not (cfg.run.progress and self.ctx.is_main)):
