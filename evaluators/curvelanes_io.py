@@ -151,13 +151,18 @@ def ufld_lanes(doc: Any, *, path: str = "<label>") -> list[np.ndarray]:
     lines = _lines_of(doc, path, "read_label")
     lanes = []
     for i, lane in enumerate(lines):
+        if not isinstance(lane, (list, dict, str)):
+            # a number, true/false or null is not iterable: read_label's loop over the lane raises TypeError
+            raise OriginalCrash(path, None, f"lane {i} is a {type(lane).__name__}, not a list of points: "
+                                "UFLDv2's read_label fails on it", original="TypeError",
+                                kind="UFLDv2's read_label crashes") from None
         pts = np.empty((len(lane), 2), dtype=np.float64)
         for j, p in enumerate(lane):
             for k, key in enumerate(("x", "y")):
                 v = _coord(p, key, path, "read_label", i, j)
                 try:
                     pts[j, k] = float(v)
-                except (ValueError, TypeError) as exc:
+                except (ValueError, TypeError, OverflowError) as exc:  # OverflowError: float() of a huge JSON int
                     raise OriginalCrash(path, None, f"lane {i} point {j}: UFLDv2's read_label raises "
                                         f"{type(exc).__name__}: {exc}", original=type(exc).__name__,
                                         kind="UFLDv2's read_label crashes") from None

@@ -622,3 +622,24 @@ def test_4_deeply_nested_cache_geometry_file_is_one_error_line(tmp_path, suffix,
     with pytest.raises(LaneFormatError, match=message) as info:
         load_geometry_file(path)
     assert info.value.path == str(path)
+
+
+@pytest.mark.parametrize("lane, message", [
+    ("5", "lane 0 is a int, not a list of points: UFLDv2's read_label fails on it"),
+    ("null", "lane 0 is a NoneType, not a list of points: UFLDv2's read_label fails on it"),
+    ('[{"x": 1' + "0" * 400 + ', "y": 1}]', "lane 0 point 0: UFLDv2's read_label raises OverflowError"),
+])
+def test_11_curvelanes_ufldv2_lane_not_a_list_or_huge_integer_names_the_file(synth_roots, tmp_path, capsys, lane,
+                                                                             message):
+    """Before: ``--impl ufldv2`` stopped with a bare ``TypeError: object of type 'int' has no len()`` (a lane that
+    is a number or null) or ``OverflowError`` (a 400-digit integer); condlanenet already named the file."""
+    from lanebench.converters import curvelanes
+
+    root = _copy(synth_roots / "curvelanes", tmp_path / "cl")
+    pred = curvelanes.write_prediction_files(list(curvelanes.read_dataset(root, split="valid")), tmp_path / "pred")
+    label = sorted((root / "valid/labels").glob("*.lines.json"))[0]
+    label.write_text('{"Lines": [' + lane + "]}", encoding="utf-8")
+    rc, _, err = run_cli(["evaluate", "curvelanes", "--gt", root, "--pred", pred, "--split", "valid",
+                          "--impl", "ufldv2"], capsys)
+    line = one_error_line(err)
+    assert rc == 1 and str(label) in line and message in line, line
