@@ -11,25 +11,22 @@ CLUSTER_STAMP := $(VENV)/.lanebench-cluster-installed
 
 .PHONY: demo test lint bench bench-all clean
 
-# The editable install is "strict" (a tree of links under build/ on sys.path) rather than setuptools' default
-# import hook: with the hook, Python started in the folder that contains the clone (a clone named lanebench)
-# imports that folder as an empty namespace package lanebench ("cannot import name 'Frame' from 'lanebench'
-# (unknown location)"), because path entries win over the hook; a real package on sys.path wins over a
-# namespace folder.  A strict tree does not see new files: the stamp depends on the package folders, whose
-# modification time changes when a file is added or removed, so `make` reinstalls then.
-PKG_DIRS := $(wildcard lanebench lanebench/*/ converters evaluators baselines baselines/*/ baselines/*/configs)
-
-$(STAMP): pyproject.toml $(PKG_DIRS)
+# The editable install is setuptools' default (an import hook that maps lanebench.converters, .evaluators and
+# .baselines onto their folders).  Its "strict" mode (a link tree under build/) would fix one trap -- Python started
+# in the folder that *contains* a clone named lanebench imports that folder as an empty namespace package -- but it
+# breaks Python started in the clone's root, which the tests and every user in the clone do: ./lanebench is then a
+# real package without the mapped subpackages ("No module named 'lanebench.converters'").  See README, Limits.
+$(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check --upgrade pip
 	$(if $(strip $(TORCH_SPEC)),$(PY) -m pip install --quiet --disable-pip-version-check $(TORCH_SPEC))
-	$(PY) -m pip install --quiet --disable-pip-version-check -e ".[dev,plot]" --config-settings editable_mode=strict
+	$(PY) -m pip install --quiet --disable-pip-version-check -e ".[dev,plot]"
 	touch $(STAMP)
 
 # The cluster backends (the dask and ray extras) for tests/test_cluster.py, which CI runs and never skips: make test
 # installs them (about 25 s and 260 MB, most of it Ray), make demo does not need them.
 $(CLUSTER_STAMP): $(STAMP)
-	$(PY) -m pip install --quiet --disable-pip-version-check -e ".[dev,plot,dask,ray]" --config-settings editable_mode=strict
+	$(PY) -m pip install --quiet --disable-pip-version-check -e ".[dev,plot,dask,ray]"
 	touch $(CLUSTER_STAMP)
 
 demo: $(STAMP)

@@ -104,8 +104,12 @@ def _run_spans(fn: Callable[..., R], items: Sequence[Any], spans: list[tuple[int
     from joblib import Parallel, delayed
 
     # on a cluster the backend takes every core it has (a Ray pool of more actors than cores would wait forever)
-    parallel = Parallel(n_jobs=-1 if cluster is not None else workers,
-                        return_as="list" if bar is None else "generator")
+    from joblib.parallel import get_active_backend
+
+    # a generator lets the bar move per chunk; joblib's Ray backend cannot return one (ValueError "does not support
+    # return_as=generator"), so there the bar moves once, when every chunk is back
+    streams = bar is not None and getattr(get_active_backend()[0], "supports_return_generator", False)
+    parallel = Parallel(n_jobs=-1 if cluster is not None else workers, return_as="generator" if streams else "list")
     results = []
     for (a, b), r in zip(spans, parallel(delayed(fn)(items[a:b], *args) for a, b in spans), strict=True):
         results.append(r)

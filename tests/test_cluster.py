@@ -338,3 +338,21 @@ def test_evaluate_culane_on_ray_gives_the_local_numbers(ray_local, tmp_path, cap
     assert capsys.readouterr().out == local_out
     local, ray = (json.loads((tmp_path / f"{k}.json").read_text()) for k in ("local", "ray"))
     assert ray["metrics"] == local["metrics"] and local["metrics"]["groups"]["total"]["0.5"]["tp"] > 0
+
+
+def test_ray_with_a_progress_bar_runs_the_chunks(ray_local):
+    """joblib's Ray backend cannot return a generator: with a bar showing (stderr a terminal), the chunked runner
+    asks Ray for a list instead of failing with joblib's 'does not support return_as=generator'."""
+    import io
+
+    from lanebench.parallel import map_chunks, parallel_backend
+    from lanebench.progress import progress_bar
+
+    stream = io.StringIO()
+    with progress_bar("score", enabled=True, stream=stream) as bar, parallel_backend("ray"):
+        out = map_chunks(_sum_chunk, list(range(40)), 2)
+    assert bar is not None and sum(out) == sum(range(40))
+
+
+def _sum_chunk(xs: list[int]) -> int:
+    return sum(xs)

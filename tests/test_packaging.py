@@ -125,20 +125,23 @@ def _import_from(py: Path, folder: Path) -> subprocess.CompletedProcess[str]:
 
 @pytest.mark.parametrize("mode", ["strict", "lenient"])
 def test_editable_install_from_the_folder_holding_the_clone(source, tmp_path, mode):
-    """``make``'s editable install (strict: a link tree on sys.path) imports the real package even when Python
-    starts in the folder that holds a clone named ``lanebench``; setuptools' default hook (lenient) loses to
-    that folder, which Python imports as an empty namespace package."""
+    """setuptools' strict editable install (a link tree on sys.path) imports the real package even when Python
+    starts in the folder that holds a clone named ``lanebench``; the default hook (lenient, what ``make`` installs,
+    see test_makefile_installs_with_the_default_hook) loses to that folder, which Python imports as an empty
+    namespace package: a known limitation, written in the README."""
     py = _venv(tmp_path / "venv")
     _pip(py, "-e", str(source), "--config-settings", f"editable_mode={mode}", cwd=tmp_path)
     proc = _import_from(py, source.parent)
     if mode == "strict":
         assert proc.returncode == 0, proc.stderr
         assert proc.stdout.splitlines()[0].endswith(os.path.join("lanebench", "__init__.py"))
-    else:  # the trap the Makefile's strict mode avoids
+    else:  # the trap of the default hook (README, Limits)
         assert proc.returncode != 0 and "cannot import name 'Frame' from 'lanebench' (unknown location)" in proc.stderr
     assert _import_from(py, tmp_path).returncode == 0  # from any other folder both modes work
 
 
-def test_makefile_installs_strict():
+def test_makefile_installs_with_the_default_hook():
+    """Strict mode breaks Python started in the clone's root (./lanebench lacks the mapped subpackages), where the
+    tests and users run: the Makefile keeps setuptools' default editable hook."""
     makefile = (REPO / "Makefile").read_text(encoding="utf-8")
-    assert "--config-settings editable_mode=strict" in makefile
+    assert "editable_mode=strict" not in makefile and '-e ".[dev,plot]"' in makefile
