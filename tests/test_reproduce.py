@@ -152,8 +152,10 @@ def test_reproduce_culane_end_to_end(culane, tmp_path, capsys, monkeypatch):
     torch.manual_seed(1)
     second = tmp_path / "net_0002.pth"
     torch.save(build_model("enet").state_dict(), second)
-    assert lib.kept_predictions(out, lib.load_recipe(recipe), lib.file_sha256(second)) is None
-    assert lib.kept_predictions(out, lib.load_recipe(recipe), lib.file_sha256(checkpoint)) is not None
+    assert lib.kept_predictions(out, lib.load_recipe(recipe), lib.file_sha256(second), data=root) is None
+    assert lib.kept_predictions(out, lib.load_recipe(recipe), lib.file_sha256(checkpoint), data=root) is not None
+    # the same out folder, recipe and checkpoint on another --data folder: its frames are predicted anew
+    assert lib.kept_predictions(out, lib.load_recipe(recipe), lib.file_sha256(checkpoint), data=tmp_path) is None
 
 
 def _lanebench_checkpoint(path: Path, model_name: str, state: dict) -> Path:

@@ -301,7 +301,10 @@ def test_cli_errors(tmp_path, capsys):
     assert "name no method of the table: nobody" in capsys.readouterr().err
     bad = tmp_path / "bad.json"
     bad.write_text('{"benchmark": "llamas",\n "metrics": {"f1": 1,}}', encoding="utf-8")
-    with pytest.raises(LaneFormatError, match=r"bad.json:2: not valid JSON"):
+    with pytest.raises(LaneFormatError, match=r"bad.json:2: invalid JSON"):
+        run_cli([str(bad)])
+    bad.write_text("[" * 200_000, encoding="utf-8")  # a RecursionError traceback before
+    with pytest.raises(LaneFormatError, match=r"bad.json: JSON nested too deeply"):
         run_cli([str(bad)])
     with pytest.raises(FileNotFoundError, match="no results file matches"):
         run_cli([f"x={tmp_path}/nothing*.json"])

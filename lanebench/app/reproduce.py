@@ -340,9 +340,10 @@ def _write_json(path: Path, doc: Any) -> None:
 
 
 def kept_predictions(out: str | os.PathLike[str], recipe: Recipe, checkpoint_sha256: str, *,
-                     amp: bool = False) -> dict[str, Any] | None:
+                     data: str | os.PathLike[str], amp: bool = False) -> dict[str, Any] | None:
     """The ``predict.json`` record of an earlier run when its predictions can be scored again (same recipe model
-    and frames, same checkpoint bytes, same precision, predictions still there), else None."""
+    and frames, same ``--data`` folder, same checkpoint bytes, same precision, predictions still there), else
+    None."""
     marker = Path(out) / "predict.json"
     try:
         record = json.loads(marker.read_text(encoding="utf-8"))
@@ -351,7 +352,8 @@ def kept_predictions(out: str | os.PathLike[str], recipe: Recipe, checkpoint_sha
     if not isinstance(record, Mapping):
         return None
     same = (record.get("recipe_sha256") == recipe.digest() and record.get("checkpoint_sha256") == checkpoint_sha256
-            and bool(record.get("amp")) == bool(amp) and (Path(out) / "predictions").exists())
+            and record.get("data") == os.path.abspath(data) and bool(record.get("amp")) == bool(amp)
+            and (Path(out) / "predictions").exists())
     return dict(record) if same else None
 
 
@@ -383,7 +385,8 @@ def run_predictions(recipe: Recipe, data: str, checkpoint: str, out: str | os.Pa
         from lanebench.baselines.laneaf.latency import predictor_latency
 
         latency = predictor_latency(predictor, ds[0]["image"], frames[0], warmup=warmup, runs=latency_runs).to_dict()
-    record = {"recipe": recipe.name, "recipe_sha256": recipe.digest(), "checkpoint": os.path.abspath(checkpoint),
+    record = {"recipe": recipe.name, "recipe_sha256": recipe.digest(), "data": os.path.abspath(data),
+              "checkpoint": os.path.abspath(checkpoint),
               "checkpoint_sha256": checkpoint_sha256, "frames": len(frames), "amp": predictor.amp,
               "device": str(predictor.device),
               "model": predictor.model.__class__.__name__, "geometry": predictor.geometry.name,
@@ -557,7 +560,7 @@ def reproduce(recipe: Recipe, data: str | os.PathLike[str], checkpoint: str | os
     out_dir.mkdir(parents=True, exist_ok=True)
     digest = file_sha256(checkpoint)
     amp = bool(amp and getattr(device, "type", str(device)).startswith("cuda"))  # autocast runs on CUDA only
-    record = None if force_predict else kept_predictions(out_dir, recipe, digest, amp=amp)
+    record = None if force_predict else kept_predictions(out_dir, recipe, digest, data=data, amp=amp)
     predicted = record is None
     if record is None:
         record = run_predictions(recipe, data, checkpoint, out_dir, checkpoint_sha256=digest, device=device, amp=amp,

@@ -97,16 +97,10 @@ def expand(path: str) -> list[str]:
 
 
 def _read_json(path: str):
-    import json
+    from lanebench.textio import loads_json, read_text
 
-    from lanebench.errors import LaneFormatError
-
-    with open(path, encoding="utf-8") as fh:
-        text = fh.read()
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise LaneFormatError(path, exc.lineno, f"not valid JSON: {exc.msg}") from None
+    # bad bytes, malformed or too deeply nested JSON: one error line naming the file (never a RecursionError)
+    return loads_json(read_text(path), path=path, line=None)
 
 
 def _name_values(items: list[str], what: str) -> dict[str, float]:
