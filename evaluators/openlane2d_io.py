@@ -423,6 +423,9 @@ def _parse_slow(text: str, path: str) -> LaneFile:
     return _from_pairs(doc, path) if _is_object(doc) else _EMPTY_STATUS[NO_LANE_LINES]
 
 
+_NUMBER_TYPES = frozenset((int, float))
+
+
 def _from_dict(doc: Mapping[str, Any], text: str, path: str) -> LaneFile:
     ll = doc.get("lane_lines")
     if not isinstance(ll, list):
@@ -441,14 +444,14 @@ def _from_dict(doc: Mapping[str, Any], text: str, path: str) -> LaneFile:
             raise LaneFormatError(path, None, f"lane {j}: uv[1] is missing or shorter than uv[0]; the official "
                                   "tool reads uninitialised memory there", kind="uv[1] shorter than uv[0]")
         v = v[: len(u)]
+        # only JSON numbers (not true/false, which are ints to Python, nor "100", which numpy would convert):
+        # anything else is decided by the slow path, as cJSON reads it
+        if not {type(x) for x in u}.union(map(type, v)) <= _NUMBER_TYPES:
+            return _parse_slow(text, path)
         try:
             arr = np.array([u, v], dtype=np.float64)
-        except (TypeError, ValueError):
-            arr = None
-        if arr is None or arr.ndim != 2 or any(isinstance(x, bool) for x in u) or any(isinstance(x, bool)
-                                                                                      for x in v):
-            raise LaneFormatError(path, None, f"lane {j}: a uv value is not a number; the official tool reads "
-                                  "uninitialised memory there", kind="uv value not a number")
+        except OverflowError:  # an integer too large for a double: the slow path reads it as cJSON does
+            return _parse_slow(text, path)
         if _unsure(arr).any():
             return _parse_slow(text, path)
         pts = arr.T.astype(np.float32)

@@ -643,3 +643,47 @@ def test_11_curvelanes_ufldv2_lane_not_a_list_or_huge_integer_names_the_file(syn
                           "--impl", "ufldv2"], capsys)
     line = one_error_line(err)
     assert rc == 1 and str(label) in line and message in line, line
+
+
+def _openlane_pred_with(root: Path, tmp_path: Path, value: str) -> tuple[str, Path]:
+    """A copy of the validation labels as predictions, the first uv value of the first file replaced by ``value``
+    (the text of a JSON value)."""
+    pred = _copy(root / "validation", tmp_path / "pred")
+    label = sorted(pred.rglob("*.json"))[0]
+    text = label.read_text(encoding="utf-8")
+    start = text.index('"uv":[[') + len('"uv":[[')
+    end = min(text.index(",", start), text.index("]", start))
+    label.write_text(text[:start] + value + text[end:], encoding="utf-8")
+    return os.path.join(str(pred), ""), label
+
+
+def test_11_openlane_eval_huge_integer_in_uv_is_read_as_the_slow_path_reads_it(synth_roots, tmp_path, capsys):
+    """Before: a 400-digit integer in ``uv`` escaped from the fast path as ``OverflowError`` (numpy's float
+    conversion); now the slow path, which reads numbers as cJSON does, decides."""
+    from lanebench.evaluators import openlane2d_io as io
+
+    pred, label = _openlane_pred_with(synth_roots / "openlane2d", tmp_path, "1" + "0" * 400)
+    text = label.read_text(encoding="utf-8")
+    fast, slow = io.parse_lane_text(text, path=str(label)), io._parse_slow(text, str(label))
+    assert (fast.categories, fast.skipped, fast.status) == (slow.categories, slow.skipped, slow.status)
+    assert all(np.array_equal(a, b) for a, b in zip(fast.lanes, slow.lanes, strict=True))
+    gt = os.path.join(str(synth_roots / "openlane2d" / "validation"), "")
+    rc, out, err = run_cli(["evaluate", "openlane2d", "--gt", gt, "--pred", pred], capsys)
+    assert rc == 0 and "Traceback" not in err, err
+
+
+@pytest.mark.parametrize("value", ['"100"', "true"])
+def test_11_openlane_eval_string_or_bool_uv_value_is_refused_by_both_paths(synth_roots, tmp_path, capsys, value):
+    """Before: ``"100"`` was read as 100 by the fast path (numpy converts strings) but refused by the slow path, so
+    the answer depended on which path a file took."""
+    from lanebench.evaluators import openlane2d_io as io
+
+    pred, label = _openlane_pred_with(synth_roots / "openlane2d", tmp_path, value)
+    text = label.read_text(encoding="utf-8")
+    for parse in (lambda: io.parse_lane_text(text, path=str(label)), lambda: io._parse_slow(text, str(label))):
+        with pytest.raises(LaneFormatError, match=r"lane 0: uv value .* is not a number"):
+            parse()
+    gt = os.path.join(str(synth_roots / "openlane2d" / "validation"), "")
+    rc, _, err = run_cli(["evaluate", "openlane2d", "--gt", gt, "--pred", pred], capsys)
+    line = one_error_line(err)
+    assert rc == 1 and str(label) in line and "is not a number" in line, line
