@@ -142,7 +142,11 @@ def _parse_uv(uv: Any, *, path: str, lane: int) -> tuple[np.ndarray, Any]:
     if not all(_is_number(v) for v in us) or not all(_is_number(v) for v in vs):
         raise LaneFormatError(path, None, f"lane {lane}: 'uv' holds a value that is not a number",
                               kind="uv value not a number")
-    pts = np.array([us, vs], dtype=np.float64).T.reshape(-1, 2)
+    try:
+        pts = np.array([us, vs], dtype=np.float64).T.reshape(-1, 2)
+    except OverflowError:  # an integer with hundreds of digits
+        raise LaneFormatError(path, None, f"lane {lane}: 'uv' holds an integer too large for a float",
+                              kind="uv not finite") from None
     if not np.isfinite(pts).all():
         raise LaneFormatError(path, None, f"lane {lane}: 'uv' holds NaN or infinity", kind="uv not finite")
     iu = [i for i, v in enumerate(us) if isinstance(v, int)]
@@ -192,8 +196,13 @@ def record_to_frame(record: Mapping[str, Any], *, image_path: str, path: str = "
             if not _is_number(cat):
                 raise LaneFormatError(path, None, f"lane {j}: 'category' is not a number: {cat!r}",
                                       kind="category not a number")
+            try:
+                name = CATEGORY_NAMES.get(int(cat)) if float(cat) == int(cat) else None
+            except (OverflowError, ValueError):  # a huge integer, infinity or NaN
+                raise LaneFormatError(path, None, f"lane {j}: 'category' is not a finite number a float can hold: "
+                                      f"{str(cat)[:20]}{'...' if len(str(cat)) > 20 else ''}",
+                                      kind="category not a number") from None
             la["category"] = cat
-            name = CATEGORY_NAMES.get(int(cat)) if float(cat) == int(cat) else None
             if name is not None:
                 la["category_name"] = name
         if "attribute" in lane:

@@ -687,3 +687,22 @@ def test_11_openlane_eval_string_or_bool_uv_value_is_refused_by_both_paths(synth
     rc, _, err = run_cli(["evaluate", "openlane2d", "--gt", gt, "--pred", pred], capsys)
     line = one_error_line(err)
     assert rc == 1 and str(label) in line and "is not a number" in line, line
+
+
+@pytest.mark.parametrize("where", ["uv", "category"])
+def test_11_openlane_convert_huge_integer_is_one_error_line_naming_the_file(synth_roots, tmp_path, capsys, where):
+    """Before: a 400-digit integer in a label's ``uv`` or ``category`` escaped as ``OverflowError`` (numpy's and
+    ``float()``'s conversion), no file named."""
+    root = _copy(synth_roots / "openlane2d", tmp_path / "ol")
+    label = sorted((root / "validation").rglob("*.json"))[0]
+    doc = json.loads(label.read_text(encoding="utf-8"))
+    if where == "uv":
+        doc["lane_lines"][0]["uv"][0][0] = 10 ** 400
+    else:
+        doc["lane_lines"][0]["category"] = 10 ** 400
+    label.write_text(json.dumps(doc), encoding="utf-8")
+    rc, _, err = run_cli(["convert", "openlane2d", "--root", root, "--split", "validation", "--out",
+                          tmp_path / "i.jsonl", "--no-progress"], capsys)
+    line = one_error_line(err)
+    assert rc == 1 and str(label) in line and f"lane 0: '{where}'" in line, line
+    assert not (tmp_path / "i.jsonl").exists()
