@@ -15,7 +15,7 @@ CLUSTER_STAMP := $(VENV)/.lanebench-cluster-installed
 # .baselines onto their folders).  Its "strict" mode (a link tree under build/) would fix one trap -- Python started
 # in the folder that *contains* a clone named lanebench imports that folder as an empty namespace package -- but it
 # breaks Python started in the clone's root, which the tests and every user in the clone do: ./lanebench is then a
-# real package without the mapped subpackages ("No module named 'lanebench.converters'").  See README, Limits.
+# real package without the mapped subpackages ("No module named 'lanebench.converters'").  See the README's limits.
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check --upgrade pip
