@@ -99,7 +99,10 @@ def _value(v: Any, *, path: str, line: int | None, where: str) -> float:
             raise LaneFormatError(path, line, f"{where} is not a decimal number: {v!r}", kind="not a number")
         out = float(v)
     elif isinstance(v, (int, float)) and not isinstance(v, bool):
-        out = float(v)
+        try:
+            out = float(v)
+        except OverflowError:  # an integer too large for a float: refused below as not finite
+            out = math.inf
     else:
         raise LaneFormatError(path, line, f"{where} must be a number or a string holding one, got {v!r}",
                               kind="not a number")

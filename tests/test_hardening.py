@@ -706,3 +706,16 @@ def test_11_openlane_convert_huge_integer_is_one_error_line_naming_the_file(synt
     line = one_error_line(err)
     assert rc == 1 and str(label) in line and f"lane 0: '{where}'" in line, line
     assert not (tmp_path / "i.jsonl").exists()
+
+
+def test_11_curvelanes_convert_huge_integer_is_not_a_finite_number_naming_the_file(synth_roots, tmp_path, capsys):
+    """Before: a 400-digit JSON integer as a coordinate escaped ``_value`` as ``OverflowError`` from
+    ``float()``; now it is the "not a finite number" error that ``1e400`` already gave."""
+    root = _copy(synth_roots / "curvelanes", tmp_path / "cl")
+    label = sorted((root / "valid/labels").glob("*.lines.json"))[0]
+    label.write_text('{"Lines": [[{"x": 1' + "0" * 400 + ', "y": 1}, {"x": 2, "y": 2}]]}', encoding="utf-8")
+    rc, _, err = run_cli(["convert", "curvelanes", "--root", root, "--split", "valid", "--out", tmp_path / "i.jsonl",
+                          "--no-progress"], capsys)
+    line = one_error_line(err)
+    assert rc == 1 and str(label) in line and "not a finite number" in line, line
+    assert not (tmp_path / "i.jsonl").exists()
