@@ -83,7 +83,8 @@ def _size(rec: dict, key: str, path: str) -> int:
     if value is None:
         raise LaneFormatError(path, None, f"missing key {key!r} (labelme writes imageHeight and imageWidth)",
                               kind=f"missing {key}")
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or value != int(value) or value <= 0:
+    if (isinstance(value, bool) or not isinstance(value, (int, float))
+            or (isinstance(value, float) and not math.isfinite(value)) or value != int(value) or value <= 0):
         raise LaneFormatError(path, None, f"{key} must be a positive integer, got {value!r}")
     return int(value)
 

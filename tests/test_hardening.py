@@ -719,3 +719,18 @@ def test_11_curvelanes_convert_huge_integer_is_not_a_finite_number_naming_the_fi
     line = one_error_line(err)
     assert rc == 1 and str(label) in line and "not a finite number" in line, line
     assert not (tmp_path / "i.jsonl").exists()
+
+
+@pytest.mark.parametrize("size", ["Infinity", "1e400", "NaN", "-Infinity"])
+def test_11_labelme_non_finite_image_size_is_refused_naming_the_file(tmp_path, size):
+    """Before: ``imageHeight: Infinity`` (or ``1e400``) escaped as ``OverflowError`` from ``int()``, ``NaN`` as a
+    ``ValueError`` without the file's name."""
+    from lanebench.converters import labelme
+
+    path = tmp_path / "a.json"
+    path.write_text('{"version": "5.0.1", "shapes": [{"label": "lane", "points": [[1, 2], [3, 4]], '
+                    '"shape_type": "linestrip"}], "imagePath": "a.jpg", "imageHeight": ' + size
+                    + ', "imageWidth": 640}', encoding="utf-8")
+    with pytest.raises(LaneFormatError, match="imageHeight must be a positive integer") as info:
+        labelme.read_file(path, root=tmp_path)
+    assert info.value.path == str(path)
