@@ -718,7 +718,7 @@ def evaluate_files(gt: str | os.PathLike, pred: str | os.PathLike, list_file: st
 
     File names are ``gt + entry`` and ``pred + entry`` (suffix replaced by ``.json``) by plain string
     concatenation, as the C++ builds them: pass the folders with their trailing ``/``.  Without ``list_file``,
-    every ``.json`` under ``gt`` is an entry (sorted).  ``scenario`` puts every entry in that group too.  Files
+    every ``.json`` under ``gt`` is an entry (sorted) and both folders get their ``/``.  ``scenario`` puts every entry in that group too.  Files
     that cannot be read are images without lanes, as in the C++, and are counted (:meth:`Result.warnings`).
     """
     thresholds = parse_iou_thresholds(iou_thresholds)
@@ -726,8 +726,9 @@ def evaluate_files(gt: str | os.PathLike, pred: str | os.PathLike, list_file: st
     gt, pred = os.fspath(gt), os.fspath(pred)
     entries = _read_list_checked(os.fspath(list_file)) if list_file is not None else _walk_entries(gt)
     grp = (TOTAL,) + ((scenario,) if scenario else ())
-    return _score_entries([(grp, entries)], gt if list_file is not None else _slash(gt), pred, thresholds, width,
-                          size, bool(category), workers)
+    if list_file is None:  # lanebench's own walk mode (no list, so no C++ string join to reproduce): both folders
+        gt, pred = _slash(gt), _slash(pred)
+    return _score_entries([(grp, entries)], gt, pred, thresholds, width, size, bool(category), workers)
 
 
 def scenario_lists(folder: str | os.PathLike) -> dict[str, str]:

@@ -734,3 +734,16 @@ def test_11_labelme_non_finite_image_size_is_refused_naming_the_file(tmp_path, s
     with pytest.raises(LaneFormatError, match="imageHeight must be a positive integer") as info:
         labelme.read_file(path, root=tmp_path)
     assert info.value.path == str(path)
+
+
+def test_openlane_eval_without_list_adds_the_slash_to_pred_as_to_gt(synth_roots, tmp_path, capsys):
+    """Before: without ``--list`` the walk added the trailing ``/`` to ``--gt`` only, so ``--pred preds`` read
+    ``predsvalidation/...`` (or ``preds<segment>/...``) and every prediction counted as missing."""
+    gt = synth_roots / "openlane2d" / "validation"
+    pred = _copy(gt, tmp_path / "preds")
+    for p in (str(pred), os.path.join(str(pred), "")):
+        rc, out, err = run_cli(["evaluate", "openlane2d", "--gt", gt, "--pred", p, "--json", tmp_path / "r.json"],
+                               capsys)
+        assert rc == 0 and "could not be opened" not in err, err
+        counts = json.loads((tmp_path / "r.json").read_text(encoding="utf-8"))["metrics"]["groups"]["total"]["0.3"]
+        assert counts["tp"] > 0 and (counts["fp"], counts["fn"], counts["f1"]) == (0, 0, 1.0), counts
