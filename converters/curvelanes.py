@@ -410,10 +410,11 @@ def read_dataset(
 # writers
 
 
-def _write_text(path: Path, text: str) -> None:
-    from lanebench.outputs import write_text  # atomic, never through a link, 'disk full' named
+def _write_text(root: Path, path: Path, text: str) -> None:
+    # atomic, 'disk full' named, and never through a folder link planted below root
+    from lanebench.outputs import make_dirs, write_text
 
-    path.parent.mkdir(parents=True, exist_ok=True)
+    make_dirs(root, path.parent)
     write_text(path, text)
 
 
@@ -450,11 +451,11 @@ def write_dataset(frames: Iterable[Frame], out_root: str | os.PathLike[str]) -> 
         sizes[name] = (frame.image_size[1], frame.image_size[0])
         rows[folder].append(rest)
         if frame.attrs.get("labelled", True):
-            _write_text(out_root / label_path_for(frame.image_path),
+            _write_text(out_root, out_root / label_path_for(frame.image_path),
                         format_lines_json(frame_to_record(frame), style=frame.attrs.get("json_style")))
         count += 1
     for folder, items in rows.items():
-        _write_text(out_root / folder / f"{folder}.txt", "".join(r + "\n" for r in items))
+        _write_text(out_root, out_root / folder / f"{folder}.txt", "".join(r + "\n" for r in items))
     if sizes:
         write_image_sizes(sizes, out_root / IMAGE_SIZES_FILE)
     return count
@@ -469,7 +470,7 @@ def write_predictions(frames: Iterable[Frame], out_dir: str | os.PathLike[str]) 
         _check_writable(frame)
         doc = {"Lines": [[{"x": repr(float(x)), "y": repr(float(y))} for x, y in lane.tolist()]
                          for lane in frame.lanes]}
-        _write_text(out_dir / f"{image_name(frame.image_path)}.lines.json", format_lines_json(doc))
+        _write_text(out_dir, out_dir / f"{image_name(frame.image_path)}.lines.json", format_lines_json(doc))
         count += 1
     return count
 

@@ -383,10 +383,13 @@ def read_dataset(
             handle(exc, on_error, log)
 
 
-def _write_json(path: Path, obj: Any) -> None:
-    from lanebench.outputs import open_output  # atomic, never through a link, 'disk full' named
+def _write_json(root: Path, image_path: str, obj: Any) -> None:
+    """Write ``obj`` as the label of ``image_path`` below ``root``; an image path with ``..`` or absolute is
+    refused (it comes from the input), and no folder link planted below ``root`` is followed."""
+    from lanebench.outputs import make_dirs, open_output, safe_join  # atomic, 'disk full' named
 
-    path.parent.mkdir(parents=True, exist_ok=True)
+    path = safe_join(root, label_path_for(image_path), source=image_path)
+    make_dirs(root, path.parent)
     with open_output(path, "w", encoding="utf-8", newline="\n") as fh:
         json.dump(obj, fh, separators=(",", ":"), allow_nan=False)
 
@@ -403,8 +406,7 @@ def write_predictions(frames: Iterable[Frame], out_root: str | os.PathLike[str],
     out_root = Path(out_root)
     n = 0
     for frame in frames:
-        _write_json(out_root / label_path_for(frame.image_path),
-                    frame_to_record(frame, default_category=default_category))
+        _write_json(out_root, frame.image_path, frame_to_record(frame, default_category=default_category))
         n += 1
     return n
 
@@ -454,7 +456,7 @@ def write_dataset(frames: Iterable[Frame], out_root: str | os.PathLike[str]) -> 
     n = 0
     for frame in frames:
         if frame.image_path not in written:
-            _write_json(out_root / label_path_for(frame.image_path), frame_to_record(frame))
+            _write_json(out_root, frame.image_path, frame_to_record(frame))
             written.add(frame.image_path)
             listed.append(frame.image_path)
         scenario = frame.attrs.get("scenario")
@@ -463,12 +465,12 @@ def write_dataset(frames: Iterable[Frame], out_root: str | os.PathLike[str]) -> 
                 raise ValueError(f"Frame {frame.image_path!r}: unknown OpenLane scenario {scenario!r}")
             by_scenario[scenario].append(frame.image_path)
         n += 1
-    from lanebench.outputs import write_text
+    from lanebench.outputs import make_dirs, write_text
 
-    out_root.mkdir(parents=True, exist_ok=True)
+    make_dirs(out_root, out_root)
     write_text(out_root / "list.txt", "".join(p + "\n" for p in listed), newline=None)
     for s, entries in by_scenario.items():
         p = out_root / "test" / scenario_list_names(s)[0]
-        p.parent.mkdir(parents=True, exist_ok=True)
+        make_dirs(out_root, p.parent)
         write_text(p, "".join(e + "\n" for e in entries), newline=None)
     return n

@@ -747,3 +747,40 @@ def test_openlane_eval_without_list_adds_the_slash_to_pred_as_to_gt(synth_roots,
         assert rc == 0 and "could not be opened" not in err, err
         counts = json.loads((tmp_path / "r.json").read_text(encoding="utf-8"))["metrics"]["groups"]["total"]["0.3"]
         assert counts["tp"] > 0 and (counts["fp"], counts["fn"], counts["f1"]) == (0, 0, 1.0), counts
+
+
+@pytest.mark.parametrize("image", ["validation/seg/../../../evil.jpg", "../evil.jpg"])
+def test_8_openlane_writers_refuse_an_image_path_that_leaves_the_folder(tmp_path, image):
+    """Before: ``write_dataset`` and ``write_predictions`` wrote ``OUT/<image path>.json`` as it came, so a
+    frame whose image path held ``..`` wrote outside the output folder."""
+    from lanebench.converters import openlane2d
+
+    out = tmp_path / "a" / "out"
+    for write in (openlane2d.write_dataset, openlane2d.write_predictions):
+        with pytest.raises(LaneFormatError, match="leaves the output folder"):
+            write([Frame(image, (1280, 1920), [])], out)
+    assert [p for p in tmp_path.rglob("*.json")] == []
+
+
+def test_9_openlane_and_curvelanes_writers_do_not_follow_a_planted_folder_link(tmp_path):
+    """Before: both writers created folders with ``mkdir(parents=True)``, which goes through a link planted below
+    the output folder; now through :func:`lanebench.outputs.make_dirs`, as the CULane and LLAMAS writers."""
+    from lanebench.converters import curvelanes, openlane2d
+    from lanebench.outputs import OutputError
+
+    outside = tmp_path / "outside"
+    outside.mkdir()
+    lane = [np.array([[10.0, 700.0], [20.0, 600.0]])]
+    cases = [(openlane2d.write_dataset, "validation", Frame("validation/seg/1.jpg", (1280, 1920), lane)),
+             (openlane2d.write_predictions, "validation", Frame("validation/seg/1.jpg", (1280, 1920), lane)),
+             (curvelanes.write_dataset, "valid", Frame("valid/images/a.jpg", (1440, 2560), lane))]
+    for k, (write, folder, frame) in enumerate(cases):
+        out = tmp_path / f"out{k}"
+        out.mkdir()
+        (out / folder).symlink_to(outside, target_is_directory=True)
+        with pytest.raises(OutputError, match="symbolic link"):
+            write([frame], out)
+    out = tmp_path / "pred_link"
+    out.symlink_to(outside, target_is_directory=True)  # the folder the user names may be a link
+    curvelanes.write_predictions([Frame("valid/images/a.jpg", (1440, 2560), lane)], out)
+    assert [p.name for p in outside.iterdir()] == ["a.lines.json"]
