@@ -79,11 +79,16 @@ def jpeg_size_of(fh: BinaryIO, *, path: str = "<jpeg>") -> tuple[int, int]:
 
 
 def png_size_of(fh: BinaryIO, *, path: str = "<png>") -> tuple[int, int]:
-    """``(width, height)`` from the IHDR chunk of a PNG stream (read from its start)."""
+    """``(width, height)`` from the IHDR chunk of a PNG stream (read from its start); a zero size is refused, as
+    :func:`jpeg_size_of` refuses one."""
     head = _read(fh, 24, path)
     if head[:8] != _PNG or head[12:16] != b"IHDR":
         raise LaneFormatError(path, None, "not a PNG file", kind="not a PNG file")
-    return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+    width, height = int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+    if width == 0 or height == 0:
+        raise LaneFormatError(path, None, f"PNG image size {width}x{height} (a zero size is not supported)",
+                              kind="zero PNG size")
+    return width, height
 
 
 def jpeg_size(path: str | os.PathLike[str]) -> tuple[int, int]:

@@ -784,3 +784,24 @@ def test_9_openlane_and_curvelanes_writers_do_not_follow_a_planted_folder_link(t
     out.symlink_to(outside, target_is_directory=True)  # the folder the user names may be a link
     curvelanes.write_predictions([Frame("valid/images/a.jpg", (1440, 2560), lane)], out)
     assert [p.name for p in outside.iterdir()] == ["a.lines.json"]
+
+
+def test_11_curvelanes_png_image_of_zero_size_is_one_error_line_naming_it(synth_roots, tmp_path, capsys):
+    """Before: a PNG header with a zero height was taken as the image's size (the JPEG reader refuses it), and
+    UFLDv2's scaling divided by it later (``ZeroDivisionError``)."""
+    import struct
+    import zlib
+
+    from lanebench.converters import curvelanes
+
+    root = _copy(synth_roots / "curvelanes", tmp_path / "cl")
+    pred = curvelanes.write_prediction_files(list(curvelanes.read_dataset(root, split="valid")), tmp_path / "pred")
+    image = sorted((root / "valid/images").glob("*.jpg"))[0]
+    ihdr = b"IHDR" + struct.pack(">IIBBBBB", 2560, 0, 8, 2, 0, 0, 0)
+    image.write_bytes(b"\x89PNG\r\n\x1a\n" + struct.pack(">I", 13) + ihdr + struct.pack(">I", zlib.crc32(ihdr)))
+    for argv in (["convert", "curvelanes", "--root", root, "--split", "valid", "--out", tmp_path / "i.jsonl",
+                  "--no-progress"],
+                 ["evaluate", "curvelanes", "--gt", root, "--pred", pred, "--split", "valid", "--impl", "ufldv2"]):
+        rc, _, err = run_cli(argv, capsys)
+        line = one_error_line(err)
+        assert rc == 1 and f"{image}: PNG image size 2560x0" in line, (argv[0], line)
