@@ -875,7 +875,7 @@ def write_prediction_files(frames: Iterable[Frame], out: str | os.PathLike[str],
 
 def read_image_list(path: str | os.PathLike[str]) -> list[Frame]:
     """The images of a list file (one image path per line, relative to the root) as frames without lanes."""
-    rows = [r.strip().lstrip("/") for r in Path(path).read_text(encoding="utf-8").splitlines()]
+    rows = [r.strip().lstrip("/") for r in read_text(path).splitlines()]  # bad bytes: LaneFormatError at the line
     return [Frame.empty(r, IMAGE_SIZE) for r in rows if r]
 
 

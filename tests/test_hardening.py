@@ -805,3 +805,17 @@ def test_11_curvelanes_png_image_of_zero_size_is_one_error_line_naming_it(synth_
         rc, _, err = run_cli(argv, capsys)
         line = one_error_line(err)
         assert rc == 1 and f"{image}: PNG image size 2560x0" in line, (argv[0], line)
+
+
+def test_6_llamas_image_list_with_non_utf8_bytes_names_file_and_line(tmp_path):
+    """Before: ``read_image_list`` (the images ``predict`` runs on) used ``Path.read_text`` and stopped with a bare
+    ``UnicodeDecodeError``."""
+    from lanebench.converters import llamas
+
+    lst = tmp_path / "images.txt"
+    lst.write_bytes(b"color_images/valid/a/1_color_rect.png\ncolor_images/valid/\xff/2_color_rect.png\n")
+    with pytest.raises(LaneFormatError, match=r"images\.txt:2: not UTF-8 text \(byte 0xff") as info:
+        llamas.read_image_list(lst)
+    assert info.value.path == str(lst)
+    lst.write_bytes(b"/color_images/valid/a/1_color_rect.png\n\n")
+    assert [f.image_path for f in llamas.read_image_list(lst)] == ["color_images/valid/a/1_color_rect.png"]
