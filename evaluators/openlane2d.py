@@ -718,8 +718,9 @@ def evaluate_files(gt: str | os.PathLike, pred: str | os.PathLike, list_file: st
 
     File names are ``gt + entry`` and ``pred + entry`` (suffix replaced by ``.json``) by plain string
     concatenation, as the C++ builds them: pass the folders with their trailing ``/``.  Without ``list_file``,
-    every ``.json`` under ``gt`` is an entry (sorted) and both folders get their ``/``.  ``scenario`` puts every entry in that group too.  Files
-    that cannot be read are images without lanes, as in the C++, and are counted (:meth:`Result.warnings`).
+    every ``.json`` under ``gt`` is an entry (sorted) and both folders get their ``/``.  ``scenario`` puts every
+    entry in that group too.  Files that cannot be read are images without lanes, as in the C++, and are counted
+    (:meth:`Result.warnings`).
     """
     thresholds = parse_iou_thresholds(iou_thresholds)
     width, size = _check_params(width, image_size)
