@@ -52,7 +52,7 @@ from lanebench.converters.curvelanes_sizes import read_image_sizes
 from lanebench.errors import LaneFormatError
 from lanebench.evaluators import curvelanes_metric as lmc
 from lanebench.evaluators import curvelanes_ufld as ufld
-from lanebench.evaluators.culane import format_cpp, parse_iou_thresholds
+from lanebench.evaluators.culane import _tkey, format_cpp, parse_iou_thresholds
 from lanebench.evaluators.culane_raster import Rasteriser
 from lanebench.evaluators.curvelanes_io import OriginalCrash, condlanenet_lanes, load_json, ufld_lanes
 from lanebench.frame import Frame, frames_by_path
@@ -75,10 +75,6 @@ _TITLES = {"condlanenet": "LaneMetricCore as CondLaneNet's test_curvelanes.py ru
            "clrernet": "LaneMetricCore as CLRerNet calls it (224x224, width 5, no filter)",
            "ufldv2": "UFLDv2's patched CULane C++ (-x 0.0875 -y 0.1556 -c 224 -r 224 -w 5)"}
 _CHUNK = 256  # images scored together (one batch of drawing)
-
-
-def _tkey(t: float) -> str:
-    return f"{t:g}"
 
 
 def _check_impl(impl: str) -> str:

@@ -42,7 +42,14 @@ import numpy as np
 from lanebench.converters.openlane2d import SCENARIO_TITLES, SCENARIOS, scenario_list_names
 from lanebench.errors import LaneFormatError
 from lanebench.evaluation import summary_frame
-from lanebench.evaluators.culane import Counts, format_cpp, parse_iou_thresholds
+from lanebench.evaluators.culane import (  # the C++ is CULane's: its keys, floats and doubled-slash rule too
+    Counts,
+    _json_float,
+    _norm_key,
+    _tkey,
+    format_cpp,
+    parse_iou_thresholds,
+)
 from lanebench.evaluators.culane_km import km_match
 from lanebench.evaluators.culane_raster import LaneRaster, Rasteriser, iou_matrix, lane_vertices
 from lanebench.evaluators.culane_spline import interpolate_lanes
@@ -80,14 +87,6 @@ DEFAULT_WIDTH = 30
 
 _STATUS_WORDS = {MISSING: "could not be opened", INVALID: "are not valid JSON (cJSON)",
                  NO_LANE_LINES: "have no 'lane_lines' array"}
-
-
-def _tkey(t: float) -> str:
-    return f"{t:g}"
-
-
-def _json_float(v: float) -> float | None:
-    return v if math.isfinite(v) else None
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -673,12 +672,6 @@ def _walk_entries(anno_dir: str) -> list[str]:
 
 def _read_pair(pairs: Sequence[tuple[str, str]]) -> list[tuple[LaneFile, LaneFile]]:
     return [(read_lane_file(a), read_lane_file(d)) for a, d in pairs]
-
-
-def _norm_key(path: str) -> str:
-    while "//" in path:
-        path = path.replace("//", "/")
-    return path
 
 
 def _score_entries(groups: Sequence[tuple[tuple[str, ...], list[str]]], anno_dir: str, detect_dir: str,
