@@ -57,8 +57,8 @@ from typing import Any
 
 import numpy as np
 
+from lanebench.converters.curvelanes_sizes import SizeLookup, read_image_sizes, write_image_sizes
 from lanebench.converters.curvelanes_sizes import image_size as _image_size
-from lanebench.converters.curvelanes_sizes import read_image_sizes, write_image_sizes
 from lanebench.errors import LaneFormatError, OnError, SkipLog, handle
 from lanebench.frame import Frame
 from lanebench.textio import read_text
@@ -359,8 +359,7 @@ def read_dataset(
         sizes = read_image_sizes(image_sizes)
     else:
         sizes = image_sizes
-    fallback: Mapping[str, tuple[int, int]] | None = None
-    fallback_file = root / IMAGE_SIZES_FILE
+    size_of = SizeLookup(sizes, root / IMAGE_SIZES_FILE)
     unlabelled = split == "test" and not (folder / "labels").is_dir()
     try:
         rows = parse_list(_read_text(path), path=spath, prefix=prefix)
@@ -377,12 +376,7 @@ def read_dataset(
             name = image_name(image_path)
             image_file = root / image_path
             where = f" (listed at {spath}:{lineno})"
-            if sizes is None and not image_file.exists() and fallback_file.is_file():
-                if fallback is None:
-                    fallback = read_image_sizes(fallback_file)
-                w, h = _image_size(name, image_file, fallback, listed_at=where)
-            else:
-                w, h = _image_size(name, image_file, sizes, listed_at=where)
+            w, h = size_of(name, image_file, listed_at=where)
             if unlabelled:
                 yield Frame(image_path, (h, w), [], None, {"split": split, "labelled": False})
                 continue

@@ -24,7 +24,8 @@ from typing import BinaryIO
 from lanebench.errors import LaneFormatError
 from lanebench.textio import read_text
 
-__all__ = ["image_size", "jpeg_size", "jpeg_size_of", "png_size_of", "read_image_sizes", "write_image_sizes"]
+__all__ = ["SizeLookup", "image_size", "jpeg_size", "jpeg_size_of", "png_size_of", "read_image_sizes",
+           "write_image_sizes"]
 
 # Start-of-frame markers (baseline, extended, progressive, lossless, arithmetic ...): C0..CF except DHT (C4),
 # JPG (C8) and DAC (CC), which are not frames.
@@ -150,3 +151,20 @@ def image_size(name: str, image_file: Path, sizes: Mapping[str, tuple[int, int]]
         raise LaneFormatError(str(image_file), None, f"image not found, so its size is unknown{listed_at}; give "
                               "the sizes with --image-sizes FILE ({name: [width, height]})",
                               kind="image not found") from None
+
+
+class SizeLookup:
+    """Each listed image's ``(width, height)``: from ``sizes`` when given, else from the image's header, else --
+    the image absent -- from ``fallback_file`` (the root's ``image_sizes.json``), read once, on first need."""
+
+    def __init__(self, sizes: Mapping[str, tuple[int, int]] | None, fallback_file: Path) -> None:
+        self.sizes = sizes
+        self.fallback_file = fallback_file
+        self._fallback: Mapping[str, tuple[int, int]] | None = None
+
+    def __call__(self, name: str, image_file: Path, *, listed_at: str = "") -> tuple[int, int]:
+        if self.sizes is None and not image_file.exists() and self.fallback_file.is_file():
+            if self._fallback is None:
+                self._fallback = read_image_sizes(self.fallback_file)
+            return image_size(name, image_file, self._fallback, listed_at=listed_at)
+        return image_size(name, image_file, self.sizes, listed_at=listed_at)

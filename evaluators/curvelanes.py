@@ -47,8 +47,7 @@ from typing import Any
 
 import numpy as np
 
-from lanebench.converters.curvelanes_sizes import image_size as _image_size
-from lanebench.converters.curvelanes_sizes import read_image_sizes
+from lanebench.converters.curvelanes_sizes import SizeLookup, read_image_sizes
 from lanebench.errors import LaneFormatError
 from lanebench.evaluators import curvelanes_metric as lmc
 from lanebench.evaluators import curvelanes_ufld as ufld
@@ -541,23 +540,16 @@ def evaluate_files(gt: str | os.PathLike[str], pred: str | os.PathLike[str], *, 
     except FileNotFoundError:
         raise LaneFormatError(str(lst), None, f"list file not found (split {split!r})") from None
     sizes = read_image_sizes(image_sizes) if isinstance(image_sizes, (str, os.PathLike)) else image_sizes
-    fallback_file = root / IMAGE_SIZES_FILE
-    fallback: Mapping[str, tuple[int, int]] | None = None
+    size_of = SizeLookup(sizes, root / IMAGE_SIZES_FILE)
     folder = lst.parent
 
     def read() -> Iterator[_Image | LaneFormatError]:
-        nonlocal fallback
         for row, lineno in rows:
             try:
                 name = Path(row).stem
                 image_file = folder / row
                 where = f" (listed at {lst}:{lineno})"
-                if sizes is None and not image_file.exists() and fallback_file.is_file():
-                    if fallback is None:
-                        fallback = read_image_sizes(fallback_file)
-                    w, h = _image_size(name, image_file, fallback, listed_at=where)
-                else:
-                    w, h = _image_size(name, image_file, sizes, listed_at=where)
+                w, h = size_of(name, image_file, listed_at=where)
                 gt_file = str(folder / label_path_for(row))
                 pred_file = str(pred_dir / f"{name}.lines.json")
                 if not os.path.isfile(gt_file):
