@@ -11,22 +11,24 @@ CLUSTER_STAMP := $(VENV)/.lanebench-cluster-installed
 
 .PHONY: demo test lint bench bench-all clean
 
-# The editable install is setuptools' default (an import hook that maps lanebench.converters, .evaluators and
-# .baselines onto their folders).  Its "strict" mode (a link tree under build/) would fix one trap -- Python started
-# in the folder that *contains* a clone named lanebench imports that folder as an empty namespace package -- but it
-# breaks Python started in the clone's root, which the tests and every user in the clone do: ./lanebench is then a
-# real package without the mapped subpackages ("No module named 'lanebench.converters'").  See the README's limits.
+# The editable install is setuptools' "strict" mode: a link tree under build/ on sys.path, so Python started in the
+# folder that *contains* a clone named lanebench still imports the package (the default import hook loses to that
+# folder, which Python then imports as an empty namespace package).  lanebench/__init__.py sends submodule imports to
+# the checkout itself, so Python started in the clone's root works and modules added later need no re-install.
+# (setuptools reminds on every strict install not to delete build/; the filter keeps make's output quiet.)
+EDITABLE := --config-settings editable_mode=strict
+QUIET_STRICT := PYTHONWARNINGS="ignore:Editable installation"
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check --upgrade pip
 	$(if $(strip $(TORCH_SPEC)),$(PY) -m pip install --quiet --disable-pip-version-check $(TORCH_SPEC))
-	$(PY) -m pip install --quiet --disable-pip-version-check -e ".[dev,plot]"
+	$(QUIET_STRICT) $(PY) -m pip install --quiet --disable-pip-version-check $(EDITABLE) -e ".[dev,plot]"
 	touch $(STAMP)
 
 # The cluster backends (the dask and ray extras) for tests/test_cluster.py, which CI runs and never skips: make test
 # installs them (about 25 s and 260 MB, most of it Ray), make demo does not need them.
 $(CLUSTER_STAMP): $(STAMP)
-	$(PY) -m pip install --quiet --disable-pip-version-check -e ".[dev,plot,dask,ray]"
+	$(QUIET_STRICT) $(PY) -m pip install --quiet --disable-pip-version-check $(EDITABLE) -e ".[dev,plot,dask,ray]"
 	touch $(CLUSTER_STAMP)
 
 demo: $(STAMP)

@@ -1,5 +1,5 @@
 """Packaging: the wheel (LICENSE, configs, no setuptools warnings), a wheel install used from another folder, and
-the editable install that survives Python started in the folder containing the clone.
+the strict editable install that survives Python started in the folder containing the clone.
 
 Each test builds from a copy of the working tree (the files git tracks or would track) into a temporary venv whose
 dependencies come from the running environment through a ``.pth`` file, so nothing is downloaded.
@@ -125,23 +125,49 @@ def _import_from(py: Path, folder: Path) -> subprocess.CompletedProcess[str]:
 
 @pytest.mark.parametrize("mode", ["strict", "lenient"])
 def test_editable_install_from_the_folder_holding_the_clone(source, tmp_path, mode):
-    """setuptools' strict editable install (a link tree on sys.path) imports the real package even when Python
-    starts in the folder that holds a clone named ``lanebench``; the default hook (lenient, what ``make`` installs,
-    see test_makefile_installs_with_the_default_hook) loses to that folder, which Python imports as an empty
-    namespace package: a known limitation, written in the README."""
+    """setuptools' strict editable install (a link tree on sys.path; what ``make`` installs) imports the real package
+    even when Python starts in the folder that holds a clone named ``lanebench``; the default hook (lenient, a plain
+    ``pip install -e .``) loses to that folder, which Python imports as an empty namespace package: the README says
+    so. From the clone's root and from any other folder both modes work."""
     py = _venv(tmp_path / "venv")
     _pip(py, "-e", str(source), "--config-settings", f"editable_mode={mode}", cwd=tmp_path)
     proc = _import_from(py, source.parent)
     if mode == "strict":
         assert proc.returncode == 0, proc.stderr
-        assert proc.stdout.splitlines()[0].endswith(os.path.join("lanebench", "__init__.py"))
-    else:  # the trap of the default hook (README, Limits)
+        package, culane = proc.stdout.splitlines()
+        assert package.endswith(os.path.join("lanebench", "__init__.py"))
+        assert culane == str(source / "evaluators" / "culane.py")  # the checkout's file, not a link-tree copy
+    else:  # the trap of the default hook (README, "The embedded default and its limits")
         assert proc.returncode != 0 and "cannot import name 'Frame' from 'lanebench' (unknown location)" in proc.stderr
-    assert _import_from(py, tmp_path).returncode == 0  # from any other folder both modes work
+    for folder in (source, tmp_path):  # the clone's root (./lanebench is a real package there) and elsewhere
+        proc = _import_from(py, folder)
+        assert proc.returncode == 0, (folder, proc.stderr)
+        assert proc.stdout.splitlines()[1] == str(source / "evaluators" / "culane.py")
 
 
-def test_makefile_installs_with_the_default_hook():
-    """Strict mode breaks Python started in the clone's root (./lanebench lacks the mapped subpackages), where the
-    tests and users run: the Makefile keeps setuptools' default editable hook."""
+def test_strict_editable_install_sees_modules_added_after_it(source, tmp_path):
+    """The link tree holds the files that existed at install time; lanebench/__init__.py sends submodule imports to
+    the checkout, so a module added later (in the package or a mapped folder) imports without a re-install."""
+    py = _venv(tmp_path / "venv")
+    _pip(py, "-e", str(source), "--config-settings", "editable_mode=strict", cwd=tmp_path)
+    added = [source / "lanebench" / "_added_later.py", source / "converters" / "_added_later.py"]
+    try:
+        for path in added:
+            path.write_text("VALUE = 7\n", encoding="utf-8")
+        code = ("import lanebench._added_later as a, lanebench.converters._added_later as b; "
+                "print(a.VALUE + b.VALUE, b.__file__)")
+        for folder in (source.parent, source, tmp_path):
+            proc = _run([str(py), "-c", code], cwd=folder, check=False)
+            assert proc.returncode == 0, (folder, proc.stderr)
+            assert proc.stdout.split() == ["14", str(added[1])]
+    finally:
+        for path in added:
+            path.unlink()
+
+
+def test_makefile_installs_strict():
+    """``make`` installs the strict editable copy (the namespace trap above), for both of its install steps."""
     makefile = (REPO / "Makefile").read_text(encoding="utf-8")
-    assert "editable_mode=strict" not in makefile and '-e ".[dev,plot]"' in makefile
+    assert "EDITABLE := --config-settings editable_mode=strict" in makefile
+    install = '$(QUIET_STRICT) $(PY) -m pip install --quiet --disable-pip-version-check $(EDITABLE) -e ".[dev,plot'
+    assert makefile.count(install) == 2
