@@ -101,6 +101,25 @@ def test_quick_demo_results_hold_every_category_iou_05_and_mf1(quick):
     assert m["groups"]["cross"]["0.5"]["tp"] + m["groups"]["cross"]["0.5"]["fn"] == 0  # crossroads have no lanes
 
 
+def test_quick_demo_results_record_the_protocol_evaluate_json_does(quick, tmp_path):
+    """The demo's results file says how it was computed, with the fingerprint ``lanebench evaluate culane --json``
+    gives the same inputs (so ``lanebench table`` can put the demo beside evaluator files)."""
+    from lanebench.cli import main
+
+    wd, _ = quick
+    doc = json.loads((wd / "results" / "culane.json").read_text())
+    out = tmp_path / "eval.json"
+    with contextlib.redirect_stdout(io.StringIO()):
+        # the C++'s folder rule: list entries without a leading '/' need the folders' trailing one (demo._folder)
+        main(["evaluate", "culane", "--gt", f"{wd / 'dataset'}/", "--pred", f"{wd / 'predictions'}/", "--split-dir",
+              str(wd / "dataset" / "list" / "test_split"), "--iou", demo.IOU_THRESHOLDS, "--json", str(out),
+              "--no-progress"])
+    cli = json.loads(out.read_text())
+    assert doc["protocol"]["lane_width"] == 30 and doc["protocol"]["iou_thresholds"] == doc["metrics"]["thresholds"]
+    assert doc["protocol"] == cli["protocol"]
+    assert doc["metrics"] == cli["metrics"]
+
+
 def test_quick_demo_table_is_the_papers_culane_layout(quick):
     wd, out = quick
     table = (wd / "results" / "table.md").read_text()

@@ -554,12 +554,17 @@ def write_results(result: Any, path: str | os.PathLike[str], *, inputs: Mapping[
                   text: str | os.PathLike[str] | None = None, benchmark: str | None = None) -> dict[str, Any]:
     """Write the evaluator's result as ``lanebench evaluate BENCHMARK --json`` does (plus ``method``, ``seed``,
     ``ours`` and ``macs_g``, which ``lanebench table`` reads), and optionally the per-image rows (JSON Lines)
-    and the evaluator's readable table; returns the document.  ``benchmark``: default :func:`demo_benchmark`."""
+    and the evaluator's readable table; returns the document.  ``benchmark``: default :func:`demo_benchmark`.
+    The protocol record is the one ``--json`` writes (:func:`lanebench.protocol.evaluation_protocol`), so
+    ``lanebench table`` prints it under the table and compares it with other runs'."""
     from lanebench import __version__
+    from lanebench.evaluation import Evaluation
     from lanebench.evaluators import get_evaluator
+    from lanebench.protocol import evaluation_protocol
 
     benchmark = benchmark or demo_benchmark()
     ev = get_evaluator(benchmark)
+    protocol = evaluation_protocol(benchmark, ev.VERSION, Evaluation(result, dict(result.params), dict(inputs)))
     doc = {
         "lanebench_version": __version__,
         "benchmark": benchmark,
@@ -570,6 +575,7 @@ def write_results(result: Any, path: str | os.PathLike[str], *, inputs: Mapping[
         "ours": True,
         "macs_g": macs_g,
         "parameters": dict(result.params),
+        "protocol": protocol.to_dict(),
         "inputs": {k: os.path.abspath(v) for k, v in inputs.items()},
         "metrics": result.metrics(),
         "summary": result.summary_rows(),
