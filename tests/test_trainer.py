@@ -321,3 +321,17 @@ def test_cosine_schedule_warms_up_and_decays_per_step(synth, tmp_path):
     assert lrs == pytest.approx([5e-4, 1e-3, 1e-3, 1e-4])  # 2 warm-up steps, then cosine from 1 to 0.1 over 2
     with pytest.raises(ValueError, match="optim.schedule must be one of"):
         apply_overrides(TrainConfig(), ["schedule=linear"])
+
+
+def test_pos_weight_is_the_papers_by_default_and_reaches_the_loss(synth, tmp_path):
+    from lanebench.baselines.laneaf.losses import POS_WEIGHT
+
+    assert TrainConfig().optim.pos_weight == POS_WEIGHT == 9.6
+    losses = {}
+    for w in (9.6, 20.0):
+        result = train(_tiny(synth, tmp_path / f"w{w}", "--pos_weight", str(w), "--val_every", "0", "--epochs", "1",
+                             "--max_steps_per_epoch", "1"))
+        losses[w] = [r["loss"] for r in result.history if r["event"] == "train"]
+    assert losses[20.0][0] > losses[9.6][0]  # same weights and batch: a heavier foreground term, a larger loss
+    with pytest.raises(ValueError, match="optim.pos_weight must be > 0"):
+        apply_overrides(TrainConfig(), ["pos_weight=0"])

@@ -10,7 +10,7 @@ other section has a key of that name (``lr``)::
 
     [data]   dataset, root, train_index, val_index, train_cache, val_cache, geometry, augment, scale_range, ...
     [model]  name, options, pretrained
-    [optim]  lr, weight_decay, lr_step, lr_gamma, epochs, batch_size, loss_type, max_steps_per_epoch
+    [optim]  lr, weight_decay, lr_step, lr_gamma, epochs, batch_size, loss_type, pos_weight, max_steps_per_epoch
     [eval]   val_every, fg_thresh, err_thresh, iou_threshold, min_rows, val_max_frames
     [run]    out_dir, seed, device, amp, deterministic, threads, log_every, progress, keep_epoch_checkpoints
 
@@ -127,6 +127,10 @@ class OptimConfig:
     #: Batch size per process (the global batch under DDP is ``batch_size * world_size``).
     batch_size: int = 8
     loss_type: str = "wbce"
+    #: Foreground weight of the ``wbce`` loss.  The paper sets 9.6 "because there are approximately 9.6 times as
+    #: many background pixels than there are foreground (lane) pixels in most public datasets"; a geometry whose
+    #: output has another ratio (``lanebench.baselines.laneaf.data.foreground_ratio`` measures it) may set its own.
+    pos_weight: float = 9.6
     #: Stop each epoch after this many optimiser steps (0: the whole training set); for bounded smoke runs.
     max_steps_per_epoch: int = 0
     #: Learning-rate schedule: ``step`` (the original's ``StepLR(lr_step, lr_gamma)``, stepped once per epoch) or
@@ -252,6 +256,7 @@ class TrainConfig:
             (o.epochs >= 1, "optim.epochs", ">= 1"),
             (o.batch_size >= 1, "optim.batch_size", ">= 1"),
             (o.loss_type in LOSS_TYPES, "optim.loss_type", f"one of {list(LOSS_TYPES)}"),
+            (o.pos_weight > 0, "optim.pos_weight", "> 0"),
             (o.max_steps_per_epoch >= 0, "optim.max_steps_per_epoch", ">= 0"),
             (o.schedule in SCHEDULES, "optim.schedule", f"one of {list(SCHEDULES)}"),
             (o.warmup_steps >= 0, "optim.warmup_steps", ">= 0"),

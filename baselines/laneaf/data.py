@@ -43,7 +43,7 @@ Without augmentation (validation, test) the samples are the original's val/test 
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -58,7 +58,7 @@ from lanebench.geometry import Geometry, get_geometry
 from lanebench.masks import IGNORE, label_image
 
 __all__ = ["IMAGENET_MEAN", "IMAGENET_STD", "AugmentParams", "Augmentation", "CacheDataset", "FrameDataset",
-           "LaneAFDataset", "augment_arrays", "normalize_image", "sample_rng", "to_sample"]
+           "LaneAFDataset", "augment_arrays", "foreground_ratio", "normalize_image", "sample_rng", "to_sample"]
 
 #: ImageNet mean / std of every LaneAF dataset class (``GroupNormalize``), RGB, images in [0, 1].
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -245,6 +245,26 @@ def to_sample(image: np.ndarray, instance: np.ndarray, haf: np.ndarray | None, v
         "instance": torch.from_numpy(inst),
         "index": torch.tensor(index, dtype=torch.int64),
     }
+
+
+def foreground_ratio(instances: Iterable[np.ndarray]) -> float:
+    """Background pixels per lane pixel over instance maps (0 = background, 255 = ignored and not counted).
+
+    The paper's ``wbce`` weight is this ratio for "most public datasets" (9.6, ``optim.pos_weight``); a geometry
+    whose output draws lanes thinner relative to its size has a larger one.
+
+    >>> foreground_ratio([np.array([[0, 0, 1], [0, 255, 2]], np.uint8)])
+    1.5
+    """
+    fg = bg = 0
+    for inst in instances:
+        a = np.asarray(inst)
+        lane = int(np.count_nonzero((a > 0) & (a != IGNORE)))
+        fg += lane
+        bg += int(np.count_nonzero(a == 0))
+    if fg == 0:
+        raise ValueError("no lane pixels in the instance maps")
+    return bg / fg
 
 
 def sample_rng(seed: int, epoch: int, index: int) -> np.random.Generator:

@@ -686,7 +686,7 @@ class Trainer:
             batch = _to_device(batch, self.device)
             with self._autocast():
                 outputs = self.model(batch["image"])
-            loss, parts = laneaf_loss(outputs, batch, loss_type=cfg.optim.loss_type)
+            loss, parts = laneaf_loss(outputs, batch, loss_type=cfg.optim.loss_type, pos_weight=cfg.optim.pos_weight)
             self.optimizer.zero_grad(set_to_none=True)
             self.scaler.scale(loss).backward()
             self.scaler.step(self.optimizer)
@@ -758,7 +758,8 @@ class Trainer:
             outputs = predictor.forward(batch["image"])
             mask = batch["mask"].to(self.device)
             targets = {"mask": mask, "vaf": batch["vaf"].to(self.device), "haf": batch["haf"].to(self.device)}
-            loss, _ = laneaf_loss(outputs, targets, loss_type=cfg.optim.loss_type, mask_logits=False)
+            loss, _ = laneaf_loss(outputs, targets, loss_type=cfg.optim.loss_type, pos_weight=cfg.optim.pos_weight,
+                                  mask_logits=False)
             loss_sum += float(loss) * len(batch["index"])
             pred = torch.sigmoid(outputs["hm"].float()) > 0.5
             valid = mask != 255
