@@ -107,7 +107,12 @@ def test_flip_mirrors_image_and_labels_without_swapping_ids(synth):
     ref = laneaf_sample(frames[i], load_image(root, frames[i]), CULANE)
     p = dataclasses.replace(AugmentParams.identity(CULANE), flip=True)
     img, inst = augment_arrays(ref["image"], ref["instance"], p, CULANE, source="cache")
-    np.testing.assert_array_equal(inst, ref["instance"][:, ::-1])  # GroupRandomHorizontalFlip keeps the ids
+    # GroupRandomHorizontalFlip keeps the ids.  Output pixel j holds input pixel 4j (the original's x0.25 nearest
+    # pick), whose mirror 831 - 4j lies nearest to the stored input pixel 832 - 4j = output 208 - j: the mirrored
+    # grid moved one column right, and column 0 (208 is outside the grid) is ignored.
+    mirrored = ref["instance"][:, ::-1]
+    np.testing.assert_array_equal(inst[:, 1:], mirrored[:, :-1])
+    assert (inst[:, 0] == 255).all()
     np.testing.assert_allclose(img * 255, ref["image"][:, ::-1].astype(np.float32), atol=1e-3)
 
 
@@ -120,6 +125,44 @@ def test_crop_shifts_by_whole_output_pixels(synth):
     assert inst.shape == (72, 208) and img.shape == (288, 832, 3)
     assert set(np.unique(inst)) <= set(np.unique(ref["instance"]))
     assert 255 not in inst  # no rotation, no border
+
+
+def _row_centroid_shift(a: np.ndarray, b: np.ndarray) -> dict[int, float]:
+    """Mean column of each lane id in each row of ``a`` minus the same in ``b``, averaged per side of the image
+    (-1 left of the centre, 1 right): where two labels disagree by a scale or a vertical shift, the sides differ."""
+    out: dict[int, list[float]] = {-1: [], 1: []}
+    for r in range(a.shape[0]):
+        for lid in set(np.unique(a[r]).tolist()) - {0, 255}:
+            ca, cb = np.flatnonzero(a[r] == lid), np.flatnonzero(b[r] == lid)
+            if len(ca) and len(cb):
+                out[1 if ca.mean() >= a.shape[1] / 2 else -1].append(float(ca.mean() - cb.mean()))
+    return {k: float(np.mean(v)) for k, v in out.items() if v}
+
+
+@pytest.mark.parametrize("params", [((346, 998), (8, 4)), ((317, 915), (40, 20)), ((330, 950), (0, 0))])
+def test_zoomed_cache_labels_stay_on_their_image(synth, params):
+    """A zoomed and cropped cache label (the output grid warped) sits where the same warp of the full-resolution
+    label image puts it, as closely as the two paths agree without any zoom: no systematic shift between a label
+    and its image.  (The cache path once read output pixel k as the block of input pixels 4k..4k+3, which moved
+    every zoomed label 0.375 output px up and left of its image -- here the left lanes moved 0.65 to 1.7 px more than
+    at the identity, now at most 0.25 -- and a model trained on it learned lanes about 0.5 px too far inwards.)"""
+    from lanebench.masks import label_image
+
+    root, frames, _ = synth
+    for f in frames:
+        if sum(len(lane) > 1 for lane in f.lanes) < 2:
+            continue
+        bgr = load_image(root, f)
+        ref = laneaf_sample(f, bgr, CULANE)
+        full = label_image(f, CULANE)
+        shifts = []
+        for p in (AugmentParams.identity(CULANE), AugmentParams(params[0], params[1], False, 0.0)):
+            _, from_cache = augment_arrays(ref["image"], ref["instance"], p, CULANE, source="cache")
+            _, from_full = augment_arrays(bgr[..., ::-1], full, p, CULANE, source="original")
+            shifts.append(_row_centroid_shift(from_cache, from_full))
+        identity, zoomed = shifts
+        assert set(zoomed) == set(identity) == {-1, 1}, f.image_path
+        assert all(abs(zoomed[k] - identity[k]) < 0.35 for k in (-1, 1)), (f.image_path, identity, zoomed)
 
 
 def test_rotation_border_is_ignore_and_mean_colour(synth):

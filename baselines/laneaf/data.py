@@ -162,10 +162,13 @@ def _source_from_scaled(geometry: Geometry, kind: str) -> np.ndarray:
     if kind == "input":
         return to_input
     if kind == "output":
-        # output pixel k covers input pixels [stride * k, stride * (k + 1)): index = floor(u / stride), which
-        # warpAffine's nearest rounding gives from u / stride - 0.5 (u continuous input coordinates)
+        # output pixel k holds the label of input pixel stride * k (the nearest chain of lanebench.masks, and the
+        # destination convention of _inverse_map), whose centre is the continuous input coordinate
+        # stride * k + 0.5: index = (u - 0.5) / stride.  (Treating k as the block [stride * k, stride * (k + 1)),
+        # centre stride * k + stride / 2, agrees at the identity but moves every zoomed or cropped label by
+        # (stride / 2 - 0.5) / stride of an output pixel against its image: 0.375 px at stride 4, up and left.)
         st = float(geometry.output_stride)
-        return np.array([[w_in / ws / st, 0.0, -0.5], [0.0, h_in / hs / st, -0.5], [0.0, 0.0, 1.0]])
+        return np.array([[w_in / ws / st, 0.0, -0.5 / st], [0.0, h_in / hs / st, -0.5 / st], [0.0, 0.0, 1.0]])
     raise ValueError(f"unknown source kind {kind!r}")
 
 
