@@ -45,11 +45,18 @@ def read(benchmark: str, root: str | os.PathLike[str], split: str | None = None,
     split:
         A split name of the benchmark (``spec.splits``), or None for the converter's default.
     **options:
-        Passed on to the converter (``list_path=``, ``on_error=``, ...).
+        Passed on to the converter (``list_path=``, ``on_error=``, ``log=``, ...).
+
+    A second frame of the same image is refused as ``lanebench convert`` refuses it
+    (:func:`lanebench.index.unique_frames`; with ``on_error="skip"`` it is skipped and recorded in ``log``).
     """
     from lanebench.benchmarks import hook
+    from lanebench.index import unique_frames
 
-    return list(hook(benchmark, "converter", "read_dataset")(root, split=split, **options))
+    frames = hook(benchmark, "converter", "read_dataset")(root, split=split, **options)
+    source = str(os.path.join(root, options["list_path"])) if options.get("list_path") else str(root)
+    return list(unique_frames(frames, source, on_error=options.get("on_error", "raise"), log=options.get("log"),
+                              root=str(root)))
 
 
 def write(benchmark: str, frames: Iterable[Frame], out: str | os.PathLike[str], **options: Any) -> Any:

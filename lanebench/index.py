@@ -19,12 +19,12 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from lanebench.errors import LaneFormatError
+from lanebench.errors import LaneFormatError, SkipLog, handle
 from lanebench.frame import Frame
 from lanebench.textio import iter_lines, loads_json
 
 __all__ = ["SCHEMA_VERSION", "IndexHeader", "frame_from_record", "frame_to_record", "iter_index", "read_header",
-           "read_index", "write_index"]
+           "read_index", "unique_frames", "write_index"]
 
 SCHEMA_VERSION = 1
 
@@ -142,3 +142,29 @@ def iter_index(path: str | os.PathLike[str]) -> Iterator[Frame]:
 def read_index(path: str | os.PathLike[str]) -> tuple[IndexHeader, list[Frame]]:
     """Read a whole index file: its header and all frames."""
     return read_header(path), list(iter_index(path))
+
+
+def unique_frames(frames: Iterable[Frame], source: str, *, on_error: str = "raise", log: SkipLog | None = None,
+                  root: str | None = None) -> Iterator[Frame]:
+    """``frames`` with a second frame of an image already seen refused (``on_error="raise"``) or skipped and
+    recorded in ``log`` (``"skip"``): an index holds each image once (the evaluators pair frames by image).
+    ``lanebench convert`` and :func:`lanebench.read` both apply it; ``source`` names the list or root in the error
+    when a frame has no ``label_file`` attribute (relative to ``root``).
+
+    >>> frames = [Frame("a.jpg", (2, 2)), Frame("a.jpg", (2, 2))]
+    >>> list(unique_frames(frames, "list.txt"))  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    lanebench.errors.LaneFormatError: list.txt: image 'a.jpg' appears a second time (the first frame is kept ...
+    """
+    seen: set[str] = set()
+    for frame in frames:
+        if frame.image_path in seen:
+            label_file = frame.attrs.get("label_file")
+            where = str(Path(root, label_file)) if label_file and root else str(label_file or source)
+            handle(LaneFormatError(where, None, f"image {frame.image_path!r} appears a second time (the first frame "
+                                   "is kept with --on-error skip)", kind="image listed twice"),
+                   on_error, log)  # type: ignore[arg-type]
+            continue
+        seen.add(frame.image_path)
+        yield frame

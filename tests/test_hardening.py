@@ -398,6 +398,15 @@ def test_13_convert_refuses_or_skips_a_duplicated_frame(tmp_path, capsys):
     assert rc == 1 and f"{gt}: image 'clips/0/0/20.jpg' appears a second time" in one_error_line(err)
     rc, out, _ = run_cli([*argv, "--on-error", "skip"], capsys)
     assert rc == 0 and "wrote 2 frames" in out and "1 x image listed twice" in out
+    # the same rule from Python: lanebench.read refuses the duplicate, or skips and records it
+    import lanebench
+    from lanebench.errors import SkipLog
+
+    with pytest.raises(LaneFormatError, match="image 'clips/0/0/20.jpg' appears a second time"):
+        lanebench.read("tusimple", tmp_path, list_path="gt.json")
+    log = SkipLog()
+    frames = lanebench.read("tusimple", tmp_path, list_path="gt.json", on_error="skip", log=log)
+    assert [f.image_path for f in frames] == ["clips/0/0/20.jpg", "clips/0/1/20.jpg"] and len(log.errors) == 1
 
 
 def test_13_culane_float32_overflow_gives_no_raw_runtime_warning(tmp_path, capsys):

@@ -4,16 +4,10 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Iterable, Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from lanebench.benchmarks import benchmark_names, specs
 from lanebench.commands._args import positive_int
-
-if TYPE_CHECKING:
-    from lanebench.errors import SkipLog
-    from lanebench.frame import Frame
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -53,32 +47,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run, convert_parser=p)
 
 
-def unique_frames(frames: Iterable[Frame], source: str, *, on_error: str, log: SkipLog | None,
-                  root: str | None = None) -> Iterator[Frame]:
-    """``frames`` with a second frame of an image already seen refused (``on_error="raise"``) or skipped and
-    recorded in ``log`` (``"skip"``): an index holds each image once (the evaluators pair frames by image)."""
-    from lanebench.errors import LaneFormatError, handle
-
-    seen: set[str] = set()
-    for frame in frames:
-        if frame.image_path in seen:
-            label_file = frame.attrs.get("label_file")  # relative to the dataset root
-            where = str(Path(root, label_file)) if label_file and root else str(label_file or source)
-            handle(LaneFormatError(where, None, f"image {frame.image_path!r} appears a second time (the first frame "
-                                   "is kept with --on-error skip)", kind="image listed twice"),
-                   on_error, log)  # type: ignore[arg-type]
-            continue
-        seen.add(frame.image_path)
-        yield frame
-
-
 def run(args: argparse.Namespace) -> int:
     """Convert and report how many frames were written (and skipped)."""
     from tqdm import tqdm
 
     from lanebench.converters import get_converter
     from lanebench.errors import SkipLog
-    from lanebench.index import IndexHeader, write_index
+    from lanebench.index import IndexHeader, unique_frames, write_index
 
     conv = get_converter(args.dataset)
     if args.list_path is None and args.split is None and not getattr(conv, "SPLIT_OPTIONAL", False):
