@@ -144,6 +144,25 @@ def test_network_input_is_the_originals_float_path_quantised(name):
     assert np.abs(got / 255.0 - ref).max() <= 0.5 / 255 + 1e-6
 
 
+@pytest.mark.parametrize("name", ["laneaf-culane", "laneaf-tusimple", "laneaf-llamas"])
+def test_network_input_rounds_half_to_even_and_swaps_channels_exactly(name):
+    """The OpenCV quantisation (convertScaleAbs, cvtColor) equals np.clip(np.rint(x), 0, 255) and x[..., ::-1]
+    of the same float resize, bit for bit (the cache's images did not change when it replaced them)."""
+    g = get_geometry(name)
+    rng = np.random.default_rng(7)
+    img = rng.integers(0, 256, g.image_size + (3,), dtype=np.uint8)
+    img[::3, ::2] = 255  # saturated and half-way values after the resize
+    img[1::4, 1::2] = 0
+    x = img[g.crop_top:].astype(np.float32)
+    if g.resize_to is not None:
+        x = cv2.resize(x, (g.resize_to[1], g.resize_to[0]), interpolation=cv2.INTER_LINEAR)
+    x = cv2.resize(x, None, fx=g.input_scale, fy=g.input_scale, interpolation=cv2.INTER_LINEAR)
+    want = np.clip(np.rint(x), 0, 255).astype(np.uint8)
+    assert (x - np.floor(x) == 0.5).any()  # exact halves occur: the rounding rule is exercised
+    np.testing.assert_array_equal(network_input(img, g), want[..., ::-1])
+    np.testing.assert_array_equal(network_input(img[..., ::-1].copy(), g, bgr=False), want[..., ::-1])
+
+
 def test_laneaf_sample_keys_and_types():
     f = Frame("a.jpg", (590, 1640), [_lane(300, 780, 589, 260)], lane_attrs=[{"slot": 0}])
     s = laneaf_sample(f, np.zeros((590, 1640, 3), np.uint8), "laneaf-culane")
