@@ -13,6 +13,10 @@ category (a category of four lanes moves by 0.25 per lane: noise, not signal); t
 and the mean +- sample std over the seeds.  The target is an F1 of at least ``--target`` (0.92) on the synthetic
 test split for *every* seed; the script exits with status 1 when any seed misses it.  ``noline`` frames (worn
 paint: faint and partly missing, lanes fully labelled) are the hard ones.
+
+Measured on a clean clone at 99ddad7 (torch 2.13.0+cpu, 1 thread, the 2-core machine at load 0.5-1.9), the
+defaults: seeds 1 / 2 / 3 -> F1 0.9530 / 0.9433 / 0.9431, ``0.9465 +- 0.0056``, each trained in 239-282 s; noline
+(37 lanes) 0.8521 +- 0.0349, hlight (4 lanes) 0.52, curve (4 lanes) 0.92: "OK: every seed reaches F1 >= 0.92".
 """
 
 from __future__ import annotations
