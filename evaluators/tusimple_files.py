@@ -10,6 +10,12 @@ value that is not a plain number, rows of different lengths, ...) sends the chun
 path, which applies lane.py's checks in lane.py's order and so raises what lane.py would raise.  Both paths give
 the same batch (tested).
 
+Parsing: each line goes to orjson first (3-5x faster than the standard parser on these integer lists).  Its
+result is used only by the fast paths, and only where it equals ``json.loads``'s: any line orjson refuses (NaN,
+Infinity, 1e400, a lone surrogate, deep nesting) is parsed by ``json.loads`` as lane.py parses it, and a fast path
+that meets a number of magnitude 2**63 or more (orjson turns integers beyond 64 bits into floats) hands the record
+or chunk, parsed again by ``json.loads``, to the record-by-record path.
+
 Memory: both files are streamed (lane.py's ``readlines()`` is reproduced line by line, its error order kept): the
 ground truth is held as compact arrays, the predictions are read, checked and scored :data:`CHUNK` lines at a
 time (:func:`iter_submission`), so the peak stays under twice the input size
@@ -26,6 +32,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import orjson
 
 from lanebench.errors import LaneFormatError
 from lanebench.evaluators.tusimple_kernel import Batch, pack
@@ -50,16 +57,38 @@ _KEYS = ("raw_file", "lanes", "run_time")
 CHUNK = 4096
 
 
-def _prediction_records(path: str) -> Iterator[tuple[int, Any]]:
-    """``(line, parsed record)`` of each prediction line, streamed; any failure is lane.py's ``MSG_LOAD`` (it
-    loads every line before it checks anything, so the first line that fails to load is the one reported)."""
+#: Magnitude from which a number orjson parsed may differ from ``json.loads``'s (an integer beyond 64 bits).
+_EXACT_BELOW = 2.0**63
+_FAILED = object()
+
+
+def _fast_loads(text: str) -> Any:
+    """orjson's parse of one line, or :data:`_FAILED` where orjson refuses it (``json.loads`` then decides)."""
+    try:
+        return orjson.loads(text)
+    except orjson.JSONDecodeError:
+        return _FAILED
+
+
+def _exact(values: np.ndarray) -> bool:
+    """Whether every number of a fast-path array is one orjson and ``json.loads`` parse alike."""
+    return not values.size or bool(np.abs(values).max() < _EXACT_BELOW)
+
+
+def _prediction_records(path: str, *, fast: bool = False) -> Iterator[tuple[int, Any, str]]:
+    """``(line, parsed record, text)`` of each prediction line, streamed; any failure is lane.py's ``MSG_LOAD``
+    (it loads every line before it checks anything, so the first line that fails to load is the one reported).
+    ``fast``: orjson's parse where it takes the line (for the fast path only; see the module docstring)."""
     try:
         for i, text in iter_lines(path):
+            if fast and (rec := _fast_loads(text)) is not _FAILED:
+                yield i, rec, text
+                continue
             try:
                 rec = json.loads(text)
             except (ValueError, RecursionError) as exc:
                 raise OfficialCheckError(path, i, MSG_LOAD, "blank line" if not text.strip() else str(exc)) from exc
-            yield i, rec
+            yield i, rec, text
     except OSError as exc:  # lane.py catches every exception while loading predictions
         raise OfficialCheckError(path, None, MSG_LOAD, str(exc)) from exc
     except OfficialCheckError:
@@ -70,7 +99,7 @@ def _prediction_records(path: str) -> Iterator[tuple[int, Any]]:
 
 def load_predictions(path: str) -> list[Any]:
     """The parsed prediction lines; any failure (a blank line included) is lane.py's ``MSG_LOAD``."""
-    return [rec for _, rec in _prediction_records(path)]
+    return [rec for _, rec, _ in _prediction_records(path)]
 
 
 @dataclass(frozen=True, eq=False)
@@ -115,7 +144,7 @@ def _fast_gt_record(rec: Any) -> tuple[str, np.ndarray, np.ndarray] | None:
     if rows is None or not all(type(lane) is list for lane in lanes):
         return None
     x = _numeric(lanes, len(h_list))
-    if x is None or not np.isfinite(x).all() or not np.isfinite(rows).all():
+    if x is None or not np.isfinite(x).all() or not np.isfinite(rows).all() or not (_exact(x) and _exact(rows)):
         return None
     return raw, x, rows[0]
 
@@ -142,13 +171,19 @@ def load_ground_truth(path: str) -> GroundTruth:
     count = 0
     for i, text in iter_lines(path):
         count += 1
-        try:
-            rec = json.loads(text)
-        except (ValueError, RecursionError) as exc:
-            raise LaneFormatError(path, i, f"ground truth is not valid JSON: {exc}") from exc
+        rec = _fast_loads(text)
+        if rec is _FAILED:
+            try:
+                rec = json.loads(text)
+            except (ValueError, RecursionError) as exc:
+                raise LaneFormatError(path, i, f"ground truth is not valid JSON: {exc}") from exc
+            parsed = None  # the standard parser's record: the checked path below
+        elif record_error is None:
+            parsed = _fast_gt_record(rec)
+            if parsed is None:
+                rec = json.loads(text)  # valid JSON (orjson took it); the checked path sees lane.py's values
         if record_error is not None:
             continue  # keep reading: a later line that is not JSON is reported first
-        parsed = _fast_gt_record(rec)
         if parsed is None:
             try:
                 parsed = gt_from_record(rec, path=path, line=i)
@@ -222,7 +257,7 @@ def _fast_submission(recs: list[Any], gt: GroundTruth) -> Submission | None:
     if not all(type(lane) is list for lane in lanes):
         return None
     pred = _numeric(lanes, h)
-    if pred is None:
+    if pred is None or not (_exact(pred) and _exact(np.asarray(run_times, dtype=np.float64))):
         return None
     recs_gt = np.asarray(which, dtype=np.intp)
     gx, n_gt = _gt_rows_for(gt, recs_gt)
@@ -278,23 +313,25 @@ def iter_submission(pred_path: str, gt_path: str, *, max_run_time: float = 200, 
         gt, gt_error = None, exc
     lines = 0
     pending: list[Any] = []
+    texts: list[str] = []
     first = 1
     record_error: LaneFormatError | None = None
     yielded = False
-    for i, rec in _prediction_records(pred_path):
+    for i, rec, text in _prediction_records(pred_path, fast=fast):
         lines += 1
         if gt is None or record_error is not None:
             continue
         pending.append(rec)
+        texts.append(text)
         if chunk is not None and len(pending) >= chunk:
             try:
-                sub = _chunk(pending, gt, pred_path, max_run_time, fast, first)
+                sub = _chunk(pending, texts, gt, pred_path, max_run_time, fast, first)
             except LaneFormatError as exc:
                 record_error = exc  # reported after the line counts are known to agree
             else:
                 yield sub
                 yielded = True
-            pending, first = [], i + 1
+            pending, texts, first = [], [], i + 1
     if gt_error is not None:
         raise gt_error
     assert gt is not None
@@ -309,13 +346,17 @@ def iter_submission(pred_path: str, gt_path: str, *, max_run_time: float = 200, 
     if record_error is not None:
         raise record_error
     if pending or not yielded:
-        yield _chunk(pending, gt, pred_path, max_run_time, fast, first)
+        yield _chunk(pending, texts, gt, pred_path, max_run_time, fast, first)
 
 
-def _chunk(recs: list[Any], gt: GroundTruth, path: str, max_run_time: float, fast: bool,
+def _chunk(recs: list[Any], texts: list[str], gt: GroundTruth, path: str, max_run_time: float, fast: bool,
            first_line: int) -> Submission:
     sub = _fast_submission(recs, gt) if fast else None
-    return sub if sub is not None else _checked_submission(recs, gt, path, max_run_time, first_line=first_line)
+    if sub is not None:
+        return sub
+    if fast:  # the records as lane.py's json.loads reads them (every line is valid JSON by now)
+        recs = [json.loads(text) for text in texts]
+    return _checked_submission(recs, gt, path, max_run_time, first_line=first_line)
 
 
 def read_submission(pred_path: str, gt_path: str, *, max_run_time: float = 200, fast: bool = True) -> Submission:

@@ -460,3 +460,72 @@ def test_results_and_errors_cross_process_boundaries(shared_fixtures):
     err = ev.OfficialCheckError("p.json", 3, MSG_FORMAT, "x.jpg")
     back = pickle.loads(pickle.dumps(err))
     assert (back.path, back.line, back.message, str(back)) == ("p.json", 3, MSG_FORMAT, str(err))
+
+
+# ------------------------------------------------------------------------------------------- orjson parsing
+def _outcome(g: Path, p: Path):
+    try:
+        r = ev.evaluate_files(g, p)
+    except Exception as exc:  # noqa: BLE001 - the outcome compared is whatever lane.py's rules give
+        return type(exc).__name__, str(exc)
+    return r.summary_rows(), [(f.tp, f.fp, f.fn) for f in r.frames] if hasattr(r.frames[0], "tp") else len(r.frames)
+
+
+_BIG = "123456789012345678901234567890"  # beyond 64 bits: orjson would give a float, json.loads an int
+_TRICKY = {  # name: (GT line, prediction line); {lane} is a plain lane, {rows} the h_samples
+    "plain": ('{{"raw_file": "a.jpg", "lanes": [{lane}], "h_samples": {rows}}}',
+              '{{"raw_file": "a.jpg", "lanes": [{lane}], "run_time": 10}}'),
+    "big int in a predicted lane": (None, '{{"raw_file": "a.jpg", "lanes": [[' + _BIG + ', {tail}]], "run_time": 10}}'),
+    "big int in a GT lane": ('{{"raw_file": "a.jpg", "lanes": [[' + _BIG + ', {tail}]], "h_samples": {rows}}}', None),
+    "2**63 in a predicted lane": (None, '{{"raw_file": "a.jpg", "lanes": [[9223372036854775808, {tail}]], '
+                                        '"run_time": 10}}'),
+    "big int run_time": (None, '{{"raw_file": "a.jpg", "lanes": [{lane}], "run_time": ' + _BIG + '}}'),
+    "1e400 run_time": (None, '{{"raw_file": "a.jpg", "lanes": [{lane}], "run_time": 1e400}}'),
+    "NaN run_time": (None, '{{"raw_file": "a.jpg", "lanes": [{lane}], "run_time": NaN}}'),
+    "Infinity in a lane": (None, '{{"raw_file": "a.jpg", "lanes": [[Infinity, {tail}]], "run_time": 10}}'),
+    "many digits": (None, '{{"raw_file": "a.jpg", "lanes": [[300.000000000000000000000001, {tail}]], '
+                          '"run_time": 10}}'),
+    "-0 and -0.0": (None, '{{"raw_file": "a.jpg", "lanes": [[-0, -0.0, {tail2}]], "run_time": 10}}'),
+    "lone surrogate": ('{{"raw_file": "a\\ud800.jpg", "lanes": [{lane}], "h_samples": {rows}}}',
+                       '{{"raw_file": "a\\ud800.jpg", "lanes": [{lane}], "run_time": 10}}'),
+    "duplicate key": (None, '{{"raw_file": "a.jpg", "lanes": [[1, 2]], "lanes": [{lane}], "run_time": 10}}'),
+}
+
+
+@pytest.mark.parametrize("name", sorted(_TRICKY))
+def test_orjson_parsing_gives_what_json_loads_gives(tmp_path, monkeypatch, name):
+    """Every line is parsed by orjson first; where its value could differ from json.loads's (integers beyond
+    64 bits, NaN / Infinity / 1e400, lone surrogates) the reader falls back, so the outcome -- numbers or the
+    error lane.py's rules give -- is the one of the standard parser."""
+    from lanebench.evaluators import tusimple_files
+
+    lane = _lane(300)
+    fill = {"lane": json.dumps(lane), "rows": json.dumps(ROWS), "tail": ", ".join(map(str, lane[1:])),
+            "tail2": ", ".join(map(str, lane[2:]))}
+    gt_t, pred_t = (t if t is not None else _TRICKY["plain"][k] for k, t in enumerate(_TRICKY[name]))
+    g, p = tmp_path / "gt.json", tmp_path / "pred.json"
+    g.write_text(gt_t.format(**fill) + "\n", encoding="utf-8")
+    p.write_text(pred_t.format(**fill) + "\n", encoding="utf-8")
+    fast = _outcome(g, p)
+    monkeypatch.setattr(tusimple_files, "_fast_loads", lambda text: tusimple_files._FAILED)
+    assert fast == _outcome(g, p)
+
+
+def test_fast_paths_refuse_numbers_orjson_may_parse_differently():
+    """orjson turns an integer beyond 64 bits into a float; the fast paths take no number of magnitude >= 2**63,
+    so such a record goes to the checked path, parsed again by json.loads."""
+    import orjson
+
+    from lanebench.evaluators import tusimple_files as tf
+
+    lane = _lane(300)
+    big = f'{{"raw_file": "a.jpg", "lanes": [[{_BIG}, {", ".join(map(str, lane[1:]))}]], "h_samples": {ROWS}}}'
+    ok = json.dumps({"raw_file": "a.jpg", "lanes": [lane], "h_samples": ROWS})
+    assert isinstance(orjson.loads(big)["lanes"][0][0], float) and isinstance(json.loads(big)["lanes"][0][0], int)
+    assert tf._fast_gt_record(orjson.loads(ok)) is not None and tf._fast_gt_record(orjson.loads(big)) is None
+    gt = tf.GroundTruth(1, {"a.jpg": 0}, np.array([lane], float), np.array([0]), np.array([1]),
+                        np.array([ROWS], float), np.array([len(ROWS)]))
+    pred = orjson.loads(big.replace('"h_samples": ' + json.dumps(ROWS), '"run_time": 10'))
+    assert tf._fast_submission([pred], gt) is None
+    assert tf._fast_submission([{"raw_file": "a.jpg", "lanes": [lane], "run_time": 10}], gt) is not None
+    assert tf._fast_submission([{"raw_file": "a.jpg", "lanes": [lane], "run_time": 2.0**64}], gt) is None
