@@ -156,11 +156,48 @@ def _compact(x: np.ndarray) -> np.ndarray:
     return x
 
 
+#: GT records converted to arrays together (one ``np.array`` call instead of one per record).
+_GT_BATCH = 512
+
+
+def _plain_gt_parts(rec: Any) -> tuple[str, list, list] | None:
+    """``(raw_file, lanes, h_samples)`` of a record whose types :func:`_batch_gt_records` can take, else None."""
+    if type(rec) is not dict or "raw_file" not in rec or "lanes" not in rec or "h_samples" not in rec:
+        return None
+    raw, lanes, h_list = rec["raw_file"], rec["lanes"], rec["h_samples"]
+    if type(raw) is not str or type(h_list) is not list or not h_list or type(lanes) is not list:
+        return None
+    if not all(type(lane) is list for lane in lanes):
+        return None
+    return raw, lanes, h_list
+
+
+def _batch_gt_records(parts: Sequence[tuple[str, list, list]]) -> list[tuple[str, np.ndarray, np.ndarray]] | None:
+    """What :func:`_fast_gt_record` gives for each record, converted together; None where any record (rows of
+    another length, a value that is not a plain finite number, ...) needs to be looked at on its own."""
+    width = len(parts[0][2])
+    if any(len(h) != width for _, _, h in parts):
+        return None
+    x = _numeric([lane for _, lanes, _ in parts for lane in lanes], width)
+    rows = _numeric([h for _, _, h in parts], width)
+    if x is None or rows is None or not (np.isfinite(x).all() and np.isfinite(rows).all() and _exact(x)
+                                         and _exact(rows)):
+        return None
+    x = _compact(x)
+    out, o = [], 0
+    for k, (raw, lanes, _) in enumerate(parts):
+        out.append((raw, x[o:o + len(lanes)], rows[k]))
+        o += len(lanes)
+    return out
+
+
 def load_ground_truth(path: str) -> GroundTruth:
     """Parse and check a GT label file, streamed (a malformed line raises :class:`LaneFormatError` at its line).
 
     As before the streaming, a line that is not JSON is reported before a record that is malformed, wherever
-    they are; memory is the compact arrays (int32 where the values are integers) plus one line at a time.
+    they are; memory is the compact arrays (int32 where the values are integers) plus :data:`_GT_BATCH` lines.
+    Plain records are converted :data:`_GT_BATCH` at a time; a batch with anything unusual is converted record
+    by record, as before (tests/test_evaluator_tusimple.py compares the two readings on such files).
     """
     raws: list[str] = []
     xs: list[np.ndarray] = []
@@ -169,35 +206,64 @@ def load_ground_truth(path: str) -> GroundTruth:
     rows_list: list[np.ndarray] = []
     record_error: LaneFormatError | None = None
     count = 0
-    for i, text in iter_lines(path):
-        count += 1
-        rec = _fast_loads(text)
-        if rec is _FAILED:
-            try:
-                rec = json.loads(text)
-            except (ValueError, RecursionError) as exc:
-                raise LaneFormatError(path, i, f"ground truth is not valid JSON: {exc}") from exc
-            parsed = None  # the standard parser's record: the checked path below
-        elif record_error is None:
-            parsed = _fast_gt_record(rec)
-            if parsed is None:
-                rec = json.loads(text)  # valid JSON (orjson took it); the checked path sees lane.py's values
-        if record_error is not None:
-            continue  # keep reading: a later line that is not JSON is reported first
-        if parsed is None:
-            try:
-                parsed = gt_from_record(rec, path=path, line=i)
-            except LaneFormatError as exc:
-                record_error = exc
-                continue
+    pending: list[tuple[int, str, Any, tuple[str, list, list]]] = []
+
+    def add(parsed: tuple[str, np.ndarray, np.ndarray], compact: bool) -> None:
         raw, x, h = parsed
         key = h.tobytes()
         if key not in uniq_rows:
             uniq_rows[key] = len(rows_list)
             rows_list.append(h)
         raws.append(raw)
-        xs.append(_compact(x))
+        xs.append(_compact(x) if compact else x)
         row_ids.append(uniq_rows[key])
+
+    def one(i: int, text: str, rec: Any) -> bool:
+        """Record ``rec`` of line ``i`` on its own; False when it is malformed (``record_error`` set)."""
+        nonlocal record_error
+        parsed = _fast_gt_record(rec) if rec is not None else None
+        if parsed is None:
+            try:  # the checked path sees lane.py's json.loads values
+                parsed = gt_from_record(json.loads(text), path=path, line=i)
+            except LaneFormatError as exc:
+                record_error = exc
+                return False
+        add(parsed, True)
+        return True
+
+    def flush() -> None:
+        batch = _batch_gt_records([p for *_, p in pending]) if len(pending) > 1 else None
+        if batch is not None:
+            for parsed in batch:
+                add(parsed, False)
+        else:
+            for i, text, rec, _ in pending:
+                if not one(i, text, rec):
+                    break
+        pending.clear()
+
+    for i, text in iter_lines(path):
+        count += 1
+        rec = _fast_loads(text)
+        if rec is _FAILED:
+            try:
+                json.loads(text)
+            except (ValueError, RecursionError) as exc:
+                raise LaneFormatError(path, i, f"ground truth is not valid JSON: {exc}") from exc
+            rec = None  # valid for the standard parser only: the checked path
+        if record_error is not None:
+            continue  # keep reading: a later line that is not JSON is reported first
+        parts = _plain_gt_parts(rec) if rec is not None else None
+        if parts is not None:
+            pending.append((i, text, rec, parts))
+            if len(pending) >= _GT_BATCH:
+                flush()
+            continue
+        flush()
+        if record_error is None:
+            one(i, text, rec)
+    if record_error is None:
+        flush()
     if record_error is not None:
         raise record_error
     n_rows_u = np.fromiter((len(r) for r in rows_list), dtype=np.intp, count=len(rows_list))
@@ -213,7 +279,7 @@ def load_ground_truth(path: str) -> GroundTruth:
     for x, w in zip(xs, n_rows, strict=True):
         x_all[o:o + len(x), :w] = x
         o += len(x)
-    del xs
+    xs.clear()  # the compact copies, no longer needed
     index = {raw: i for i, raw in enumerate(raws)}
     return GroundTruth(count, index, x_all, np.cumsum(n) - n, n, rows_u[ids] if len(ids) else np.zeros((0, h)),
                        n_rows)

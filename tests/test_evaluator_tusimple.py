@@ -529,3 +529,50 @@ def test_fast_paths_refuse_numbers_orjson_may_parse_differently():
     assert tf._fast_submission([pred], gt) is None
     assert tf._fast_submission([{"raw_file": "a.jpg", "lanes": [lane], "run_time": 10}], gt) is not None
     assert tf._fast_submission([{"raw_file": "a.jpg", "lanes": [lane], "run_time": 2.0**64}], gt) is None
+
+
+def _gt_outcome(path: Path):
+    from lanebench.evaluators import tusimple_files as tf
+
+    try:
+        g = tf.load_ground_truth(str(path))
+    except LaneFormatError as exc:
+        return "error", str(exc)
+    return (g.lines, g.index, g.x.tobytes(), g.off.tolist(), g.n.tolist(), g.rows.tobytes(), g.n_rows.tolist())
+
+
+def _gt_line(raw: str, lanes: list, rows: list = ROWS) -> str:
+    return json.dumps({"raw_file": raw, "lanes": lanes, "h_samples": rows})
+
+
+_SHORT = list(range(240, 720, 10))  # 48 rows, as some TuSimple clips have
+_GT_FILES = {
+    "mixed row counts": [_gt_line(f"{k}.jpg", [_lane(300 + k), _lane(700)], ROWS if k % 3 else _SHORT)
+                         for k in range(40)],
+    "bad lane length mid-batch": [_gt_line(f"{k}.jpg", [_lane(300)] if k != 17 else [_lane(300)[:-1]])
+                                  for k in range(30)],
+    "string in a lane": [_gt_line(f"{k}.jpg", [_lane(300)] if k != 5 else [["x", *_lane(300)[1:]]])
+                         for k in range(12)],
+    "not JSON after a bad record": [_gt_line("0.jpg", [[1, 2]]), _gt_line("1.jpg", [_lane(300)]), "{oops"],
+    "repeated raw_file": [_gt_line("a.jpg", [_lane(300)]), _gt_line("b.jpg", []), _gt_line("a.jpg", [_lane(500)])],
+    "floats and integers": [_gt_line(f"{k}.jpg", [[x + (0.5 if k == 3 else 0) for x in _lane(300)]])
+                            for k in range(8)],
+    "booleans": [_gt_line("0.jpg", [_lane(300)]), _gt_line("1.jpg", [[True] * len(ROWS)]),
+                 _gt_line("2.jpg", [_lane(400)])],
+    "no lanes": [_gt_line(f"{k}.jpg", []) for k in range(5)],
+    "NaN mid-batch": [_gt_line("0.jpg", [_lane(300)]), _gt_line("1.jpg", [[float("nan"), *_lane(300)[1:]]]),
+                      _gt_line("2.jpg", [_lane(300)])],
+}
+
+
+@pytest.mark.parametrize("name", sorted(_GT_FILES))
+def test_ground_truth_batches_read_as_record_by_record(tmp_path, monkeypatch, name):
+    """Plain GT records are converted in batches; the arrays, the index and the first error are those of the
+    record-by-record reading (a batch of one record) on files where a batch must fall back."""
+    from lanebench.evaluators import tusimple_files as tf
+
+    path = tmp_path / "gt.json"
+    path.write_text("\n".join(_GT_FILES[name]) + "\n", encoding="utf-8")
+    batched = _gt_outcome(path)
+    monkeypatch.setattr(tf, "_GT_BATCH", 1)
+    assert batched == _gt_outcome(path)
