@@ -173,6 +173,26 @@ def _edge_pixels(x1, y1, x2, y2, w, h, out):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True)
+def _outside_spans(edge, cnt, row0, n, lo, hi, base, buf, n_buf):  # pragma: no cover - compiled
+    """Append to ``buf`` the first ``cnt`` edge pixels of ``edge`` that lie outside their row's span
+    ``lo[base + k] .. hi[base + k]`` (``k`` = row - ``row0``), as ``k << 32 | x``, growing ``buf`` by doubling.
+    Returns ``(buf, n_buf, bad)``; ``bad`` when a pixel's row is outside the ``n`` rows (the caller's fallback)."""
+    for t in range(cnt):
+        px = edge[t, 0]
+        k = edge[t, 1] - row0
+        if k < 0 or k >= n:
+            return buf, n_buf, True
+        if px < lo[base + k] or px > hi[base + k]:
+            if n_buf == len(buf):
+                nb = np.empty(2 * len(buf), np.int64)
+                nb[:n_buf] = buf[:n_buf]
+                buf = nb
+            buf[n_buf] = k * (1 << 32) + px
+            n_buf += 1
+    return buf, n_buf, False
+
+
+@numba.njit(cache=True, nogil=True)
 def draw_lanes(x, y, vstart, codes, mask, cross, quad_off, full_ok, full_ext, gtab, g_off, g_rows, g_lo, g_hi,
                g_ok, hw, r, w, h):  # pragma: no cover - compiled
     """Monotone lanes with small steps as one interval per row (``_monotone_batch``'s result).
@@ -288,19 +308,7 @@ def draw_lanes(x, y, vstart, codes, mask, cross, quad_off, full_ok, full_ext, gt
                 pa = (e + 3) % 4
                 cnt = _edge_pixels(quad_off[d, pa, 0] + sx, quad_off[d, pa, 1] + sy, quad_off[d, e, 0] + sx,
                                    quad_off[d, e, 1] + sy, w, h, edge)
-                for t in range(cnt):
-                    px = edge[t, 0]
-                    k = edge[t, 1] - row0
-                    if k < 0 or k >= n:
-                        bad = True
-                        break
-                    if px < lo[base + k] or px > hi[base + k]:
-                        if n_buf == len(buf):
-                            nb = np.empty(2 * len(buf), np.int64)
-                            nb[:n_buf] = buf[:n_buf]
-                            buf = nb
-                        buf[n_buf] = k * (1 << 32) + px
-                        n_buf += 1
+                buf, n_buf, bad = _outside_spans(edge, cnt, row0, n, lo, hi, base, buf, n_buf)
                 if bad:
                     break
             if bad:
@@ -553,19 +561,7 @@ def single_segments(ax, ay, bx, by, thickness, hw, r, w, h):  # pragma: no cover
         for e in range(4):
             pa = (e + 3) % 4
             cnt = _edge_pixels(vx[pa], vy[pa], vx[e], vy[e], w, h, edge)
-            for t in range(cnt):
-                px = edge[t, 0]
-                k = edge[t, 1] - t0
-                if k < 0 or k >= n:
-                    bad = True
-                    break
-                if px < lo[base + k] or px > hi[base + k]:
-                    if n_buf == len(buf):
-                        nb = np.empty(2 * len(buf), np.int64)
-                        nb[:n_buf] = buf[:n_buf]
-                        buf = nb
-                    buf[n_buf] = k * (1 << 32) + px
-                    n_buf += 1
+            buf, n_buf, bad = _outside_spans(edge, cnt, t0, n, lo, hi, base, buf, n_buf)
             if bad:
                 break
         if not bad and n_buf:
