@@ -132,23 +132,6 @@ def _numeric(values: list, width: int) -> np.ndarray | None:
     return None
 
 
-def _fast_gt_record(rec: Any) -> tuple[str, np.ndarray, np.ndarray] | None:
-    """``(raw_file, x (G, H), h_samples (H,))`` of a plain GT record (what :func:`gt_from_record` gives for it),
-    or None when :func:`gt_from_record` must look at it (and say what is wrong)."""
-    if type(rec) is not dict or "raw_file" not in rec or "lanes" not in rec or "h_samples" not in rec:
-        return None
-    raw, lanes, h_list = rec["raw_file"], rec["lanes"], rec["h_samples"]
-    if type(raw) is not str or type(h_list) is not list or not h_list or type(lanes) is not list:
-        return None
-    rows = _numeric([h_list], len(h_list))
-    if rows is None or not all(type(lane) is list for lane in lanes):
-        return None
-    x = _numeric(lanes, len(h_list))
-    if x is None or not np.isfinite(x).all() or not np.isfinite(rows).all() or not (_exact(x) and _exact(rows)):
-        return None
-    return raw, x, rows[0]
-
-
 def _compact(x: np.ndarray) -> np.ndarray:
     """``x`` as int32 when that holds every value exactly (TuSimple's integer pixels: half the memory)."""
     if x.size and np.abs(x).max() < 2**31 and (x == np.trunc(x)).all():
@@ -173,8 +156,9 @@ def _plain_gt_parts(rec: Any) -> tuple[str, list, list] | None:
 
 
 def _batch_gt_records(parts: Sequence[tuple[str, list, list]]) -> list[tuple[str, np.ndarray, np.ndarray]] | None:
-    """What :func:`_fast_gt_record` gives for each record, converted together; None where any record (rows of
-    another length, a value that is not a plain finite number, ...) needs to be looked at on its own."""
+    """``(raw_file, x, h_samples)`` of each record, converted together (``x`` compact: int32 where every value of
+    the batch is an integer); None where any record (rows of another length, a value that is not a plain finite
+    number, ...) needs to be looked at on its own."""
     width = len(parts[0][2])
     if any(len(h) != width for _, _, h in parts):
         return None
@@ -206,62 +190,64 @@ def load_ground_truth(path: str) -> GroundTruth:
     rows_list: list[np.ndarray] = []
     record_error: LaneFormatError | None = None
     count = 0
-    pending: list[tuple[int, str, Any, tuple[str, list, list]]] = []
+    pending: list[tuple[int, str, tuple[str, list, list]]] = []
 
-    def add(parsed: tuple[str, np.ndarray, np.ndarray], compact: bool) -> None:
+    def add(parsed: tuple[str, np.ndarray, np.ndarray]) -> None:
         raw, x, h = parsed
         key = h.tobytes()
         if key not in uniq_rows:
             uniq_rows[key] = len(rows_list)
             rows_list.append(h)
         raws.append(raw)
-        xs.append(_compact(x) if compact else x)
+        xs.append(x)
         row_ids.append(uniq_rows[key])
 
-    def one(i: int, text: str, rec: Any) -> bool:
-        """Record ``rec`` of line ``i`` on its own; False when it is malformed (``record_error`` set)."""
+    def checked(i: int, rec: Any) -> bool:
+        """The record of line ``i`` as ``json.loads`` read it, through lane.py's checks; False when it is
+        malformed (``record_error`` set)."""
         nonlocal record_error
-        parsed = _fast_gt_record(rec) if rec is not None else None
-        if parsed is None:
-            try:  # the checked path sees lane.py's json.loads values
-                parsed = gt_from_record(json.loads(text), path=path, line=i)
-            except LaneFormatError as exc:
-                record_error = exc
-                return False
-        add(parsed, True)
+        try:
+            raw, x, h = gt_from_record(rec, path=path, line=i)
+        except LaneFormatError as exc:
+            record_error = exc
+            return False
+        add((raw, _compact(x), h))
         return True
 
     def flush() -> None:
-        batch = _batch_gt_records([p for *_, p in pending]) if len(pending) > 1 else None
-        if batch is not None:
-            for parsed in batch:
-                add(parsed, False)
-        else:
-            for i, text, rec, _ in pending:
-                if not one(i, text, rec):
-                    break
+        batch = _batch_gt_records([parts for *_, parts in pending]) if pending else None
+        for k, (i, text, parts) in enumerate(pending):
+            got = batch[k:k + 1] if batch is not None else _batch_gt_records([parts])
+            if got:
+                add(got[0])
+            elif not checked(i, json.loads(text)):  # valid JSON (orjson took it): lane.py's values
+                break
         pending.clear()
 
     for i, text in iter_lines(path):
         count += 1
         rec = _fast_loads(text)
-        if rec is _FAILED:
+        if rec is _FAILED:  # JSON only for the standard parser (NaN, 1e400, ...), or not JSON at all
             try:
-                json.loads(text)
+                rec = json.loads(text)
             except (ValueError, RecursionError) as exc:
                 raise LaneFormatError(path, i, f"ground truth is not valid JSON: {exc}") from exc
-            rec = None  # valid for the standard parser only: the checked path
+            if record_error is None:
+                flush()
+                if record_error is None:
+                    checked(i, rec)
+            continue
         if record_error is not None:
             continue  # keep reading: a later line that is not JSON is reported first
-        parts = _plain_gt_parts(rec) if rec is not None else None
-        if parts is not None:
-            pending.append((i, text, rec, parts))
-            if len(pending) >= _GT_BATCH:
-                flush()
+        parts = _plain_gt_parts(rec)
+        if parts is None:
+            flush()
+            if record_error is None:
+                checked(i, json.loads(text))
             continue
-        flush()
-        if record_error is None:
-            one(i, text, rec)
+        pending.append((i, text, parts))
+        if len(pending) >= _GT_BATCH:
+            flush()
     if record_error is None:
         flush()
     if record_error is not None:

@@ -522,7 +522,8 @@ def test_fast_paths_refuse_numbers_orjson_may_parse_differently():
     big = f'{{"raw_file": "a.jpg", "lanes": [[{_BIG}, {", ".join(map(str, lane[1:]))}]], "h_samples": {ROWS}}}'
     ok = json.dumps({"raw_file": "a.jpg", "lanes": [lane], "h_samples": ROWS})
     assert isinstance(orjson.loads(big)["lanes"][0][0], float) and isinstance(json.loads(big)["lanes"][0][0], int)
-    assert tf._fast_gt_record(orjson.loads(ok)) is not None and tf._fast_gt_record(orjson.loads(big)) is None
+    assert tf._batch_gt_records([tf._plain_gt_parts(orjson.loads(ok))]) is not None
+    assert tf._batch_gt_records([tf._plain_gt_parts(orjson.loads(big))]) is None
     gt = tf.GroundTruth(1, {"a.jpg": 0}, np.array([lane], float), np.array([0]), np.array([1]),
                         np.array([ROWS], float), np.array([len(ROWS)]))
     pred = orjson.loads(big.replace('"h_samples": ' + json.dumps(ROWS), '"run_time": 10'))
