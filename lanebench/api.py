@@ -54,9 +54,8 @@ def read(benchmark: str, root: str | os.PathLike[str], split: str | None = None,
     from lanebench.index import unique_frames
 
     frames = hook(benchmark, "converter", "read_dataset")(root, split=split, **options)
-    source = str(os.path.join(root, options["list_path"])) if options.get("list_path") else str(root)
-    return list(unique_frames(frames, source, on_error=options.get("on_error", "raise"), log=options.get("log"),
-                              root=str(root)))
+    return list(unique_frames(frames, root, list_path=options.get("list_path"),
+                              on_error=options.get("on_error", "raise"), log=options.get("log")))
 
 
 def write(benchmark: str, frames: Iterable[Frame], out: str | os.PathLike[str], **options: Any) -> Any:

@@ -144,24 +144,27 @@ def read_index(path: str | os.PathLike[str]) -> tuple[IndexHeader, list[Frame]]:
     return read_header(path), list(iter_index(path))
 
 
-def unique_frames(frames: Iterable[Frame], source: str, *, on_error: str = "raise", log: SkipLog | None = None,
-                  root: str | None = None) -> Iterator[Frame]:
+def unique_frames(frames: Iterable[Frame], root: str | os.PathLike[str], *,
+                  list_path: str | os.PathLike[str] | None = None, on_error: str = "raise",
+                  log: SkipLog | None = None) -> Iterator[Frame]:
     """``frames`` with a second frame of an image already seen refused (``on_error="raise"``) or skipped and
     recorded in ``log`` (``"skip"``): an index holds each image once (the evaluators pair frames by image).
-    ``lanebench convert`` and :func:`lanebench.read` both apply it; ``source`` names the list or root in the error
-    when a frame has no ``label_file`` attribute (relative to ``root``).
+    ``lanebench convert`` and :func:`lanebench.read` both apply it to what a converter read from ``root`` (and
+    ``list_path``, relative to it); the error names the frame's ``label_file`` below ``root``, else the list or
+    the root.
 
     >>> frames = [Frame("a.jpg", (2, 2)), Frame("a.jpg", (2, 2))]
-    >>> list(unique_frames(frames, "list.txt"))  # doctest: +ELLIPSIS
+    >>> list(unique_frames(frames, "data", list_path="list.txt"))  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    lanebench.errors.LaneFormatError: list.txt: image 'a.jpg' appears a second time (the first frame is kept ...
+    lanebench.errors.LaneFormatError: data/list.txt: image 'a.jpg' appears a second time (the first frame is kept ...
     """
+    source = str(Path(root, list_path)) if list_path else str(root)
     seen: set[str] = set()
     for frame in frames:
         if frame.image_path in seen:
             label_file = frame.attrs.get("label_file")
-            where = str(Path(root, label_file)) if label_file and root else str(label_file or source)
+            where = str(Path(root, label_file)) if label_file else source
             handle(LaneFormatError(where, None, f"image {frame.image_path!r} appears a second time (the first frame "
                                    "is kept with --on-error skip)", kind="image listed twice"),
                    on_error, log)  # type: ignore[arg-type]

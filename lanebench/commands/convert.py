@@ -67,8 +67,7 @@ def run(args: argparse.Namespace) -> int:
     log = SkipLog()
     frames = conv.read_dataset(args.root, list_path=args.list_path, split=args.split,
                                on_error=args.on_error, log=log, **options)
-    source = str(Path(args.root, args.list_path)) if args.list_path else str(args.root)
-    frames = unique_frames(frames, source, on_error=args.on_error, log=log, root=str(args.root))
+    frames = unique_frames(frames, args.root, list_path=args.list_path, on_error=args.on_error, log=log)
     frames = tqdm(frames, desc=f"convert {args.dataset}", unit="frame", disable=args.no_progress or None,
                   file=sys.stderr)
     split = args.split
