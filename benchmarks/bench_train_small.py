@@ -169,6 +169,12 @@ def main() -> int:
         times = prepare(data, args.train, args.val, args.test, args.seed, geometry)
         print(f"synthetic CULane {args.train}/{args.val}/{args.test} frames in {times['synth']:.1f} s, indexes + "
               f"caches in {times['cache']:.1f} s")
+        from lanebench.baselines.laneaf.data import CacheDataset, foreground_ratio
+
+        train_ds = CacheDataset(data / "cache_train", geometry)
+        ratio = foreground_ratio(train_ds.reader[j]["instance"] for j in range(len(train_ds)))
+        print(f"background pixels per lane pixel of the training targets: {ratio:.1f} (optim.pos_weight "
+              f"{cfg.optim.pos_weight}; the paper's 9.6 is this ratio on the public datasets)")
         runs = [run_seed(cfg, s, base, data) for s in args.seeds]
 
     print(f"\n=== {len(runs)} seed(s), target F1 >= {args.target} for every seed ===")
