@@ -97,6 +97,17 @@ def _pairwise(a, s, n):  # pragma: no cover - compiled
 
 
 @njit(**_JIT)
+def _accept(i, k, row_c0, taken, c_lab, ends):  # pragma: no cover - compiled
+    """Pair ``i`` of a row's flat (lane, cluster) cost array: the cluster joins the lane unless already taken."""
+    r = i // k
+    c = i - r * k
+    if not taken[c]:
+        taken[c] = True
+        c_lab[row_c0 + c] = r + 1
+        ends[r] = row_c0 + c
+
+
+@njit(**_JIT)
 def decode_stack(fgm, haf, vaf, thresh, compat, out):  # pragma: no cover - compiled
     """Decode every frame of a stack into ``out`` (zeros on entry).
 
@@ -220,28 +231,13 @@ def decode_stack(fgm, haf, vaf, thresh, compat, out):  # pragma: no cover - comp
                         any_nan = True
                 order = np.argsort(cand_v[:nc], kind="mergesort")
                 for j in range(nc):
-                    i = cand[order[j]]
-                    r = i // k
-                    c = i - r * k
-                    if taken[c]:
-                        continue
-                    taken[c] = True
-                    c_lab[row_c0 + c] = r + 1
-                    ends[r] = row_c0 + c
+                    _accept(cand[order[j]], k, row_c0, taken, c_lab, ends)
                 # -- the NaN quirk: with no cost >= thresh (an empty clusters[0] is an inf column) the sorted loop
                 # reaches the NaN pairs and accepts them, in flat order
                 if compat and any_nan and not any_ge and not has_inf:
                     for i in range(m):
-                        v = cost[i]
-                        if v == v:
-                            continue
-                        r = i // k
-                        c = i - r * k
-                        if taken[c]:
-                            continue
-                        taken[c] = True
-                        c_lab[row_c0 + c] = r + 1
-                        ends[r] = row_c0 + c
+                        if cost[i] != cost[i]:  # NaN
+                            _accept(i, k, row_c0, taken, c_lab, ends)
             # -- unmatched clusters start new lanes, left to right
             for c in range(k):
                 if not taken[c]:
