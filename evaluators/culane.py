@@ -42,7 +42,7 @@ import numpy as np
 
 from lanebench.errors import LaneFormatError
 from lanebench.evaluation import Evaluation, summary_frame
-from lanebench.evaluators.culane_io import annotation_name, read_lane_file_or_none, read_list
+from lanebench.evaluators.culane_io import annotation_name, read_lane_files, read_list
 from lanebench.evaluators.culane_km import km_match
 from lanebench.evaluators.culane_raster import Rasteriser, iou_matrix, lane_vertices
 from lanebench.evaluators.culane_spline import interpolate_lanes
@@ -549,7 +549,9 @@ def _score_file_batch(pairs: Sequence[tuple[str, str]], width: int, size: tuple[
     ras = Rasteriser(size, width)
     out = []
     for a in range(0, len(pairs), _GROUP):
-        read = [(read_lane_file_or_none(anno), read_lane_file_or_none(det)) for anno, det in pairs[a : a + _GROUP]]
+        chunk = pairs[a : a + _GROUP]
+        files = read_lane_files([name for pair in chunk for name in pair])
+        read = list(zip(files[0::2], files[1::2], strict=True))
         # evaluate.cpp read_lane_file: a file that cannot be opened is an image without lanes (silently)
         items = [(g or [], p or []) for g, p in read]
         scored = _score_many(items, ras)

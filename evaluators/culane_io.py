@@ -17,11 +17,14 @@
 from __future__ import annotations
 
 import math
+import os
 import re
+from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["annotation_name", "parse_lane_line", "read_lane_file", "read_lane_file_or_none", "read_list"]
+__all__ = ["annotation_name", "parse_lane_line", "read_lane_file", "read_lane_file_or_none", "read_lane_files",
+           "read_list"]
 
 # libstdc++ num_get<char>::_M_extract_float in the "C" locale: optional sign, digits with at most one '.', and an
 # exponent only after at least one mantissa digit ('e', optional sign, digits).
@@ -90,13 +93,12 @@ def read_lane_file_or_none(path: str) -> list[np.ndarray] | None:
     >>> read_lane_file_or_none("/nonexistent/00000.lines.txt") is None
     True
     """
-    # ifstream(name.c_str()): the C++ opens the name up to its first NUL byte (a list entry can hold one)
-    path = path.split("\x00", 1)[0]
-    try:
-        with open(path, "rb") as fh:
-            data = fh.read()
-    except OSError:
-        return None
+    data = _read_bytes(path)
+    return None if data is None else _parse_lanes(data)
+
+
+def _parse_lanes(data: bytes) -> list[np.ndarray]:
+    """The lanes of a file's bytes, by the reference rules above."""
     text = data.decode("latin-1")
     lines = text.split("\n")
     if lines and lines[-1] == "":
@@ -111,6 +113,67 @@ def read_lane_file_or_none(path: str) -> list[np.ndarray] | None:
         else:
             lanes.append(parse_lane_line(line))
     return lanes
+
+
+def _read_bytes(path: str) -> bytes | None:
+    # ifstream(name.c_str()): the C++ opens the name up to its first NUL byte (a list entry can hold one)
+    try:
+        with open(path.split("\x00", 1)[0], "rb") as fh:
+            return fh.read()
+    except OSError:
+        return None
+
+
+def read_lane_files(paths: Sequence[str], *, jit: bool | None = None) -> list[list[np.ndarray] | None]:
+    """:func:`read_lane_file_or_none` of many files, the same lanes.
+
+    Parameters
+    ----------
+    paths:
+        The files (a name is cut at its first NUL byte, as the C++ opens it).
+    jit:
+        Parse the plain files (decimal numbers and blanks, every real file) with the numba kernel of
+        :mod:`.culane_io_jit` when numba can be imported (``None``; ``LANEBENCH_JIT=0`` turns it off), never
+        (``False``), always (``True``).  Other files are parsed by the reference rules either way.
+
+    Returns
+    -------
+    Per file: its lanes (float64 (N, 2) arrays, N may be 0), or ``None`` when it cannot be opened.
+    """
+    data = [_read_bytes(p) for p in paths]
+    kernel = None
+    if jit is not False and not (jit is None and os.environ.get("LANEBENCH_JIT") == "0"):
+        try:
+            from lanebench.evaluators import culane_io_jit
+        except ImportError:
+            if jit:
+                raise
+        else:
+            kernel = culane_io_jit.parse_files
+    if kernel is None:
+        return [None if d is None else _parse_lanes(d) for d in data]
+    present = [d for d in data if d is not None]
+    sizes = np.fromiter((len(d) for d in present), dtype=np.int64, count=len(present))
+    fstart = np.zeros(len(present) + 1, dtype=np.int64)
+    np.cumsum(sizes, out=fstart[1:])
+    values, lane_start, file_lanes, ok = kernel(np.frombuffer(b"".join(present), dtype=np.uint8), fstart)
+    pts = values.reshape(-1, 2)
+    bounds = lane_start.tolist()
+    out: list[list[np.ndarray] | None] = []
+    lane = 0
+    k = 0
+    for d in data:
+        if d is None:
+            out.append(None)
+            continue
+        if ok[k]:
+            n = int(file_lanes[k])
+            out.append([pts[bounds[j] : bounds[j + 1]] for j in range(lane, lane + n)])
+            lane += n
+        else:
+            out.append(_parse_lanes(d))
+        k += 1
+    return out
 
 
 def read_list(path: str) -> list[str]:

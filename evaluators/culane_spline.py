@@ -23,6 +23,7 @@ What makes it bit-exact:
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 
@@ -226,8 +227,19 @@ def _moments_padded(h: np.ndarray, dxf: np.ndarray, dyf: np.ndarray, nseg: np.nd
     return mx, my
 
 
-def interpolate_lanes(lanes: list[np.ndarray], times: int = _TIMES) -> tuple[np.ndarray, np.ndarray]:
+def interpolate_lanes(lanes: list[np.ndarray], times: int = _TIMES, *, jit: bool | None = None
+                      ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`interpolate_lane` for many lanes at once (each with at least 2 points), bit for bit the same.
+
+    Parameters
+    ----------
+    lanes:
+        float32 (or float64, rounded to float32) arrays of shape (n, 2), n >= 2.
+    times:
+        Samples per segment (the C++ uses 50).
+    jit:
+        The numba kernel of :mod:`.culane_spline_jit` when numba can be imported (``None``; ``LANEBENCH_JIT=0``
+        turns it off), never (``False``, the numpy code below), always (``True``).  Both give the same bits.
 
     Returns
     -------
@@ -237,6 +249,44 @@ def interpolate_lanes(lanes: list[np.ndarray], times: int = _TIMES) -> tuple[np.
     sizes = np.array([len(p) for p in lanes], dtype=np.int64)
     if (sizes < 2).any():
         raise ValueError("every lane needs at least 2 points")
+    kernel = _kernel(jit)
+    if kernel is not None and len(lanes):
+        return _interpolate_jit(kernel, lanes, sizes, times)
+    return _interpolate_numpy(lanes, sizes, times)
+
+
+def _kernel(jit: bool | None):
+    """:func:`.culane_spline_jit.spline_samples`, or ``None`` for the numpy path."""
+    if jit is False or (jit is None and os.environ.get("LANEBENCH_JIT") == "0"):
+        return None
+    try:
+        from lanebench.evaluators import culane_spline_jit
+    except ImportError:
+        if jit:
+            raise
+        return None
+    return culane_spline_jit.spline_samples
+
+
+def _interpolate_jit(kernel, lanes: list[np.ndarray], sizes: np.ndarray, times: int
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    pstart = np.zeros(len(lanes) + 1, dtype=np.int64)
+    np.cumsum(sizes, out=pstart[1:])
+    pts = np.concatenate([np.asarray(p, dtype=np.float32).reshape(-1, 2) for p in lanes])
+    with np.errstate(all="ignore"):
+        out, offsets, coef, unsure = kernel(np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]),
+                                            pstart, times)
+        if len(unsure):
+            # the samples the kernel could not settle with t * t, t * t * t: the C library's pow, as the C++
+            j, axis, s, k = unsure.T
+            tu = coef[s, 8] / times * k
+            c = coef[s[:, None], 4 * axis[:, None] + np.arange(4)[None, :]]
+            out[j, axis] = _eval_axis(c[:, 0], c[:, 1], c[:, 2], c[:, 3], tu, np.float_power(tu, 2.0),
+                                      np.float_power(tu, 3.0)).astype(np.float32)
+    return out, offsets
+
+
+def _interpolate_numpy(lanes: list[np.ndarray], sizes: np.ndarray, times: int) -> tuple[np.ndarray, np.ndarray]:
     out_sizes = np.where(sizes == 2, 2, (sizes - 1) * times + 1)
     offsets = np.concatenate([[0], np.cumsum(out_sizes)]).astype(np.int64)
     out = np.empty((int(offsets[-1]), 2), dtype=np.float32)

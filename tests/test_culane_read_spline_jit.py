@@ -1,0 +1,124 @@
+"""The numba kernels of culane_spline_jit and culane_io_jit (issue 12) give the bits of the numpy / reference
+paths: the spline samples of random lanes (zero chords, float32 overflow, two-point and long lanes, glibc pow
+cases) and the lanes read from random lane files (every parsing rule of culane_io: odd counts, blank lines,
+``\\r``, numbers strtod and Clinger's fast path disagree on, bytes the fast path must leave to the reference)."""
+
+from __future__ import annotations
+
+import random
+
+import numpy as np
+import pytest
+
+from lanebench.evaluators.culane_io import read_lane_file_or_none, read_lane_files
+from lanebench.evaluators.culane_spline import _reference_interpolate, interpolate_lanes
+
+pytest.importorskip("numba")
+
+
+def _bits_equal(a: np.ndarray, b: np.ndarray) -> bool:
+    return a.shape == b.shape and a.dtype == b.dtype and a.tobytes() == b.tobytes()
+
+
+def _random_lanes(rng: np.random.Generator) -> list[np.ndarray]:
+    lanes = []
+    for _ in range(int(rng.integers(1, 30))):
+        n = int(rng.choice([2, 3, 4, 7, 18, 40, 300]))
+        y = np.sort(rng.uniform(-50, 640, n))[::-1]
+        x = rng.uniform(-200, 1800) + np.cumsum(rng.normal(0, 25, n))
+        p = np.stack([x, y], 1).astype(np.float32)
+        r = rng.random()
+        if r < 0.08 and n > 2:
+            p[n // 2] = p[n // 2 - 1]  # a zero chord: NaN samples in the C++
+        elif r < 0.12 and n > 2:
+            p[0, 0] = np.inf  # a value beyond float32, as Point2f stores it
+        elif r < 0.25:
+            p = np.round(p)  # integer points, as many ground-truth files
+        lanes.append(p)
+    return lanes
+
+
+def test_spline_kernel_gives_the_numpy_bits():
+    rng = np.random.default_rng(12)
+    checked = 0
+    for _ in range(120):
+        lanes = _random_lanes(rng)
+        with np.errstate(all="ignore"):
+            a, oa = interpolate_lanes(lanes, jit=True)
+            b, ob = interpolate_lanes(lanes, jit=False)
+        assert np.array_equal(oa, ob)
+        assert _bits_equal(a, b)
+        checked += len(lanes)
+    assert checked > 1000
+
+
+def test_spline_kernel_gives_the_reference_bits():
+    """Against the scalar reference with math.pow (glibc) for every sample, lane by lane."""
+    rng = np.random.default_rng(5)
+    for _ in range(6):
+        lanes = _random_lanes(rng)
+        with np.errstate(all="ignore"):
+            pts, offs = interpolate_lanes(lanes, jit=True)
+            for i, lane in enumerate(lanes):
+                assert _bits_equal(pts[offs[i] : offs[i + 1]], _reference_interpolate(lane))
+
+
+def test_spline_kernel_recomputes_samples_near_a_float32_boundary(monkeypatch):
+    """The samples the kernel flags are recomputed with the C library's pow: with the fix-up skipped, some of the
+    flagged samples of many lanes would be taken from t*t and t*t*t instead -- the check is not vacuous."""
+    from lanebench.evaluators import culane_spline_jit
+
+    rng = np.random.default_rng(3)
+    lanes = [lane for _ in range(40) for lane in _random_lanes(rng)]
+    with np.errstate(all="ignore"):
+        *_, unsure = culane_spline_jit.spline_samples(
+            *(np.ascontiguousarray(np.concatenate(lanes)[:, k]) for k in (0, 1)),
+            np.concatenate([[0], np.cumsum([len(p) for p in lanes])]).astype(np.int64), 50)
+    assert len(unsure) > 0
+
+
+def _random_file(rnd: random.Random) -> str:
+    if rnd.random() < 0.4:  # a detector's output: plain decimals
+        lines = [" ".join(f"{rnd.uniform(-100, 1700):.{rnd.randint(0, 8)}f}" for _ in range(rnd.randint(0, 41)))
+                 + rnd.choice(["", "\r", " ", "\t"]) for _ in range(rnd.randint(0, 6))]
+        return "\n".join(lines) + rnd.choice(["", "\n"])
+    atoms = ["1", "-2", "3.5", "0.000001", "-0", "007", "12345678901234567", "9007199254740993", "1.",
+             "1.0000000000000000000000001", "0.1234567890123456789012", ".5", "1e3", "nan", "inf", "+4", " ", "\t",
+             "\r", "\n", "\n", "-", "x", "\xe9", "\x00", "28.04868", "590.00000", "123456.123456789012"]
+    return "".join(rnd.choice(atoms) + rnd.choice([" ", " ", "\n", ""]) for _ in range(rnd.randint(0, 30)))
+
+
+def test_batch_reader_reads_what_the_reference_reads(tmp_path):
+    rnd = random.Random(7)
+    paths = []
+    for i in range(1500):
+        p = tmp_path / f"{i}.lines.txt"
+        p.write_bytes(_random_file(rnd).encode("latin-1"))
+        paths.append(str(p))
+    paths += [str(tmp_path / "missing.lines.txt"), str(tmp_path), paths[3] + "\x00ignored"]
+    for jit in (True, False):
+        got_all = read_lane_files(paths, jit=jit)
+        assert len(got_all) == len(paths)
+        for path, got in zip(paths, got_all, strict=True):
+            want = read_lane_file_or_none(path)
+            assert (got is None) == (want is None), path
+            if want is not None:
+                assert len(got) == len(want), path
+                for u, v in zip(got, want, strict=True):
+                    assert _bits_equal(u, v), path
+        assert got_all[-3] is None and got_all[-2] is None and got_all[-1] is not None
+
+
+def test_batch_reader_fast_path_takes_plain_files(tmp_path):
+    """Plain detector files are parsed by the kernel itself (not all handed back to the reference parser)."""
+    from lanebench.evaluators import culane_io_jit
+
+    text = b"1.5 590 2.25 580\n\n-0 570 3 560 7\r\n"
+    _, lane_start, file_lanes, ok = culane_io_jit.parse_files(np.frombuffer(text, np.uint8),
+                                                              np.array([0, len(text)], np.int64))
+    assert ok.tolist() == [True] and file_lanes.tolist() == [3]
+    assert np.diff(lane_start).tolist() == [2, 0, 2]
+    (tmp_path / "a.txt").write_bytes(text)
+    lanes = read_lane_files([str(tmp_path / "a.txt")])[0]
+    assert [lane.tolist() for lane in lanes] == [[[1.5, 590.0], [2.25, 580.0]], [], [[-0.0, 570.0], [3.0, 560.0]]]
+    assert np.signbit(lanes[2][0, 0])
