@@ -44,7 +44,7 @@ from lanebench.errors import LaneFormatError
 from lanebench.evaluation import Evaluation, summary_frame
 from lanebench.evaluators.culane_io import annotation_name, read_lane_files, read_list
 from lanebench.evaluators.culane_km import km_match
-from lanebench.evaluators.culane_raster import Rasteriser, iou_matrix, lane_vertices
+from lanebench.evaluators.culane_raster import Rasteriser, iou_matrices, lane_vertices
 from lanebench.evaluators.culane_spline import interpolate_lanes
 from lanebench.frame import frames_by_path
 from lanebench.parallel import run_chunked
@@ -485,11 +485,11 @@ def _rasters(lanes: Sequence[np.ndarray], ras: Rasteriser, batch: int = 64, max_
     return out
 
 
-def _match_image(ga: Sequence, pa: Sequence) -> tuple[tuple[tuple[float, ...], ...], tuple[int, ...]]:
-    n_gt, n_pred = len(ga), len(pa)
+def _match(iou: Sequence[Sequence[float]], n_gt: int, n_pred: int
+           ) -> tuple[tuple[tuple[float, ...], ...], tuple[int, ...]]:
     if n_gt == 0 or n_pred == 0:
         return tuple(tuple(0.0 for _ in range(n_pred)) for _ in range(n_gt)), (-1,) * n_gt
-    iou = tuple(tuple(row) for row in iou_matrix(list(ga), list(pa)))
+    iou = tuple(tuple(row) for row in iou)
     return iou, tuple(km_match(iou))
 
 
@@ -530,14 +530,10 @@ def _score_many(items: Sequence[tuple[Sequence[np.ndarray], Sequence[np.ndarray]
         lanes.extend(p)
         spans.append((a, b, len(lanes)))
     rasters = _rasters(lanes, ras)
-    out = []
-    for (g, p), sp in zip(items, spans, strict=True):
-        if sp is None:
-            out.append(_match_image([None] * len(g), [None] * len(p)))
-        else:
-            a, b, c = sp
-            out.append(_match_image(rasters[a:b], rasters[b:c]))
-    return out
+    drawn = [(rasters[a:b], rasters[b:c]) for a, b, c in (sp for sp in spans if sp is not None)]
+    ious = iter(iou_matrices(drawn))
+    return [_match(next(ious) if sp is not None else (), len(g), len(p))
+            for (g, p), sp in zip(items, spans, strict=True)]
 
 
 def _score_batch(items: Sequence[tuple[Sequence[np.ndarray], Sequence[np.ndarray]]], width: int,

@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -56,6 +57,7 @@ __all__ = [
     "Rasteriser",
     "cv_round",
     "draw_polyline_reference",
+    "iou_matrices",
     "iou_matrix",
     "raster_iou",
 ]
@@ -856,7 +858,10 @@ class LaneRaster:
     """A lane mask clipped to the image: rows ``y0 .. y0 + len(lo) - 1``.
 
     Either one interval per row (``lo``/``hi``, empty rows have ``lo > hi``) with ``bitmap=None``, or a bitmap
-    (``bitmap[r, c]`` is pixel ``(x0 + c, y0 + r)``).  ``area`` is the number of pixels.
+    (``bitmap[r, c]`` is pixel ``(x0 + c, y0 + r)``).  ``area`` is the number of pixels.  A bitmap raster may
+    also carry its ``runs`` ``(row_start, lo, hi)``: row ``r``'s pixel runs are columns ``lo[i] .. hi[i]`` for
+    ``i`` in ``row_start[r] .. row_start[r + 1] - 1`` (sorted, disjoint), which :func:`iou_matrices` reads
+    instead of scanning the bitmap.
     """
 
     y0: int
@@ -865,6 +870,7 @@ class LaneRaster:
     x0: int
     bitmap: np.ndarray | None
     area: int
+    runs: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     @property
     def rows(self) -> int:
@@ -977,6 +983,134 @@ def iou_matrix(gts: list[LaneRaster | None], preds: list[LaneRaster | None]) -> 
     return out
 
 
+def _runs_raster(y0: int, lo: np.ndarray, hi: np.ndarray, extra: np.ndarray, area: int) -> LaneRaster:
+    """A bitmap raster (with its runs) from one interval per row (rows ``y0 ..``, empty when ``lo > hi``) and the
+    rows' further disjoint spans ``extra`` (``(row, lo, hi)``, absolute rows)."""
+    ok = lo <= hi
+    rows = np.concatenate([np.flatnonzero(ok), extra[:, 0] - y0])
+    r_lo = np.concatenate([lo[ok], extra[:, 1]])
+    r_hi = np.concatenate([hi[ok], extra[:, 2]])
+    order = np.lexsort((r_lo, rows))
+    rows, r_lo, r_hi = rows[order], r_lo[order], r_hi[order]
+    n = len(lo)
+    row_start = np.zeros(n + 1, np.int64)
+    np.cumsum(np.bincount(rows, minlength=n), out=row_start[1:])
+    x0 = int(r_lo.min())
+    crop = np.zeros((n, int(r_hi.max()) + 1 - x0), dtype=bool)
+    from lanebench.evaluators import culane_raster_jit  # only reached from the kernels' path
+
+    culane_raster_jit.fill_runs(crop, rows, r_lo, r_hi, x0)
+    return LaneRaster(y0, None, None, x0, crop, area, (row_start, r_lo, r_hi))
+
+
+def _spans_kernel(jit: bool | None):
+    if jit is False or (jit is None and os.environ.get("LANEBENCH_JIT") == "0"):
+        return None
+    try:
+        from lanebench.evaluators import culane_raster_jit
+    except ImportError:
+        if jit:
+            raise
+        return None
+    return culane_raster_jit.span_intersections
+
+
+def iou_matrices(blocks: Sequence[tuple[Sequence[LaneRaster | None], Sequence[LaneRaster | None]]], *,
+                 jit: bool | None = None) -> list[list[list[float]]]:
+    """:func:`iou_matrix` of many ``(annotations, detections)`` blocks (images) at once, the same values.
+
+    ``jit``: count the intersections with the numba kernel :func:`.culane_raster_jit.span_intersections` (every
+    pair of every block in one call; bitmap rasters as their runs) when numba can be imported (``None``;
+    ``LANEBENCH_JIT=0`` turns it off), never (``False``: :func:`iou_matrix` per block), always (``True``).
+    """
+    kernel = _spans_kernel(jit)
+    if kernel is None:
+        return [iou_matrix(list(g), list(p)) for g, p in blocks]
+    index: dict[int, int] = {}
+    rasters: list[LaneRaster] = []
+    for g, p in blocks:
+        for r in (*g, *p):
+            if r is not None and r.area and id(r) not in index:
+                index[id(r)] = len(rasters)
+                rasters.append(r)
+    pa: list[int] = []
+    pb: list[int] = []
+    for g, p in blocks:
+        gi = [index[id(a)] if a is not None and a.area else -1 for a in g]
+        pj = [index[id(b)] if b is not None and b.area else -1 for b in p]
+        for i in gi:
+            if i >= 0:
+                for j in pj:
+                    if j >= 0:
+                        pa.append(i)
+                        pb.append(j)
+    inter: list[int] = []
+    if pa:
+        n_r = len(rasters)
+        kind = np.zeros(n_r, np.int64)
+        y0 = np.fromiter((r.y0 for r in rasters), np.int64, n_r)
+        nrows = np.fromiter((r.rows for r in rasters), np.int64, n_r)
+        off = np.zeros(n_r, np.int64)
+        los: list[np.ndarray] = []
+        his: list[np.ndarray] = []
+        starts: list[np.ndarray] = [np.zeros(0, np.int64)]
+        n_span = 0
+        n_start = 0
+        for q, r in enumerate(rasters):
+            if r.bitmap is None:
+                off[q] = n_span
+                los.append(r.lo)
+                his.append(r.hi)
+                n_span += len(r.lo)
+            elif r.runs is not None:
+                row_start, r_lo, r_hi = r.runs
+                kind[q] = 1
+                off[q] = n_start
+                los.append(r_lo)
+                his.append(r_hi)
+                starts.append(n_span + row_start)
+                n_span += len(r_lo)
+                n_start += len(row_start)
+            else:
+                # a bitmap as its runs, row by row (np.nonzero is row-major: runs sorted by row, then column)
+                rows_n, cols_n = r.bitmap.shape
+                pad = np.zeros((rows_n, cols_n + 2), np.int8)
+                pad[:, 1:-1] = r.bitmap
+                d = np.diff(pad, axis=1)
+                rs, cs = np.nonzero(d == 1)
+                _, ce = np.nonzero(d == -1)
+                kind[q] = 1
+                off[q] = n_start
+                los.append(cs.astype(np.int64) + r.x0)
+                his.append(ce.astype(np.int64) + r.x0 - 1)
+                row_end = np.cumsum(np.bincount(rs, minlength=rows_n)).astype(np.int64)
+                starts.append(n_span + np.concatenate([[0], row_end]))
+                n_span += len(cs)
+                n_start += rows_n + 1
+        inter = kernel(kind, y0, nrows, off, np.concatenate(los).astype(np.int64, copy=False),
+                       np.concatenate(his).astype(np.int64, copy=False), np.concatenate(starts), np.array(pa, np.int64),
+                       np.array(pb, np.int64)).tolist()
+    out = []
+    k = 0
+    for g, p in blocks:
+        m = [[0.0] * len(p) for _ in g]
+        for i, a in enumerate(g):
+            if a is None:
+                continue
+            for j, b in enumerate(p):
+                if b is None:
+                    continue
+                if a.area and b.area:
+                    n = inter[k]
+                    k += 1
+                    m[i][j] = n / (a.area + b.area - n)
+                else:
+                    # an empty mask: inter / (sum1 + sum2 - inter) with inter 0, NaN when both are empty
+                    m[i][j] = math.nan if a.area + b.area == 0 else 0.0
+        out.append(m)
+    return out
+
+
 class Rasteriser:
     """Draws integer-point polylines exactly as OpenCV 4.6 ``cv::line`` does, fast.
 
@@ -1010,6 +1144,11 @@ class Rasteriser:
         self._long: dict[str, list] = {}  # keys of long steps in each cache, dropped in bulk past _LONG_CACHE
         self._jit = jit
         self._jit_tables = None  # culane_raster_jit.Tables, made on the first draw_batch that uses the kernels
+
+    @property
+    def compiled(self) -> bool:
+        """Whether :meth:`draw_batch` draws with the numba kernels (numba importable and not turned off)."""
+        return self._kernels() is not None
 
     def _kernels(self):
         """The :mod:`.culane_raster_jit` module and this rasteriser's tables, or ``None`` for the numpy path (numba
@@ -1260,7 +1399,7 @@ class Rasteriser:
         lane_down = np.bincount(seg_lane, weights=seg_ok & (dy < 0), minlength=n_l) > 0
         fast = (counts >= 2) & ~lane_far & ~(lane_up & lane_down)
         out: list[LaneRaster | None] = [None] * n_l
-        kern = self._kernels() if fast.any() else None
+        kern = self._kernels() if (~lane_far).any() else None
         if kern is not None:
             # lanes of 3 or more points (two-point lanes are capsules, left to _monotone_batch) by the kernels;
             # a lane they flag is left in `fast`
@@ -1275,16 +1414,23 @@ class Rasteriser:
                     *(np.ascontiguousarray(v, np.int64) for v in (a[:, 0], a[:, 1], b[:, 0], b[:, 1])),
                     self.thickness, self._hw, self.radius, w, h)
                 self._jit_results(tl, lo, hi, *res, out, fast)
-        if fast.any():
+        if kern is None and fast.any():
             out_fast = self._monotone_batch(pts, lane_of, offs, fast)
             for i, r in out_fast.items():
                 out[i] = r
+        if kern is not None:
+            # every lane the monotone kernels did not finish (zig-zags, long steps, several intervals on a row) as
+            # the union of its segments' capsules, in one numba pass; far lanes keep the reference path
+            rest = np.flatnonzero(np.array([r is None for r in out]) & ~lane_far)
+            if rest.size:
+                self._capsule_batch(kern[0], pts, offs, rest, out)
+            fast[:] = False
         # (only lanes of short steps, like every interpolated lane: long steps are mostly unique, and their
         # disc-relative templates cost more than painting the lane; draw() does that)
         step = np.maximum(np.abs(np.diff(x)), np.abs(dy)) * seg_ok
         lane_step = np.zeros(n_l, dtype=np.int64)
         np.maximum.at(lane_step, seg_lane, step)
-        zig = ~lane_far & lane_up & lane_down & (lane_step <= 7)
+        zig = ~lane_far & lane_up & lane_down & (lane_step <= 7) & np.array([r is None for r in out])
         if zig.any():
             # a lane that goes up and down: the union of its monotone pieces (consecutive runs of segments that
             # share their end vertices), drawn in one batch; cv::line draws segment by segment, so the lane's
@@ -1315,6 +1461,24 @@ class Rasteriser:
             self, tables, np.ascontiguousarray(x, np.int64), np.ascontiguousarray(y, np.int64),
             np.ascontiguousarray(vstart, np.int64))
         self._jit_results(lanes[got], lo, hi, status, top, first, last, area, out, fast)
+
+    def _capsule_batch(self, mod, pts: np.ndarray, offs: np.ndarray, lanes: np.ndarray, out: list) -> None:
+        """Lanes ``lanes`` drawn by :func:`.culane_raster_jit.capsule_lanes` into ``out`` (a lane it leaves, status
+        1, stays ``None`` for :meth:`draw`)."""
+        h, w = self.size
+        n = offs[lanes + 1] - offs[lanes]
+        idx = np.repeat(offs[lanes] - np.cumsum(n) + n, n) + np.arange(int(n.sum()))
+        lo, hi, status, top, first, last, area, spans, span_start = mod.capsule_lanes(
+            np.ascontiguousarray(pts[idx, 0], np.int64), np.ascontiguousarray(pts[idx, 1], np.int64),
+            np.concatenate([[0], np.cumsum(n)]).astype(np.int64), self.thickness, self._hw, self.radius, w, h)
+        for k, (c, st, t_, a_, b_, ar) in enumerate(zip(lanes.tolist(), status.tolist(), top.tolist(),
+                                                         first.tolist(), last.tolist(), area.tolist(), strict=True)):
+            if st == 0:
+                out[c] = LaneRaster(t_, lo[a_:b_], hi[a_:b_], 0, None, ar)
+            elif st == 2:
+                out[c] = _EMPTY
+            elif st == 3:
+                out[c] = _runs_raster(t_, lo[a_:b_], hi[a_:b_], spans[span_start[k] : span_start[k + 1]], ar)
 
     @staticmethod
     def _jit_results(lanes, lo, hi, status, top, first, last, area, out: list, fast: np.ndarray) -> None:

@@ -370,9 +370,10 @@ def draw_lanes(x, y, vstart, codes, mask, cross, quad_off, full_ok, full_ext, gt
 
 
 @numba.njit(cache=True, nogil=True)
-def _fill_quad(vx, vy, w, h, rows, los, his):  # pragma: no cover - compiled
+def _fill_quad(vx, vy, w, h, rows, los, his, scratch):  # pragma: no cover - compiled
     """OpenCV 4.6 ``FillConvexPoly`` of 4 vertices (16.16, LINE_8) clipped to the image, as
-    ``_fill_convex_spans`` with a size: writes row spans to ``rows``/``los``/``his``, returns their number."""
+    ``_fill_convex_spans`` with a size: writes row spans to ``rows``/``los``/``his``, returns their number.
+    ``scratch``: int64 (5, 2) the two edges' state is kept in (allocated once by the caller)."""
     npts = 4
     xmin = vx[0]
     xmax = vx[0]
@@ -395,11 +396,21 @@ def _fill_quad(vx, vy, w, h, rows, los, his):  # pragma: no cover - compiled
     ymax = min(ymax, h - 1)
     y = ymin
     ylast = ymax
-    e_idx = np.array([imin, imin], np.int64)
-    e_di = np.array([1, npts - 1], np.int64)
-    e_x = np.array([-XY_ONE, -XY_ONE], np.int64)
-    e_dx = np.zeros(2, np.int64)
-    e_ye = np.array([y, y], np.int64)
+    e_idx = scratch[0]
+    e_di = scratch[1]
+    e_x = scratch[2]
+    e_dx = scratch[3]
+    e_ye = scratch[4]
+    e_idx[0] = imin
+    e_idx[1] = imin
+    e_di[0] = 1
+    e_di[1] = npts - 1
+    e_x[0] = -XY_ONE
+    e_x[1] = -XY_ONE
+    e_dx[0] = 0
+    e_dx[1] = 0
+    e_ye[0] = y
+    e_ye[1] = y
     edges = npts
     cnt = 0
     while True:
@@ -476,6 +487,7 @@ def single_segments(ax, ay, bx, by, thickness, hw, r, w, h):  # pragma: no cover
     hi3 = np.empty(3, np.int64)
     vx = np.empty(4, np.int64)
     vy = np.empty(4, np.int64)
+    scratch = np.empty((5, 2), np.int64)
     odd = thickness & 1
     for c in range(n_l):
         x0 = ax[c] << XY_SHIFT
@@ -508,7 +520,7 @@ def single_segments(ax, ay, bx, by, thickness, hw, r, w, h):  # pragma: no cover
             continue
         n = bot - t0 + 1
         base = out_off[c]
-        nf = _fill_quad(vx, vy, w, h, fr, fl, fh)
+        nf = _fill_quad(vx, vy, w, h, fr, fl, fh, scratch)
         bad = False
         for i in range(nf):
             if fr[i] < t0 or fr[i] > bot or (i and fr[i] <= fr[i - 1]):
@@ -739,3 +751,376 @@ def monotone_lanes(ras, tables: Tables, x: np.ndarray, y: np.ndarray, vstart: np
         x, y, vstart, codes, mask, cross, tables.quad, tables.full_ok, tables.full_ext, tables.gtab, g_off, g_rows,
         g_lo, g_hi, g_ok, ras._hw, r, w, h)
     return lanes, status, top, lo, hi, first, last, area
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _add_span(k, a, b, lo, hi, base, ov, n_ov):  # pragma: no cover - compiled
+    """Union the span ``a .. b`` into row ``k``'s interval; a span that neither overlaps nor touches it goes to
+    the overflow list ``ov`` (rows ``k``, merged at the end).  Returns ``(ov, n_ov)``."""
+    j = base + k
+    if lo[j] > hi[j]:
+        lo[j] = a
+        hi[j] = b
+    elif a <= hi[j] + 1 and b >= lo[j] - 1:
+        if a < lo[j]:
+            lo[j] = a
+        if b > hi[j]:
+            hi[j] = b
+    else:
+        if n_ov == len(ov):
+            grown = np.empty((2 * n_ov, 3), np.int64)
+            grown[:n_ov] = ov[:n_ov]
+            ov = grown
+        ov[n_ov, 0] = k
+        ov[n_ov, 1] = a
+        ov[n_ov, 2] = b
+        n_ov += 1
+    return ov, n_ov
+
+
+@numba.njit(cache=True, nogil=True)
+def _disc(cx, cy, hw, r, w, h, t0, lo, hi, base, ov, n_ov):  # pragma: no cover - compiled
+    """The filled ``Circle`` of a cap (half-widths ``hw`` per row offset) clipped to the image, into the rows."""
+    for o in range(-r, r + 1):
+        row = cy + o
+        if row < 0 or row >= h:
+            continue
+        a_ = max(cx - hw[o + r], 0)
+        b_ = min(cx + hw[o + r], w - 1)
+        if a_ <= b_:
+            ov, n_ov = _add_span(row - t0, a_, b_, lo, hi, base, ov, n_ov)
+    return ov, n_ov
+
+
+_TD = 32  # steps of at most this many pixels per axis get a template in capsule_lanes
+
+
+@numba.njit(cache=True, nogil=True)
+def _segment_raw(ax, ay, bx, by, thickness, w, h, fr, fl, fh, edge, scratch, vx, vy, raw):  # pragma: no cover
+    """What ``ThickLine`` draws for the segment a -> b besides its end discs, as raw row spans ``(row, lo, hi)``
+    in ``raw``: the ``FillConvexPoly`` spans of its quadrilateral and its outline pixels, clipped to the image.
+    Returns their number (0 for a zero segment, which draws only its discs)."""
+    x0 = ax << XY_SHIFT
+    y0 = ay << XY_SHIFT
+    x1 = bx << XY_SHIFT
+    y1 = by << XY_SHIFT
+    fdx = float(x0 - x1) / XY_ONE
+    fdy = float(y1 - y0) / XY_ONE
+    rr = fdx * fdx + fdy * fdy
+    if not abs(rr) > 2.220446049250313e-16:
+        return 0
+    sc = ((thickness << (XY_SHIFT - 1)) + (thickness & 1) * XY_ONE * 0.5) / np.sqrt(rr)
+    dpx = np.int64(np.rint(fdy * sc))
+    dpy = np.int64(np.rint(fdx * sc))
+    vx[0] = x0 + dpx
+    vy[0] = y0 + dpy
+    vx[1] = x0 - dpx
+    vy[1] = y0 - dpy
+    vx[2] = x1 - dpx
+    vy[2] = y1 - dpy
+    vx[3] = x1 + dpx
+    vy[3] = y1 + dpy
+    nf = _fill_quad(vx, vy, w, h, fr, fl, fh, scratch)
+    for q in range(nf):
+        raw[q, 0] = fr[q]
+        raw[q, 1] = fl[q]
+        raw[q, 2] = fh[q]
+    n_raw = nf
+    for e in range(4):
+        pa = (e + 3) % 4
+        cnt = _edge_pixels(vx[pa], vy[pa], vx[e], vy[e], w, h, edge)
+        for t in range(cnt):
+            raw[n_raw, 0] = edge[t, 1]
+            raw[n_raw, 1] = edge[t, 0]
+            raw[n_raw, 2] = edge[t, 0]
+            n_raw += 1
+    return n_raw
+
+
+@numba.njit(cache=True, nogil=True)
+def _template(dx, dy, thickness, hw, r, fr, fl, fh, edge, scratch, vx, vy, raw, tpl, n_tpl):  # pragma: no cover
+    """Append to ``tpl`` the merged spans ``(row, lo, hi)`` (relative to the start vertex) of an unclipped
+    segment of step ``(dx, dy)`` and its start disc: :func:`_segment_raw` drawn from the centre of an image large
+    enough for no clipping, sorted and merged per row (touching spans join).  Integer moves of both vertices move every
+    fixed-point quantity of ``ThickLine`` by whole pixels, so the template is exact anywhere it fits.
+    Returns ``(tpl, n_tpl)``."""
+    c0 = _TD + thickness + 8
+    size = 2 * c0 + 1
+    n_raw = _segment_raw(c0, c0, c0 + dx, c0 + dy, thickness, size, size, fr, fl, fh, edge, scratch, vx, vy, raw)
+    for o in range(-r, r + 1):  # and the start vertex's disc
+        raw[n_raw, 0] = c0 + o
+        raw[n_raw, 1] = c0 - hw[o + r]
+        raw[n_raw, 2] = c0 + hw[o + r]
+        n_raw += 1
+    keys = np.empty(n_raw, np.int64)
+    for q in range(n_raw):
+        keys[q] = raw[q, 0] * (1 << 32) + raw[q, 1]
+    order = np.argsort(keys)
+    if n_tpl + n_raw > len(tpl):
+        grown = np.empty((2 * (n_tpl + n_raw), 3), np.int64)
+        grown[:n_tpl] = tpl[:n_tpl]
+        tpl = grown
+    g = n_tpl - 1
+    for q in range(n_raw):
+        row = raw[order[q], 0] - c0
+        a = raw[order[q], 1] - c0
+        b = raw[order[q], 2] - c0
+        if g >= n_tpl and tpl[g, 0] == row and a <= tpl[g, 2] + 1:
+            if b > tpl[g, 2]:
+                tpl[g, 2] = b
+        else:
+            g += 1
+            tpl[g, 0] = row
+            tpl[g, 1] = a
+            tpl[g, 2] = b
+    return tpl, g + 1
+
+
+@numba.njit(cache=True, nogil=True)
+def capsule_lanes(x, y, vstart, thickness, hw, r, w, h):  # pragma: no cover - compiled
+    """Any lane (deduplicated integer vertices, not far outside the image) as the union of what ``cv::line`` draws
+    for each of its segments in OpenCV 4.6: the two end discs, the ``FillConvexPoly`` spans of the segment's
+    quadrilateral clipped to the image, and its outline (``Line2`` after ``clipLine``), row by row.
+
+    This is :func:`single_segments` for every segment of a lane, without the one-interval assumption: a span that
+    does not touch its row's interval is kept aside and merged at the end.  Returns ``(lo, hi, status, top,
+    first, last, area, spans, span_start)``: status 0 -- rows ``top ..`` are ``lo[first:last]`` (one interval
+    per row); 2 -- empty; 3 -- some row has several intervals: the lane is the rows ``spans[span_start[c]:
+    span_start[c + 1]]`` of ``(row, lo, hi)``; 1 -- a primitive reached a row this kernel did not expect (left to
+    the numpy path).
+    """
+    n_l = len(vstart) - 1
+    out_off = np.zeros(n_l + 1, np.int64)
+    for c in range(n_l):
+        ymin = y[vstart[c]]
+        ymax = ymin
+        for i in range(vstart[c], vstart[c + 1]):
+            ymin = min(ymin, y[i])
+            ymax = max(ymax, y[i])
+        out_off[c + 1] = out_off[c] + max(min(ymax + r + 2, h - 1) - max(ymin - r - 2, 0) + 1, 0)
+    total = out_off[n_l]
+    lo = np.empty(total, np.int64)
+    hi = np.empty(total, np.int64)
+    status = np.zeros(n_l, np.int64)
+    top = np.zeros(n_l, np.int64)
+    first = np.zeros(n_l, np.int64)
+    last = np.zeros(n_l, np.int64)
+    area = np.zeros(n_l, np.int64)
+    spans = np.empty((64, 3), np.int64)
+    span_start = np.zeros(n_l + 1, np.int64)
+    n_sp = 0
+    edge = np.empty((4 * (w + h) + 64, 2), np.int64)
+    ov = np.empty((64, 3), np.int64)
+    fr = np.empty(h + 8, np.int64)
+    fl = np.empty(h + 8, np.int64)
+    fh = np.empty(h + 8, np.int64)
+    vx = np.empty(4, np.int64)
+    vy = np.empty(4, np.int64)
+    scratch = np.empty((5, 2), np.int64)
+    raw = np.empty((h + 8 + len(edge), 3), np.int64)
+    m = r + 3  # a vertex this far inside: its segment's shapes are not clipped
+    t_first = np.full((2 * _TD + 1) ** 2, -1, np.int64)
+    t_last = np.full((2 * _TD + 1) ** 2, -1, np.int64)
+    tpl = np.empty((256, 3), np.int64)
+    n_tpl = 0
+    n_tpl_prev = np.zeros(1, np.int64)
+    for c in range(n_l):
+        span_start[c] = n_sp
+        a0 = vstart[c]
+        nv = vstart[c + 1] - a0
+        ymin = y[a0]
+        ymax = ymin
+        for i in range(a0, a0 + nv):
+            ymin = min(ymin, y[i])
+            ymax = max(ymax, y[i])
+        t0 = max(ymin - r - 2, 0)
+        bot = min(ymax + r + 2, h - 1)
+        if bot < t0 or nv == 0:
+            status[c] = 2
+            continue
+        n = bot - t0 + 1
+        base = out_off[c]
+        for k in range(n):
+            lo[base + k] = 1
+            hi[base + k] = 0
+        n_ov = 0
+        bad = False
+        for i in range(a0, a0 + nv - 1):
+            sx = x[i]
+            sy = y[i]
+            dx = x[i + 1] - sx
+            dy = y[i + 1] - sy
+            if (-_TD <= dx <= _TD and -_TD <= dy <= _TD and m <= sx <= w - 1 - m and m <= sy <= h - 1 - m
+                    and m <= sx + dx <= w - 1 - m and m <= sy + dy <= h - 1 - m):
+                # wholly inside: the segment's fill and outline are its step's template moved by (sx, sy)
+                key = (dx + _TD) * (2 * _TD + 1) + dy + _TD
+                if t_first[key] < 0:
+                    tpl, n_tpl = _template(dx, dy, thickness, hw, r, fr, fl, fh, edge, scratch, vx, vy, raw, tpl,
+                                           n_tpl)
+                    t_first[key] = n_tpl_prev[0]
+                    t_last[key] = n_tpl
+                    n_tpl_prev[0] = n_tpl
+                for q in range(t_first[key], t_last[key]):
+                    k = sy + tpl[q, 0] - t0
+                    if k < 0 or k >= n:
+                        bad = True
+                        break
+                    ov, n_ov = _add_span(k, sx + tpl[q, 1], sx + tpl[q, 2], lo, hi, base, ov, n_ov)
+            else:
+                ov, n_ov = _disc(sx, sy, hw, r, w, h, t0, lo, hi, base, ov, n_ov)
+                n_raw = _segment_raw(sx, sy, sx + dx, sy + dy, thickness, w, h, fr, fl, fh, edge, scratch, vx,
+                                     vy, raw)
+                for q in range(n_raw):
+                    k = raw[q, 0] - t0
+                    if k < 0 or k >= n:
+                        bad = True
+                        break
+                    ov, n_ov = _add_span(k, raw[q, 1], raw[q, 2], lo, hi, base, ov, n_ov)
+            if bad:
+                break
+        if bad:
+            status[c] = 1
+            continue
+        # the last vertex's disc (every other vertex's disc came with its segment)
+        ov, n_ov = _disc(x[a0 + nv - 1], y[a0 + nv - 1], hw, r, w, h, t0, lo, hi, base, ov, n_ov)
+        if n_ov:
+            # the kept-aside spans: merged with their rows' intervals; rows left with one interval stay in lo/hi
+            keys = np.empty(n_ov, np.int64)
+            for q in range(n_ov):
+                keys[q] = ov[q, 0] * (1 << 32) + ov[q, 1]
+            order = np.argsort(keys)
+            multi = False
+            q = 0
+            while q < n_ov:
+                k = ov[order[q], 0]
+                cur_lo = lo[base + k]
+                cur_hi = hi[base + k]
+                # the row's spans sorted by lo: its interval among the kept-aside ones
+                q_end = q
+                while q_end < n_ov and ov[order[q_end], 0] == k:
+                    q_end += 1
+                m_lo = np.empty(q_end - q + 1, np.int64)
+                m_hi = np.empty(q_end - q + 1, np.int64)
+                placed = False
+                p = 0
+                for s in range(q, q_end):
+                    sl = ov[order[s], 1]
+                    if not placed and cur_lo <= sl:
+                        m_lo[p] = cur_lo
+                        m_hi[p] = cur_hi
+                        p += 1
+                        placed = True
+                    m_lo[p] = sl
+                    m_hi[p] = ov[order[s], 2]
+                    p += 1
+                if not placed:
+                    m_lo[p] = cur_lo
+                    m_hi[p] = cur_hi
+                    p += 1
+                # merge (touching spans join, as pixels of one run)
+                g = 0
+                for s in range(1, p):
+                    if m_lo[s] <= m_hi[g] + 1:
+                        if m_hi[s] > m_hi[g]:
+                            m_hi[g] = m_hi[s]
+                    else:
+                        g += 1
+                        m_lo[g] = m_lo[s]
+                        m_hi[g] = m_hi[s]
+                if g == 0:
+                    lo[base + k] = m_lo[0]
+                    hi[base + k] = m_hi[0]
+                else:
+                    multi = True
+                    lo[base + k] = m_lo[0]
+                    hi[base + k] = m_hi[0]
+                    for s in range(1, g + 1):
+                        if n_sp == len(spans):
+                            grown = np.empty((2 * n_sp, 3), np.int64)
+                            grown[:n_sp] = spans[:n_sp]
+                            spans = grown
+                        spans[n_sp, 0] = t0 + k
+                        spans[n_sp, 1] = m_lo[s]
+                        spans[n_sp, 2] = m_hi[s]
+                        n_sp += 1
+                q = q_end
+            if multi:
+                status[c] = 3
+        ka = -1
+        kb = -1
+        ar = 0
+        for k in range(n):
+            if lo[base + k] <= hi[base + k]:
+                if ka < 0:
+                    ka = k
+                kb = k
+                ar += hi[base + k] - lo[base + k] + 1
+        for s in range(span_start[c], n_sp):
+            ar += spans[s, 2] - spans[s, 1] + 1
+        if ka < 0:
+            status[c] = 2
+            continue
+        top[c] = t0 + ka
+        first[c] = base + ka
+        last[c] = base + kb + 1
+        area[c] = ar
+    span_start[n_l] = n_sp
+    return lo, hi, status, top, first, last, area, spans[:n_sp], span_start
+
+
+@numba.njit(cache=True, nogil=True)
+def span_intersections(kind, y0, nrows, off, lo, hi, row_start, pa, pb):  # pragma: no cover - compiled
+    """Pixels in both rasters of each pair ``(pa[p], pb[p])``.
+
+    Raster ``q`` covers rows ``y0[q] .. y0[q] + nrows[q] - 1``.  ``kind[q] == 0``: one span per row, row ``k``'s
+    is ``lo[off[q] + k] .. hi[off[q] + k]`` (empty when ``lo > hi``); otherwise row ``k``'s spans are
+    ``lo[i] .. hi[i]`` for ``i`` in ``row_start[off[q] + k] .. row_start[off[q] + k + 1] - 1``, sorted and
+    disjoint."""
+    out = np.zeros(len(pa), np.int64)
+    for p in range(len(pa)):
+        a = pa[p]
+        b = pb[p]
+        ya = max(y0[a], y0[b])
+        yb = min(y0[a] + nrows[a], y0[b] + nrows[b])
+        tot = 0
+        for row in range(ya, yb):
+            ka = row - y0[a]
+            kb = row - y0[b]
+            if kind[a] == 0:
+                i = off[a] + ka
+                ea = i + 1
+            else:
+                i = row_start[off[a] + ka]
+                ea = row_start[off[a] + ka + 1]
+            if kind[b] == 0:
+                j = off[b] + kb
+                eb = j + 1
+            else:
+                j = row_start[off[b] + kb]
+                eb = row_start[off[b] + kb + 1]
+            while i < ea and j < eb:
+                if lo[i] > hi[i]:
+                    i += 1
+                    continue
+                if lo[j] > hi[j]:
+                    j += 1
+                    continue
+                left = max(lo[i], lo[j])
+                right = min(hi[i], hi[j])
+                if right >= left:
+                    tot += right - left + 1
+                if hi[i] < hi[j]:
+                    i += 1
+                else:
+                    j += 1
+        out[p] = tot
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def fill_runs(crop, rows, lo, hi, x0):  # pragma: no cover - compiled
+    """Set ``crop[rows[i], lo[i] - x0 .. hi[i] - x0]`` for every run ``i`` (a bitmap from its runs, in time
+    proportional to its pixels rather than to its box)."""
+    for i in range(len(rows)):
+        for c in range(lo[i] - x0, hi[i] - x0 + 1):
+            crop[rows[i], c] = True

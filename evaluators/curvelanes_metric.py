@@ -30,7 +30,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from lanebench.evaluators.culane_raster import LaneRaster, Rasteriser, intersection_area
+from lanebench.evaluators.culane_raster import LaneRaster, Rasteriser
+from lanebench.evaluators.culane_raster import iou_matrices as _iou_matrices
 from lanebench.evaluators.culane_raster import iou_matrix as _iou_matrix
 
 __all__ = ["EVAL_SIZE", "LANE_WIDTH", "assign", "drawn_points", "iou_matrices", "iou_matrix", "rasterise", "resize"]
@@ -195,62 +196,10 @@ def iou_matrix(gts: Sequence[LaneRaster | None], preds: Sequence[LaneRaster | No
 
 def iou_matrices(blocks: Sequence[tuple[Sequence[LaneRaster | None], Sequence[LaneRaster | None]]],
                  size: int = EVAL_SIZE) -> list[np.ndarray]:
-    """:func:`iou_matrix` of many images at once: the interval masks of every (gt, pred) pair of every block are
-    intersected in one vectorised pass over the ``size`` canvas rows; pairs with a bitmap mask go one by one."""
-    rasters: list[LaneRaster] = []
-    index: dict[int, int] = {}
-
-    def slot(r: LaneRaster | None) -> int:
-        if r is None or r.area == 0:
-            return -1
-        key = id(r)
-        if key not in index:
-            index[key] = len(rasters)
-            rasters.append(r)
-        return index[key]
-
-    slots = [([slot(a) for a in g], [slot(b) for b in p]) for g, p in blocks]
-    n = len(rasters)
-    lo = np.ones((n + 1, size), dtype=np.int64)  # the last row: an empty mask
-    hi = np.zeros((n + 1, size), dtype=np.int64)
-    area = np.zeros(n + 1, dtype=np.int64)
-    banded = np.zeros(n + 1, dtype=bool)
-    for k, r in enumerate(rasters):
-        area[k] = r.area
-        if r.bitmap is None and 0 <= r.y0 and r.y0 + len(r.lo) <= size:
-            lo[k, r.y0 : r.y0 + len(r.lo)] = r.lo
-            hi[k, r.y0 : r.y0 + len(r.hi)] = r.hi
-            banded[k] = True
-    gi, pj, owner = [], [], []
-    for b, (g, p) in enumerate(slots):
-        for i in g:
-            for j in p:
-                gi.append(i)
-                pj.append(j)
-                owner.append(b)
-    gi_a = np.asarray(gi, dtype=np.int64)
-    pj_a = np.asarray(pj, dtype=np.int64)
-    gi_a[gi_a < 0] = n
-    pj_a[pj_a < 0] = n
-    inter = np.zeros(len(gi_a), dtype=np.int64)
-    fast = banded[gi_a] & banded[pj_a]
-    step = 4096
-    fi = np.flatnonzero(fast)
-    for a in range(0, len(fi), step):
-        sel = fi[a : a + step]
-        g_, p_ = gi_a[sel], pj_a[sel]
-        inter[sel] = np.maximum(np.minimum(hi[g_], hi[p_]) - np.maximum(lo[g_], lo[p_]) + 1, 0).sum(axis=1)
-    for k in np.flatnonzero(~fast & (gi_a < n) & (pj_a < n)).tolist():
-        inter[k] = intersection_area(rasters[gi_a[k]], rasters[pj_a[k]])
-    union = area[gi_a] + area[pj_a] - inter
-    with np.errstate(invalid="ignore", divide="ignore"):
-        iou = np.where(union > 0, inter / np.where(union > 0, union, 1).astype(np.float64), 0.0)
-    out, at = [], 0
-    for g, p in slots:
-        m = len(g) * len(p)
-        out.append(iou[at : at + m].reshape(len(g), len(p)))
-        at += m
-    return out
+    """:func:`iou_matrix` of many images at once (:func:`~lanebench.evaluators.culane_raster.iou_matrices`: every
+    pair of every block intersected in one pass).  ``size`` is kept for callers; the masks carry their rows."""
+    return [np.nan_to_num(np.asarray(m, dtype=np.float64).reshape(len(g), len(p)), nan=0.0)
+            for (g, p), m in zip(blocks, _iou_matrices(blocks), strict=True)]
 
 
 def assign(iou: np.ndarray) -> tuple[tuple[int, int], ...]:

@@ -51,7 +51,7 @@ from lanebench.evaluators.culane import (  # the C++ is CULane's: its keys, floa
     parse_iou_thresholds,
 )
 from lanebench.evaluators.culane_km import km_match
-from lanebench.evaluators.culane_raster import LaneRaster, Rasteriser, iou_matrix, lane_vertices
+from lanebench.evaluators.culane_raster import LaneRaster, Rasteriser, iou_matrices, lane_vertices
 from lanebench.evaluators.culane_spline import interpolate_lanes
 from lanebench.evaluators.openlane2d_io import (
     INVALID,
@@ -517,7 +517,9 @@ def score_images(images: Sequence[Image], *, width: int = DEFAULT_WIDTH, image_s
     ``(similarity, match)`` per image.
     """
     ras = Rasteriser((int(image_size[0]), int(image_size[1])), int(width))
-    use_cv2 = _cv2_agrees(ras)
+    # cv2 draws a lane inside the canvas faster than the numpy emulation, but slower than the numba kernels
+    # (about 1 ms against 0.1 ms for a 30 px lane of 1,000 vertices)
+    use_cv2 = not ras.compiled and _cv2_agrees(ras)
     out = []
     for a in range(0, len(images), _GROUP):
         chunk = images[a : a + _GROUP]
@@ -533,12 +535,12 @@ def score_images(images: Sequence[Image], *, width: int = DEFAULT_WIDTH, image_s
             lanes.extend(p)
             spans.append((s0, s1, len(lanes)))
         rasters = _rasters(lanes, ras, use_cv2=use_cv2)
+        ious = iter(iou_matrices([(rasters[s0:s1], rasters[s1:s2]) for s0, s1, s2 in (sp for sp in spans if sp)]))
         for k, ((g, gc, p, pc), sp) in enumerate(zip(chunk, spans, strict=True)):
             if sp is None:
                 out.append((tuple(tuple(0.0 for _ in p) for _ in g), (-1,) * len(g)))
                 continue
-            s0, s1, s2 = sp
-            iou = iou_matrix(rasters[s0:s1], rasters[s1:s2])
+            iou = next(ious)
             if category:
                 iou = _gate(iou, gc, pc, names[a + k] if names is not None else "<image>")
             out.append((tuple(tuple(r) for r in iou), tuple(km_match(iou))))

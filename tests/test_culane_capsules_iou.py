@@ -1,0 +1,97 @@
+"""The general numba path of the OpenCV 4.6 emulation (issue 12, issue 16's speed): lanes the monotone kernels
+leave (zig-zags, steps over 7 px, rows of several intervals) are drawn by culane_raster_jit.capsule_lanes -- the
+same pixels as the slow step-by-step reference -- and the IoU of every pair of many images comes from
+iou_matrices' one kernel call, equal to iou_matrix's values (NaN for two empty masks included)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from lanebench.evaluators.culane_raster import LaneRaster, Rasteriser, draw_polyline_reference, iou_matrices, iou_matrix
+
+pytest.importorskip("numba")
+
+
+def _lanes(rng: np.random.Generator, size: tuple[int, int], n: int) -> list[np.ndarray]:
+    h, w = size
+    out = []
+    for _ in range(n):
+        k = int(rng.integers(1, 10))
+        kind = rng.random()
+        if kind < 0.35:  # long steps anywhere, across the border
+            pts = np.stack([rng.integers(-60, w + 60, k), rng.integers(-60, h + 60, k)], 1)
+        elif kind < 0.7:  # a wandering (zig-zag) lane of short steps
+            x = rng.uniform(0, w) + np.cumsum(rng.normal(0, 12, 5 * k))
+            y = rng.uniform(0, h) + np.cumsum(rng.normal(0, 6, 5 * k))
+            pts = np.stack([x, y], 1).round().astype(np.int64)
+        else:  # a flat S-curve (several intervals on some rows)
+            t = np.linspace(0, 1, 40 * k)
+            x = rng.uniform(0, w) + t * rng.uniform(-w, w)
+            y = rng.uniform(0, h) + 40 * np.sin(t * rng.uniform(3, 12))
+            pts = np.stack([x, y], 1).round().astype(np.int64)
+        keep = np.ones(len(pts), dtype=bool)
+        keep[1:] = np.any(pts[1:] != pts[:-1], axis=1)
+        out.append(pts[keep])
+    return out
+
+
+@pytest.mark.parametrize(("size", "thickness"), [((590, 1640), 30), ((1280, 1920), 30), ((224, 224), 10),
+                                                 ((100, 120), 31)])
+def test_capsule_lanes_draw_the_reference_pixels(size, thickness, monkeypatch):
+    from lanebench.evaluators import culane_raster_jit
+
+    seen = np.zeros(4, np.int64)
+    kernel = culane_raster_jit.capsule_lanes
+
+    def spy(*args):
+        res = kernel(*args)
+        seen[:] += np.bincount(res[2], minlength=4)
+        return res
+
+    monkeypatch.setattr(culane_raster_jit, "capsule_lanes", spy)
+    rng = np.random.default_rng(sum(size) + thickness)
+    ras = Rasteriser(size, thickness)
+    for _ in range(12):
+        lanes = _lanes(rng, size, 10)
+        offs = np.concatenate([[0], np.cumsum([len(p) for p in lanes])])
+        for pts, r in zip(lanes, ras.draw_batch(np.concatenate(lanes), offs, deduplicated=True), strict=True):
+            want = draw_polyline_reference(pts, size, thickness)
+            assert r.area == int(want.sum())
+            assert np.array_equal(r.to_bitmap(size), want)
+            if r.runs is not None:  # the runs a bitmap raster carries are its pixels
+                row_start, lo, hi = r.runs
+                again = np.zeros_like(want)
+                for k in range(len(row_start) - 1):
+                    for i in range(row_start[k], row_start[k + 1]):
+                        again[r.y0 + k, lo[i] : hi[i] + 1] = True
+                assert np.array_equal(again, want)
+    # the lanes went through the kernel, both as one interval per row and as several
+    assert seen[0] > 10 and seen[3] > 10
+
+
+def test_iou_matrices_equal_iou_matrix():
+    rng = np.random.default_rng(8)
+    size = (590, 1640)
+    ras = Rasteriser(size, 30)
+    blocks = []
+    for _ in range(30):
+        lanes = _lanes(rng, size, int(rng.integers(1, 9)))
+        rs: list[LaneRaster | None] = list(ras.draw_batch(np.concatenate(lanes),
+                                                          np.concatenate([[0], np.cumsum([len(p) for p in lanes])])))
+        rs = [None if rng.random() < 0.1 else r for r in rs]
+        cut = int(rng.integers(0, len(rs) + 1))
+        blocks.append((rs[:cut], rs[cut:]))
+    empty = LaneRaster(0, np.empty(0, np.int64), np.empty(0, np.int64), 0, None, 0)
+    blocks.append(([empty, blocks[0][0][0] if blocks[0][0] else empty], [empty]))
+    got = iou_matrices(blocks, jit=True)
+    assert any(r is not None and r.bitmap is not None for g, p in blocks for r in (*g, *p))
+    for (g, p), m in zip(blocks, got, strict=True):
+        want = iou_matrix(list(g), list(p))
+        assert len(m) == len(want)
+        for row_m, row_w in zip(m, want, strict=True):
+            for a, b in zip(row_m, row_w, strict=True):
+                assert (math.isnan(a) and math.isnan(b)) or a == b
+    assert math.isnan(got[-1][0][0])
