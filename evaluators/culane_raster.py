@@ -1414,33 +1414,13 @@ class Rasteriser:
                     *(np.ascontiguousarray(v, np.int64) for v in (a[:, 0], a[:, 1], b[:, 0], b[:, 1])),
                     self.thickness, self._hw, self.radius, w, h)
                 self._jit_results(tl, lo, hi, *res, out, fast)
-        if kern is None and fast.any():
-            out_fast = self._monotone_batch(pts, lane_of, offs, fast)
-            for i, r in out_fast.items():
-                out[i] = r
-        if kern is not None:
             # every lane the monotone kernels did not finish (zig-zags, long steps, several intervals on a row) as
             # the union of its segments' capsules, in one numba pass; far lanes keep the reference path
             rest = np.flatnonzero(np.array([r is None for r in out]) & ~lane_far)
             if rest.size:
                 self._capsule_batch(kern[0], pts, offs, rest, out)
-            fast[:] = False
-        # (only lanes of short steps, like every interpolated lane: long steps are mostly unique, and their
-        # disc-relative templates cost more than painting the lane; draw() does that)
-        step = np.maximum(np.abs(np.diff(x)), np.abs(dy)) * seg_ok
-        lane_step = np.zeros(n_l, dtype=np.int64)
-        np.maximum.at(lane_step, seg_lane, step)
-        zig = ~lane_far & lane_up & lane_down & (lane_step <= 7) & np.array([r is None for r in out])
-        if zig.any():
-            # a lane that goes up and down: the union of its monotone pieces (consecutive runs of segments that
-            # share their end vertices), drawn in one batch; cv::line draws segment by segment, so the lane's
-            # mask is exactly the union of the pieces' masks
-            zl = np.flatnonzero(zig)
-            z_pts, z_off, owner = _monotone_pieces(pts, offs, zl)
-            pieces = self.draw_batch(z_pts, z_off, deduplicated=True)
-            cut = np.flatnonzero(np.diff(owner)) + 1
-            for grp in np.split(np.arange(len(owner)), cut):
-                out[int(owner[grp[0]])] = self._union([pieces[k] for k in grp.tolist()])
+        else:
+            self._numpy_batch(pts, lane_of, offs, fast, lane_far, lane_up, lane_down, seg_ok, out)
         for i in range(n_l):
             if out[i] is None:
                 out[i] = self.draw(pts[offs[i] : offs[i + 1]])
@@ -1461,6 +1441,31 @@ class Rasteriser:
             self, tables, np.ascontiguousarray(x, np.int64), np.ascontiguousarray(y, np.int64),
             np.ascontiguousarray(vstart, np.int64))
         self._jit_results(lanes[got], lo, hi, status, top, first, last, area, out, fast)
+
+    def _numpy_batch(self, pts, lane_of, offs, fast, lane_far, lane_up, lane_down, seg_ok, out: list) -> None:
+        """:meth:`draw_batch` without the kernels: monotone lanes by :meth:`_monotone_batch`, zig-zag lanes of
+        short steps as the union of their monotone pieces; the rest stays ``None`` for :meth:`draw`."""
+        n_l = len(offs) - 1
+        if fast.any():
+            for i, r in self._monotone_batch(pts, lane_of, offs, fast).items():
+                out[i] = r
+        # (only lanes of short steps, like every interpolated lane: long steps are mostly unique, and their
+        # disc-relative templates cost more than painting the lane; draw() does that)
+        x, y = pts[:, 0], pts[:, 1]
+        step = np.maximum(np.abs(np.diff(x)), np.abs(np.diff(y))) * seg_ok
+        lane_step = np.zeros(n_l, dtype=np.int64)
+        np.maximum.at(lane_step, lane_of[1:], step)
+        zig = ~lane_far & lane_up & lane_down & (lane_step <= 7)
+        if zig.any():
+            # a lane that goes up and down: the union of its monotone pieces (consecutive runs of segments that
+            # share their end vertices), drawn in one batch; cv::line draws segment by segment, so the lane's
+            # mask is exactly the union of the pieces' masks
+            zl = np.flatnonzero(zig)
+            z_pts, z_off, owner = _monotone_pieces(pts, offs, zl)
+            pieces = self.draw_batch(z_pts, z_off, deduplicated=True)
+            cut = np.flatnonzero(np.diff(owner)) + 1
+            for grp in np.split(np.arange(len(owner)), cut):
+                out[int(owner[grp[0]])] = self._union([pieces[k] for k in grp.tolist()])
 
     def _capsule_batch(self, mod, pts: np.ndarray, offs: np.ndarray, lanes: np.ndarray, out: list) -> None:
         """Lanes ``lanes`` drawn by :func:`.culane_raster_jit.capsule_lanes` into ``out`` (a lane it leaves, status
