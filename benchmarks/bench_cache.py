@@ -45,21 +45,30 @@ def make_index(dataset: str, root: Path, frames: int) -> Path:
     return index
 
 
-def per_frame_ms(index: Path, root: Path, geometry: str, n: int = 20) -> tuple[float, float]:
-    """Median ms of ``cv2.imread`` and of the LaneAF sample (image + mask + HAF/VAF), one process."""
+def per_frame_ms(index: Path, root: Path, geometry: str, n: int = 20, cv2_threads: int | None = None
+                 ) -> tuple[float, float, float]:
+    """Median wall ms of ``cv2.imread`` and of the LaneAF sample (image + mask + HAF/VAF), one process, and the
+    sample's mean CPU ms; ``cv2_threads``: OpenCV's thread count meanwhile (``None``: its default, all cores)."""
     sample = LaneAFSample(get_geometry(geometry))
-    t_read, t_sample = [], []
-    for i, frame in enumerate(iter_index(index)):
-        if i == n:
-            break
-        t0 = time.perf_counter()
-        img = cv2.imread(str(root / frame.image_path), cv2.IMREAD_COLOR)
-        t1 = time.perf_counter()
-        sample(frame, img)
-        t2 = time.perf_counter()
-        t_read.append(t1 - t0)
-        t_sample.append(t2 - t1)
-    return statistics.median(t_read) * 1e3, statistics.median(t_sample) * 1e3
+    before = cv2.getNumThreads()
+    if cv2_threads is not None:
+        cv2.setNumThreads(cv2_threads)
+    t_read, t_sample, cpu = [], [], 0.0
+    try:
+        for i, frame in enumerate(iter_index(index)):
+            if i == n:
+                break
+            t0 = time.perf_counter()
+            img = cv2.imread(str(root / frame.image_path), cv2.IMREAD_COLOR)
+            t1, c1 = time.perf_counter(), time.process_time()
+            sample(frame, img)
+            t2, c2 = time.perf_counter(), time.process_time()
+            t_read.append(t1 - t0)
+            t_sample.append(t2 - t1)
+            cpu += c2 - c1
+    finally:
+        cv2.setNumThreads(before)
+    return statistics.median(t_read) * 1e3, statistics.median(t_sample) * 1e3, cpu / max(len(t_sample), 1) * 1e3
 
 
 def _warm() -> int:
@@ -108,9 +117,13 @@ def cache_build_table(datasets: list[str], frames: int, shard_size: int) -> list
         with tempfile.TemporaryDirectory() as tmp:
             work = Path(tmp)
             index = make_index(dataset, work / "data", frames)
-            read_ms, sample_ms = per_frame_ms(index, work / "data", GEOMETRY[dataset])
-            notes.append(f"{dataset}: per frame, one process: cv2.imread {read_ms:.1f} ms, laneaf_sample "
-                         f"(input image + mask + HAF/VAF) {sample_ms:.1f} ms")
+            for threads in (None, 1):
+                read_ms, sample_ms, sample_cpu = per_frame_ms(index, work / "data", GEOMETRY[dataset],
+                                                              cv2_threads=threads)
+                notes.append(f"{dataset}: per frame, one process, cv2 threads "
+                             f"{'default' if threads is None else threads}: cv2.imread {read_ms:.1f} ms, "
+                             f"laneaf_sample (input image + mask + HAF/VAF) {sample_ms:.1f} ms wall, "
+                             f"{sample_cpu:.1f} ms CPU (target 5 ms)")
             for r in build_rows(index, GEOMETRY[dataset], work, shard_size=shard_size):
                 lines.append(f"{dataset:9} {GEOMETRY[dataset]:16} {r['workers']:7d} "
                              f"{'yes' if r['float16'] else 'no':>7} {r['seconds']:8.2f} {r['fps']:9.1f} "
