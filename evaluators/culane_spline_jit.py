@@ -26,7 +26,7 @@ _BOUND = 2.0**-44  # culane_spline's bound on what glibc's pow can change, relat
 def spline_samples(px, py, pstart, times):  # pragma: no cover - compiled
     """Samples of every lane ``px[pstart[i]:pstart[i + 1]]`` (float32, at least 2 points each).
 
-    Returns ``(out, ostart, coef, unsure)``: float32 (M, 2) samples lane after lane (a two-point lane as it is,
+    Returns ``(out, ostart, coef, unsure)``: float32 (M, 2) samples (Fortran order) lane after lane (a two-point lane as it is,
     otherwise ``(n - 1) * times`` samples and the last point), their offsets, the float64 (S, 9) coefficients
     ``ax bx cx dx ay by cy dy h`` of every spline segment, and int64 (U, 4) rows ``(sample, axis, segment, k)`` of
     the samples to recompute with the C library's ``pow`` at ``t = h / times * k``.
@@ -40,7 +40,7 @@ def spline_samples(px, py, pstart, times):  # pragma: no cover - compiled
         ostart[c + 1] = ostart[c] + (2 if n == 2 else (n - 1) * times + 1)
         if n > 2:
             n_seg += n - 1
-    out = np.empty((ostart[n_l], 2), np.float32)
+    out = np.empty((2, ostart[n_l]), np.float32)  # returned transposed: x and y contiguous (Fortran order)
     coef = np.empty((n_seg, 9), np.float64)
     unsure = np.empty((16, 4), np.int64)
     n_u = 0
@@ -62,8 +62,8 @@ def spline_samples(px, py, pstart, times):  # pragma: no cover - compiled
         o = ostart[c]
         if n == 2:
             for j in range(2):
-                out[o + j, 0] = px[a0 + j]
-                out[o + j, 1] = py[a0 + j]
+                out[0, o + j] = px[a0 + j]
+                out[1, o + j] = py[a0 + j]
             continue
         for i in range(n - 1):
             dxf[i] = np.float64(px[a0 + i + 1] - px[a0 + i])  # float32 subtraction, as the C++
@@ -118,7 +118,7 @@ def spline_samples(px, py, pstart, times):  # pragma: no cover - compiled
                     p3 = p2 * t
                     v = ((ca + cb * t) + cq * p2) + cd * p3
                     j = o + i * times + k
-                    out[j, axis] = np.float32(v)
+                    out[axis, j] = np.float32(v)
                     if np.isfinite(v) and np.float32(v - bound) != np.float32(v + bound):
                         if n_u == len(unsure):
                             grown = np.empty((2 * n_u, 4), np.int64)
@@ -130,7 +130,7 @@ def spline_samples(px, py, pstart, times):  # pragma: no cover - compiled
                         unsure[n_u, 3] = k
                         n_u += 1
         e = ostart[c + 1] - 1
-        out[e, 0] = px[a0 + n - 1]
-        out[e, 1] = py[a0 + n - 1]
+        out[0, e] = px[a0 + n - 1]
+        out[1, e] = py[a0 + n - 1]
         s0 += n - 1
-    return out, ostart, coef, unsure[:n_u]
+    return out.T, ostart, coef, unsure[:n_u]
