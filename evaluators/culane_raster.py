@@ -57,6 +57,7 @@ __all__ = [
     "Rasteriser",
     "cv_round",
     "draw_polyline_reference",
+    "intersection_matrices",
     "iou_matrices",
     "iou_matrix",
     "raster_iou",
@@ -1023,9 +1024,34 @@ def iou_matrices(blocks: Sequence[tuple[Sequence[LaneRaster | None], Sequence[La
     pair of every block in one call; bitmap rasters as their runs) when numba can be imported (``None``;
     ``LANEBENCH_JIT=0`` turns it off), never (``False``: :func:`iou_matrix` per block), always (``True``).
     """
+    if _spans_kernel(jit) is None:
+        return [iou_matrix(list(g), list(p)) for g, p in blocks]
+    out = []
+    for (g, p), inter in zip(blocks, intersection_matrices(blocks, jit=jit), strict=True):
+        m = [[0.0] * len(p) for _ in g]
+        for i, a in enumerate(g):
+            if a is None:
+                continue
+            for j, b in enumerate(p):
+                if b is None:
+                    continue
+                n = int(inter[i, j])
+                union = a.area + b.area - n
+                # inter / (sum1 + sum2 - inter), NaN when both masks are empty (as raster_iou)
+                m[i][j] = n / union if union else math.nan
+        out.append(m)
+    return out
+
+
+def intersection_matrices(blocks: Sequence[tuple[Sequence[LaneRaster | None], Sequence[LaneRaster | None]]], *,
+                          jit: bool | None = None) -> list[np.ndarray]:
+    """Pixels in both masks for every (row lane, column lane) pair of each block: int64 (len(a), len(b)) per
+    block (0 where a mask is ``None`` or empty), counted by :func:`.culane_raster_jit.span_intersections` in one
+    call for all blocks (``jit`` as :func:`iou_matrices`; without numba, :func:`intersection_area` per pair)."""
     kernel = _spans_kernel(jit)
     if kernel is None:
-        return [iou_matrix(list(g), list(p)) for g, p in blocks]
+        return [np.array([[intersection_area(a, b) if a is not None and b is not None else 0 for b in p] for a in g],
+                         dtype=np.int64).reshape(len(g), len(p)) for g, p in blocks]
     index: dict[int, int] = {}
     rasters: list[LaneRaster] = []
     for g, p in blocks:
@@ -1035,16 +1061,19 @@ def iou_matrices(blocks: Sequence[tuple[Sequence[LaneRaster | None], Sequence[La
                 rasters.append(r)
     pa: list[int] = []
     pb: list[int] = []
+    where: list[tuple[int, list[int]]] = []  # per block: its first pair and its non-empty (i, j) cells
     for g, p in blocks:
-        gi = [index[id(a)] if a is not None and a.area else -1 for a in g]
-        pj = [index[id(b)] if b is not None and b.area else -1 for b in p]
-        for i in gi:
-            if i >= 0:
-                for j in pj:
-                    if j >= 0:
-                        pa.append(i)
-                        pb.append(j)
-    inter: list[int] = []
+        gi = [(i, index[id(a)]) for i, a in enumerate(g) if a is not None and a.area]
+        pj = [(j, index[id(b)]) for j, b in enumerate(p) if b is not None and b.area]
+        cells = []
+        first = len(pa)
+        for i, ra in gi:
+            for j, rb in pj:
+                pa.append(ra)
+                pb.append(rb)
+                cells.append(i * len(p) + j)
+        where.append((first, cells))
+    inter = np.zeros(0, np.int64)
     if pa:
         n_r = len(rasters)
         kind = np.zeros(n_r, np.int64)
@@ -1062,15 +1091,9 @@ def iou_matrices(blocks: Sequence[tuple[Sequence[LaneRaster | None], Sequence[La
                 los.append(r.lo)
                 his.append(r.hi)
                 n_span += len(r.lo)
-            elif r.runs is not None:
+                continue
+            if r.runs is not None:
                 row_start, r_lo, r_hi = r.runs
-                kind[q] = 1
-                off[q] = n_start
-                los.append(r_lo)
-                his.append(r_hi)
-                starts.append(n_span + row_start)
-                n_span += len(r_lo)
-                n_start += len(row_start)
             else:
                 # a bitmap as its runs, row by row (np.nonzero is row-major: runs sorted by row, then column)
                 rows_n, cols_n = r.bitmap.shape
@@ -1079,35 +1102,24 @@ def iou_matrices(blocks: Sequence[tuple[Sequence[LaneRaster | None], Sequence[La
                 d = np.diff(pad, axis=1)
                 rs, cs = np.nonzero(d == 1)
                 _, ce = np.nonzero(d == -1)
-                kind[q] = 1
-                off[q] = n_start
-                los.append(cs.astype(np.int64) + r.x0)
-                his.append(ce.astype(np.int64) + r.x0 - 1)
-                row_end = np.cumsum(np.bincount(rs, minlength=rows_n)).astype(np.int64)
-                starts.append(n_span + np.concatenate([[0], row_end]))
-                n_span += len(cs)
-                n_start += rows_n + 1
+                r_lo = cs.astype(np.int64) + r.x0
+                r_hi = ce.astype(np.int64) + r.x0 - 1
+                row_start = np.concatenate([[0], np.cumsum(np.bincount(rs, minlength=rows_n))]).astype(np.int64)
+            kind[q] = 1
+            off[q] = n_start
+            los.append(r_lo)
+            his.append(r_hi)
+            starts.append(n_span + row_start)
+            n_span += len(r_lo)
+            n_start += len(row_start)
         inter = kernel(kind, y0, nrows, off, np.concatenate(los).astype(np.int64, copy=False),
-                       np.concatenate(his).astype(np.int64, copy=False), np.concatenate(starts), np.array(pa, np.int64),
-                       np.array(pb, np.int64)).tolist()
+                       np.concatenate(his).astype(np.int64, copy=False), np.concatenate(starts),
+                       np.array(pa, np.int64), np.array(pb, np.int64))
     out = []
-    k = 0
-    for g, p in blocks:
-        m = [[0.0] * len(p) for _ in g]
-        for i, a in enumerate(g):
-            if a is None:
-                continue
-            for j, b in enumerate(p):
-                if b is None:
-                    continue
-                if a.area and b.area:
-                    n = inter[k]
-                    k += 1
-                    m[i][j] = n / (a.area + b.area - n)
-                else:
-                    # an empty mask: inter / (sum1 + sum2 - inter) with inter 0, NaN when both are empty
-                    m[i][j] = math.nan if a.area + b.area == 0 else 0.0
-        out.append(m)
+    for (g, p), (first, cells) in zip(blocks, where, strict=True):
+        m = np.zeros(len(g) * len(p), np.int64)
+        m[cells] = inter[first : first + len(cells)]
+        out.append(m.reshape(len(g), len(p)))
     return out
 
 

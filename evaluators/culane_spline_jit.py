@@ -26,10 +26,10 @@ _BOUND = 2.0**-44  # culane_spline's bound on what glibc's pow can change, relat
 def spline_samples(px, py, pstart, times):  # pragma: no cover - compiled
     """Samples of every lane ``px[pstart[i]:pstart[i + 1]]`` (float32, at least 2 points each).
 
-    Returns ``(out, ostart, coef, unsure)``: float32 (M, 2) samples (Fortran order) lane after lane (a two-point lane as it is,
-    otherwise ``(n - 1) * times`` samples and the last point), their offsets, the float64 (S, 9) coefficients
-    ``ax bx cx dx ay by cy dy h`` of every spline segment, and int64 (U, 4) rows ``(sample, axis, segment, k)`` of
-    the samples to recompute with the C library's ``pow`` at ``t = h / times * k``.
+    Returns ``(out, ostart, coef, unsure)``: float32 (M, 2) samples (Fortran order) lane after lane (a two-point
+    lane as it is, otherwise ``(n - 1) * times`` samples and the last point), their offsets, the float64 (S, 9)
+    coefficients ``ax bx cx dx ay by cy dy h`` of every spline segment, and int64 (U, 4) rows ``(sample, axis,
+    segment, k)`` of the samples to recompute with the C library's ``pow`` at ``t = h / times * k``.
     """
     n_l = len(pstart) - 1
     ostart = np.empty(n_l + 1, np.int64)
