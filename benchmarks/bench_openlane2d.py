@@ -13,15 +13,23 @@ Recorded C++ (2026-12-21, the binary built unmodified from OpenDriveLab/OpenLane
 wall, 4.0-4.9 s CPU (user 2.0 s + sys 2.2 s: it allocates and sums two 1920x1280 images per lane pair, and writes a
 visualisation per frame).  The issue measured 15-25 s wall on this machine.  Target: >= 50x the C++.
 
-Measured the same day (load ~9), ``--cpp``, best of 3, with lanes inside the canvas drawn by cv2.polylines and
-lanes leaving it in pieces: lanebench noise_15 0.96-1.01 s CPU (4.2-4.3x the C++ by CPU, 3.8-4.5x by wall), mixed
-0.48-0.49 s CPU (7.0-7.1x by CPU, 6.4-7.3x by wall): far below the 50x target.  Before the cv2 path: 1.6-3.5x.
-Where the time goes (cProfile, noise_15): cv2.polylines itself (~1 ms per 30 px lane of
-~400 vertices: a disc and a quadrilateral per segment, as the C++ draws it), turning its crops into rasters, the
-CULane raster for lanes that leave the canvas (its one-lane fallback for steps such as (4, 1), (8, 2) px, which
-OpenLane's flat lanes have and CULane's rarely do), and pairwise bitmap intersections for lanes whose rows are not
-one interval.  A per-pixel raster in Python cannot be 50x faster than OpenCV drawing the same pixels: the C++ is
-slow by wall clock (allocating, summing and writing images), not by its drawing.
+Measured 2026-12-21 (load ~9), ``--cpp``, best of 3, with lanes inside the canvas drawn by cv2.polylines and
+lanes leaving it in pieces: lanebench noise_15 0.96-1.01 s CPU (4.2-4.3x the C++ by CPU), mixed 0.48-0.49 s CPU
+(7.0-7.1x).  cv2.polylines itself took ~1 ms per 30 px lane of ~400 vertices, and the numpy emulation more.
+
+Measured 2026-12-22 (load 0.6-1.1, quiet), ``--cpp``, best of 3, the same command at the session's first commit
+and after the capsule kernel (``culane_raster_jit.capsule_lanes``: every lane the monotone kernels leave, no cv2)
+and the one-call IoU (``culane_raster.iou_matrices``), C++ measured in the same runs:
+
+    before: noise_15 0.914 s wall / 1.478 s CPU (C++ 2.06 s wall / 3.56 s CPU: 2.4x by CPU, 2.3x by wall)
+            mixed    0.436 s wall / 0.718 s CPU (C++ 1.74 / 2.99: 4.2x by CPU, 4.0x by wall)
+    after:  noise_15 0.301 s wall / 0.301 s CPU (C++ 1.86 / 3.23: 10.7x by CPU, 6.2x by wall)
+            mixed    0.185 s wall / 0.185 s CPU (C++ 1.78 / 2.97: 16.1x by CPU, 9.7x by wall)
+
+Still below 50x.  What is left (cProfile, noise_15): the monotone kernels' per-step tables, built once per
+evaluation from the numpy templates (~0.12 s, a fixed cost that 113 frames do not amortise), reading the 226 JSON
+files (~0.09 s), the capsule kernel (~0.09 s); the C++ needs ~1.9 s wall on this quiet machine, so 50x by wall is
+~40 ms for the set.
 """
 
 from __future__ import annotations
