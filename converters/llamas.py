@@ -713,6 +713,56 @@ def read_lines_txt(path: str | os.PathLike[str]) -> list[np.ndarray]:
     return parse_lines_txt(read_text(path), path=str(path))
 
 
+def read_lines_txts(paths: Sequence[str | os.PathLike[str]], *, jit: bool | None = None
+                    ) -> list[list[np.ndarray] | None]:
+    """:func:`read_lines_txt` of many files at once where that is sure to give the same lanes, else ``None``.
+
+    The plain files (decimal numbers, spaces or tabs, ``\\n`` line ends, an even count on every line: what
+    detectors write) are parsed together by the numba kernel :func:`lanebench.decimal_lines_jit.parse_files`
+    (``strict``: ``float()`` on each token of ``splitlines()``); a file it leaves (another character, a number
+    ``float`` and its exact fast path might disagree on, an odd count), one that cannot be read, and every file
+    when numba is absent or ``jit`` is ``False`` (or ``LANEBENCH_JIT=0``) is ``None``: read it with
+    :func:`read_lines_txt`, which also raises its errors.
+    """
+    if jit is False or (jit is None and os.environ.get("LANEBENCH_JIT") == "0"):
+        return [None] * len(paths)
+    try:
+        from lanebench import decimal_lines_jit
+    except ImportError:
+        if jit:
+            raise
+        return [None] * len(paths)
+    data: list[bytes | None] = []
+    for path in paths:
+        try:
+            with open(path, "rb") as fh:
+                data.append(fh.read())
+        except OSError:
+            data.append(None)
+    present = [d for d in data if d is not None]
+    fstart = np.zeros(len(present) + 1, dtype=np.int64)
+    np.cumsum([len(d) for d in present], out=fstart[1:])
+    values, lane_start, file_lanes, ok = decimal_lines_jit.parse_files(
+        np.frombuffer(b"".join(present), dtype=np.uint8), fstart, True)
+    pts = values.reshape(-1, 2)
+    bounds = lane_start.tolist()
+    out: list[list[np.ndarray] | None] = []
+    lane = 0
+    k = 0
+    for d in data:
+        if d is None:
+            out.append(None)
+            continue
+        if ok[k]:
+            n = int(file_lanes[k])
+            out.append([pts[bounds[j] : bounds[j + 1]] for j in range(lane, lane + n)])
+            lane += n
+        else:
+            out.append(None)
+        k += 1
+    return out
+
+
 def _format_number(value: float) -> str:
     text = repr(float(value))
     return text[:-2] if text.endswith(".0") else text

@@ -133,7 +133,7 @@ def read_lane_files(paths: Sequence[str], *, jit: bool | None = None) -> list[li
         The files (a name is cut at its first NUL byte, as the C++ opens it).
     jit:
         Parse the plain files (decimal numbers and blanks, every real file) with the numba kernel of
-        :mod:`.culane_io_jit` when numba can be imported (``None``; ``LANEBENCH_JIT=0`` turns it off), never
+        ``lanebench.decimal_lines_jit`` when numba can be imported (``None``; ``LANEBENCH_JIT=0`` turns it off), never
         (``False``), always (``True``).  Other files are parsed by the reference rules either way.
 
     Returns
@@ -144,12 +144,12 @@ def read_lane_files(paths: Sequence[str], *, jit: bool | None = None) -> list[li
     kernel = None
     if jit is not False and not (jit is None and os.environ.get("LANEBENCH_JIT") == "0"):
         try:
-            from lanebench.evaluators import culane_io_jit
+            from lanebench import decimal_lines_jit
         except ImportError:
             if jit:
                 raise
         else:
-            kernel = culane_io_jit.parse_files
+            kernel = decimal_lines_jit.parse_files
     if kernel is None:
         return [None if d is None else _parse_lanes(d) for d in data]
     present = [d for d in data if d is not None]

@@ -48,6 +48,7 @@ from lanebench.converters.llamas import (
     label_key,
     prediction_lanes,
     read_lines_txt,
+    read_lines_txts,
     walk_labels,
 )
 from lanebench.converters.llamas_lanes import (
@@ -506,8 +507,12 @@ def _file_chunk(labels: list[str], pred_dir: str, thresholds: tuple[float, ...],
         except (LaneFormatError, FileNotFoundError) as exc:
             return [], (0, i, exc)
     preds = []
-    for i, path in enumerate(labels):
-        pred = prediction_path(pred_dir, path)
+    pred_paths = [prediction_path(pred_dir, path) for path in labels]
+    fast = read_lines_txts(pred_paths)
+    for i, (path, pred) in enumerate(zip(labels, pred_paths, strict=True)):
+        if fast[i] is not None:
+            preds.append(fast[i])
+            continue
         try:
             preds.append(read_lines_txt(pred))
         except FileNotFoundError as exc:
@@ -519,7 +524,7 @@ def _file_chunk(labels: list[str], pred_dir: str, thresholds: tuple[float, ...],
     for i, (path, (gt, ids), pred) in enumerate(zip(labels, gts, preds, strict=True)):
         try:
             out.append(score_image(gt, pred, thresholds=thresholds, width=width, impl=impl, key=label_key(path),
-                                   gt_ids=ids, path=str(prediction_path(pred_dir, path))))
+                                   gt_ids=ids, path=str(pred_paths[i])))
         except LaneFormatError as exc:
             return [], (2, i, exc)
     return out, None

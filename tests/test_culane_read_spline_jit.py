@@ -1,7 +1,8 @@
-"""The numba kernels of culane_spline_jit and culane_io_jit (issue 12) give the bits of the numpy / reference
-paths: the spline samples of random lanes (zero chords, float32 overflow, two-point and long lanes, glibc pow
-cases) and the lanes read from random lane files (every parsing rule of culane_io: odd counts, blank lines,
-``\\r``, numbers strtod and Clinger's fast path disagree on, bytes the fast path must leave to the reference)."""
+"""The numba kernels of culane_spline_jit and lanebench.decimal_lines_jit (issue 12) give the bits of the numpy /
+reference paths: the spline samples of random lanes (zero chords, float32 overflow, two-point and long lanes,
+glibc pow cases) and the lanes read from random lane files (every parsing rule of culane_io: odd counts, blank
+lines, ``\\r``, numbers strtod and Clinger's fast path disagree on, bytes the fast path must leave to the
+reference); the same kernel in its strict mode reads LLAMAS predictions as read_lines_txt does."""
 
 from __future__ import annotations
 
@@ -111,10 +112,10 @@ def test_batch_reader_reads_what_the_reference_reads(tmp_path):
 
 def test_batch_reader_fast_path_takes_plain_files(tmp_path):
     """Plain detector files are parsed by the kernel itself (not all handed back to the reference parser)."""
-    from lanebench.evaluators import culane_io_jit
+    from lanebench import decimal_lines_jit
 
     text = b"1.5 590 2.25 580\n\n-0 570 3 560 7\r\n"
-    _, lane_start, file_lanes, ok = culane_io_jit.parse_files(np.frombuffer(text, np.uint8),
+    _, lane_start, file_lanes, ok = decimal_lines_jit.parse_files(np.frombuffer(text, np.uint8),
                                                               np.array([0, len(text)], np.int64))
     assert ok.tolist() == [True] and file_lanes.tolist() == [3]
     assert np.diff(lane_start).tolist() == [2, 0, 2]
@@ -122,3 +123,31 @@ def test_batch_reader_fast_path_takes_plain_files(tmp_path):
     lanes = read_lane_files([str(tmp_path / "a.txt")])[0]
     assert [lane.tolist() for lane in lanes] == [[[1.5, 590.0], [2.25, 580.0]], [], [[-0.0, 570.0], [3.0, 560.0]]]
     assert np.signbit(lanes[2][0, 0])
+
+
+def test_llamas_batch_reader_reads_what_read_lines_txt_reads(tmp_path):
+    """strict mode: a file the kernel takes gives read_lines_txt's lanes; \\r, odd counts, other characters and
+    unreadable files are left to read_lines_txt (None), and plain files are taken."""
+    from lanebench.converters.llamas import read_lines_txt, read_lines_txts
+
+    rnd = random.Random(11)
+    paths = []
+    for i in range(1200):
+        p = tmp_path / f"{i}.lines.txt"
+        p.write_bytes(_random_file(rnd).encode("latin-1"))
+        paths.append(p)
+    paths.append(tmp_path / "missing.lines.txt")
+    fast = read_lines_txts(paths, jit=True)
+    assert read_lines_txts(paths, jit=False) == [None] * len(paths)
+    taken = 0
+    for path, got in zip(paths, fast, strict=True):
+        if got is None:
+            continue
+        taken += 1
+        want = read_lines_txt(path)
+        assert len(got) == len(want), path
+        for u, v in zip(got, want, strict=True):
+            assert _bits_equal(u, v), path
+    assert fast[-1] is None and taken > 100
+    left = [p for p, got in zip(paths[:-1], fast, strict=False) if got is None]
+    assert any(b"\r" in p.read_bytes() for p in left)

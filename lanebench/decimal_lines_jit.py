@@ -1,14 +1,19 @@
-"""numba kernel behind :func:`~lanebench.evaluators.culane_io.read_lane_files`: the plain lane files (every line
-decimal numbers separated by blanks, what real CULane files and detector outputs hold) parsed in one pass.
+"""numba kernel for text files of blank-separated decimal numbers, one lane per line (CULane's ``.lines.txt``,
+LLAMAS' lane-F1 predictions, ...): every file of a batch parsed in one pass, exactly, or left to its reader.
 
-A file passes when each of its ``\\n``-separated lines is what ``culane_io``'s fast-line pattern accepts (blanks,
-numbers ``-?[0-9]+(\\.[0-9]*)?`` separated by spaces or tabs, trailing blanks or ``\\r``) and every number can be
-converted exactly by Clinger's fast path: its digits as an integer mantissa below ``2**53`` and at most 22 digits
-after the point, so that ``mantissa / 10**k`` is one correctly rounded IEEE
-division of two exact doubles, i.e. the value ``strtod`` (the C++ ``>>``) and Python's ``float`` give.  Any other
-file is flagged and read by the reference parser of :mod:`.culane_io`.
+A file passes when each of its ``\\n``-separated lines holds numbers ``-?[0-9]+(\\.[0-9]*)?`` separated by spaces
+or tabs (leading and trailing blanks allowed) and every number can be converted exactly by Clinger's fast path:
+its digits as an integer mantissa below ``2**53`` and at most 22 digits after the point, so that
+``mantissa / 10**k`` is one correctly rounded IEEE division of two exact doubles, i.e. the value ``strtod`` (the
+C++ ``>>``) and Python's ``float`` give.  Two readers' rules, by ``strict``:
 
-numba is imported only here; the kernel is cached on disk (``cache=True``).
+* ``strict=False`` (the CULane C++ ``while (ss >> x >> y)``): trailing ``\\r`` before the line end is allowed
+  and an odd trailing number is dropped;
+* ``strict=True`` (Python ``splitlines`` + ``float`` on each token, where ``\\r`` is a line end of its own and an
+  odd count is an error): a ``\\r`` or an odd count leaves the file to its reader.
+
+Any other file is flagged and read by the caller's reference parser, which also gives its errors.  numba is
+imported only here; the kernel is cached on disk (``cache=True``).
 """
 
 from __future__ import annotations
@@ -23,13 +28,14 @@ _MANTISSA_LIMIT = 1 << 53
 
 
 @numba.njit(cache=True, nogil=True)
-def parse_files(buf, fstart):  # pragma: no cover - compiled
+def parse_files(buf, fstart, strict=False):  # pragma: no cover - compiled
     """Parse the files ``buf[fstart[f]:fstart[f + 1]]`` (uint8).
 
     Returns ``(values, lane_start, file_lanes, ok)``: float64 x, y pairs of every lane one after the other
     (``values[2 * lane_start[l]:2 * lane_start[l + 1]]`` is lane ``l``, an odd trailing number dropped as
-    ``while (ss >> x >> y)`` drops it), each file's number of lanes, and whether the file was parsed here (a file
-    with ``ok[f] == False`` has no lanes in the output and is left to the reference parser).
+    ``while (ss >> x >> y)`` drops it; with ``strict`` such a file is left out), each file's number of lanes,
+    and whether the file was parsed here (a file with ``ok[f] == False`` has no lanes in the output and is left to
+    the reference parser).
     """
     n_f = len(fstart) - 1
     values = np.empty(len(buf) // 2 + 2, np.float64)  # a number takes at least two bytes with its separator
@@ -59,6 +65,8 @@ def parse_files(buf, fstart):  # pragma: no cover - compiled
             while i < end:
                 ch = buf[i]
                 if ch == 13:
+                    if strict:
+                        good = False  # a line end of its own for splitlines
                     break  # trailing \r and blanks only, checked below
                 neg = False
                 if ch == 45:  # '-'
@@ -104,6 +112,9 @@ def parse_files(buf, fstart):  # pragma: no cover - compiled
             if not good:
                 break
             if (n_v - v_line) % 2:
+                if strict:
+                    good = False
+                    break
                 n_v -= 1
             lane_start[n_l + 1] = n_v // 2
             n_l += 1
