@@ -37,6 +37,7 @@ Examples
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -218,13 +219,24 @@ def _extend_lanes(lanes: Sequence[LaneMarkers]) -> tuple[np.ndarray, np.ndarray,
     return all_ps, all_pe, all_lane
 
 
-def _fill_gaps(values: np.ndarray, is_set: np.ndarray) -> None:
+def _fill_gaps(values: np.ndarray, is_set: np.ndarray, *, jit: bool | None = None) -> None:
     """The original's gap filling between the first and the last set row of each lane, in place.
 
     ``values`` and ``is_set`` have shape ``(K, 717)``.  Row ``r`` of a gap that ends at the set row ``n`` gets
     ``v[r-1] + (v[n] - v[r-1]) / (n - r + 1)``, one row after the other, exactly as ``_sample_points`` computes
     it (each row depends on the previous, rounded one; a closed-form interpolation differs in the last bit).
+    ``jit``: the numba loop of :mod:`.llamas_lanes_jit` when numba can be imported (``None``; ``LANEBENCH_JIT=0``
+    turns it off), never (``False``, the Python loop below), always (``True``); the same bits.
     """
+    if jit is not False and not (jit is None and os.environ.get("LANEBENCH_JIT") == "0"):
+        try:
+            from lanebench.converters import llamas_lanes_jit
+        except ImportError:
+            if jit:
+                raise
+        else:
+            llamas_lanes_jit.fill_gaps(values, is_set)
+            return
     idx = np.flatnonzero(is_set.ravel())
     gaps = np.flatnonzero((np.diff(idx) > 1) & (idx[1:] // IMAGE_HEIGHT == idx[:-1] // IMAGE_HEIGHT))
     if gaps.size == 0:

@@ -498,3 +498,23 @@ def test_splits_tuple_names_the_accepted_splits(tmp_path):
         next(llamas.read_dataset(tmp_path, split="dev"))
     (tmp_path / "labels" / "dev").mkdir(parents=True)  # a folder of the layout is read under its own name
     assert list(llamas.read_dataset(tmp_path, split="dev")) == []
+
+
+def test_gap_filling_kernel_gives_the_python_loops_bits():
+    """_fill_gaps with numba (issue 12.2) against its Python loop on random rows: the same doubles, every cell."""
+    pytest.importorskip("numba")
+    from lanebench.converters.llamas_lanes import _fill_gaps
+
+    rng = np.random.default_rng(21)
+    filled = 0
+    for _ in range(200):
+        k = int(rng.integers(1, 6))
+        values = rng.uniform(-50, 1300, (k, 717))
+        is_set = rng.random((k, 717)) < rng.uniform(0.01, 0.5)
+        values[~is_set] = -1.0
+        a, b = values.copy(), values.copy()
+        _fill_gaps(a, is_set, jit=True)
+        _fill_gaps(b, is_set, jit=False)
+        assert a.tobytes() == b.tobytes()
+        filled += int((a != values).sum())
+    assert filled > 10_000
