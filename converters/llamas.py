@@ -724,13 +724,10 @@ def read_lines_txts(paths: Sequence[str | os.PathLike[str]], *, jit: bool | None
     when numba is absent or ``jit`` is ``False`` (or ``LANEBENCH_JIT=0``) is ``None``: read it with
     :func:`read_lines_txt`, which also raises its errors.
     """
-    if jit is False or (jit is None and os.environ.get("LANEBENCH_JIT") == "0"):
-        return [None] * len(paths)
-    try:
-        from lanebench import decimal_lines_jit
-    except ImportError:
-        if jit:
-            raise
+    from lanebench.decimal_lines import decimal_kernel, parse_decimal_files
+
+    kernel = decimal_kernel(jit)
+    if kernel is None:
         return [None] * len(paths)
     data: list[bytes | None] = []
     for path in paths:
@@ -739,28 +736,7 @@ def read_lines_txts(paths: Sequence[str | os.PathLike[str]], *, jit: bool | None
                 data.append(fh.read())
         except OSError:
             data.append(None)
-    present = [d for d in data if d is not None]
-    fstart = np.zeros(len(present) + 1, dtype=np.int64)
-    np.cumsum([len(d) for d in present], out=fstart[1:])
-    values, lane_start, file_lanes, ok = decimal_lines_jit.parse_files(
-        np.frombuffer(b"".join(present), dtype=np.uint8), fstart, True)
-    pts = values.reshape(-1, 2)
-    bounds = lane_start.tolist()
-    out: list[list[np.ndarray] | None] = []
-    lane = 0
-    k = 0
-    for d in data:
-        if d is None:
-            out.append(None)
-            continue
-        if ok[k]:
-            n = int(file_lanes[k])
-            out.append([pts[bounds[j] : bounds[j + 1]] for j in range(lane, lane + n)])
-            lane += n
-        else:
-            out.append(None)
-        k += 1
-    return out
+    return parse_decimal_files(kernel, data, strict=True)
 
 
 def _format_number(value: float) -> str:

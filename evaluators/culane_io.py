@@ -17,11 +17,12 @@
 from __future__ import annotations
 
 import math
-import os
 import re
 from collections.abc import Sequence
 
 import numpy as np
+
+from lanebench.decimal_lines import decimal_kernel, parse_decimal_files
 
 __all__ = ["annotation_name", "parse_lane_line", "read_lane_file", "read_lane_file_or_none", "read_lane_files",
            "read_list"]
@@ -141,39 +142,11 @@ def read_lane_files(paths: Sequence[str], *, jit: bool | None = None) -> list[li
     Per file: its lanes (float64 (N, 2) arrays, N may be 0), or ``None`` when it cannot be opened.
     """
     data = [_read_bytes(p) for p in paths]
-    kernel = None
-    if jit is not False and not (jit is None and os.environ.get("LANEBENCH_JIT") == "0"):
-        try:
-            from lanebench import decimal_lines_jit
-        except ImportError:
-            if jit:
-                raise
-        else:
-            kernel = decimal_lines_jit.parse_files
+    kernel = decimal_kernel(jit)
     if kernel is None:
         return [None if d is None else _parse_lanes(d) for d in data]
-    present = [d for d in data if d is not None]
-    sizes = np.fromiter((len(d) for d in present), dtype=np.int64, count=len(present))
-    fstart = np.zeros(len(present) + 1, dtype=np.int64)
-    np.cumsum(sizes, out=fstart[1:])
-    values, lane_start, file_lanes, ok = kernel(np.frombuffer(b"".join(present), dtype=np.uint8), fstart)
-    pts = values.reshape(-1, 2)
-    bounds = lane_start.tolist()
-    out: list[list[np.ndarray] | None] = []
-    lane = 0
-    k = 0
-    for d in data:
-        if d is None:
-            out.append(None)
-            continue
-        if ok[k]:
-            n = int(file_lanes[k])
-            out.append([pts[bounds[j] : bounds[j + 1]] for j in range(lane, lane + n)])
-            lane += n
-        else:
-            out.append(_parse_lanes(d))
-        k += 1
-    return out
+    fast = parse_decimal_files(kernel, data, strict=False)
+    return [None if d is None else (f if f is not None else _parse_lanes(d)) for d, f in zip(data, fast, strict=True)]
 
 
 def read_list(path: str) -> list[str]:
