@@ -461,6 +461,33 @@ def _fill_quad(vx, vy, w, h, rows, los, his, scratch):  # pragma: no cover - com
     return cnt
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _quad(ax, ay, bx, by, thickness, vx, vy):  # pragma: no cover - compiled
+    """``ThickLine``'s quadrilateral of the segment a -> b (16.16 fixed point) into ``vx``/``vy``; False for a
+    zero segment (``fabs(r) <= DBL_EPSILON``: no polygon, only the discs)."""
+    x0 = ax << XY_SHIFT
+    y0 = ay << XY_SHIFT
+    x1 = bx << XY_SHIFT
+    y1 = by << XY_SHIFT
+    fdx = float(x0 - x1) / XY_ONE
+    fdy = float(y1 - y0) / XY_ONE
+    rr = fdx * fdx + fdy * fdy
+    if not abs(rr) > 2.220446049250313e-16:
+        return False
+    sc = ((thickness << (XY_SHIFT - 1)) + (thickness & 1) * XY_ONE * 0.5) / np.sqrt(rr)
+    dpx = np.int64(np.rint(fdy * sc))
+    dpy = np.int64(np.rint(fdx * sc))
+    vx[0] = x0 + dpx
+    vy[0] = y0 + dpy
+    vx[1] = x0 - dpx
+    vy[1] = y0 - dpy
+    vx[2] = x1 - dpx
+    vy[2] = y1 - dpy
+    vx[3] = x1 + dpx
+    vy[3] = y1 + dpy
+    return True
+
+
 @numba.njit(cache=True, nogil=True)
 def single_segments(ax, ay, bx, by, thickness, hw, r, w, h):  # pragma: no cover - compiled
     """Two-point lanes as ``Rasteriser._single_segment`` draws them (discs, clipped fill, clipped outline attached),
@@ -488,29 +515,10 @@ def single_segments(ax, ay, bx, by, thickness, hw, r, w, h):  # pragma: no cover
     vx = np.empty(4, np.int64)
     vy = np.empty(4, np.int64)
     scratch = np.empty((5, 2), np.int64)
-    odd = thickness & 1
     for c in range(n_l):
-        x0 = ax[c] << XY_SHIFT
-        y0 = ay[c] << XY_SHIFT
-        x1 = bx[c] << XY_SHIFT
-        y1 = by[c] << XY_SHIFT
-        fdx = float(x0 - x1) / XY_ONE
-        fdy = float(y1 - y0) / XY_ONE
-        rr = fdx * fdx + fdy * fdy
-        if not abs(rr) > 2.220446049250313e-16:
+        if not _quad(ax[c], ay[c], bx[c], by[c], thickness, vx, vy):
             status[c] = 1
             continue
-        sc = ((thickness << (XY_SHIFT - 1)) + odd * XY_ONE * 0.5) / np.sqrt(rr)
-        dpx = np.int64(np.rint(fdy * sc))
-        dpy = np.int64(np.rint(fdx * sc))
-        vx[0] = x0 + dpx
-        vy[0] = y0 + dpy
-        vx[1] = x0 - dpx
-        vy[1] = y0 - dpy
-        vx[2] = x1 - dpx
-        vy[2] = y1 - dpy
-        vx[3] = x1 + dpx
-        vy[3] = y1 + dpy
         y_lo = min(ay[c], by[c]) - r - 1
         y_hi = max(ay[c], by[c]) + r + 1
         t0 = max(y_lo, 0)
@@ -800,26 +808,8 @@ def _segment_raw(ax, ay, bx, by, thickness, w, h, fr, fl, fh, edge, scratch, vx,
     """What ``ThickLine`` draws for the segment a -> b besides its end discs, as raw row spans ``(row, lo, hi)``
     in ``raw``: the ``FillConvexPoly`` spans of its quadrilateral and its outline pixels, clipped to the image.
     Returns their number (0 for a zero segment, which draws only its discs)."""
-    x0 = ax << XY_SHIFT
-    y0 = ay << XY_SHIFT
-    x1 = bx << XY_SHIFT
-    y1 = by << XY_SHIFT
-    fdx = float(x0 - x1) / XY_ONE
-    fdy = float(y1 - y0) / XY_ONE
-    rr = fdx * fdx + fdy * fdy
-    if not abs(rr) > 2.220446049250313e-16:
+    if not _quad(ax, ay, bx, by, thickness, vx, vy):
         return 0
-    sc = ((thickness << (XY_SHIFT - 1)) + (thickness & 1) * XY_ONE * 0.5) / np.sqrt(rr)
-    dpx = np.int64(np.rint(fdy * sc))
-    dpy = np.int64(np.rint(fdx * sc))
-    vx[0] = x0 + dpx
-    vy[0] = y0 + dpy
-    vx[1] = x0 - dpx
-    vy[1] = y0 - dpy
-    vx[2] = x1 - dpx
-    vy[2] = y1 - dpy
-    vx[3] = x1 + dpx
-    vy[3] = y1 + dpy
     nf = _fill_quad(vx, vy, w, h, fr, fl, fh, scratch)
     for q in range(nf):
         raw[q, 0] = fr[q]
