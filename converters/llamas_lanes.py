@@ -37,11 +37,12 @@ Examples
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+
+from lanebench.jit import kernels
 
 __all__ = [
     "IMAGE_HEIGHT", "IMAGE_WIDTH", "FOUR_LANES", "MIN_LANE_HEIGHT", "MIN_MARKERS", "REASON_FEW_MARKERS",
@@ -228,15 +229,10 @@ def _fill_gaps(values: np.ndarray, is_set: np.ndarray, *, jit: bool | None = Non
     ``jit``: the numba loop of :mod:`.llamas_lanes_jit` when numba can be imported (``None``; ``LANEBENCH_JIT=0``
     turns it off), never (``False``, the Python loop below), always (``True``); the same bits.
     """
-    if jit is not False and not (jit is None and os.environ.get("LANEBENCH_JIT") == "0"):
-        try:
-            from lanebench.converters import llamas_lanes_jit
-        except ImportError:
-            if jit:
-                raise
-        else:
-            llamas_lanes_jit.fill_gaps(values, is_set)
-            return
+    mod = kernels("lanebench.converters.llamas_lanes_jit", jit)
+    if mod is not None:
+        mod.fill_gaps(values, is_set)
+        return
     idx = np.flatnonzero(is_set.ravel())
     gaps = np.flatnonzero((np.diff(idx) > 1) & (idx[1:] // IMAGE_HEIGHT == idx[:-1] // IMAGE_HEIGHT))
     if gaps.size == 0:

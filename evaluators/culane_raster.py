@@ -44,11 +44,12 @@ library with a test program on random lanes, including segments far outside the 
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+
+from lanebench.jit import kernels
 
 __all__ = [
     "INT_MIN",
@@ -132,20 +133,14 @@ def lane_vertices(points: np.ndarray, offsets: np.ndarray, *, jit: bool | None =
     pts = np.asarray(points, dtype=np.float32)
     offsets = np.asarray(offsets, dtype=np.int64)
     n = len(pts)
-    if jit is not False and not (jit is None and os.environ.get("LANEBENCH_JIT") == "0"):
-        try:
-            from lanebench.evaluators import culane_raster_jit
-        except ImportError:
-            if jit:
-                raise
-        else:
-            xs, ys, counts, ok = culane_raster_jit.vertices(np.ascontiguousarray(pts[:, 0]),
-                                                            np.ascontiguousarray(pts[:, 1]), offsets)
-            if ok:
-                verts = np.empty((len(xs), 2), dtype=np.int64, order="F")
-                verts[:, 0] = xs
-                verts[:, 1] = ys
-                return verts, np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    mod = kernels("lanebench.evaluators.culane_raster_jit", jit)
+    if mod is not None:
+        xs, ys, counts, ok = mod.vertices(np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]), offsets)
+        if ok:
+            verts = np.empty((len(xs), 2), dtype=np.int64, order="F")
+            verts[:, 0] = xs
+            verts[:, 1] = ys
+            return verts, np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
     start = np.zeros(n, dtype=bool)
     start[offsets[:-1][offsets[:-1] < n]] = True
     rx, ry = np.rint(pts[:, 0]), np.rint(pts[:, 1])
@@ -1005,15 +1000,8 @@ def _runs_raster(y0: int, lo: np.ndarray, hi: np.ndarray, extra: np.ndarray, are
 
 
 def _spans_kernel(jit: bool | None):
-    if jit is False or (jit is None and os.environ.get("LANEBENCH_JIT") == "0"):
-        return None
-    try:
-        from lanebench.evaluators import culane_raster_jit
-    except ImportError:
-        if jit:
-            raise
-        return None
-    return culane_raster_jit.span_intersections
+    mod = kernels("lanebench.evaluators.culane_raster_jit", jit)
+    return None if mod is None else mod.span_intersections
 
 
 def iou_matrices(blocks: Sequence[tuple[Sequence[LaneRaster | None], Sequence[LaneRaster | None]]], *,
@@ -1165,20 +1153,12 @@ class Rasteriser:
     def _kernels(self):
         """The :mod:`.culane_raster_jit` module and this rasteriser's tables, or ``None`` for the numpy path (numba
         imported here, on first use, so importing the evaluators stays light)."""
-        if self._jit is False or (self._jit is None and os.environ.get("LANEBENCH_JIT") == "0"):
+        mod = kernels("lanebench.evaluators.culane_raster_jit", self._jit)
+        if mod is None:
             return None
         if self._jit_tables is None:
-            try:
-                from lanebench.evaluators import culane_raster_jit
-            except ImportError:
-                if self._jit:
-                    raise
-                self._jit = False
-                return None
-            self._jit_tables = culane_raster_jit.Tables(self)
-        from lanebench.evaluators import culane_raster_jit
-
-        return culane_raster_jit, self._jit_tables
+            self._jit_tables = mod.Tables(self)
+        return mod, self._jit_tables
 
     def _put(self, cache: dict, name: str, key, d: tuple[int, int], value) -> None:
         """Cache ``value``.  Steps of at most 7 px (a few hundred, reused all the time) stay; longer ones (one per

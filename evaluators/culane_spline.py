@@ -23,9 +23,10 @@ What makes it bit-exact:
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
+
+from lanebench.jit import kernels
 
 __all__ = ["interpolate_lane", "spline_coefficients"]
 
@@ -257,15 +258,8 @@ def interpolate_lanes(lanes: list[np.ndarray], times: int = _TIMES, *, jit: bool
 
 def _kernel(jit: bool | None):
     """:func:`.culane_spline_jit.spline_samples`, or ``None`` for the numpy path."""
-    if jit is False or (jit is None and os.environ.get("LANEBENCH_JIT") == "0"):
-        return None
-    try:
-        from lanebench.evaluators import culane_spline_jit
-    except ImportError:
-        if jit:
-            raise
-        return None
-    return culane_spline_jit.spline_samples
+    mod = kernels("lanebench.evaluators.culane_spline_jit", jit)
+    return None if mod is None else mod.spline_samples
 
 
 def _interpolate_jit(kernel, lanes: list[np.ndarray], sizes: np.ndarray, times: int

@@ -4,10 +4,11 @@ leaves (see the kernel's module for which files it takes)."""
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 
 import numpy as np
+
+from lanebench.jit import kernels
 
 __all__ = ["decimal_kernel", "parse_decimal_files"]
 
@@ -16,15 +17,8 @@ def decimal_kernel(jit: bool | None = None):
     """:func:`lanebench.decimal_lines_jit.parse_files`, or ``None`` for the readers' own parsers: ``jit=None`` uses
     it when numba can be imported and ``LANEBENCH_JIT`` is not ``0``, ``True`` always (numba must import),
     ``False`` never."""
-    if jit is False or (jit is None and os.environ.get("LANEBENCH_JIT") == "0"):
-        return None
-    try:
-        from lanebench import decimal_lines_jit
-    except ImportError:
-        if jit:
-            raise
-        return None
-    return decimal_lines_jit.parse_files
+    mod = kernels("lanebench.decimal_lines_jit", jit)
+    return None if mod is None else mod.parse_files
 
 
 def parse_decimal_files(kernel, data: Sequence[bytes | None], *, strict: bool) -> list[list[np.ndarray] | None]:
