@@ -95,3 +95,39 @@ def test_iou_matrices_equal_iou_matrix():
             for a, b in zip(row_m, row_w, strict=True):
                 assert (math.isnan(a) and math.isnan(b)) or a == b
     assert math.isnan(got[-1][0][0])
+
+
+_CULANE_VARIANTS = ("mixed", "noise_10", "far_outside", "dup_consecutive_points", "partly_left_outside",
+                    "reversed_points", "extended_beyond_bottom", "two_points", "subsample_3")
+_OPENLANE_VARIANTS = ("noise_15", "mixed", "far_outside", "partly_outside_right", "dup_consecutive_points",
+                      "reversed_points", "two_points", "shift_30")
+
+
+def test_culane_kernels_give_the_reference_ious(shared_fixtures, monkeypatch):
+    """Every image's IoU matrix of the official CULane cases is the same with the numba kernels as with the numpy
+    reference path (LANEBENCH_JIT=0) -- a check on the IoU values themselves, finer than the fixtures' counts."""
+    from lanebench.evaluators import culane
+
+    root = shared_fixtures / "official" / "cases" / "culane"
+    data = f"{root}/data/"
+    for variant in _CULANE_VARIANTS:
+        pred = f"{root}/pred/{variant}/"
+        monkeypatch.delenv("LANEBENCH_JIT", raising=False)
+        fast = culane.evaluate_files(data, pred, f"{data}list/test.txt")
+        monkeypatch.setenv("LANEBENCH_JIT", "0")
+        ref = culane.evaluate_files(data, pred, f"{data}list/test.txt")
+        assert [f.iou for f in fast.frames] == [f.iou for f in ref.frames], variant
+
+
+def test_openlane_kernels_give_the_reference_ious(shared_fixtures, monkeypatch):
+    """The same for the OpenLane-2D cases (lanes of 1920 x 1280: long steps, zig-zags, several intervals a row)."""
+    from lanebench.evaluators import openlane2d
+
+    cases = shared_fixtures / "openlane2d" / "cases"
+    for variant in _OPENLANE_VARIANTS:
+        args = (f"{cases}/annotations/", f"{cases}/results/{variant}/", cases / "test_list.txt")
+        monkeypatch.delenv("LANEBENCH_JIT", raising=False)
+        fast = openlane2d.evaluate_files(*args, iou_thresholds=(0.3, 0.5))
+        monkeypatch.setenv("LANEBENCH_JIT", "0")
+        ref = openlane2d.evaluate_files(*args, iou_thresholds=(0.3, 0.5))
+        assert [f.iou for f in fast.frames] == [f.iou for f in ref.frames], variant
