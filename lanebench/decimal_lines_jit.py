@@ -38,8 +38,10 @@ def parse_files(buf, fstart, strict=False):  # pragma: no cover - compiled
     the reference parser).
     """
     n_f = len(fstart) - 1
-    values = np.empty(len(buf) // 2 + 2, np.float64)  # a number takes at least two bytes with its separator
-    lane_start = np.empty(len(buf) + 2, np.int64)
+    # bounds: in a file of L bytes, n numbers need n digits and n - 1 separators (n <= (L + 1) / 2) and there are at
+    # most L + 1 lines, so the batch holds at most (len(buf) + n_f) / 2 numbers and len(buf) + n_f lines
+    values = np.empty((len(buf) + n_f) // 2 + 2, np.float64)
+    lane_start = np.empty(len(buf) + n_f + 2, np.int64)
     file_lanes = np.zeros(n_f, np.int64)
     ok = np.ones(n_f, np.bool_)
     pow10 = _POW10

@@ -151,3 +151,24 @@ def test_llamas_batch_reader_reads_what_read_lines_txt_reads(tmp_path):
     assert fast[-1] is None and taken > 100
     left = [p for p, got in zip(paths[:-1], fast, strict=False) if got is None]
     assert any(b"\r" in p.read_bytes() for p in left)
+
+
+def test_decimal_kernel_takes_batches_of_tiny_files():
+    """Many files of one or two bytes: the kernel's output bounds count the numbers and lines of every file (a
+    one-digit file has one number in one byte), and the lanes come out right in both modes."""
+    from lanebench import decimal_lines_jit
+
+    parts = [b"7", b"1 2", b"\n", b"3\n", b"4 5\n6 7", b"", b"1 2", b"1 2", b"1 2"] * 700  # 2 numbers in 3 bytes
+    buf = np.frombuffer(b"".join(parts), np.uint8)
+    fstart = np.concatenate([[0], np.cumsum([len(p) for p in parts])]).astype(np.int64)
+    # the compiled kernel, and its Python body, whose numpy indexing raises where the output bounds were too small
+    # (the compiled code does not check them)
+    for strict, kernel in ((False, decimal_lines_jit.parse_files), (True, decimal_lines_jit.parse_files),
+                           (False, decimal_lines_jit.parse_files.py_func)):
+        values, lane_start, file_lanes, ok = kernel(buf, fstart, strict)
+        odd = [p in (b"7", b"3\n") for p in parts]
+        assert ok.tolist() == [not (strict and o) for o in odd]
+        assert file_lanes.tolist() == [0 if (strict and o) else {b"": 0, b"\n": 1, b"4 5\n6 7": 2}.get(p, 1)
+                                       for p, o in zip(parts, odd, strict=True)]
+        assert values.tolist() == [1.0, 2.0, 4.0, 5.0, 6.0, 7.0, 1.0, 2.0, 1.0, 2.0, 1.0, 2.0] * 700
+        assert len(lane_start) == int(file_lanes.sum()) + 1
