@@ -462,6 +462,28 @@ def _fill_quad(vx, vy, w, h, rows, los, his, scratch):  # pragma: no cover - com
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
+def _finish(c, lo, hi, base, n, t0, extra, status, top, first, last, area):  # pragma: no cover - compiled
+    """Lane ``c``'s result from its rows ``lo[base:base + n]`` (image rows ``t0 ..``): the first and last non-empty
+    rows and the area (plus ``extra`` pixels kept elsewhere).  False when every row is empty."""
+    ka = -1
+    kb = -1
+    ar = extra
+    for k in range(n):
+        if lo[base + k] <= hi[base + k]:
+            if ka < 0:
+                ka = k
+            kb = k
+            ar += hi[base + k] - lo[base + k] + 1
+    if ka < 0:
+        return False
+    top[c] = t0 + ka
+    first[c] = base + ka
+    last[c] = base + kb + 1
+    area[c] = ar
+    return True
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
 def _quad(ax, ay, bx, by, thickness, vx, vy):  # pragma: no cover - compiled
     """``ThickLine``'s quadrilateral of the segment a -> b (16.16 fixed point) into ``vx``/``vy``; False for a
     zero segment (``fabs(r) <= DBL_EPSILON``: no polygon, only the discs)."""
@@ -589,22 +611,8 @@ def single_segments(ax, ay, bx, by, thickness, hw, r, w, h):  # pragma: no cover
         if bad:
             status[c] = 1
             continue
-        ka = -1
-        kb = -1
-        ar = 0
-        for k in range(n):
-            if lo[base + k] <= hi[base + k]:
-                if ka < 0:
-                    ka = k
-                kb = k
-                ar += hi[base + k] - lo[base + k] + 1
-        if ka < 0:
+        if not _finish(c, lo, hi, base, n, t0, 0, status, top, first, last, area):
             status[c] = 2
-            continue
-        top[c] = t0 + ka
-        first[c] = base + ka
-        last[c] = base + kb + 1
-        area[c] = ar
     return lo, hi, status, top, first, last, area
 
 
@@ -1036,24 +1044,11 @@ def capsule_lanes(x, y, vstart, thickness, hw, r, w, h):  # pragma: no cover - c
                 q = q_end
             if multi:
                 status[c] = 3
-        ka = -1
-        kb = -1
-        ar = 0
-        for k in range(n):
-            if lo[base + k] <= hi[base + k]:
-                if ka < 0:
-                    ka = k
-                kb = k
-                ar += hi[base + k] - lo[base + k] + 1
+        extra = 0
         for s in range(span_start[c], n_sp):
-            ar += spans[s, 2] - spans[s, 1] + 1
-        if ka < 0:
+            extra += spans[s, 2] - spans[s, 1] + 1
+        if not _finish(c, lo, hi, base, n, t0, extra, status, top, first, last, area):
             status[c] = 2
-            continue
-        top[c] = t0 + ka
-        first[c] = base + ka
-        last[c] = base + kb + 1
-        area[c] = ar
     span_start[n_l] = n_sp
     return lo, hi, status, top, first, last, area, spans[:n_sp], span_start
 
