@@ -192,6 +192,13 @@ def _outside_spans(edge, cnt, row0, n, lo, hi, base, buf, n_buf):  # pragma: no 
     return buf, n_buf, False
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _result_arrays(total, n_l):  # pragma: no cover - compiled
+    """The kernels' outputs: ``lo``/``hi`` for ``total`` rows and ``status, top, first, last, area`` per lane."""
+    return (np.empty(total, np.int64), np.empty(total, np.int64), np.zeros(n_l, np.int64), np.zeros(n_l, np.int64),
+            np.zeros(n_l, np.int64), np.zeros(n_l, np.int64), np.zeros(n_l, np.int64))
+
+
 @numba.njit(cache=True, nogil=True)
 def draw_lanes(x, y, vstart, codes, mask, cross, quad_off, full_ok, full_ext, gtab, g_off, g_rows, g_lo, g_hi,
                g_ok, hw, r, w, h):  # pragma: no cover - compiled
@@ -208,13 +215,7 @@ def draw_lanes(x, y, vstart, codes, mask, cross, quad_off, full_ok, full_ext, gt
         yb = y[vstart[c + 1] - 1]
         out_off[c + 1] = out_off[c] + abs(yb - ya) + 1 + 2 * r
     total = out_off[n_l]
-    lo = np.empty(total, np.int64)
-    hi = np.empty(total, np.int64)
-    status = np.zeros(n_l, np.int64)
-    top = np.zeros(n_l, np.int64)
-    first = np.zeros(n_l, np.int64)
-    last = np.zeros(n_l, np.int64)
-    area = np.zeros(n_l, np.int64)
+    lo, hi, status, top, first, last, area = _result_arrays(total, n_l)
     edge = np.empty((4 * (w + h) + 64, 2), np.int64)
     buf = np.empty(64, np.int64)
     n_max = 0
@@ -519,13 +520,7 @@ def single_segments(ax, ay, bx, by, thickness, hw, r, w, h):  # pragma: no cover
     for c in range(n_l):
         out_off[c + 1] = out_off[c] + abs(by[c] - ay[c]) + 2 * r + 3
     total = out_off[n_l]
-    lo = np.empty(total, np.int64)
-    hi = np.empty(total, np.int64)
-    status = np.zeros(n_l, np.int64)
-    top = np.zeros(n_l, np.int64)
-    first = np.zeros(n_l, np.int64)
-    last = np.zeros(n_l, np.int64)
-    area = np.zeros(n_l, np.int64)
+    lo, hi, status, top, first, last, area = _result_arrays(total, n_l)
     big = np.int64(1) << 40
     edge = np.empty((4 * (w + h) + 64, 2), np.int64)
     buf = np.empty(64, np.int64)
@@ -889,21 +884,17 @@ def capsule_lanes(x, y, vstart, thickness, hw, r, w, h):  # pragma: no cover - c
     """
     n_l = len(vstart) - 1
     out_off = np.zeros(n_l + 1, np.int64)
+    row0 = np.zeros(n_l, np.int64)  # each lane's first row: its lowest vertex row less the discs' reach
     for c in range(n_l):
         ymin = y[vstart[c]]
         ymax = ymin
         for i in range(vstart[c], vstart[c + 1]):
             ymin = min(ymin, y[i])
             ymax = max(ymax, y[i])
-        out_off[c + 1] = out_off[c] + max(min(ymax + r + 2, h - 1) - max(ymin - r - 2, 0) + 1, 0)
+        row0[c] = max(ymin - r - 2, 0)
+        out_off[c + 1] = out_off[c] + max(min(ymax + r + 2, h - 1) - row0[c] + 1, 0)
     total = out_off[n_l]
-    lo = np.empty(total, np.int64)
-    hi = np.empty(total, np.int64)
-    status = np.zeros(n_l, np.int64)
-    top = np.zeros(n_l, np.int64)
-    first = np.zeros(n_l, np.int64)
-    last = np.zeros(n_l, np.int64)
-    area = np.zeros(n_l, np.int64)
+    lo, hi, status, top, first, last, area = _result_arrays(total, n_l)
     spans = np.empty((64, 3), np.int64)
     span_start = np.zeros(n_l + 1, np.int64)
     n_sp = 0
@@ -926,18 +917,12 @@ def capsule_lanes(x, y, vstart, thickness, hw, r, w, h):  # pragma: no cover - c
         span_start[c] = n_sp
         a0 = vstart[c]
         nv = vstart[c + 1] - a0
-        ymin = y[a0]
-        ymax = ymin
-        for i in range(a0, a0 + nv):
-            ymin = min(ymin, y[i])
-            ymax = max(ymax, y[i])
-        t0 = max(ymin - r - 2, 0)
-        bot = min(ymax + r + 2, h - 1)
-        if bot < t0 or nv == 0:
+        t0 = row0[c]
+        base = out_off[c]
+        n = out_off[c + 1] - base
+        if n == 0 or nv == 0:
             status[c] = 2
             continue
-        n = bot - t0 + 1
-        base = out_off[c]
         for k in range(n):
             lo[base + k] = 1
             hi[base + k] = 0
