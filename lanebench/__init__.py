@@ -6,8 +6,8 @@ faithful reimplementations of the official TuSimple / CULane / LLAMAS evaluators
 The one-call API (:mod:`lanebench.api`): ``lanebench.evaluate(benchmark, gt, pred, **params)``,
 ``lanebench.read(benchmark, root, split=...)``, ``lanebench.write(benchmark, frames, out)``.
 
-Importing this package is cheap: it never imports torch (only :mod:`lanebench.baselines` does), and the API
-functions and the evaluators are imported when first used.
+Importing this package is cheap: it never imports torch (only :mod:`lanebench.baselines` does) nor numpy, and
+:class:`Frame`, the API functions and the evaluators are imported when first used.
 """
 
 from __future__ import annotations
@@ -17,7 +17,6 @@ import os
 from typing import Any
 
 from lanebench.errors import LaneFormatError
-from lanebench.frame import Frame
 
 __version__ = "0.1.0"
 
@@ -46,7 +45,7 @@ __path__ = _source_tree_path(__file__, list(__path__))
 
 #: Names exported lazily: attribute -> module that defines it (imported on first access).
 _LAZY = {"evaluate": "lanebench.api", "read": "lanebench.api", "write": "lanebench.api",
-         "Protocol": "lanebench.protocol"}
+         "Protocol": "lanebench.protocol", "Frame": "lanebench.frame"}
 
 __all__ = ["Frame", "LaneFormatError", "Protocol", "__version__", "evaluate", "read", "write"]
 

@@ -15,6 +15,12 @@ from collections.abc import Sequence
 
 from lanebench.errors import LaneFormatError
 
+# OpenBLAS (numpy's, and scipy's, which numba imports when it starts) starts a thread per core that spins for
+# 2**28 cycles waiting for work: ~0.13 s of CPU per extra core on every command, for nothing in a scorer or a
+# converter.  A spin of 2**4 cycles keeps BLAS threaded.  Set here, before numpy loads (`import lanebench` does not
+# import it); a value the user exported wins.
+os.environ.setdefault("OPENBLAS_THREAD_TIMEOUT", "4")
+
 #: Subcommands in the order ``--help`` lists them (module names in :mod:`lanebench.commands`).
 COMMANDS: tuple[str, ...] = (
     "demo", "synth", "convert", "info", "export", "cache", "train", "predict", "evaluate", "reproduce", "table",

@@ -164,3 +164,21 @@ def test_laneaf_package_and_config_import_without_torch():
     code = ("import sys, lanebench.baselines.laneaf as m, lanebench.baselines.laneaf.config; "
             "assert 'torch' not in sys.modules, 'torch imported'; m.build_model; assert 'torch' in sys.modules")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_import_lanebench_loads_no_numpy_and_the_cli_shortens_openblas_spin():
+    """``import lanebench`` stays numpy-free (Frame is lazy), so the CLI can set OpenBLAS's spin timeout before
+    numpy starts its threads (each spins ~0.13 s of CPU at the default); a value the user exported is kept."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import sys, os, lanebench; assert 'numpy' not in sys.modules; import lanebench.cli; "
+            "assert 'numpy' not in sys.modules; print(os.environ['OPENBLAS_THREAD_TIMEOUT']); "
+            "from lanebench import Frame; assert 'numpy' in sys.modules and Frame.__name__ == 'Frame'")
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_THREAD_TIMEOUT"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "4"
+    out = subprocess.run([sys.executable, "-c", code], env={**env, "OPENBLAS_THREAD_TIMEOUT": "9"},
+                         capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "9"
