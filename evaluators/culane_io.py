@@ -17,6 +17,7 @@
 from __future__ import annotations
 
 import math
+import os
 import re
 from collections.abc import Sequence
 
@@ -117,12 +118,22 @@ def _parse_lanes(data: bytes) -> list[np.ndarray]:
 
 
 def _read_bytes(path: str) -> bytes | None:
+    """The file's bytes, or None when it cannot be read (missing, a folder, unreadable).  ``os.open`` / ``os.read``
+    rather than ``open()``: half the cost per file, which counts for 4,000 small files a second."""
     # ifstream(name.c_str()): the C++ opens the name up to its first NUL byte (a list entry can hold one)
     try:
-        with open(path.split("\x00", 1)[0], "rb") as fh:
-            return fh.read()
+        fd = os.open(path.split("\x00", 1)[0], os.O_RDONLY)
     except OSError:
         return None
+    try:
+        chunks = []
+        while chunk := os.read(fd, 1 << 16):
+            chunks.append(chunk)
+    except OSError:  # a folder opens, but reading it fails
+        return None
+    finally:
+        os.close(fd)
+    return chunks[0] if len(chunks) == 1 else b"".join(chunks)
 
 
 def read_lane_files(paths: Sequence[str], *, jit: bool | None = None) -> list[list[np.ndarray] | None]:
