@@ -19,7 +19,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-__all__ = ["km_match", "count_tp"]
+import numpy as np
+
+from lanebench.jit import kernels
+
+__all__ = ["km_match", "km_matches", "count_tp"]
 
 _EPS = 1e-2
 
@@ -107,6 +111,38 @@ def km_match(similarity: Sequence[Sequence[float]]) -> list[int]:
     mat = [[float(v) for v in row] for row in similarity]
     left, _ = _match(mat, m, n)
     return left
+
+
+def km_matches(values: np.ndarray, shapes: Sequence[tuple[int, int]], *, jit: bool | None = None
+               ) -> list[list[int]]:
+    """:func:`km_match` of many matrices at once, the same matches.
+
+    Parameters
+    ----------
+    values:
+        float64, the matrices one after the other, each row-major (``#anno x #det``).
+    shapes:
+        ``(#anno, #det)`` of each (either may be 0: every annotation unmatched).
+    jit:
+        The numba kernel :func:`.culane_km_jit.km_batch` when numba can be imported (``None``; ``LANEBENCH_JIT=0``
+        turns it off), never (``False``: :func:`km_match` per matrix), always (``True``).
+    """
+    rows = np.fromiter((m for m, _ in shapes), np.int64, len(shapes))
+    cols = np.fromiter((n for _, n in shapes), np.int64, len(shapes))
+    start = np.zeros(len(shapes), np.int64)
+    np.cumsum((rows * cols)[:-1], out=start[1:])
+    vals = np.ascontiguousarray(values, dtype=np.float64)
+    mod = kernels("lanebench.evaluators.culane_km_jit", jit)
+    if mod is None:
+        return [km_match(vals[a : a + m * n].reshape(m, n).tolist()) if m and n else [-1] * m
+                for a, m, n in zip(start.tolist(), rows.tolist(), cols.tolist(), strict=True)]
+    flat = mod.km_batch(vals, start, rows, cols).tolist()
+    out = []
+    o = 0
+    for m in rows.tolist():
+        out.append(flat[o : o + m])
+        o += m
+    return out
 
 
 def count_tp(similarity: Sequence[Sequence[float]], match: Sequence[int], threshold: float) -> int:

@@ -172,3 +172,29 @@ def test_decimal_kernel_takes_batches_of_tiny_files():
                                        for p, o in zip(parts, odd, strict=True)]
         assert values.tolist() == [1.0, 2.0, 4.0, 5.0, 6.0, 7.0, 1.0, 2.0, 1.0, 2.0, 1.0, 2.0] * 700
         assert len(lane_start) == int(file_lanes.sum()) + 1
+
+
+def test_km_kernel_gives_the_python_ports_matches():
+    """culane_km_jit.km_batch (the C++ Kuhn-Munkres with an explicit DFS stack) matches as km_match does on
+    thousands of matrices: ties within the 1e-2 slack, NaN entries, more annotations than detections, empty."""
+    from lanebench.evaluators.culane_km import km_match, km_matches
+
+    rng = np.random.default_rng(17)
+    mats = []
+    for _ in range(4000):
+        m, n = int(rng.integers(0, 8)), int(rng.integers(0, 8))
+        r = rng.random()
+        if r < 0.15:
+            a = rng.choice([0.0, 0.6], (m, n))  # many tight edges: the DFS backtracks and tries the next vertex
+        elif r < 0.3:
+            a = rng.choice([0.0, 0.5, 0.505, 0.51, 0.9, 0.2], (m, n))  # near-ties the slack test lumps together
+        elif r < 0.45:
+            a = rng.choice([0.0, np.nan, 0.7, 0.705], (m, n))
+        else:
+            a = rng.random((m, n)) * rng.choice([1.0, 0.05])
+        mats.append(a)
+    values = np.concatenate([a.ravel() for a in mats])
+    got = km_matches(values, [a.shape for a in mats], jit=True)
+    assert got == km_matches(values, [a.shape for a in mats], jit=False)
+    assert got == [km_match(a.tolist()) if a.size else [-1] * a.shape[0] for a in mats]
+    assert sum(1 for g in got if -1 in g) > 100 and sum(1 for a in mats if a.shape[0] > a.shape[1] > 0) > 100
