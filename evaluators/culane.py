@@ -43,9 +43,16 @@ import numpy as np
 from lanebench.errors import LaneFormatError
 from lanebench.evaluation import Evaluation, summary_frame
 from lanebench.evaluators.culane_io import annotation_name, read_lane_files, read_list
-from lanebench.evaluators.culane_km import km_match
-from lanebench.evaluators.culane_raster import Rasteriser, iou_matrices, lane_vertices
-from lanebench.evaluators.culane_spline import interpolate_lanes
+from lanebench.evaluators.culane_km import km_match, km_matches
+from lanebench.evaluators.culane_raster import (
+    Rasteriser,
+    RasterTable,
+    block_iou_values,
+    iou_matrices,
+    iou_tuples,
+    lane_vertices,
+)
+from lanebench.evaluators.culane_spline import interpolate_lanes, spline_vertices
 from lanebench.frame import frames_by_path
 from lanebench.parallel import run_chunked
 
@@ -62,6 +69,7 @@ __all__ = [
     "evaluate_files",
     "evaluate_splits",
     "format_cpp",
+    "raster_table",
     "parse_iou_thresholds",
     "run_cli",
     "score_lanes",
@@ -459,30 +467,76 @@ def _size_text(size: Sequence[int]) -> str:
 # ---------------------------------------------------------------------------------------------------------------
 
 
-def _rasters(lanes: Sequence[np.ndarray], ras: Rasteriser, batch: int = 64, max_samples: int = 400_000) -> list:
-    """Rasters of lanes (None for a lane with fewer than 2 points: similarity 0), drawn in batches of at most
-    ``batch`` lanes and about ``max_samples`` spline samples."""
-    out: list = [None] * len(lanes)
-    todo = [i for i, lane in enumerate(lanes) if len(lane) >= 2]
+def _groups(lanes: Sequence[np.ndarray], batch: int = 64, max_samples: int = 400_000) -> list[list[int]]:
+    """The lanes to draw (at least 2 points; the others have similarity 0) in batches of at most ``batch`` lanes
+    and about ``max_samples`` spline samples."""
+    sizes = np.fromiter((len(lane) for lane in lanes), np.int64, len(lanes))
+    drawn = np.flatnonzero(sizes >= 2)
+    if len(drawn) <= batch and 50 * int(sizes[drawn].sum()) <= max_samples:
+        return [drawn.tolist()] if len(drawn) else []  # (the usual case: one batch, without the loop below)
     groups: list[list[int]] = []
     size = 0
-    for i in todo:
-        n = 50 * len(lanes[i])
+    for i, lane in enumerate(lanes):
+        if len(lane) < 2:
+            continue
+        n = 50 * len(lane)
         if not groups or len(groups[-1]) >= batch or size + n > max_samples:
             groups.append([])
             size = 0
         groups[-1].append(i)
         size += n
-    for idx in groups:
-        # The C++ stores the doubles it read in Point2f: a value beyond float32's range (|v| > 3.4e38) becomes
-        # +-inf there too; numpy's "overflow encountered in cast" RuntimeWarning for it is noise (issue 11.13).
-        with np.errstate(over="ignore"):
-            f32 = [np.asarray(lanes[i], dtype=np.float64).astype(np.float32) for i in idx]
-        pts, offsets = interpolate_lanes(f32)
+    return groups
+
+
+def _f32(lanes: Sequence[np.ndarray]) -> list[np.ndarray]:
+    # The C++ stores the doubles it read in Point2f: a value beyond float32's range (|v| > 3.4e38) becomes
+    # +-inf there too; numpy's "overflow encountered in cast" RuntimeWarning for it is noise (issue 11.13).
+    with np.errstate(over="ignore"):
+        return [np.asarray(lane, dtype=np.float64).astype(np.float32) for lane in lanes]
+
+
+def _rasters(lanes: Sequence[np.ndarray], ras: Rasteriser) -> list:
+    """Rasters of lanes (None for a lane with fewer than 2 points: similarity 0)."""
+    out: list = [None] * len(lanes)
+    for idx in _groups(lanes):
+        pts, offsets = interpolate_lanes(_f32([lanes[i] for i in idx]))
         verts, voff = lane_vertices(pts, offsets)
         for i, r in zip(idx, ras.draw_batch(verts, voff, deduplicated=True), strict=True):
             out[i] = r
     return out
+
+
+def raster_table(lanes: Sequence[np.ndarray], ras: Rasteriser, *, dedupe: bool = False
+                 ) -> tuple[RasterTable, np.ndarray]:
+    """The masks the C++ draws for ``lanes`` (spline, ``cvRound``, ``cv::line``; a lane of fewer than 2 points has
+    none) as one :class:`~lanebench.evaluators.culane_raster.RasterTable`, and each lane's row in it (-1: no
+    mask), with the numba kernels of ``ras``, as :func:`~lanebench.evaluators.culane_raster.block_iou_values`
+    scores them.  ``dedupe``: a lane listed twice (a detection copying its annotation, as many OpenLane results
+    do) is drawn once and shares its row (the same mask: the drawing is deterministic)."""
+    keep: list[int] | None = None
+    if dedupe:
+        first: dict[tuple, int] = {}
+        arrays = [np.asarray(lane) for lane in lanes]
+        alias = np.fromiter((first.setdefault((a.dtype.str, a.shape, a.tobytes()), i)
+                             for i, a in enumerate(arrays)), np.int64, len(arrays))
+        keep = list(first.values())
+    uniq = lanes if keep is None else [lanes[i] for i in keep]
+    row_u = np.full(len(uniq), -1, np.int64)
+    tables = []
+    n = 0
+    for idx in _groups(uniq, batch=1 << 30, max_samples=2_000_000):
+        verts, voff, flags = spline_vertices([uniq[i] for i in idx], ras.size)  # (float32 there)
+        tables.append(ras.draw_table(verts, voff, flags))
+        row_u[idx] = np.arange(n, n + len(idx))
+        n += len(idx)
+    if not tables:
+        tables.append(RasterTable.from_rasters([]))
+    table = RasterTable.concat(tables)
+    if keep is None:
+        return table, row_u
+    where = np.zeros(len(lanes), np.int64)
+    where[keep] = np.arange(len(keep))
+    return table, row_u[where[alias]]
 
 
 def _match(iou: Sequence[Sequence[float]], n_gt: int, n_pred: int
@@ -529,11 +583,24 @@ def _score_many(items: Sequence[tuple[Sequence[np.ndarray], Sequence[np.ndarray]
         b = len(lanes)
         lanes.extend(p)
         spans.append((a, b, len(lanes)))
+    present = [sp for sp in spans if sp is not None]
+    if ras.compiled:
+        # the kernels' spans scored where they lie, without a LaneRaster per lane; the matching of all images in
+        # one kernel call
+        table, row = raster_table(lanes, ras)
+        values, shapes = block_iou_values(table, [(row[a:b], row[b:c]) for a, b, c in present])
+        ious = iter(zip(iou_tuples(values, shapes), km_matches(values, shapes), strict=True))
+        return [_with_match(*next(ious)) if sp is not None else _match((), len(g), len(p))
+                for (g, p), sp in zip(items, spans, strict=True)]
     rasters = _rasters(lanes, ras)
-    drawn = [(rasters[a:b], rasters[b:c]) for a, b, c in (sp for sp in spans if sp is not None)]
-    ious = iter(iou_matrices(drawn))
+    ious = iter(iou_matrices([(rasters[a:b], rasters[b:c]) for a, b, c in present]))
     return [_match(next(ious) if sp is not None else (), len(g), len(p))
             for (g, p), sp in zip(items, spans, strict=True)]
+
+
+def _with_match(iou: tuple[tuple[float, ...], ...], match: list[int]
+                ) -> tuple[tuple[tuple[float, ...], ...], tuple[int, ...]]:
+    return iou, tuple(match)
 
 
 def _score_batch(items: Sequence[tuple[Sequence[np.ndarray], Sequence[np.ndarray]]], width: int,

@@ -53,7 +53,13 @@ from lanebench.jit import kernels
 
 __all__ = [
     "INT_MIN",
+    "far_vertices",
+    "lane_flags",
     "lane_vertices",
+    "RasterTable",
+    "block_ious",
+    "block_iou_values",
+    "iou_tuples",
     "LaneRaster",
     "Rasteriser",
     "cv_round",
@@ -160,6 +166,35 @@ def lane_vertices(points: np.ndarray, offsets: np.ndarray, *, jit: bool | None =
     lane = np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
     counts = np.bincount(lane[keep], minlength=len(offsets) - 1)
     return verts, np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+
+
+def far_vertices(points: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """Per integer vertex: beyond ``8 W + 64`` / ``8 H + 64``, where OpenCV's own overflow behaviour matters (INT_MIN
+    points of a NaN spline, absurd coordinates): a lane with one is drawn by the reference path."""
+    h, w = int(size[0]), int(size[1])
+    pts = np.asarray(points, dtype=np.int64)
+    return (np.abs(pts[:, 0]) > 8 * w + 64) | (np.abs(pts[:, 1]) > 8 * h + 64)
+
+
+def lane_flags(points: np.ndarray, offsets: np.ndarray, size: tuple[int, int]
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per lane of integer vertices: ``far`` (a vertex of :func:`far_vertices`), ``up`` / ``down`` (a step towards
+    larger / smaller y).
+
+    >>> [f.tolist() for f in lane_flags(np.array([[0, 0], [1, 2], [9999, 1]]), np.array([0, 2, 3]), (10, 10))]
+    [[False, True], [True, False], [False, False]]
+    """
+    pts = np.asarray(points, dtype=np.int64)
+    offsets = np.asarray(offsets, dtype=np.int64)
+    n_l = len(offsets) - 1
+    lane_of = np.repeat(np.arange(n_l), np.diff(offsets))
+    far = far_vertices(pts, size)
+    seg_ok = lane_of[1:] == lane_of[:-1]
+    dy = np.diff(pts[:, 1])
+    seg_lane = lane_of[1:]
+    up = np.bincount(seg_lane, weights=seg_ok & (dy > 0), minlength=n_l) > 0
+    down = np.bincount(seg_lane, weights=seg_ok & (dy < 0), minlength=n_l) > 0
+    return np.bincount(lane_of, weights=far, minlength=n_l) > 0, up, down
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -979,24 +1014,42 @@ def iou_matrix(gts: list[LaneRaster | None], preds: list[LaneRaster | None]) -> 
     return out
 
 
-def _runs_raster(y0: int, lo: np.ndarray, hi: np.ndarray, extra: np.ndarray, area: int) -> LaneRaster:
-    """A bitmap raster (with its runs) from one interval per row (rows ``y0 ..``, empty when ``lo > hi``) and the
-    rows' further disjoint spans ``extra`` (``(row, lo, hi)``, absolute rows)."""
-    ok = lo <= hi
-    rows = np.concatenate([np.flatnonzero(ok), extra[:, 0] - y0])
-    r_lo = np.concatenate([lo[ok], extra[:, 1]])
-    r_hi = np.concatenate([hi[ok], extra[:, 2]])
-    order = np.lexsort((r_lo, rows))
-    rows, r_lo, r_hi = rows[order], r_lo[order], r_hi[order]
-    n = len(lo)
-    row_start = np.zeros(n + 1, np.int64)
-    np.cumsum(np.bincount(rows, minlength=n), out=row_start[1:])
-    x0 = int(r_lo.min())
-    crop = np.zeros((n, int(r_hi.max()) + 1 - x0), dtype=bool)
-    from lanebench.evaluators import culane_raster_jit  # only reached from the kernels' path
+@dataclass(frozen=True)
+class _Runs:
+    """A lane of several spans on some rows, as its runs only (``_Runs.raster`` adds the bitmap): rows ``y0 ..
+    y0 + rows - 1``, row ``r``'s runs ``lo[i] .. hi[i]`` for ``i`` in ``row_start[r] .. row_start[r + 1] - 1``."""
 
-    culane_raster_jit.fill_runs(crop, rows, r_lo, r_hi, x0)
-    return LaneRaster(y0, None, None, x0, crop, area, (row_start, r_lo, r_hi))
+    y0: int
+    rows: int
+    area: int
+    row_start: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    run_row: np.ndarray  # the row (from y0) of each run
+
+    @staticmethod
+    def of(y0: int, lo: np.ndarray, hi: np.ndarray, extra: np.ndarray, area: int) -> _Runs:
+        """From one interval per row (rows ``y0 ..``, empty when ``lo > hi``) and the rows' further disjoint spans
+        ``extra`` (``(row, lo, hi)``, absolute rows)."""
+        ok = lo <= hi
+        rows = np.concatenate([np.flatnonzero(ok), extra[:, 0] - y0])
+        r_lo = np.concatenate([lo[ok], extra[:, 1]])
+        r_hi = np.concatenate([hi[ok], extra[:, 2]])
+        order = np.lexsort((r_lo, rows))
+        rows, r_lo, r_hi = rows[order], r_lo[order], r_hi[order]
+        n = len(lo)
+        row_start = np.zeros(n + 1, np.int64)
+        np.cumsum(np.bincount(rows, minlength=n), out=row_start[1:])
+        return _Runs(y0, n, area, row_start, r_lo, r_hi, rows)
+
+    def raster(self) -> LaneRaster:
+        """The bitmap raster (carrying these runs)."""
+        x0 = int(self.lo.min())
+        crop = np.zeros((self.rows, int(self.hi.max()) + 1 - x0), dtype=bool)
+        from lanebench.evaluators import culane_raster_jit  # only reached from the kernels' path
+
+        culane_raster_jit.fill_runs(crop, self.run_row, self.lo, self.hi, x0)
+        return LaneRaster(self.y0, None, None, x0, crop, self.area, (self.row_start, self.lo, self.hi))
 
 
 def _spans_kernel(jit: bool | None):
@@ -1063,52 +1116,251 @@ def intersection_matrices(blocks: Sequence[tuple[Sequence[LaneRaster | None], Se
         where.append((first, cells))
     inter = np.zeros(0, np.int64)
     if pa:
-        n_r = len(rasters)
-        kind = np.zeros(n_r, np.int64)
-        y0 = np.fromiter((r.y0 for r in rasters), np.int64, n_r)
-        nrows = np.fromiter((r.rows for r in rasters), np.int64, n_r)
-        off = np.zeros(n_r, np.int64)
-        los: list[np.ndarray] = []
-        his: list[np.ndarray] = []
-        starts: list[np.ndarray] = [np.zeros(0, np.int64)]
-        n_span = 0
-        n_start = 0
-        for q, r in enumerate(rasters):
-            if r.bitmap is None:
-                off[q] = n_span
-                los.append(r.lo)
-                his.append(r.hi)
-                n_span += len(r.lo)
-                continue
-            if r.runs is not None:
-                row_start, r_lo, r_hi = r.runs
-            else:
-                # a bitmap as its runs, row by row (np.nonzero is row-major: runs sorted by row, then column)
-                rows_n, cols_n = r.bitmap.shape
-                pad = np.zeros((rows_n, cols_n + 2), np.int8)
-                pad[:, 1:-1] = r.bitmap
-                d = np.diff(pad, axis=1)
-                rs, cs = np.nonzero(d == 1)
-                _, ce = np.nonzero(d == -1)
-                r_lo = cs.astype(np.int64) + r.x0
-                r_hi = ce.astype(np.int64) + r.x0 - 1
-                row_start = np.concatenate([[0], np.cumsum(np.bincount(rs, minlength=rows_n))]).astype(np.int64)
-            kind[q] = 1
-            off[q] = n_start
-            los.append(r_lo)
-            his.append(r_hi)
-            starts.append(n_span + row_start)
-            n_span += len(r_lo)
-            n_start += len(row_start)
-        inter = kernel(kind, y0, nrows, off, np.concatenate(los).astype(np.int64, copy=False),
-                       np.concatenate(his).astype(np.int64, copy=False), np.concatenate(starts),
-                       np.array(pa, np.int64), np.array(pb, np.int64))
+        inter = RasterTable.from_rasters(rasters).intersections(np.array(pa, np.int64), np.array(pb, np.int64),
+                                                                 kernel)
     out = []
     for (g, p), (first, cells) in zip(blocks, where, strict=True):
         m = np.zeros(len(g) * len(p), np.int64)
         m[cells] = inter[first : first + len(cells)]
         out.append(m.reshape(len(g), len(p)))
     return out
+
+
+def _raster_spans(r: LaneRaster | _Runs) -> tuple[int, np.ndarray, np.ndarray, np.ndarray | None]:
+    """A raster as ``(kind, lo, hi, row_start)``: kind 0, one span per row; kind 1, its runs (``row_start`` per
+    row into ``lo``/``hi``)."""
+    if isinstance(r, _Runs):
+        return 1, r.lo, r.hi, r.row_start
+    if r.bitmap is None:
+        return 0, r.lo, r.hi, None
+    if r.runs is not None:
+        row_start, r_lo, r_hi = r.runs
+        return 1, r_lo, r_hi, row_start
+    # a bitmap as its runs, row by row (np.nonzero is row-major: runs sorted by row, then column)
+    rows_n, cols_n = r.bitmap.shape
+    pad = np.zeros((rows_n, cols_n + 2), np.int8)
+    pad[:, 1:-1] = r.bitmap
+    d = np.diff(pad, axis=1)
+    rs, cs = np.nonzero(d == 1)
+    _, ce = np.nonzero(d == -1)
+    row_start = np.concatenate([[0], np.cumsum(np.bincount(rs, minlength=rows_n))]).astype(np.int64)
+    return 1, cs.astype(np.int64) + r.x0, ce.astype(np.int64) + r.x0 - 1, row_start
+
+
+@dataclass(frozen=True)
+class RasterTable:
+    """Many lane rasters in the flat arrays :func:`.culane_raster_jit.span_intersections` reads.
+
+    Raster ``q`` covers rows ``y0[q] .. y0[q] + nrows[q] - 1`` and has ``area[q]`` pixels (0: empty, -1: no raster,
+    a lane of fewer than 2 points, whose IoU with anything is 0).  ``kind[q] == 0``: row ``k``'s one span is
+    ``lo[off[q] + k] .. hi[off[q] + k]`` (empty when ``lo > hi``); ``kind[q] == 1``: row ``k``'s spans are ``lo[i] ..
+    hi[i]`` for ``i`` in ``row_start[off[q] + k] .. row_start[off[q] + k + 1] - 1``, sorted and disjoint.
+    """
+
+    kind: np.ndarray
+    y0: np.ndarray
+    nrows: np.ndarray
+    off: np.ndarray
+    area: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    row_start: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.kind)
+
+    @staticmethod
+    def from_rasters(rasters: Sequence[LaneRaster | _Runs | None]) -> RasterTable:
+        """The table of ``rasters`` (``None``: no raster)."""
+        n = len(rasters)
+        kind = np.zeros(n, np.int64)
+        y0 = np.zeros(n, np.int64)
+        nrows = np.zeros(n, np.int64)
+        off = np.zeros(n, np.int64)
+        area = np.full(n, -1, np.int64)
+        los: list[np.ndarray] = [np.zeros(0, np.int64)]
+        his: list[np.ndarray] = [np.zeros(0, np.int64)]
+        starts: list[np.ndarray] = [np.zeros(0, np.int64)]
+        n_span = 0
+        n_start = 0
+        for q, r in enumerate(rasters):
+            if r is None:
+                continue
+            area[q] = r.area
+            if not r.area:
+                continue
+            y0[q] = r.y0
+            nrows[q] = r.rows
+            k, lo, hi, row_start = _raster_spans(r)
+            kind[q] = k
+            if k == 0:
+                off[q] = n_span
+            else:
+                off[q] = n_start
+                starts.append(n_span + row_start)
+                n_start += len(row_start)
+            los.append(lo)
+            his.append(hi)
+            n_span += len(lo)
+        return RasterTable(kind, y0, nrows, off, area, np.concatenate(los).astype(np.int64, copy=False),
+                           np.concatenate(his).astype(np.int64, copy=False), np.concatenate(starts))
+
+    @staticmethod
+    def concat(tables: Sequence[RasterTable]) -> RasterTable:
+        """One table of the rasters of ``tables``, one after the other."""
+        if len(tables) == 1:
+            return tables[0]
+        span_base = np.cumsum([0] + [len(t.lo) for t in tables])
+        start_base = np.cumsum([0] + [len(t.row_start) for t in tables])
+        off = [np.where(t.kind == 0, t.off + span_base[i], t.off + start_base[i]) for i, t in enumerate(tables)]
+        return RasterTable(*(np.concatenate([getattr(t, f) for t in tables]) for f in ("kind", "y0", "nrows")),
+                           np.concatenate(off), np.concatenate([t.area for t in tables]),
+                           np.concatenate([t.lo for t in tables]), np.concatenate([t.hi for t in tables]),
+                           np.concatenate([t.row_start + span_base[i] for i, t in enumerate(tables)]))
+
+    def intersections(self, pa: np.ndarray, pb: np.ndarray, kernel=None) -> np.ndarray:
+        """Pixels in both rasters of each pair ``(pa[p], pb[p])`` (rasters of positive area), by ``kernel``
+        (:func:`.culane_raster_jit.span_intersections`, the default)."""
+        if kernel is None:
+            kernel = _spans_kernel(True)
+        return kernel(self.kind, self.y0, self.nrows, self.off, self.lo, self.hi, self.row_start,
+                      np.ascontiguousarray(pa, np.int64), np.ascontiguousarray(pb, np.int64))
+
+
+def block_ious(table: RasterTable, blocks: Sequence[tuple[np.ndarray, np.ndarray]]
+               ) -> list[tuple[tuple[float, ...], ...]]:
+    """:func:`iou_matrices` of rasters in a :class:`RasterTable`: per block ``(rows, cols)`` (indices into the
+    table of its annotations and its detections; -1: no raster), the IoU of every pair, the same values
+    (``inter / (sum1 + sum2 - inter)``, NaN when both are empty, 0 when either has no raster), counted in one
+    kernel call for all blocks."""
+    values, shapes = block_iou_values(table, blocks)
+    return iou_tuples(values, shapes)
+
+
+def iou_tuples(values: np.ndarray, shapes: Sequence[tuple[int, int]]) -> list[tuple[tuple[float, ...], ...]]:
+    """Row-major matrices one after the other (as :func:`block_iou_values` returns them) as tuples of rows."""
+    flat = values.tolist()
+    out = []
+    pos = 0
+    for a, b in shapes:
+        out.append(tuple(tuple(flat[pos + i * b : pos + (i + 1) * b]) for i in range(a)))
+        pos += a * b
+    return out
+
+
+def block_iou_values(table: RasterTable, blocks: Sequence[tuple[np.ndarray, np.ndarray]]
+                     ) -> tuple[np.ndarray, list[tuple[int, int]]]:
+    """:func:`block_ious` as one float64 array (each block's matrix row-major, one after the other) and the
+    blocks' shapes.  (Counted by the numba kernel: without numba an ``ImportError``; score
+    :class:`LaneRaster` objects with :func:`iou_matrices` there, as the evaluators do.)"""
+    gi = [np.asarray(g, np.int64) for g, _ in blocks]
+    pj = [np.asarray(p, np.int64) for _, p in blocks]
+    ng = np.fromiter((len(g) for g in gi), np.int64, len(gi))
+    npd = np.fromiter((len(p) for p in pj), np.int64, len(pj))
+    shapes = list(zip(ng.tolist(), npd.tolist(), strict=True))
+    cells = ng * npd
+    total = int(cells.sum())
+    if not total:
+        return np.zeros(0, np.float64), shapes
+    cell_start = np.cumsum(cells) - cells
+    blk = np.repeat(np.arange(len(blocks)), cells)
+    local = np.arange(total) - cell_start[blk]
+    npb = npd[blk]
+    g_all = np.concatenate(gi)
+    p_all = np.concatenate(pj)
+    pa = g_all[(np.cumsum(ng) - ng)[blk] + local // npb]
+    pb = p_all[(np.cumsum(npd) - npd)[blk] + local % npb]
+    # a row of -1: no raster (as an area of -1)
+    area = np.concatenate([table.area, [-1]])
+    area_a = area[pa]
+    area_b = area[pb]
+    inter = np.zeros(total, np.int64)
+    both = (area_a > 0) & (area_b > 0)
+    if both.any():
+        inter[both] = table.intersections(pa[both], pb[both])
+    union = area_a + area_b - inter
+    with np.errstate(invalid="ignore", divide="ignore"):
+        iou = np.where(union != 0, inter / np.where(union != 0, union, 1), np.nan)
+    iou[(area_a < 0) | (area_b < 0)] = 0.0
+    return iou, shapes
+
+
+class _Drawn:
+    """:meth:`Rasteriser.draw_batch`'s results per lane before any :class:`LaneRaster` is made: rows of the
+    kernels' output arrays (kept as they are), or raster objects (the other paths)."""
+
+    def __init__(self, n: int) -> None:
+        self.done = np.zeros(n, bool)
+        self.chunk = np.full(n, -1, np.int64)  # -1: an object in `objects`; -2: empty; else index into `chunks`
+        self.top = np.zeros(n, np.int64)
+        self.first = np.zeros(n, np.int64)
+        self.last = np.zeros(n, np.int64)
+        self.area = np.zeros(n, np.int64)
+        self.chunks: list[tuple[np.ndarray, np.ndarray]] = []
+        self.objects: dict[int, LaneRaster | _Runs] = {}  # (_Runs: a bitmap made only if rasters() asks)
+
+    def put_spans(self, lanes: np.ndarray, lo: np.ndarray, hi: np.ndarray, status: np.ndarray, top: np.ndarray,
+                  first: np.ndarray, last: np.ndarray, area: np.ndarray) -> None:
+        """A kernel's results for ``lanes``: status 0, rows ``top ..`` are ``lo[first:last]`` / ``hi[...]``; 2,
+        empty; 1, not drawn (the lane stays undone)."""
+        keep = status != 1
+        sel = lanes[keep]
+        empty = status[keep] == 2
+        self.chunk[sel] = np.where(empty, -2, len(self.chunks))
+        self.top[sel] = np.where(empty, 0, top[keep])
+        self.first[sel] = np.where(empty, 0, first[keep])
+        self.last[sel] = np.where(empty, 0, last[keep])
+        self.area[sel] = np.where(empty, 0, area[keep])
+        self.done[sel] = True
+        self.chunks.append((lo, hi))
+
+    def put(self, lane: int, raster: LaneRaster | _Runs) -> None:
+        self.objects[lane] = raster
+        self.chunk[lane] = -1
+        self.done[lane] = True
+
+    def rasters(self) -> list[LaneRaster]:
+        out = []
+        for i, (c, t, a, b, ar) in enumerate(zip(self.chunk.tolist(), self.top.tolist(), self.first.tolist(),
+                                                 self.last.tolist(), self.area.tolist(), strict=True)):
+            if c == -1:
+                r = self.objects[i]
+                out.append(r.raster() if isinstance(r, _Runs) else r)
+            elif c == -2:
+                out.append(_EMPTY)
+            else:
+                lo, hi = self.chunks[c]
+                out.append(LaneRaster(t, lo[a:b], hi[a:b], 0, None, ar))
+        return out
+
+    def table(self) -> RasterTable:
+        n = len(self.chunk)
+        if self.objects:
+            objs = RasterTable.from_rasters([self.objects.get(i) for i in range(n)])
+        kind = np.zeros(n, np.int64)
+        y0 = self.top.copy()
+        nrows = self.last - self.first
+        span_base = np.cumsum([0] + [len(c[0]) for c in self.chunks])
+        ck = np.maximum(self.chunk, 0)
+        off = np.where(self.chunk >= 0, span_base[ck] + self.first, 0) if self.chunks else np.zeros(n, np.int64)
+        area = self.area.copy()
+        los = [c[0] for c in self.chunks]
+        his = [c[1] for c in self.chunks]
+        row_start = np.zeros(0, np.int64)
+        if self.objects:
+            o = self.chunk == -1
+            base = int(span_base[-1])
+            kind[o] = objs.kind[o]
+            y0[o] = objs.y0[o]
+            nrows[o] = objs.nrows[o]
+            area[o] = objs.area[o]
+            off[o] = np.where(objs.kind[o] == 0, objs.off[o] + base, objs.off[o])
+            los.append(objs.lo)
+            his.append(objs.hi)
+            row_start = objs.row_start + base
+        e = np.zeros(0, np.int64)
+        return RasterTable(kind, y0, nrows, off, area, np.concatenate([e, *los]).astype(np.int64, copy=False),
+                           np.concatenate([e, *his]).astype(np.int64, copy=False), row_start)
 
 
 class Rasteriser:
@@ -1143,7 +1395,7 @@ class Rasteriser:
         self._outline_extra: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
         self._long: dict[str, list] = {}  # keys of long steps in each cache, dropped in bulk past _LONG_CACHE
         self._jit = jit
-        self._jit_tables = None  # culane_raster_jit.Tables, made on the first draw_batch that uses the kernels
+        self._jit_tables = None  # culane_raster_jit.shared_tables(thickness), on the first draw_batch with kernels
 
     @property
     def compiled(self) -> bool:
@@ -1157,7 +1409,7 @@ class Rasteriser:
         if mod is None:
             return None
         if self._jit_tables is None:
-            self._jit_tables = mod.Tables(self)
+            self._jit_tables = mod.shared_tables(self.thickness)
         return mod, self._jit_tables
 
     def _put(self, cache: dict, name: str, key, d: tuple[int, int], value) -> None:
@@ -1259,9 +1511,7 @@ class Rasteriser:
             keep = np.ones(len(pts), dtype=bool)
             keep[1:] = np.any(pts[1:] != pts[:-1], axis=1)
             pts = pts[keep]
-        h, w = self.size
-        far = (np.abs(pts[:, 0]) > 8 * w + 64).any() or (np.abs(pts[:, 1]) > 8 * h + 64).any()
-        if far:
+        if far_vertices(pts, self.size).any():
             # INT_MIN points (NaN spline) or absurd coordinates: OpenCV's own overflow behaviour, done slowly
             return self._from_bitmap(draw_polyline_reference(pts, self.size, self.thickness))
         if len(pts) == 1:
@@ -1354,85 +1604,85 @@ class Rasteriser:
                 has_quad[i] = True
         return quad, has_quad
 
-    def draw_batch(self, points: np.ndarray, offsets: np.ndarray, *, deduplicated: bool = False
-                   ) -> list[LaneRaster]:
+    def draw_batch(self, points: np.ndarray, offsets: np.ndarray, *, deduplicated: bool = False,
+                   flags: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> list[LaneRaster]:
         """:meth:`draw` for many polylines at once: lane ``i`` is ``points[offsets[i]:offsets[i + 1]]``.
 
         Lanes whose points are monotone in y (every interpolated CULane lane in practice) are drawn together,
         vectorised; the others one by one.  The rasters are the same as :meth:`draw`'s.  ``deduplicated``: the
-        points have no consecutive repeats within a lane already (as :func:`lane_vertices` returns them).
+        points have no consecutive repeats within a lane already (as :func:`lane_vertices` returns them);
+        ``flags``: their :func:`lane_flags`, when known (as :func:`.culane_spline.spline_vertices` returns them).
         """
-        h, w = self.size
+        return self._draw_all(points, offsets, deduplicated, flags).rasters()
+
+    def draw_table(self, points: np.ndarray, offsets: np.ndarray,
+                   flags: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> RasterTable:
+        """:meth:`draw_batch`'s rasters (of deduplicated points) as one :class:`RasterTable`, without making a
+        :class:`LaneRaster` per lane: what :func:`block_ious` scores."""
+        return self._draw_all(points, offsets, True, flags).table()
+
+    def _draw_all(self, points: np.ndarray, offsets: np.ndarray, deduplicated: bool,
+                  flags: tuple[np.ndarray, np.ndarray, np.ndarray] | None) -> _Drawn:
         pts = np.asarray(points, dtype=np.int64)
         offsets = np.asarray(offsets, dtype=np.int64)
         n_l = len(offsets) - 1
+        drawn = _Drawn(n_l)
         if n_l == 0:
-            return []
+            return drawn
         counts = np.diff(offsets)
         if (counts < 1).any():
             raise ValueError("every polyline needs at least one point")
-        lane_of = np.repeat(np.arange(n_l), counts)
-        if deduplicated:
-            offs = offsets
-        else:
+        offs = offsets
+        if not deduplicated:
+            lane_of = np.repeat(np.arange(n_l), counts)
             key = (pts[:, 0] << 32) + (pts[:, 1] & 0xFFFFFFFF)
             keep = np.ones(len(pts), dtype=bool)
             keep[1:] = (key[1:] != key[:-1]) | (lane_of[1:] != lane_of[:-1])
-            pts, lane_of = pts[keep], lane_of[keep]
-            counts = np.bincount(lane_of, minlength=n_l)
+            pts = pts[keep]
+            counts = np.bincount(lane_of[keep], minlength=n_l)
             offs = np.concatenate([[0], np.cumsum(counts)])
-        x, y = pts[:, 0], pts[:, 1]
-        far = (np.abs(x) > 8 * w + 64) | (np.abs(y) > 8 * h + 64)
-        lane_far = np.bincount(lane_of, weights=far, minlength=n_l) > 0
-        seg_ok = lane_of[1:] == lane_of[:-1]
-        dy = np.diff(y)
-        seg_lane = lane_of[1:]
-        lane_up = np.bincount(seg_lane, weights=seg_ok & (dy > 0), minlength=n_l) > 0
-        lane_down = np.bincount(seg_lane, weights=seg_ok & (dy < 0), minlength=n_l) > 0
+            flags = None
+        lane_far, lane_up, lane_down = lane_flags(pts, offs, self.size) if flags is None else flags
         fast = (counts >= 2) & ~lane_far & ~(lane_up & lane_down)
-        out: list[LaneRaster | None] = [None] * n_l
         kern = self._kernels() if (~lane_far).any() else None
         if kern is not None:
-            # lanes of 3 or more points (two-point lanes are capsules, left to _monotone_batch) by the kernels;
-            # a lane they flag is left in `fast`
+            # lanes of 3 or more points (two-point lanes are capsules) by the kernels; a lane they leave is drawn by
+            # the capsule kernel below
             jl = np.flatnonzero(fast & (counts >= 3))
             tl = np.flatnonzero(fast & (counts == 2))
-            fast = fast.copy()
             if jl.size:
-                self._jit_batch(kern, pts, offs, jl, out, fast)
+                self._jit_batch(kern, pts, offs, jl, drawn)
             if tl.size:
+                h, w = self.size
                 a, b = pts[offs[tl]], pts[offs[tl] + 1]
-                lo, hi, *res = kern[0].single_segments(
+                drawn.put_spans(tl, *kern[0].single_segments(
                     *(np.ascontiguousarray(v, np.int64) for v in (a[:, 0], a[:, 1], b[:, 0], b[:, 1])),
-                    self.thickness, self._hw, self.radius, w, h)
-                self._jit_results(tl, lo, hi, *res, out, fast)
+                    self.thickness, self._hw, self.radius, w, h))
             # every lane the monotone kernels did not finish (zig-zags, long steps, several intervals on a row) as
             # the union of its segments' capsules, in one numba pass; far lanes keep the reference path
-            rest = np.flatnonzero(np.array([r is None for r in out]) & ~lane_far)
+            rest = np.flatnonzero(~drawn.done & ~lane_far)
             if rest.size:
-                self._capsule_batch(kern[0], pts, offs, rest, out)
+                self._capsule_batch(kern[0], pts, offs, rest, drawn)
         else:
-            self._numpy_batch(pts, lane_of, offs, fast, lane_far, lane_up, lane_down, seg_ok, out)
-        for i in range(n_l):
-            if out[i] is None:
-                out[i] = self.draw(pts[offs[i] : offs[i + 1]])
-        return out  # type: ignore[return-value]
+            out: list[LaneRaster | None] = [None] * n_l
+            lane_of = np.repeat(np.arange(n_l), counts)
+            self._numpy_batch(pts, lane_of, offs, fast, lane_far, lane_up, lane_down, lane_of[1:] == lane_of[:-1],
+                              out)
+            for i, r in enumerate(out):
+                if r is not None:
+                    drawn.put(i, r)
+        for i in np.flatnonzero(~drawn.done).tolist():
+            drawn.put(i, self.draw(pts[offs[i] : offs[i + 1]]))
+        return drawn
 
-    def _jit_batch(self, kern, pts: np.ndarray, offs: np.ndarray, lanes: np.ndarray, out: list,
-                   fast: np.ndarray) -> None:
-        """Monotone lanes ``lanes`` drawn by the numba kernels into ``out`` (their ``fast`` flag cleared); a lane
-        they leave (long or zero step, union not one interval, ...) keeps its flag for :meth:`_monotone_batch`."""
+    def _jit_batch(self, kern, pts: np.ndarray, offs: np.ndarray, lanes: np.ndarray, drawn: _Drawn) -> None:
+        """Monotone lanes ``lanes`` drawn by the numba kernels into ``drawn``; a lane they leave (long or zero
+        step, union not one interval, ...) stays undone."""
         mod, tables = kern
-        n = offs[lanes + 1] - offs[lanes]
-        if len(lanes) == len(offs) - 1:
-            x, y, vstart = pts[:, 0], pts[:, 1], offs
-        else:
-            idx = np.repeat(offs[lanes] - np.cumsum(n) + n, n) + np.arange(int(n.sum()))
-            x, y, vstart = pts[idx, 0], pts[idx, 1], np.concatenate([[0], np.cumsum(n)])
         got, status, top, lo, hi, first, last, area = mod.monotone_lanes(
-            self, tables, np.ascontiguousarray(x, np.int64), np.ascontiguousarray(y, np.int64),
-            np.ascontiguousarray(vstart, np.int64))
-        self._jit_results(lanes[got], lo, hi, status, top, first, last, area, out, fast)
+            self, tables, np.ascontiguousarray(pts[:, 0], np.int64), np.ascontiguousarray(pts[:, 1], np.int64),
+            np.ascontiguousarray(offs[lanes], np.int64), np.ascontiguousarray(offs[lanes + 1], np.int64))
+        drawn.put_spans(lanes[got], lo, hi, status, top, first, last, area)
 
     def _numpy_batch(self, pts, lane_of, offs, fast, lane_far, lane_up, lane_down, seg_ok, out: list) -> None:
         """:meth:`draw_batch` without the kernels: monotone lanes by :meth:`_monotone_batch`, zig-zag lanes of
@@ -1459,34 +1709,22 @@ class Rasteriser:
             for grp in np.split(np.arange(len(owner)), cut):
                 out[int(owner[grp[0]])] = self._union([pieces[k] for k in grp.tolist()])
 
-    def _capsule_batch(self, mod, pts: np.ndarray, offs: np.ndarray, lanes: np.ndarray, out: list) -> None:
-        """Lanes ``lanes`` drawn by :func:`.culane_raster_jit.capsule_lanes` into ``out`` (a lane it leaves, status
-        1, stays ``None`` for :meth:`draw`)."""
+    def _capsule_batch(self, mod, pts: np.ndarray, offs: np.ndarray, lanes: np.ndarray, drawn: _Drawn) -> None:
+        """Lanes ``lanes`` drawn by :func:`.culane_raster_jit.capsule_lanes` into ``drawn`` (a lane it leaves,
+        status 1, stays undone, for :meth:`draw`)."""
         h, w = self.size
         n = offs[lanes + 1] - offs[lanes]
         idx = np.repeat(offs[lanes] - np.cumsum(n) + n, n) + np.arange(int(n.sum()))
         lo, hi, status, top, first, last, area, spans, span_start = mod.capsule_lanes(
             np.ascontiguousarray(pts[idx, 0], np.int64), np.ascontiguousarray(pts[idx, 1], np.int64),
             np.concatenate([[0], np.cumsum(n)]).astype(np.int64), self.thickness, self._hw, self.radius, w, h)
-        for k, (c, st, t_, a_, b_, ar) in enumerate(zip(lanes.tolist(), status.tolist(), top.tolist(),
-                                                         first.tolist(), last.tolist(), area.tolist(), strict=True)):
-            if st == 0:
-                out[c] = LaneRaster(t_, lo[a_:b_], hi[a_:b_], 0, None, ar)
-            elif st == 2:
-                out[c] = _EMPTY
-            elif st == 3:
-                out[c] = _runs_raster(t_, lo[a_:b_], hi[a_:b_], spans[span_start[k] : span_start[k + 1]], ar)
-
-    @staticmethod
-    def _jit_results(lanes, lo, hi, status, top, first, last, area, out: list, fast: np.ndarray) -> None:
-        """The kernels' rasters into ``out`` (status 0: rows ``top ..`` are ``lo[first:last]``, 2: empty); a lane of
-        status 1 keeps its ``fast`` flag (drawn by the numpy path)."""
-        for c, st, t_, a_, b_, ar in zip(lanes.tolist(), status.tolist(), top.tolist(), first.tolist(),
-                                         last.tolist(), area.tolist(), strict=True):
-            if st == 1:
-                continue
-            out[c] = _EMPTY if st == 2 else LaneRaster(t_, lo[a_:b_], hi[a_:b_], 0, None, ar)
-            fast[c] = False
+        multi = status == 3
+        drawn.put_spans(lanes[~multi], lo, hi, status[~multi], top[~multi], first[~multi], last[~multi],
+                        area[~multi])
+        for k in np.flatnonzero(multi).tolist():
+            a_, b_ = int(first[k]), int(last[k])
+            drawn.put(int(lanes[k]), _Runs.of(int(top[k]), lo[a_:b_], hi[a_:b_],
+                                               spans[span_start[k] : span_start[k + 1]], int(area[k])))
 
     def _union(self, rasters: list[LaneRaster]) -> LaneRaster:
         """The union of lane rasters: one interval per row where the pieces' intervals touch, else a bitmap."""

@@ -20,6 +20,8 @@ kernels are cached on disk (``cache=True``).
 
 from __future__ import annotations
 
+import threading
+
 import numba
 import numpy as np
 
@@ -28,49 +30,50 @@ XY_ONE = 1 << XY_SHIFT
 HALF = XY_ONE >> 1
 BIG = 1 << 30  # as _monotone_batch's int32 sentinels
 
-__all__ = ["draw_lanes", "monotone_lanes", "segment_masks", "single_segments", "step_codes", "vertices", "Tables"]
+__all__ = ["draw_lanes", "monotone_lanes", "segment_masks", "shared_tables", "single_segments", "step_codes",
+           "vertices", "Tables"]
 
 
 @numba.njit(cache=True, nogil=True)
-def step_codes(x, y, vstart):  # pragma: no cover - compiled
-    """Per segment of every lane: step code ``(dx + 8) * 17 + (dy + 8)``; per lane: whether all steps are small
-    (and none is zero)."""
-    n_l = len(vstart) - 1
-    n_s = len(x) - n_l
-    codes = np.empty(max(n_s, 0), np.int64)
+def step_codes(x, y, vbeg, vend):  # pragma: no cover - compiled
+    """Per segment of every lane ``c`` (vertices ``vbeg[c] .. vend[c] - 1``), stored at its first vertex's index:
+    step code ``(dx + 8) * 17 + (dy + 8)``; per lane: whether all steps are small (and none is zero); per code:
+    whether a small lane has it (the steps the tables need)."""
+    n_l = len(vbeg)
+    codes = np.zeros(len(x), np.int64)
     ok = np.ones(n_l, np.bool_)
-    j = 0
+    present = np.zeros(289, np.bool_)
     for c in range(n_l):
-        for i in range(vstart[c], vstart[c + 1] - 1):
+        for i in range(vbeg[c], vend[c] - 1):
             dx = x[i + 1] - x[i]
             dy = y[i + 1] - y[i]
             if dx < -7 or dx > 7 or dy < -7 or dy > 7 or (dx == 0 and dy == 0):
                 ok[c] = False
-                codes[j] = 0
             else:
-                codes[j] = (dx + 8) * 17 + (dy + 8)
-            j += 1
-    return codes, ok
+                codes[i] = (dx + 8) * 17 + (dy + 8)
+        if ok[c]:
+            for i in range(vbeg[c], vend[c] - 1):
+                present[codes[i]] = True
+    return codes, ok, present
 
 
 @numba.njit(cache=True, nogil=True)
-def segment_masks(x, y, vstart, codes, quad_off, w, h, r):  # pragma: no cover - compiled
+def segment_masks(x, y, vbeg, vend, codes, quad_off, w, h, r, full_ext, gtab):  # pragma: no cover - compiled
     """``_monotone_batch``'s edge masks: bit i of ``mask`` when edge i (vertex i - 1 -> i) is wholly inside the
-    16.16 image box, bit i of ``cross`` when it crosses the border (clipped by OpenCV)."""
-    n_s = len(codes)
-    mask = np.full(n_s, 15, np.int64)
-    cross = np.zeros(n_s, np.int64)
+    16.16 image box, bit i of ``cross`` when it crosses the border (clipped by OpenCV); and the keys
+    ``code * 16 + mask`` that ``draw_lanes`` will read and ``gtab`` lacks (sorted, unique)."""
+    mask = np.full(len(x), 15, np.int64)
+    cross = np.zeros(len(x), np.int64)
     m = r + 2 + 8
     right = (w << XY_SHIFT) - 1
     bottom = (h << XY_SHIFT) - 1
     code = np.empty(4, np.int64)
-    j = 0
-    for c in range(len(vstart) - 1):
-        for i in range(vstart[c], vstart[c + 1] - 1):
+    for c in range(len(vbeg)):
+        for i in range(vbeg[c], vend[c] - 1):
             sx = x[i]
             sy = y[i]
             if sx < m or sx > w - 1 - m or sy < m or sy > h - 1 - m:
-                k = codes[j]
+                k = codes[i]
                 for v in range(4):
                     qx = quad_off[k, v, 0] + (sx << XY_SHIFT)
                     qy = quad_off[k, v, 1] + (sy << XY_SHIFT)
@@ -84,10 +87,16 @@ def segment_masks(x, y, vstart, codes, quad_off, w, h, r):  # pragma: no cover -
                         mk |= 1 << e
                     elif (a & b) == 0:
                         cr |= 1 << e
-                mask[j] = mk
-                cross[j] = cr
-            j += 1
-    return mask, cross
+                mask[i] = mk
+                cross[i] = cr
+    seen = np.zeros(289 * 16, np.bool_)
+    for c in range(len(vbeg)):
+        for i in range(vbeg[c], vend[c] - 1):
+            if mask[i] != 15 or full_ext[codes[i]]:
+                p = codes[i] * 16 + mask[i]
+                if gtab[p] < 0:
+                    seen[p] = True
+    return mask, cross, np.flatnonzero(seen)
 
 
 @numba.njit(cache=True, inline="always")
@@ -193,6 +202,28 @@ def _outside_spans(edge, cnt, row0, n, lo, hi, base, buf, n_buf):  # pragma: no 
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
+def _box_covered(x1, y1, x2, y2, w, h, row0, n, lo, hi, base):  # pragma: no cover - compiled
+    """Whether the pixel box of the 16.16 edge ``(x1, y1) -> (x2, y2)``, grown by 2 px (``clipLine`` moves its
+    ends along the edge and ``Line2`` rounds within a pixel of them), lies inside the rows' intervals
+    ``lo[base + k] .. hi[base + k]`` (``k`` = row - ``row0``; clipped to the image) on every image row it spans,
+    within the image's columns: then :func:`_outside_spans` would find none of its pixels (``_edge_pixels`` keeps
+    only pixels inside the image), and drawing it can be skipped.  False when unsure."""
+    xa = max((min(x1, x2) >> XY_SHIFT) - 2, 0)
+    xb = min((max(x1, x2) >> XY_SHIFT) + 3, w - 1)
+    if xa > xb:
+        return False
+    ya = max((min(y1, y2) >> XY_SHIFT) - 2, 0)
+    yb = min((max(y1, y2) >> XY_SHIFT) + 3, h - 1)
+    if ya - row0 < 0 or yb - row0 >= n:
+        return False
+    for row in range(ya, yb + 1):
+        k = base + row - row0
+        if lo[k] > xa or hi[k] < xb:
+            return False
+    return True
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
 def _result_arrays(total, n_l):  # pragma: no cover - compiled
     """The kernels' outputs: ``lo``/``hi`` for ``total`` rows and ``status, top, first, last, area`` per lane."""
     return (np.empty(total, np.int64), np.empty(total, np.int64), np.zeros(n_l, np.int64), np.zeros(n_l, np.int64),
@@ -200,7 +231,7 @@ def _result_arrays(total, n_l):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True)
-def draw_lanes(x, y, vstart, codes, mask, cross, quad_off, full_ok, full_ext, gtab, g_off, g_rows, g_lo, g_hi,
+def draw_lanes(x, y, vbeg, vend, codes, mask, cross, quad_off, full_ok, full_ext, gtab, g_off, g_rows, g_lo, g_hi,
                g_ok, hw, r, w, h):  # pragma: no cover - compiled
     """Monotone lanes with small steps as one interval per row (``_monotone_batch``'s result).
 
@@ -208,11 +239,11 @@ def draw_lanes(x, y, vstart, codes, mask, cross, quad_off, full_ok, full_ext, gt
     ``lo[first[c]:last[c]]`` / ``hi[...]`` (clipped to the image); ``status`` 0 ok, 1 to be drawn by the numpy
     path, 2 empty.
     """
-    n_l = len(vstart) - 1
+    n_l = len(vbeg)
     out_off = np.zeros(n_l + 1, np.int64)
     for c in range(n_l):
-        ya = y[vstart[c]]
-        yb = y[vstart[c + 1] - 1]
+        ya = y[vbeg[c]]
+        yb = y[vend[c] - 1]
         out_off[c + 1] = out_off[c] + abs(yb - ya) + 1 + 2 * r
     total = out_off[n_l]
     lo, hi, status, top, first, last, area = _result_arrays(total, n_l)
@@ -226,12 +257,9 @@ def draw_lanes(x, y, vstart, codes, mask, cross, quad_off, full_ok, full_ext, gt
     wl = np.empty(n_max, np.int32)
     wh = np.empty(n_max, np.int32)
     hw32 = hw.astype(np.int32)
-    j0 = 0
     for c in range(n_l):
-        v0 = vstart[c]
-        v1 = vstart[c + 1]
-        s0 = j0
-        j0 += v1 - v0 - 1
+        v0 = vbeg[c]
+        v1 = vend[c]
         base = out_off[c]
         n = out_off[c + 1] - base
         row0 = min(y[v0], y[v1 - 1]) - r
@@ -260,7 +288,7 @@ def draw_lanes(x, y, vstart, codes, mask, cross, quad_off, full_ok, full_ext, gt
             hi[base + k] = wh[k]
         bad = False
         # template pixels of each capsule outside its discs (the variant hulls)
-        for j in range(s0, j0):
+        for j in range(v0, v1 - 1):
             d = codes[j]
             mk = mask[j]
             if mk == 15 and not full_ok[d]:
@@ -271,8 +299,8 @@ def draw_lanes(x, y, vstart, codes, mask, cross, quad_off, full_ok, full_ext, gt
                 if g < 0 or not g_ok[g]:
                     bad = True
                     break
-                sx = x[v0 + (j - s0)]
-                sy = y[v0 + (j - s0)]
+                sx = x[j]
+                sy = y[j]
                 for t in range(g_off[g], g_off[g + 1]):
                     k = sy + g_rows[t] - row0
                     if k < 0 or k >= n:
@@ -296,19 +324,24 @@ def draw_lanes(x, y, vstart, codes, mask, cross, quad_off, full_ok, full_ext, gt
                 hi[base + k] = w - 1
         # outline edges that OpenCV clips at the image border: their pixels outside the interval
         n_buf = 0
-        for j in range(s0, j0):
+        for j in range(v0, v1 - 1):
             cr = cross[j]
             if cr == 0:
                 continue
             d = codes[j]
-            sx = x[v0 + (j - s0)] << XY_SHIFT
-            sy = y[v0 + (j - s0)] << XY_SHIFT
+            sx = x[j] << XY_SHIFT
+            sy = y[j] << XY_SHIFT
             for e in range(4):
                 if not (cr >> e) & 1:
                     continue
                 pa = (e + 3) % 4
-                cnt = _edge_pixels(quad_off[d, pa, 0] + sx, quad_off[d, pa, 1] + sy, quad_off[d, e, 0] + sx,
-                                   quad_off[d, e, 1] + sy, w, h, edge)
+                ex1 = quad_off[d, pa, 0] + sx
+                ey1 = quad_off[d, pa, 1] + sy
+                ex2 = quad_off[d, e, 0] + sx
+                ey2 = quad_off[d, e, 1] + sy
+                if _box_covered(ex1, ey1, ex2, ey2, w, h, row0, n, lo, hi, base):
+                    continue  # every pixel the clipped edge can have is inside its row's interval already
+                cnt = _edge_pixels(ex1, ey1, ex2, ey2, w, h, edge)
                 buf, n_buf, bad = _outside_spans(edge, cnt, row0, n, lo, hi, base, buf, n_buf)
                 if bad:
                     break
@@ -678,10 +711,15 @@ def vertices(px, py, offsets):  # pragma: no cover - compiled
 
 
 class Tables:
-    """Per-rasteriser step tables the kernels read, filled lazily from the numpy templates (which stay cached in
-    the :class:`~lanebench.evaluators.culane_raster.Rasteriser`): quadrilateral offsets, whether a step's full
-    capsule is one interval per row on its discs' rows (``full_ok``) and has pixels outside its discs
-    (``full_ext``), and the ``variant`` hulls of (step, edge mask) pairs in CSR form."""
+    """Step tables the kernels read, filled lazily from the numpy templates of a
+    :class:`~lanebench.evaluators.culane_raster.Rasteriser` of the lane width: quadrilateral offsets, whether a
+    step's full capsule is one interval per row on its discs' rows (``full_ok``) and has pixels outside its discs
+    (``full_ext``), and the ``variant`` hulls of (step, edge mask) pairs in CSR form.
+
+    They depend on the lane width only, so :func:`shared_tables` keeps one per width for the process (a cache of
+    derived constants, like numba's own: filling them costs ~0.1 s for an OpenLane set, which every evaluation
+    in a training loop would otherwise pay again).  Filling is locked; readers never see an entry before its data:
+    ``csr`` is replaced before ``gtab`` points into it, ``known`` is set after the step's arrays."""
 
     def __init__(self, ras) -> None:
         self.ras = ras
@@ -694,40 +732,45 @@ class Tables:
         self._lo: list[np.ndarray] = []
         self._hi: list[np.ndarray] = []
         self._ok: list[bool] = []
+        self._lock = threading.Lock()
         self.csr = self._pack()
 
     @staticmethod
     def key(code: int) -> tuple[int, int]:
         return code // 17 - 8, code % 17 - 8
 
-    def steps(self, codes: np.ndarray) -> None:
-        present = np.flatnonzero(np.bincount(codes, minlength=289))
-        new = present[~self.known[present]]
-        if not new.size:
+    def steps(self, present: np.ndarray) -> None:
+        """Fill the tables of the step codes flagged in ``present`` (bool (289,), from :func:`step_codes`)."""
+        if not (present & ~self.known).any():
             return
-        keys = [self.key(int(c)) for c in new]
-        quad, has = self.ras._quads(keys)
-        self.quad[new] = quad
-        for c, k in zip(new.tolist(), keys, strict=True):
-            f = self.ras.variant(k, 15)
-            self.full_ok[c] = f[3]
-            self.full_ext[c] = f[0].size > 0
-        self.known[new] = True
+        with self._lock:
+            new = np.flatnonzero(present & ~self.known)
+            if not new.size:
+                return
+            keys = [self.key(int(c)) for c in new]
+            quad, _ = self.ras._quads(keys)
+            self.quad[new] = quad
+            for c, k in zip(new.tolist(), keys, strict=True):
+                f = self.ras.variant(k, 15)
+                self.full_ok[c] = f[3]
+                self.full_ext[c] = f[0].size > 0
+            self.known[new] = True
 
-    def pairs(self, codes: np.ndarray, mask: np.ndarray) -> None:
-        need = (mask != 15) | self.full_ext[codes]
-        pk = np.unique(codes[need] * 16 + mask[need])
-        new = pk[self.gtab[pk] < 0]
+    def pairs(self, new: np.ndarray) -> None:
+        """Add the variant hulls of the keys ``code * 16 + mask`` in ``new`` (from :func:`segment_masks`)."""
         if not new.size:
             return
-        for p in new.tolist():
-            rows, lo, hi, ok = self.ras.variant(self.key(p // 16), p % 16)
-            self.gtab[p] = len(self._ok)
-            self._rows.append(np.asarray(rows, np.int64))
-            self._lo.append(np.asarray(lo, np.int64))
-            self._hi.append(np.asarray(hi, np.int64))
-            self._ok.append(bool(ok))
-        self.csr = self._pack()
+        with self._lock:
+            new = new[self.gtab[new] < 0]
+            first = len(self._ok)
+            for p in new.tolist():
+                rows, lo, hi, ok = self.ras.variant(self.key(p // 16), p % 16)
+                self._rows.append(np.asarray(rows, np.int64))
+                self._lo.append(np.asarray(lo, np.int64))
+                self._hi.append(np.asarray(hi, np.int64))
+                self._ok.append(bool(ok))
+            self.csr = self._pack()
+            self.gtab[new] = np.arange(first, first + len(new))
 
     def _pack(self):
         n = np.array([len(r) for r in self._rows], np.int64)
@@ -737,30 +780,45 @@ class Tables:
         return off, cat(self._rows), cat(self._lo), cat(self._hi), np.array(self._ok, np.bool_)
 
 
-def monotone_lanes(ras, tables: Tables, x: np.ndarray, y: np.ndarray, vstart: np.ndarray):
-    """Rasters of monotone lanes (>= 3 vertices each) drawn by the kernels.
+_SHARED: dict[int, Tables] = {}
+_SHARED_LOCK = threading.Lock()
+
+
+def shared_tables(thickness: int) -> Tables:
+    """The process's :class:`Tables` for lane width ``thickness`` (made on first use)."""
+    t = _SHARED.get(thickness)
+    if t is None:
+        from lanebench.evaluators.culane_raster import Rasteriser  # (that module imports this one lazily)
+
+        with _SHARED_LOCK:
+            t = _SHARED.get(thickness)
+            if t is None:
+                # the size only bounds drawing; the tables use the templates, which depend on the width alone
+                t = _SHARED[thickness] = Tables(Rasteriser((1 << 16, 1 << 16), thickness, jit=True))
+    return t
+
+
+def monotone_lanes(ras, tables: Tables, x: np.ndarray, y: np.ndarray, vbeg: np.ndarray, vend: np.ndarray):
+    """Rasters of monotone lanes (>= 3 vertices each; lane ``c`` is vertices ``vbeg[c] .. vend[c] - 1`` of ``x``,
+    ``y``) drawn by the kernels.
 
     Returns ``(lanes, status, top, lo, hi, first, last, area)``: the kernels' results for the lanes ``lanes``
-    (indices into ``vstart``'s lanes; those with a step over 7 px or a zero step are left out, for numpy).
+    (indices into ``vbeg``; those with a step over 7 px or a zero step are left out, for numpy).
     """
-    codes, small = step_codes(x, y, vstart)
-    lanes = np.arange(len(vstart) - 1)
+    codes, small, present = step_codes(x, y, vbeg, vend)
+    lanes = np.arange(len(vbeg))
     if not small.all():
         lanes = np.flatnonzero(small)
-        n = np.diff(vstart)[lanes]
-        idx = np.repeat(vstart[lanes] - np.cumsum(n) + n, n) + np.arange(int(n.sum()))
-        x, y = x[idx], y[idx]
-        vstart = np.concatenate([[0], np.cumsum(n)]).astype(np.int64)
-        codes, _ = step_codes(x, y, vstart)
+        vbeg, vend = np.ascontiguousarray(vbeg[lanes]), np.ascontiguousarray(vend[lanes])
     h, w = ras.size
     r = ras.radius
-    tables.steps(codes)
-    mask, cross = segment_masks(x, y, vstart, codes, tables.quad, w, h, r)
-    tables.pairs(codes, mask)
+    tables.steps(present)
+    mask, cross, new = segment_masks(x, y, vbeg, vend, codes, tables.quad, w, h, r, tables.full_ext, tables.gtab)
+    tables.pairs(new)
     g_off, g_rows, g_lo, g_hi, g_ok = tables.csr
     _, lo, hi, status, top, first, last, area = draw_lanes(
-        x, y, vstart, codes, mask, cross, tables.quad, tables.full_ok, tables.full_ext, tables.gtab, g_off, g_rows,
-        g_lo, g_hi, g_ok, ras._hw, r, w, h)
+        x, y, vbeg, vend, codes, mask, cross, tables.quad, tables.full_ok, tables.full_ext, tables.gtab, g_off,
+        g_rows, g_lo, g_hi, g_ok, ras._hw, r, w, h)
     return lanes, status, top, lo, hi, first, last, area
 
 
@@ -1038,6 +1096,14 @@ def capsule_lanes(x, y, vstart, thickness, hw, r, w, h):  # pragma: no cover - c
     return lo, hi, status, top, first, last, area, spans[:n_sp], span_start
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _row_spans(kind, off, k, row_start):  # pragma: no cover - compiled
+    """Row ``k`` of a raster of ``span_intersections``: the range ``i .. e - 1`` of its spans in ``lo``/``hi``."""
+    if kind == 0:
+        return off + k, off + k + 1
+    return row_start[off + k], row_start[off + k + 1]
+
+
 @numba.njit(cache=True, nogil=True)
 def span_intersections(kind, y0, nrows, off, lo, hi, row_start, pa, pb):  # pragma: no cover - compiled
     """Pixels in both rasters of each pair ``(pa[p], pb[p])``.
@@ -1054,20 +1120,8 @@ def span_intersections(kind, y0, nrows, off, lo, hi, row_start, pa, pb):  # prag
         yb = min(y0[a] + nrows[a], y0[b] + nrows[b])
         tot = 0
         for row in range(ya, yb):
-            ka = row - y0[a]
-            kb = row - y0[b]
-            if kind[a] == 0:
-                i = off[a] + ka
-                ea = i + 1
-            else:
-                i = row_start[off[a] + ka]
-                ea = row_start[off[a] + ka + 1]
-            if kind[b] == 0:
-                j = off[b] + kb
-                eb = j + 1
-            else:
-                j = row_start[off[b] + kb]
-                eb = row_start[off[b] + kb + 1]
+            i, ea = _row_spans(kind[a], off[a], row - y0[a], row_start)
+            j, eb = _row_spans(kind[b], off[b], row - y0[b], row_start)
             while i < ea and j < eb:
                 if lo[i] > hi[i]:
                     i += 1

@@ -28,7 +28,7 @@ import numpy as np
 
 from lanebench.jit import kernels
 
-__all__ = ["interpolate_lane", "spline_coefficients"]
+__all__ = ["interpolate_lane", "interpolate_lanes", "spline_coefficients", "spline_vertices"]
 
 _TIMES = 50
 _LONG_LANE = 256  # lanes of more points are interpolated one by one (the batch pads every lane to the longest)
@@ -363,3 +363,62 @@ def _interpolate_numpy(lanes: list[np.ndarray], sizes: np.ndarray, times: int) -
         for j, i in enumerate(lane_of.tolist()):
             out[offsets[i] : offsets[i + 1]] = good_out[go[j] : go[j + 1]]
     return out, offsets
+
+
+def spline_vertices(lanes: list[np.ndarray], size: tuple[int, int], times: int = _TIMES, *, jit: bool | None = None
+                    ) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray] | None]:
+    """The integer vertices the C++ draws for each lane: :func:`interpolate_lanes`, then ``cvRound`` and no
+    consecutive repeats (:func:`~lanebench.evaluators.culane_raster.lane_vertices`), the same vertices.
+
+    Parameters
+    ----------
+    lanes:
+        float arrays of shape (n, 2), n >= 2 (rounded to float32, as ``Point2f``).
+    size:
+        ``(H, W)`` of the evaluation image (for the ``far`` flags).
+    jit:
+        As :func:`interpolate_lanes`: with the kernel, samples are rounded as they are made
+        (:func:`.culane_spline_jit.spline_vertices`) and never stored; a lane it cannot settle takes the two steps.
+
+    Returns
+    -------
+    ``(vertices, offsets, flags)``: int64 (K, 2), offsets (len(lanes) + 1), and ``(far, up, down)`` per lane
+    (bool: a vertex beyond ``8 W + 64`` / ``8 H + 64``; a step down / up the image), ``None`` without the kernel
+    (:meth:`~lanebench.evaluators.culane_raster.Rasteriser.draw_batch` then works them out).
+    """
+    # (culane_raster does not import this module)
+    from lanebench.evaluators.culane_raster import lane_flags, lane_vertices
+
+    mod = kernels("lanebench.evaluators.culane_spline_jit", jit)
+    if mod is None or not len(lanes):
+        pts, offsets = interpolate_lanes(lanes, times, jit=jit)
+        verts, voff = lane_vertices(pts, offsets, jit=jit)
+        return verts, voff, None
+    sizes = np.fromiter((len(p) for p in lanes), dtype=np.int64, count=len(lanes))
+    if (sizes < 2).any():
+        raise ValueError("every lane needs at least 2 points")
+    pstart = np.zeros(len(lanes) + 1, dtype=np.int64)
+    np.cumsum(sizes, out=pstart[1:])
+    with np.errstate(over="ignore"):  # a double beyond float32's range is +-inf in Point2f too
+        pts = np.concatenate(lanes).reshape(-1, 2).astype(np.float32)
+    x, y, vstart, status, far, up, down = mod.spline_vertices(
+        np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]), pstart, times, int(size[1]), int(size[0]))
+    verts = np.empty((len(x), 2), dtype=np.int64, order="F")
+    verts[:, 0] = x
+    verts[:, 1] = y
+    redo = np.flatnonzero(status)
+    if redo.size:
+        # the lanes the kernel left (a vertex that could depend on glibc's pow, NaN, huge values): both steps,
+        # spliced in at their places
+        p2, o2 = interpolate_lanes([pts[pstart[i] : pstart[i + 1]] for i in redo.tolist()], times, jit=jit)
+        v2, vo2 = lane_vertices(p2, o2, jit=jit)
+        counts = np.diff(vstart)
+        counts[redo] = np.diff(vo2)
+        parts = np.split(verts, vstart[1:-1])
+        for k, i in enumerate(redo.tolist()):
+            parts[i] = v2[vo2[k] : vo2[k + 1]]
+        verts = np.asfortranarray(np.concatenate(parts)) if parts else verts
+        vstart = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        f2, u2, d2 = lane_flags(v2, vo2, size)
+        far[redo], up[redo], down[redo] = f2, u2, d2
+    return verts, vstart, (far, up, down)

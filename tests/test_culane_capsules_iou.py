@@ -10,7 +10,15 @@ import math
 import numpy as np
 import pytest
 
-from lanebench.evaluators.culane_raster import LaneRaster, Rasteriser, draw_polyline_reference, iou_matrices, iou_matrix
+from lanebench.evaluators.culane_raster import (
+    LaneRaster,
+    Rasteriser,
+    RasterTable,
+    block_ious,
+    draw_polyline_reference,
+    iou_matrices,
+    iou_matrix,
+)
 
 pytest.importorskip("numba")
 
@@ -95,6 +103,48 @@ def test_iou_matrices_equal_iou_matrix():
             for a, b in zip(row_m, row_w, strict=True):
                 assert (math.isnan(a) and math.isnan(b)) or a == b
     assert math.isnan(got[-1][0][0])
+
+
+def _same(a: float, b: float) -> bool:
+    return (math.isnan(a) and math.isnan(b)) or a == b
+
+
+def test_block_ious_of_draw_table_equal_iou_matrices():
+    """Rasteriser.draw_table + block_ious (the CULane scorer's path: no LaneRaster per lane) give iou_matrices'
+    values on draw_batch's rasters: lanes of every kind (kernel spans, capsule runs, far lanes drawn by the
+    reference path as bitmaps), lanes without a raster, empty lanes, blocks with no annotation or detection."""
+    rng = np.random.default_rng(21)
+    size = (590, 1640)
+    ras = Rasteriser(size, 30)
+    lanes = _lanes(rng, size, 60)
+    lanes += [np.array([[-30000, 10], [30000, 20]]), np.array([[5000, 5000], [5001, 5003]]),  # far, empty
+              np.array([[100, 100]])]
+    offs = np.concatenate([[0], np.cumsum([len(p) for p in lanes])])
+    table = ras.draw_table(np.concatenate(lanes), offs)
+    rasters: list[LaneRaster | None] = list(ras.draw_batch(np.concatenate(lanes), offs, deduplicated=True))
+    assert any(r.bitmap is not None for r in rasters) and any(r.area == 0 for r in rasters)
+    assert (table.kind == 1).any() and (table.kind == 0).any()
+    # a table row without a raster (area -1), as the scorer's lanes of fewer than 2 points
+    table = RasterTable.concat([table, RasterTable.from_rasters([None])])
+    rasters.append(None)
+    n = len(rasters)
+    blocks = []
+    for _ in range(40):
+        g = rng.choice(n, int(rng.integers(0, 6)), replace=False)
+        p = rng.choice(n, int(rng.integers(0, 6)), replace=False)
+        blocks.append((g, p))
+    blocks.append((np.array([n - 1, n - 2]), np.array([n - 2, 0])))
+    blocks.append((np.array([-1, 0]), np.array([1, -1])))  # -1: no raster (not the table's last row)
+    got = block_ious(table, blocks)
+    want = iou_matrices([([rasters[i] if i >= 0 else None for i in g], [rasters[j] if j >= 0 else None for j in p])
+                         for g, p in blocks], jit=True)
+    assert len(got) == len(want)
+    for gm, wm in zip(got, want, strict=True):
+        assert len(gm) == len(wm)
+        for gr, wr in zip(gm, wm, strict=True):
+            assert len(gr) == len(wr) and all(_same(a, b) for a, b in zip(gr, wr, strict=True))
+    assert got[-2][0] == (0.0, 0.0)  # no raster: 0 even against an empty mask
+    assert got[-1][0] == (0.0, 0.0) and got[-1][1][1] == 0.0
 
 
 _CULANE_VARIANTS = ("mixed", "noise_10", "far_outside", "dup_consecutive_points", "partly_left_outside",

@@ -72,9 +72,10 @@ def test_kernels_draw_the_lanes_themselves():
     n = counts[sel]
     idx = np.repeat(offs[sel] - np.cumsum(n) + n, n) + np.arange(int(n.sum()))
     ras = Rasteriser(SIZE, 30, jit=True)
+    vstart = np.concatenate([[0], np.cumsum(n)]).astype(np.int64)
     lanes, status, *_ = culane_raster_jit.monotone_lanes(
         ras, culane_raster_jit.Tables(ras), np.ascontiguousarray(verts[idx, 0]), np.ascontiguousarray(verts[idx, 1]),
-        np.concatenate([[0], np.cumsum(n)]).astype(np.int64))
+        vstart[:-1].copy(), vstart[1:].copy())
     assert len(sel) >= 40 and len(lanes) >= 0.6 * len(sel)  # the others have a step over 7 px
     # (handed back: segments outside the image whose clipped outline is not one interval per row, drawn exactly
     # by the numpy path's per-segment handling)
@@ -133,3 +134,30 @@ def test_lane_vertices_kernel_equals_numpy():
         got = lane_vertices(pts, offs, jit=True)
         assert got[0].dtype == want[0].dtype and np.array_equal(got[0], want[0]), trial
         assert np.array_equal(got[1], want[1]), trial
+
+
+def test_shared_tables_filled_from_many_threads_give_the_numpy_rasters():
+    """The step tables are shared by every Rasteriser of a lane width (culane_raster_jit.shared_tables): several
+    threads drawing with fresh rasterisers of an unused width at once (the tables filling while others read them)
+    get the numpy path's rasters, and the rasterisers hold the same tables."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from lanebench.evaluators import culane_raster_jit
+
+    thickness = 27  # a width no other test draws with: its tables start empty here
+    assert thickness not in culane_raster_jit._SHARED
+    rng = np.random.default_rng(31)
+    jobs = [_culane_like(rng, 40) for _ in range(8)]
+
+    def draw(job):
+        verts, offs = job
+        ras = Rasteriser(SIZE, thickness)
+        return ras, ras.draw_batch(verts, offs, deduplicated=True)
+
+    with ThreadPoolExecutor(4) as pool:
+        results = list(pool.map(draw, jobs))
+    assert len({id(ras._kernels()[1]) for ras, _ in results}) == 1
+    ref = Rasteriser(SIZE, thickness, jit=False)
+    for (verts, offs), (_, got) in zip(jobs, results, strict=True):
+        for a, b in zip(got, ref.draw_batch(verts, offs, deduplicated=True), strict=True):
+            assert _same(a, b)

@@ -2,7 +2,8 @@
 reference paths: the spline samples of random lanes (zero chords, float32 overflow, two-point and long lanes,
 glibc pow cases) and the lanes read from random lane files (every parsing rule of culane_io: odd counts, blank
 lines, ``\\r``, numbers strtod and Clinger's fast path disagree on, bytes the fast path must leave to the
-reference); the same kernel in its strict mode reads LLAMAS predictions as read_lines_txt does."""
+reference); the same kernel in its strict mode reads LLAMAS predictions as read_lines_txt does.  The fused
+spline-to-vertices kernel gives the two-step vertices, the Kuhn-Munkres kernel the Python port's matches."""
 
 from __future__ import annotations
 
@@ -12,7 +13,8 @@ import numpy as np
 import pytest
 
 from lanebench.evaluators.culane_io import read_lane_file_or_none, read_lane_files
-from lanebench.evaluators.culane_spline import _reference_interpolate, interpolate_lanes
+from lanebench.evaluators.culane_raster import lane_flags, lane_vertices
+from lanebench.evaluators.culane_spline import _reference_interpolate, interpolate_lanes, spline_vertices
 
 pytest.importorskip("numba")
 
@@ -76,6 +78,36 @@ def test_spline_kernel_recomputes_samples_near_a_float32_boundary(monkeypatch):
             *(np.ascontiguousarray(np.concatenate(lanes)[:, k]) for k in (0, 1)),
             np.concatenate([[0], np.cumsum([len(p) for p in lanes])]).astype(np.int64), 50)
     assert len(unsure) > 0
+
+
+def test_fused_spline_vertices_give_the_two_step_vertices():
+    """culane_spline_jit.spline_vertices rounds each sample as it makes it: the vertices (and lane_flags) of
+    interpolate_lanes + lane_vertices on the numpy paths, for random lanes, lanes of half-integer samples (every
+    one on a rounding tie: the kernel's slow branch) and lanes it hands back (NaN, huge values)."""
+    from lanebench.evaluators import culane_spline_jit
+
+    rng = np.random.default_rng(44)
+    size = (590, 1640)
+    handed_back = 0
+    for _ in range(60):
+        lanes = _random_lanes(rng)
+        lanes.append(np.array([[10.5, 0.5], [10.5, 20.5], [10.5, 40.5]], np.float32))  # ties all along
+        lanes.append(np.array([[2.5, 3.5], [7.5, 9.5]], np.float32))
+        lanes.append(np.array([[3e9, 1], [5, 9], [6, 20]], np.float32))  # beyond 2**31 - 256
+        lanes.append(np.array([[20000.25, 1], [5, 9], [6, 20]], np.float32))  # far
+        with np.errstate(all="ignore"):
+            verts, voff, flags = spline_vertices(lanes, size, jit=True)
+            pts, offs = interpolate_lanes(lanes, jit=False)
+            want, woff = lane_vertices(pts, offs, jit=False)
+            st = culane_spline_jit.spline_vertices(
+                *(np.ascontiguousarray(np.concatenate(lanes)[:, k]) for k in (0, 1)),
+                np.concatenate([[0], np.cumsum([len(p) for p in lanes])]).astype(np.int64), 50, 1640, 590)[3]
+        handed_back += int(st.sum())
+        assert np.array_equal(voff, woff)
+        assert np.array_equal(verts, want)
+        for got, ref in zip(flags, lane_flags(want, woff, size), strict=True):
+            assert np.array_equal(got, ref)
+    assert handed_back >= 60  # the NaN / huge lanes went the two-step way
 
 
 def _random_file(rnd: random.Random) -> str:
