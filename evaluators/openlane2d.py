@@ -49,9 +49,18 @@ from lanebench.evaluators.culane import (  # the C++ is CULane's: its keys, floa
     _tkey,
     format_cpp,
     parse_iou_thresholds,
+    raster_table,
 )
-from lanebench.evaluators.culane_km import km_match
-from lanebench.evaluators.culane_raster import LaneRaster, Rasteriser, iou_matrices, lane_vertices
+from lanebench.evaluators.culane_km import km_matches
+from lanebench.evaluators.culane_raster import (
+    LaneRaster,
+    Rasteriser,
+    block_iou_values,
+    far_vertices,
+    iou_matrices,
+    iou_tuples,
+    lane_vertices,
+)
 from lanebench.evaluators.culane_spline import interpolate_lanes
 from lanebench.evaluators.openlane2d_io import (
     INVALID,
@@ -393,7 +402,7 @@ def _split_at_border(verts: np.ndarray, size: tuple[int, int]) -> tuple[list[np.
     for a lane with a vertex far outside (a NaN spline's INT_MIN points): drawn whole by the emulation."""
     h, w = size
     x, y = verts[:, 0], verts[:, 1]
-    if (np.abs(x) > 8 * w + 64).any() or (np.abs(y) > 8 * h + 64).any():
+    if far_vertices(verts, size).any():
         return None
     ins = (x >= 0) & (x < w) & (y >= 0) & (y < h)
     seg_in = ins[:-1] & ins[1:]
@@ -534,16 +543,27 @@ def score_images(images: Sequence[Image], *, width: int = DEFAULT_WIDTH, image_s
             s1 = len(lanes)
             lanes.extend(p)
             spans.append((s0, s1, len(lanes)))
-        rasters = _rasters(lanes, ras, use_cv2=use_cv2)
-        ious = iter(iou_matrices([(rasters[s0:s1], rasters[s1:s2]) for s0, s1, s2 in (sp for sp in spans if sp)]))
+        present = [sp for sp in spans if sp]
+        if ras.compiled:
+            # the kernels' spans scored where they lie (no LaneRaster per lane), as the CULane scorer does
+            table, row = raster_table(lanes, ras, dedupe=True)
+            ious = iter(iou_tuples(*block_iou_values(table, [(row[s0:s1], row[s1:s2]) for s0, s1, s2 in present])))
+        else:
+            rasters = _rasters(lanes, ras, use_cv2=use_cv2)
+            ious = iter(iou_matrices([(rasters[s0:s1], rasters[s1:s2]) for s0, s1, s2 in present]))
+        gated = []
         for k, ((g, gc, p, pc), sp) in enumerate(zip(chunk, spans, strict=True)):
             if sp is None:
-                out.append((tuple(tuple(0.0 for _ in p) for _ in g), (-1,) * len(g)))
+                gated.append(tuple(tuple(0.0 for _ in p) for _ in g))
                 continue
             iou = next(ious)
             if category:
                 iou = _gate(iou, gc, pc, names[a + k] if names is not None else "<image>")
-            out.append((tuple(tuple(r) for r in iou), tuple(km_match(iou))))
+            gated.append(tuple(tuple(r) for r in iou))
+        # the C++ matches every image with lanes on both sides (an empty side: all annotations unmatched)
+        shapes = [(len(g), len(p)) if sp else (len(g), 0) for (g, _, p, _), sp in zip(chunk, spans, strict=True)]
+        values = np.array([v for m, sp in zip(gated, spans, strict=True) if sp for r in m for v in r], np.float64)
+        out += [(m, tuple(match)) for m, match in zip(gated, km_matches(values, shapes), strict=True)]
     return out
 
 
