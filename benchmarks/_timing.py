@@ -6,17 +6,27 @@ entry of ``sys.path``).
 
 from __future__ import annotations
 
+import os
 import resource
 import time
 from collections.abc import Callable
 
-__all__ = ["best_of", "best_wall", "cpu_seconds"]
+__all__ = ["best_of", "best_wall", "cpu_seconds", "load_average"]
 
 
 def cpu_seconds() -> float:
     """CPU seconds used so far by this process and its finished children."""
     me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
     return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def load_average() -> str:
+    """The 1, 5 and 15 minute load averages, e.g. ``"0.9 1.0 1.0"`` (``"unknown"`` where the system has none):
+    every benchmark prints it, since CPU times on a shared machine depend on it."""
+    try:
+        return " ".join(f"{v:.1f}" for v in os.getloadavg())
+    except OSError:
+        return "unknown"
 
 
 def best_of(fn: Callable[[], object], repeat: int) -> tuple[float, float]:

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from _timing import load_average
 
 from lanebench.cache import CacheReader, build_cache
 from lanebench.cache.laneaf import LaneAFSample, laneaf_sample_config
@@ -106,7 +107,7 @@ def build_rows(index: Path, geometry: str, work: Path, *, shard_size: int,
 
 def cache_build_table(datasets: list[str], frames: int, shard_size: int) -> list[str]:
     """The table lines: one row per (dataset, workers, float16), then the per-frame costs."""
-    load = ", ".join(f"{v:.1f}" for v in os.getloadavg())
+    load = load_average()
     lines = [f"LaneAF cache build over {frames} synthetic frames, shards of {shard_size}, loky backend; "
              f"{os.cpu_count()} cores, load average {load} at start; wall time, fsync on, "
              "workers started before timing",

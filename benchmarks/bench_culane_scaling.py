@@ -22,6 +22,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from _timing import load_average
+
 MAKE_CASES = Path(__file__).resolve().parents[1].parent / "shared" / "fixtures" / "official" / "make_cases.py"
 
 _CHILD = """
@@ -62,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
     if not MAKE_CASES.is_file():
         print(f"needs {MAKE_CASES}", file=sys.stderr)
         return 1
-    print(f"load average {' '.join(f'{v:.1f}' for v in os.getloadavg())} on {os.cpu_count()} cores")
+    print(f"load average {load_average()} on {os.cpu_count()} cores")
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for n in args.sizes:
@@ -76,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
         rss = [r["maxrss_kib"] for _, r in rows]
         print(f"ms/img (second call) ratio largest/smallest set: {per[-1] / per[0]:.3f} (linear within 10 %: "
               f"{'yes' if abs(per[-1] / per[0] - 1) <= 0.10 else 'no'}); peak RSS ratio {rss[-1] / rss[0]:.3f}")
-    print(f"load average at end {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
+    print(f"load average at end {load_average()}")
     return 0
 
 

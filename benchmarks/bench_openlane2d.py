@@ -26,7 +26,19 @@ and the one-call IoU (``culane_raster.iou_matrices``), C++ measured in the same 
     after:  noise_15 0.301 s wall / 0.301 s CPU (C++ 1.86 / 3.23: 10.7x by CPU, 6.2x by wall)
             mixed    0.185 s wall / 0.185 s CPU (C++ 1.78 / 2.97: 16.1x by CPU, 9.7x by wall)
 
-Still below 50x.  What is left (cProfile, noise_15): the monotone kernels' per-step tables, built once per
+Measured 2026-12-22 later (load 1.2-1.4), ``--cpp``, best of 3, at 488205b and after the table path (spline
+samples rounded as they are made, IoU on the kernels' span arrays, one Kuhn-Munkres call per batch, step tables
+shared per width: warm after the first evaluation of the process), C++ in the same runs:
+
+    488205b: noise_15 0.332 s CPU (C++ 4.31 s CPU: 13.0x), mixed 0.210 s (C++ 3.59 s: 17.1x)
+    now:     noise_15 0.199 s CPU (C++ 4.36 s CPU: 22.0x), mixed 0.114-0.184 s (C++ 4.07-4.52 s: 25-36x)
+
+What is left now (cProfile, noise_15): reading the 226 JSON files (~0.09-0.16 s, Python: cJSON's rules), the
+capsule kernel for the zig-zag predictions (~0.1 s: ~33 row updates per vertex); a cold process also pays the
+step tables (~0.1 s) and numba's start-up.  Below 50x.
+
+Before that (the first measurement of the day), what was left (cProfile, noise_15): the monotone kernels'
+per-step tables, built once per
 evaluation from the numpy templates (~0.12 s, a fixed cost that 113 frames do not amortise), reading the 226 JSON
 files (~0.09 s), the capsule kernel (~0.09 s); the C++ needs ~1.9 s wall on this quiet machine, so 50x by wall is
 ~40 ms for the set.
@@ -43,7 +55,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from _timing import best_of, cpu_seconds
+from _timing import best_of, cpu_seconds, load_average
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = ROOT.parent / "shared" / "fixtures" / "openlane2d" / "cases"
@@ -84,7 +96,7 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     from lanebench.evaluators import openlane2d as ev
 
-    print(f"load average: {', '.join(f'{v:.1f}' for v in os.getloadavg())} on {os.cpu_count()} cores")
+    print(f"load average: {load_average()} on {os.cpu_count()} cores")
     for variant in ("noise_15", "mixed"):
         for thresholds in ((0.3,), (0.3, 0.5, 0.75)):
             def run(variant=variant, thresholds=thresholds):

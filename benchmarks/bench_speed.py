@@ -35,7 +35,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-from _timing import best_of
+from _timing import best_of, load_average
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "fixtures"
 MAKE_CASES = SHARED / "official" / "make_cases.py"
@@ -58,10 +58,7 @@ ORIGINAL: dict[str, tuple[str, float, str, float | None]] = {
 
 
 def _uptime() -> str:
-    try:
-        return "load average " + " ".join(Path("/proc/loadavg").read_text().split()[:3])
-    except OSError:
-        return "load average unknown"
+    return f"load average {load_average()}"
 
 
 def _make_cases(args: list[str], out: Path) -> bool:

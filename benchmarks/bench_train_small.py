@@ -28,6 +28,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from _timing import load_average
+
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "baselines" / "laneaf" / "configs" / "synth_small.toml"
 
@@ -145,8 +147,6 @@ def main() -> int:
     parser.add_argument("overrides", nargs="*", help="config overrides key=value (e.g. optim.epochs=4 run.threads=1)")
     args = parser.parse_args()
 
-    import os
-
     import torch
 
     from lanebench.baselines.laneaf.config import load_config, resolve_geometry
@@ -165,7 +165,7 @@ def main() -> int:
         print(f"torch {torch.__version__}; config {CONFIG.name}: {cfg.model.name} {cfg.model.options or ''} at "
               f"{geometry.input_size[1]}x{geometry.input_size[0]} input, {o.epochs} epochs, batch {o.batch_size}, "
               f"lr {o.lr} ({sched}), threads {cfg.run.threads}; seeds {args.seeds}; load average at start "
-              f"{' '.join(f'{x:.1f}' for x in os.getloadavg())}")
+              f"{load_average()}")
         times = prepare(data, args.train, args.val, args.test, args.seed, geometry)
         print(f"synthetic CULane {args.train}/{args.val}/{args.test} frames in {times['synth']:.1f} s, indexes + "
               f"caches in {times['cache']:.1f} s")
@@ -194,7 +194,7 @@ def main() -> int:
     f1s = [r["f1"] for r in runs]
     missed = [r["seed"] for r in runs if r["f1"] < args.target]
     print(f"CULane F1 on the synthetic test split: {_mean_std(f1s)} over seeds {args.seeds}; "
-          f"load average at end {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
+          f"load average at end {load_average()}")
     if missed:
         print(f"FAILED: seed(s) {missed} below the target F1 {args.target}", file=sys.stderr)
         return 1
