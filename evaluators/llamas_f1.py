@@ -59,7 +59,9 @@ from lanebench.converters.llamas_lanes import (
 )
 from lanebench.errors import LaneFormatError, OfficialToolError
 from lanebench.evaluation import summary_frame
+from lanebench.evaluators.culane_raster import Rasteriser, block_iou_values
 from lanebench.evaluators.laneatt_metric import BitmapMask, F1Counts, interpolate_lane, intersection_area
+from lanebench.evaluators.llamas_raster import mask_table
 from lanebench.evaluators.llamas_regression import label_lane_values
 from lanebench.frame import Frame
 from lanebench.parallel import map_chunks, run_chunked
@@ -332,19 +334,51 @@ def raster_ious(pred: Sequence[np.ndarray], gt: Sequence[np.ndarray], *, width: 
     The masks are the pixels ``draw_lane`` draws (``cv2.line`` per segment, thickness ``width``, on 717 x 1276),
     see :mod:`lanebench.evaluators.llamas_raster`; IoU = intersection / union pixel counts.
     """
-    pm = [BitmapMask(_int32_points(p), width) for p in pred]
-    gm = [BitmapMask(_int32_points(g), width) for g in gt]
-    ious = np.zeros((len(pm), len(gm)))
-    for i, a in enumerate(pm):
-        for j, b in enumerate(gm):
-            inter = intersection_area(a, b)
-            union = a.area + b.area - inter
-            if union == 0:
-                raise OfficialToolError(path, None, f"prediction {i} and ground-truth lane {j} both lie outside "
-                                        "the image: IoU 0/0 is NaN, which linear_sum_assignment rejects",
-                                        original="ValueError")
-            ious[i, j] = inter / union
+    ious = _raster_ious_many([(pred, gt)], width)[0]
+    if np.isnan(ious).any():
+        raise _nan_error(ious, path)
     return ious
+
+
+def _nan_error(ious: np.ndarray, path: str) -> OfficialToolError:
+    i, j = (int(v) for v in np.argwhere(np.isnan(ious))[0])  # the first pair in the original's loop order
+    return OfficialToolError(path, None, f"prediction {i} and ground-truth lane {j} both lie outside the image: "
+                             "IoU 0/0 is NaN, which linear_sum_assignment rejects", original="ValueError")
+
+
+def _raster_ious_many(images: Sequence[tuple[Sequence[np.ndarray], Sequence[np.ndarray]]], width: int, *,
+                      batch: int = 256) -> list[np.ndarray]:
+    """:func:`raster_ious` of many ``(pred, gt)`` images (NaN for 0/0, not raised): their lanes drawn into one
+    mask table per ``batch`` images and counted in one kernel call (:func:`.llamas_raster.mask_table`), or mask
+    by mask with ``cv2`` where the numba kernels are off (``LANEBENCH_JIT=0``); the same values."""
+    ras = Rasteriser((IMAGE_HEIGHT, IMAGE_WIDTH), width)
+    out: list[np.ndarray] = []
+    if not ras.compiled:
+        for pred, gt in images:
+            pm = [BitmapMask(_int32_points(p), width) for p in pred]
+            gm = [BitmapMask(_int32_points(g), width) for g in gt]
+            ious = np.zeros((len(pm), len(gm)))
+            for i, a in enumerate(pm):
+                for j, b in enumerate(gm):
+                    inter = intersection_area(a, b)
+                    union = a.area + b.area - inter
+                    ious[i, j] = inter / union if union else math.nan
+            out.append(ious)
+        return out
+    for a in range(0, len(images), batch):
+        part = images[a : a + batch]
+        lanes = [_int32_points(lane) for pred, gt in part for lane in (*pred, *gt)]
+        table, row = mask_table(lanes, ras)
+        blocks, k = [], 0
+        for pred, gt in part:
+            blocks.append((row[k : k + len(pred)], row[k + len(pred) : k + len(pred) + len(gt)]))
+            k += len(pred) + len(gt)
+        values, shapes = block_iou_values(table, blocks)
+        k = 0
+        for m, n in shapes:
+            out.append(values[k : k + m * n].reshape(m, n))
+            k += m * n
+    return out
 
 
 def continuous_ious(pred: Sequence[np.ndarray], gt: Sequence[np.ndarray], *, width: int = DEFAULT_WIDTH,
@@ -388,33 +422,84 @@ def score_image(
     ``pred`` are the lanes as read (lanes with fewer than 2 points are ignored here, as ``load_prediction``
     ignores them).  ``path`` names the prediction in errors (default: ``key``).
     """
-    path = key if path is None else path
-    if impl not in IMPLS:
-        raise ValueError(f"impl must be one of {', '.join(IMPLS)}, not {impl!r}")
+    scores, err = _score_items([(key, list(gt), list(gt_ids), list(pred), key if path is None else path)],
+                               tuple(thresholds), width, impl)
+    if err is not None:
+        raise err[1]
+    return scores[0]
+
+
+def _prepare(pred: Sequence[np.ndarray], impl: str, path: str) -> tuple[list[np.ndarray], int, int]:
+    """The scored prediction lanes of an image (splines of the lanes of >= 2 points, after the duplicate removal
+    but for ``laneatt``), how many lanes were too short, and how many duplicate points went."""
     lanes = [np.asarray(p, dtype=np.float64).reshape(-1, 2) for p in pred]
     lines = [i + 1 for i, p in enumerate(lanes) if len(p) >= 2]  # .lines.txt line of each scored lane
-    scored = [lanes[i - 1] for i in lines]
-    short = len(lanes) - len(scored)
-    n_pred, n_gt = len(scored), len(gt)
-    zeros = tuple(0 for _ in thresholds)
-    if n_pred == 0 or n_gt == 0:
-        return FrameScore(key, n_pred, n_gt, zeros, (), tuple(gt_ids), short, 0)
     dups = 0
     interp = []
-    for lane, line in zip(scored, lines, strict=True):
+    for line in lines:
+        lane = lanes[line - 1]
         if impl != "laneatt":  # the official 2022 fix; LaneATT's copy has no such step
             lane, removed = remove_consecutive_duplicates(lane)
             dups += removed
         interp.append(interpolate_lane(lane, path=path, line=line))
+    return interp, len(lanes) - len(lines), dups
+
+
+def _score_items(items: Sequence[tuple[str, list[np.ndarray], list[str], list[np.ndarray], str]],
+                 thresholds: tuple[float, ...], width: int, impl: str
+                 ) -> tuple[list[FrameScore], tuple[int, LaneFormatError] | None]:
+    """Score ``(key, gt, gt_ids, pred, path)`` items in order; stop at the first image the original cannot score:
+    the scores before it and ``(its index, the error)``.  The IoUs of all images are counted together
+    (:func:`_raster_ious_many`), the errors still come image by image as the original's loop meets them."""
+    if impl not in IMPLS:
+        raise ValueError(f"impl must be one of {', '.join(IMPLS)}, not {impl!r}")
+    prepared: list[tuple[list[np.ndarray], int, int]] = []
+    err: tuple[int, LaneFormatError] | None = None
+    for i, (_, gt, _, pred, path) in enumerate(items):
+        n_pred = sum(1 for p in pred if len(np.asarray(p).reshape(-1, 2)) >= 2)
+        if n_pred == 0 or not gt:  # culane_metric returns before the spline
+            prepared.append(([], len(pred) - n_pred, 0))
+            continue
+        try:
+            prepared.append(_prepare(pred, impl, path))
+        except LaneFormatError as exc:
+            err = (i, exc)
+            break
+    scored = [i for i, (interp, _, _) in enumerate(prepared) if interp]
+    ious: dict[int, np.ndarray] = {}
     if impl == "continuous":
-        ious = continuous_ious(interp, gt, width=width, path=path)
+        for i in scored:
+            try:
+                ious[i] = continuous_ious(prepared[i][0], items[i][1], width=width, path=items[i][4])
+            except LaneFormatError as exc:
+                return _finish(items, prepared[:i], ious, thresholds), (i, exc)
     else:
-        ious = raster_ious(interp, gt, width=width, path=path)
-    rows, cols = linear_sum_assignment(1 - ious)
-    matched = ious[rows, cols]
-    tp = tuple(int((matched > t).sum()) for t in thresholds)
-    matches = tuple((int(r), int(c), float(v)) for r, c, v in zip(rows, cols, matched, strict=True))
-    return FrameScore(key, n_pred, n_gt, tp, matches, tuple(gt_ids), short, dups)
+        ious.update(zip(scored, _raster_ious_many([(prepared[i][0], items[i][1]) for i in scored], width),
+                        strict=True))
+        for i in scored:  # the first 0/0 in image order (it comes before a later image's spline error)
+            if np.isnan(ious[i]).any():
+                return _finish(items, prepared[:i], ious, thresholds), (i, _nan_error(ious[i], items[i][4]))
+    return _finish(items, prepared, ious, thresholds), err
+
+
+def _finish(items: Sequence[tuple[str, list[np.ndarray], list[str], list[np.ndarray], str]],
+            prepared: Sequence[tuple[list[np.ndarray], int, int]], ious: Mapping[int, np.ndarray],
+            thresholds: tuple[float, ...]) -> list[FrameScore]:
+    """The assignment (``linear_sum_assignment(1 - IoU)``) and counts of each prepared image."""
+    out = []
+    zeros = tuple(0 for _ in thresholds)
+    for i, (interp, short, dups) in enumerate(prepared):
+        key, gt, gt_ids, _, _ = items[i]
+        if not interp:
+            out.append(FrameScore(key, len(items[i][3]) - short, len(gt), zeros, (), tuple(gt_ids), short, 0))
+            continue
+        m = ious[i]
+        rows, cols = linear_sum_assignment(1 - m)
+        matched = m[rows, cols]
+        tp = tuple(int((matched > t).sum()) for t in thresholds)
+        matches = tuple((int(r), int(c), float(v)) for r, c, v in zip(rows, cols, matched, strict=True))
+        out.append(FrameScore(key, len(interp), len(gt), tp, matches, tuple(gt_ids), short, dups))
+    return out
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -423,8 +508,10 @@ def score_image(
 
 def _score_chunk(items: list[tuple[str, list[np.ndarray], list[str], list[np.ndarray]]],
                  thresholds: tuple[float, ...], width: int, impl: str) -> list[FrameScore]:
-    return [score_image(gt, pred, thresholds=thresholds, width=width, impl=impl, key=key, gt_ids=ids)
-            for key, gt, ids, pred in items]
+    scores, err = _score_items([(*item, item[0]) for item in items], thresholds, width, impl)
+    if err is not None:
+        raise err[1]
+    return scores
 
 
 def run_chunks(items: list, *, thresholds: tuple[float, ...], width: int, impl: str, workers: int) -> list[FrameScore]:
@@ -520,13 +607,10 @@ def _file_chunk(labels: list[str], pred_dir: str, thresholds: tuple[float, ...],
                                                 f"{exc}", original="FileNotFoundError"))
         except LaneFormatError as exc:
             return [], (1, i, exc)
-    out = []
-    for i, (path, (gt, ids), pred) in enumerate(zip(labels, gts, preds, strict=True)):
-        try:
-            out.append(score_image(gt, pred, thresholds=thresholds, width=width, impl=impl, key=label_key(path),
-                                   gt_ids=ids, path=str(pred_paths[i])))
-        except LaneFormatError as exc:
-            return [], (2, i, exc)
+    out, err = _score_items([(label_key(path), gt, ids, pred, str(pp)) for path, (gt, ids), pred, pp
+                             in zip(labels, gts, preds, pred_paths, strict=True)], thresholds, width, impl)
+    if err is not None:
+        return [], (2, *err)
     return out, None
 
 

@@ -11,14 +11,28 @@ full-image drawing on random lanes, far outside the image and beyond the int32 r
 
 Two alternatives were measured and dropped: drawing each segment's stadium from cached templates and taking per-row
 interval unions (exact, but slower than OpenCV in numpy), and full-image boolean masks (the original's way).
+
+:func:`mask_table` draws many lanes at once for the batched scorer: a lane whose every vertex lies in the image by
+the numba emulation of ``cv::line`` that scores CULane (:class:`~lanebench.evaluators.culane_raster.Rasteriser`,
+written after OpenCV 4.6; about 15 times faster than ``cv2.polylines`` for a 417-point ground-truth lane), any other
+lane by the installed ``cv2`` as above.  The split is where OpenCV's versions part: for segments with an end point
+outside the image OpenCV 5.1's clipping of the outline sets single border pixels that 4.6's does not (seen here:
+19 of 820 random such segments), while segments inside the image draw the same pixels in both; the original draws
+with whatever ``cv2`` is installed, and so does lanebench for those lanes.  ``tests/test_evaluator_llamas.py``
+compares the table's masks with the installed ``cv2`` on random lanes inside, across and far outside the image.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import cv2
 import numpy as np
 
-__all__ = ["BitmapMask", "intersection_area"]
+from lanebench.evaluators.culane_raster import LaneRaster, Rasteriser, RasterTable, far_vertices
+from lanebench.jit import kernels
+
+__all__ = ["BitmapMask", "intersection_area", "mask_table"]
 
 IMAGE_HEIGHT, IMAGE_WIDTH = 717, 1276
 _FAR = 1 << 24
@@ -73,3 +87,60 @@ class BitmapMask:
 def intersection_area(a: BitmapMask, b: BitmapMask) -> int:
     """Pixels in both masks (counted where their boxes overlap): ``a.intersection(b)``."""
     return a.intersection(b)
+
+
+def _cv2_raster(pts: np.ndarray, thickness: int, size: tuple[int, int]) -> LaneRaster:
+    """The :class:`BitmapMask` of int32 ``pts`` as a bitmap :class:`LaneRaster` (for a :class:`RasterTable`)."""
+    m = BitmapMask(np.ascontiguousarray(pts, np.int32), thickness, size)
+    return LaneRaster(m.y0, None, None, m.x0, m.bits if m.area else None, m.area)
+
+
+def mask_table(lanes: Sequence[np.ndarray], ras: Rasteriser) -> tuple[RasterTable, np.ndarray]:
+    """The masks ``draw_lane`` draws for int32 ``lanes`` (``(n, 2)`` arrays of ``(x, y)``, already truncated) with
+    ``ras``'s thickness on its image size, as one :class:`RasterTable`, and each lane's row in it.
+
+    A lane of fewer than 2 points draws nothing (area 0).  Every other lane is drawn by ``ras.draw_table`` (the
+    numba emulation; consecutive duplicate vertices removed first: a zero-length segment draws only the disc its
+    neighbours' caps already draw, and a lane of one repeated point keeps one vertex, that disc), except lanes with
+    a vertex far outside (beyond ``8 W + 64``: the emulation's slow reference path), which ``cv2`` draws.  A lane
+    with a vertex outside the image is also drawn by ``cv2`` on its cropped canvas and keeps the emulation's row
+    only when the two masks are equal (same pixel count, every emulated pixel set in ``cv2``'s), else ``cv2``'s
+    (see the module docstring for why).  Needs the numba kernels (``ras.compiled``): the table is what
+    :func:`~lanebench.evaluators.culane_raster.block_iou_values` scores.
+    """
+    mod = kernels("lanebench.evaluators.llamas_raster_jit", True)
+    h, w = ras.size
+    n = len(lanes)
+    arrays = [np.asarray(lane).reshape(-1, 2) for lane in lanes]
+    counts = np.fromiter((len(a) for a in arrays), np.int64, n)
+    pts = np.concatenate(arrays).astype(np.int64) if n else np.zeros((0, 2), np.int64)
+    lane_of = np.repeat(np.arange(n), counts)
+    outside = np.bincount(lane_of[(pts[:, 0] < 0) | (pts[:, 0] >= w) | (pts[:, 1] < 0) | (pts[:, 1] >= h)],
+                          minlength=n) > 0
+    far = np.bincount(lane_of[far_vertices(pts, (h, w))], minlength=n) > 0
+    emulate = (counts >= 2) & ~far
+    sel = emulate[lane_of]
+    p, owner = pts[sel], lane_of[sel]
+    keep = np.ones(len(p), bool)
+    keep[1:] = (p[1:] != p[:-1]).any(axis=1) | (owner[1:] != owner[:-1])
+    p, owner = p[keep], owner[keep]
+    emulated = np.flatnonzero(emulate)
+    offsets = np.zeros(len(emulated) + 1, np.int64)
+    np.cumsum(np.bincount(owner, minlength=n)[emulated], out=offsets[1:])
+    table = ras.draw_table(p, offsets)
+    row = np.full(n, -1, np.int64)
+    row[emulated] = np.arange(len(emulated))
+    redrawn: list[LaneRaster] = []
+    size = (h, w)
+    for i in np.flatnonzero(~emulate | outside).tolist():
+        r = _cv2_raster(arrays[i], ras.thickness, size)
+        q = row[i]
+        if q >= 0 and r.area == table.area[q] and (not r.area or mod.raster_in_bitmap(
+                table.kind, table.y0, table.nrows, table.off, table.lo, table.hi, table.row_start, q,
+                r.bitmap, r.y0, r.x0)):
+            continue  # the emulation's pixels are cv2's: keep its row
+        row[i] = len(table) + len(redrawn)
+        redrawn.append(r)
+    if redrawn:
+        table = RasterTable.concat([table, RasterTable.from_rasters(redrawn)])
+    return table, row

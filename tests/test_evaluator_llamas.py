@@ -199,6 +199,90 @@ def test_raster_iou_equals_the_original_drawing():
     assert checked >= 30
 
 
+def _table_mask(table, q: int) -> np.ndarray:
+    """Row ``q`` of a RasterTable as a full-image mask."""
+    out = np.zeros((717, 1276), dtype=bool)
+    for k in range(int(table.nrows[q])):
+        y = int(table.y0[q]) + k
+        if table.kind[q] == 0:
+            spans = [int(table.off[q]) + k]
+        else:
+            spans = range(int(table.row_start[table.off[q] + k]), int(table.row_start[table.off[q] + k + 1]))
+        for s in spans:
+            out[y, int(table.lo[s]) : int(table.hi[s]) + 1] = True
+    return out
+
+
+def test_mask_table_draws_the_installed_cv2s_pixels():
+    """llamas_raster.mask_table (the numba emulation of cv::line for lanes inside the image, cv2 where a lane
+    leaves it and the two differ) gives, lane by lane, the mask cv2.line draws segment by segment: ground-truth
+    like lanes, zig-zags inside and across the border, lanes far outside and beyond int32, one repeated point."""
+    pytest.importorskip("numba")
+    from lanebench.evaluators.culane_raster import Rasteriser, far_vertices
+    from lanebench.evaluators.llamas_raster import mask_table
+
+    rng = np.random.default_rng(21)
+    lanes = []
+    for t in range(150):
+        n = int(rng.integers(1, 40))
+        kind = t % 6
+        if kind == 0:
+            lanes.append(_random_gt(rng))
+            continue
+        if kind == 1:
+            xs, ys = rng.uniform(0, 1275, n), rng.uniform(0, 716, n)
+        elif kind == 2:
+            xs, ys = rng.uniform(-60, 1340, n), rng.uniform(-60, 780, n)
+        elif kind == 3:
+            xs, ys = np.full(n, rng.uniform(-20, 1290)), np.full(n, rng.uniform(-20, 730))
+        elif kind == 4:
+            xs, ys = rng.uniform(-3e9, 3e9, n), rng.uniform(-1e5, 1e5, n)
+        else:
+            lanes.append(_random_pred(rng))
+            continue
+        lanes.append(np.stack([xs, ys], axis=1))
+    ints = [f1._int32_points(lane) for lane in lanes]
+    table, row = mask_table(ints, Rasteriser((717, 1276), 30))
+    for lane, q in zip(lanes, row.tolist(), strict=True):
+        expected = _original_mask(lane) if len(lane) >= 2 else np.zeros((717, 1276), bool)
+        assert table.area[q] == expected.sum()
+        assert np.array_equal(_table_mask(table, q), expected)
+    # lanes that cv2 drew although the emulation drew them too (they cross the border and the two differed):
+    # the installed cv2 decides there; with OpenCV 4.6 itself there would be none
+    short_or_far = [len(a) < 2 or far_vertices(a.astype(np.int64), (717, 1276)).any() for a in ints]
+    emulated = len(lanes) - sum(short_or_far)
+    differed = sum(q >= emulated for q, sf in zip(row.tolist(), short_or_far, strict=True) if not sf)
+    assert differed > 0 or cv2.__version__.startswith("4.6.")
+
+
+def test_batched_scoring_equals_the_per_image_cv2_path(monkeypatch):
+    """The scorer's batched path (all images' masks in one table, numba) and its path without numba
+    (LANEBENCH_JIT=0: cv2 mask by mask) give the same IoU values and matches, image by image, and the same first
+    error (a 0/0 IoU) at the same image."""
+    pytest.importorskip("numba")
+    rng = np.random.default_rng(8)
+    items = []
+    for k in range(60):
+        gt = [g for g in (_random_gt(rng) for _ in range(int(rng.integers(0, 4)))) if len(g) >= 2]
+        pred = [np.cumsum(rng.normal(0, 30, (int(rng.integers(1, 8)), 2)), axis=0) + rng.uniform(0, 900, 2)
+                for _ in range(int(rng.integers(0, 4)))]
+        items.append((f"im{k}", gt, [], pred, f"im{k}.lines.txt"))
+    runs = []
+    for jit in ("1", "0"):
+        monkeypatch.setenv("LANEBENCH_JIT", jit)
+        runs.append(f1._score_items(items, (0.3, 0.5), 30, "official"))
+    assert runs[0] == runs[1] and len(runs[0][0]) == len(items) and runs[0][1] is None
+    assert sum(len(s.matches) for s in runs[0][0]) > 40
+    far = np.array([[-5000.0, -5000.0], [-4000.0, -4900.0]])  # both lanes off the image: 0/0 at image 7
+    bad = items[:7] + [("im7", [far], [], [far], "im7.lines.txt")] + items[8:]
+    errs = []
+    for jit in ("1", "0"):
+        monkeypatch.setenv("LANEBENCH_JIT", jit)
+        scores, err = f1._score_items(bad, (0.5,), 30, "official")
+        errs.append((len(scores), err[0], err[1].original, err[1].path))
+    assert errs[0] == errs[1] == (7, 7, "ValueError", "im7.lines.txt")
+
+
 def test_spline_is_scipy_splprep_with_50_samples_in_total():
     pts = np.array([[10.0, 700.0], [40.0, 600.0], [55.0, 500.0], [60.0, 400.0], [62.0, 350.0]])
     tck, _ = splprep([pts[:, 0].tolist(), pts[:, 1].tolist()], s=0, t=50, k=3)
