@@ -62,7 +62,7 @@ from lanebench.evaluation import summary_frame
 from lanebench.evaluators.culane_raster import Rasteriser, block_iou_values
 from lanebench.evaluators.laneatt_metric import BitmapMask, F1Counts, interpolate_lane, intersection_area
 from lanebench.evaluators.llamas_raster import mask_table
-from lanebench.evaluators.llamas_regression import label_lane_values
+from lanebench.evaluators.llamas_regression import label_lane_values, labels_lane_values
 from lanebench.frame import Frame
 from lanebench.parallel import map_chunks, run_chunked
 
@@ -587,12 +587,15 @@ def _file_chunk(labels: list[str], pred_dir: str, thresholds: tuple[float, ...],
                 impl: str) -> tuple[list[FrameScore], tuple[int, int, BaseException] | None]:
     """Score a chunk of label files; stop at the first error, tagged with its phase as the original orders them
     (0: reading labels, 1: reading predictions, 2: scoring) and its position in the chunk."""
+    values, err = labels_lane_values(labels)
     gts = []
-    for i, path in enumerate(labels):
+    for i, (path, v) in enumerate(zip(labels, values, strict=False)):
         try:
-            gts.append(_gt_of_label(Path(path)))
-        except (LaneFormatError, FileNotFoundError) as exc:
+            gts.append(gt_polylines_from_values(v, path=str(path)))
+        except LaneFormatError as exc:
             return [], (0, i, exc)
+    if err is not None:
+        return [], (0, *err)
     preds = []
     pred_paths = [prediction_path(pred_dir, path) for path in labels]
     fast = read_lines_txts(pred_paths)

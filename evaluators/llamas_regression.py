@@ -219,18 +219,65 @@ def label_lane_values(path: str | os.PathLike[str]) -> np.ndarray:
     (:func:`lanebench.evaluators.llamas_f1.gt_polylines_from_values`).  No :class:`~lanebench.frame.Frame` is
     built.  Where the original crashes, :class:`OfficialToolError`; malformed input, :class:`LaneFormatError`.
     """
-    path = Path(path)
-    record, text = load_label(path)
-    label = parse_label(record, path=str(path), text=text, raw=False)
-    kept, ids, _ = kept_lanes(label, path=str(path), text=text)
+    label, kept, ids = _label_lanes(Path(path))
     try:
         values = lanes_row_values([label.lanes[i].parsed for i in kept])
     except DerivationError as exc:
-        reason = f"lane {label.lanes[kept[exc.lane or 0]].lane_id!r}: {exc.reason}"
-        if exc.original is None:
-            raise LaneFormatError(str(path), None, reason) from None
-        raise OfficialToolError(str(path), None, reason, original=exc.original) from None
+        raise _derivation_error(Path(path), label, kept, exc) from None
     return four_lane_values(ids, values)
+
+
+def _label_lanes(path: Path) -> tuple[Any, list[int], list[str]]:
+    """A label file parsed (no raw values kept), the indices of the lanes ``read_json`` keeps and their ids."""
+    record, text = load_label(path)
+    label = parse_label(record, path=str(path), text=text, raw=False)
+    kept, ids, _ = kept_lanes(label, path=str(path), text=text)
+    return label, kept, ids
+
+
+def _derivation_error(path: Path, label: Any, kept: list[int], exc: DerivationError) -> LaneFormatError:
+    reason = f"lane {label.lanes[kept[exc.lane or 0]].lane_id!r}: {exc.reason}"
+    if exc.original is None:
+        return LaneFormatError(str(path), None, reason)
+    return OfficialToolError(str(path), None, reason, original=exc.original)
+
+
+def labels_lane_values(paths: Sequence[str | os.PathLike[str]], *, batch: int = 256
+                       ) -> tuple[list[np.ndarray], tuple[int, LaneFormatError | OSError] | None]:
+    """:func:`label_lane_values` of many label files, in order, until the first one that fails: the values of
+    the files before it and ``(its index, its error)`` (``None`` when all succeed).
+
+    The lanes of up to ``batch`` files are derived in one vectorised call; when that call fails, the files of
+    the batch are derived one by one, so the error is the first file's in order, as the original, which derives
+    each label as it reads it, reports it.  A file gone missing gives its ``FileNotFoundError``.
+    """
+    out: list[np.ndarray] = []
+    for a in range(0, len(paths), batch):
+        parsed = []
+        err: tuple[int, LaneFormatError | OSError] | None = None
+        for i in range(a, min(a + batch, len(paths))):
+            try:
+                parsed.append(_label_lanes(Path(paths[i])))
+            except (LaneFormatError, FileNotFoundError) as exc:
+                err = (i, exc)
+                break
+        markers = [label.lanes[k].parsed for label, kept, _ in parsed for k in kept]
+        try:
+            values = lanes_row_values(markers)
+        except DerivationError:
+            for i, (label, kept, ids) in enumerate(parsed, start=a):
+                try:
+                    out.append(four_lane_values(ids, lanes_row_values([label.lanes[k].parsed for k in kept])))
+                except DerivationError as exc:
+                    return out, (i, _derivation_error(Path(paths[i]), label, kept, exc))
+            raise AssertionError("the batch failed, but no file of it alone") from None  # pragma: no cover
+        k = 0
+        for _, kept, ids in parsed:
+            out.append(four_lane_values(ids, values[k : k + len(kept)]))
+            k += len(kept)
+        if err is not None:
+            return out, err
+    return out, None
 
 
 def evaluate_regression_files(label_dir: str | os.PathLike[str],

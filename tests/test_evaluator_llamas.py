@@ -283,6 +283,34 @@ def test_batched_scoring_equals_the_per_image_cv2_path(monkeypatch):
     assert errs[0] == errs[1] == (7, 7, "ValueError", "im7.lines.txt")
 
 
+def test_labels_lane_values_derive_in_batches_as_file_by_file(shared_fixtures, tmp_path):
+    """llamas_regression.labels_lane_values (the lanes of many labels derived in one vectorised call) gives each
+    file's label_lane_values, and where a file cannot be derived, stops at the first such file with its error, as
+    the file-by-file derivation does -- also when the failing lane comes late in a batch and a later file is bad
+    too."""
+    from lanebench.evaluators.llamas_regression import label_lane_values, labels_lane_values
+
+    labels = sorted(_labels(shared_fixtures).rglob("*.json"))
+    paths = [str(p) for p in labels] * 3
+    values, err = labels_lane_values(paths, batch=16)
+    assert err is None and len(values) == len(paths)
+    assert all(np.array_equal(v, label_lane_values(p)) for v, p in zip(values, paths, strict=True))
+    record = json.loads(labels[0].read_text())
+    for marker in record["lanes"][-1]["markers"]:  # no marker with both an x and a y change: ValueError
+        marker["pixel_end"]["x"] = marker["pixel_start"]["x"]
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(record))
+    broken = tmp_path / "broken.json"
+    broken.write_text("{")
+    mixed = paths[:21] + [str(bad)] + paths[:5] + [str(broken)]
+    with pytest.raises(OfficialToolError) as one:
+        label_lane_values(bad)
+    for batch in (4, 16, 256):
+        values, err = labels_lane_values(mixed, batch=batch)
+        assert len(values) == 21 and err[0] == 21 and str(err[1]) == str(one.value)
+        assert err[1].original == one.value.original == "ValueError"
+
+
 def test_spline_is_scipy_splprep_with_50_samples_in_total():
     pts = np.array([[10.0, 700.0], [40.0, 600.0], [55.0, 500.0], [60.0, 400.0], [62.0, 350.0]])
     tck, _ = splprep([pts[:, 0].tolist(), pts[:, 1].tolist()], s=0, t=50, k=3)
