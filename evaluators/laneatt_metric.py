@@ -14,6 +14,7 @@ Where the script fails, these raise :class:`lanebench.errors.OfficialToolError`.
 
 from __future__ import annotations
 
+import functools
 import warnings
 from dataclasses import dataclass
 
@@ -75,6 +76,14 @@ except ImportError:  # pragma: no cover - another scipy layout: the public funct
     _FITPACK = None
 
 
+@functools.lru_cache(maxsize=8)
+def _uniform(n: int) -> np.ndarray:
+    """``np.linspace(0, 1, n)``, made once per ``n`` (read-only): the same array for every lane."""
+    u = np.linspace(0.0, 1.0, n)
+    u.flags.writeable = False
+    return u
+
+
 def _splprep_splev(pts: np.ndarray, k: int, n: int) -> np.ndarray:
     """``splev(linspace(0, 1, n), splprep([x, y], s=0, t=n, k=k)[0])`` through FITPACK directly.
 
@@ -94,7 +103,7 @@ def _splprep_splev(pts: np.ndarray, k: int, n: int) -> np.ndarray:
         message, error = _IERMESS.get(ier, _IERMESS["unknown"])
         raise error(message)
     c = c.reshape((2, len(t) - k - 1))
-    u = np.linspace(0.0, 1.0, n)
+    u = _uniform(n)
     out = []
     for coef in c:
         y, ier = _DFITPACK.splev(t, coef, k, u, 0)

@@ -317,8 +317,11 @@ def remove_consecutive_duplicates(points: np.ndarray) -> tuple[np.ndarray, int]:
     ([[0.0, 1.0], [2.0, 3.0], [0.0, 1.0]], 1)
     """
     keep = np.ones(len(points), dtype=bool)
-    keep[1:] = (points[1:] != points[:-1]).any(axis=1)
-    return points[keep], int((~keep).sum())
+    if len(points) > 1:
+        np.not_equal(points[1:, 0], points[:-1, 0], out=keep[1:])
+        keep[1:] |= points[1:, 1] != points[:-1, 1]
+    removed = len(points) - int(np.count_nonzero(keep))
+    return (points[keep] if removed else points), removed
 
 
 def _int32_points(lane: np.ndarray) -> np.ndarray:
