@@ -401,11 +401,9 @@ def spline_vertices(lanes: list[np.ndarray], size: tuple[int, int], times: int =
     np.cumsum(sizes, out=pstart[1:])
     with np.errstate(over="ignore"):  # a double beyond float32's range is +-inf in Point2f too
         pts = np.concatenate(lanes).reshape(-1, 2).astype(np.float32)
-    x, y, vstart, status, far, up, down = mod.spline_vertices(
+    xy, vstart, status, far, up, down = mod.spline_vertices(
         np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]), pstart, times, int(size[1]), int(size[0]))
-    verts = np.empty((len(x), 2), dtype=np.int64, order="F")
-    verts[:, 0] = x
-    verts[:, 1] = y
+    verts = xy.T  # (K, 2) with contiguous columns, no copy: a fresh copy of ~2 MB a batch cost page faults
     redo = np.flatnonzero(status)
     if redo.size:
         # the lanes the kernel left (a vertex that could depend on glibc's pow, NaN, huge values): both steps,

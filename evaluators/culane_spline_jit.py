@@ -199,8 +199,9 @@ def spline_vertices(px, py, pstart, times, w, h):  # pragma: no cover - compiled
     """:func:`spline_samples` followed by ``lane_vertices`` (``cvRound`` of the float32 samples, consecutive
     repeats dropped) without materialising the samples: the integer vertices ``cv::line`` draws.
 
-    Returns ``(x, y, vstart, status, far, up, down)``: int64 vertices lane after lane (lane ``c`` is
-    ``vstart[c] .. vstart[c + 1] - 1``), and per lane: ``status`` 1 when this kernel could not settle it (a
+    Returns ``(verts, vstart, status, far, up, down)``: the int64 vertices lane after lane as a ``(2, K)`` array of
+    x and y rows (lane ``c`` is columns ``vstart[c] .. vstart[c + 1] - 1``; its transpose is the ``(K, 2)`` vertex
+    array without a copy, each column contiguous), and per lane: ``status`` 1 when this kernel could not settle it (a
     sample whose vertex could depend on glibc's ``pow``, a non-finite sample or one beyond ``2**31 - 256``: the
     caller takes :func:`spline_samples` and ``lane_vertices`` for it; it has no vertices here), ``far`` when a
     vertex lies beyond ``8 w + 64`` / ``8 h + 64``, ``up`` / ``down`` when a step goes down / up the image.
@@ -212,8 +213,9 @@ def spline_vertices(px, py, pstart, times, w, h):  # pragma: no cover - compiled
         n = pstart[c + 1] - pstart[c]
         cap += 2 if n == 2 else (n - 1) * times + 1
         nmax = max(nmax, n)
-    xs = np.empty(cap, np.int64)
-    ys = np.empty(cap, np.int64)
+    verts = np.empty((2, cap), np.int64)  # x row and y row: the caller's (K, 2) vertices are its transpose
+    xs = verts[0]
+    ys = verts[1]
     vstart = np.zeros(n_l + 1, np.int64)
     status = np.zeros(n_l, np.int64)
     far = np.zeros(n_l, np.bool_)
@@ -279,4 +281,4 @@ def spline_vertices(px, py, pstart, times, w, h):  # pragma: no cover - compiled
                 elif ys[i] < ys[i - 1]:
                     down[c] = True
         vstart[c + 1] = k
-    return xs[:k], ys[:k], vstart, status, far, up, down
+    return verts[:, :k], vstart, status, far, up, down

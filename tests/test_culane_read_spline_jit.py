@@ -101,7 +101,7 @@ def test_fused_spline_vertices_give_the_two_step_vertices():
             want, woff = lane_vertices(pts, offs, jit=False)
             st = culane_spline_jit.spline_vertices(
                 *(np.ascontiguousarray(np.concatenate(lanes)[:, k]) for k in (0, 1)),
-                np.concatenate([[0], np.cumsum([len(p) for p in lanes])]).astype(np.int64), 50, 1640, 590)[3]
+                np.concatenate([[0], np.cumsum([len(p) for p in lanes])]).astype(np.int64), 50, 1640, 590)[2]
         handed_back += int(st.sum())
         assert np.array_equal(voff, woff)
         assert np.array_equal(verts, want)
