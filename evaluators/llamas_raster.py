@@ -95,6 +95,22 @@ def _cv2_raster(pts: np.ndarray, thickness: int, size: tuple[int, int]) -> LaneR
     return LaneRaster(m.y0, None, None, m.x0, m.bits if m.area else None, m.area)
 
 
+def _same(mod, table: RasterTable, q: int, r: LaneRaster) -> bool:
+    """Whether table row ``q`` and the cv2 raster ``r`` are the same mask (equal pixel counts, and every pixel of
+    the row set in ``r``'s bitmap)."""
+    return bool(r.area == table.area[q] and (not r.area or mod.raster_in_bitmap(
+        table.kind, table.y0, table.nrows, table.off, table.lo, table.hi, table.row_start, q, r.bitmap, r.y0, r.x0)))
+
+
+def _border_pieces(v: np.ndarray, w: int, h: int) -> list[tuple[int, int]]:
+    """The vertex ranges ``[a, b)`` of the maximal runs of segments of polyline ``v`` (>= 2 vertices) with an end
+    point outside the ``w`` x ``h`` image."""
+    ins = (v[:, 0] >= 0) & (v[:, 0] < w) & (v[:, 1] >= 0) & (v[:, 1] < h)
+    seg = ~(ins[:-1] & ins[1:])
+    edges = np.flatnonzero(np.diff(np.concatenate([[False], seg, [False]]).astype(np.int8)))
+    return [(a, b + 1) for a, b in zip(edges[0::2].tolist(), edges[1::2].tolist(), strict=True)]
+
+
 def mask_table(lanes: Sequence[np.ndarray], ras: Rasteriser) -> tuple[RasterTable, np.ndarray]:
     """The masks ``draw_lane`` draws for int32 ``lanes`` (``(n, 2)`` arrays of ``(x, y)``, already truncated) with
     ``ras``'s thickness on its image size, as one :class:`RasterTable`, and each lane's row in it.
@@ -102,10 +118,14 @@ def mask_table(lanes: Sequence[np.ndarray], ras: Rasteriser) -> tuple[RasterTabl
     A lane of fewer than 2 points draws nothing (area 0).  Every other lane is drawn by ``ras.draw_table`` (the
     numba emulation; consecutive duplicate vertices removed first: a zero-length segment draws only the disc its
     neighbours' caps already draw, and a lane of one repeated point keeps one vertex, that disc), except lanes with
-    a vertex far outside (beyond ``8 W + 64``: the emulation's slow reference path), which ``cv2`` draws.  A lane
-    with a vertex outside the image is also drawn by ``cv2`` on its cropped canvas and keeps the emulation's row
-    only when the two masks are equal (same pixel count, every emulated pixel set in ``cv2``'s), else ``cv2``'s
-    (see the module docstring for why).  Needs the numba kernels (``ras.compiled``): the table is what
+    a vertex far outside (beyond ``8 W + 64``: the emulation's slow reference path), which ``cv2`` draws.
+
+    A lane with a vertex outside the image is checked against ``cv2`` (see the module docstring for why): the
+    segments with an end point outside, run by run, are drawn by both (the emulation in the same batch) and
+    compared (same pixel count, every emulated pixel set in ``cv2``'s).  A lane's mask is the union of its
+    segments' masks and the segments inside the image draw the same pixels in both, so when every run agrees the
+    lane keeps its emulated row; otherwise (or for a lane of one repeated point outside) ``cv2`` draws the whole
+    lane.  Needs the numba kernels (``ras.compiled``): the table is what
     :func:`~lanebench.evaluators.culane_raster.block_iou_values` scores.
     """
     mod = kernels("lanebench.evaluators.llamas_raster_jit", True)
@@ -127,20 +147,35 @@ def mask_table(lanes: Sequence[np.ndarray], ras: Rasteriser) -> tuple[RasterTabl
     emulated = np.flatnonzero(emulate)
     offsets = np.zeros(len(emulated) + 1, np.int64)
     np.cumsum(np.bincount(owner, minlength=n)[emulated], out=offsets[1:])
-    table = ras.draw_table(p, offsets)
+    # the border runs of the lanes to check, drawn as extra polylines after the lanes
+    where = np.full(n, -1, np.int64)
+    where[emulated] = np.arange(len(emulated))
+    pieces: list[np.ndarray] = []
+    piece_lane: list[int] = []
+    whole: list[int] = []  # lanes cv2 draws whole without a check by pieces
+    for i in np.flatnonzero(emulate & outside).tolist():
+        v = p[offsets[where[i]] : offsets[where[i] + 1]]
+        if len(v) < 2:
+            whole.append(i)
+            continue
+        for a, b in _border_pieces(v, w, h):
+            pieces.append(v[a:b])
+            piece_lane.append(i)
+    if pieces:
+        extra = np.cumsum([len(v) for v in pieces]) + offsets[-1]
+        table = ras.draw_table(np.concatenate([p, *pieces]), np.concatenate([offsets, extra]))
+    else:
+        table = ras.draw_table(p, offsets)
     row = np.full(n, -1, np.int64)
     row[emulated] = np.arange(len(emulated))
-    redrawn: list[LaneRaster] = []
     size = (h, w)
-    for i in np.flatnonzero(~emulate | outside).tolist():
-        r = _cv2_raster(arrays[i], ras.thickness, size)
-        q = row[i]
-        if q >= 0 and r.area == table.area[q] and (not r.area or mod.raster_in_bitmap(
-                table.kind, table.y0, table.nrows, table.off, table.lo, table.hi, table.row_start, q,
-                r.bitmap, r.y0, r.x0)):
-            continue  # the emulation's pixels are cv2's: keep its row
-        row[i] = len(table) + len(redrawn)
-        redrawn.append(r)
-    if redrawn:
-        table = RasterTable.concat([table, RasterTable.from_rasters(redrawn)])
+    differ = set(whole)
+    for k, (v, i) in enumerate(zip(pieces, piece_lane, strict=True)):
+        if i not in differ and not _same(mod, table, len(emulated) + k, _cv2_raster(v, ras.thickness, size)):
+            differ.add(i)
+    cv2_lanes = sorted(differ.union(np.flatnonzero(~emulate).tolist()))
+    row[cv2_lanes] = len(table) + np.arange(len(cv2_lanes))
+    if cv2_lanes:
+        table = RasterTable.concat([table, RasterTable.from_rasters(
+            [_cv2_raster(arrays[i], ras.thickness, size) for i in cv2_lanes])])
     return table, row
