@@ -4,8 +4,8 @@ They compute what ``Rasteriser._monotone_batch`` computes (OpenCV 4.6 ``cv::line
 union of a lane's segments as one ``[lo, hi]`` interval per row), with scalar loops per lane instead of array
 bookkeeping per batch:
 
-* :func:`step_codes`: each segment's step on the 17 x 17 grid of steps of at most 7 px (lanes with a longer step
-  are left to the numpy path);
+* :func:`step_codes`: each segment's step on the 33 x 33 grid of steps of at most :data:`STEP` = 15 px per axis
+  (lanes with a longer step are left to the capsule kernel or the numpy path);
 * :func:`segment_masks`: which outline edges of each segment's quadrilateral lie inside the 16.16 image box
   (drawn from the cached template) and which cross its border (drawn here by ``clipLine`` + ``Line2``, as OpenCV
   4.6 clips them);
@@ -29,6 +29,13 @@ XY_SHIFT = 16
 XY_ONE = 1 << XY_SHIFT
 HALF = XY_ONE >> 1
 BIG = 1 << 30  # as _monotone_batch's int32 sentinels
+# Steps of at most STEP px per axis are coded (dx + OFF) * GRID + (dy + OFF) and get tables.  15, not 7: the 50
+# spline samples of a LLAMAS lane step 9-15 px, and the monotone kernel draws such a lane ~10x faster than the
+# capsule kernel (the templates are general; only the tables' size depends on the bound).
+STEP = 15
+OFF = STEP + 1
+GRID = 2 * STEP + 3
+NCODES = GRID * GRID
 
 __all__ = ["draw_lanes", "monotone_lanes", "segment_masks", "shared_tables", "single_segments", "step_codes",
            "vertices", "Tables"]
@@ -37,20 +44,20 @@ __all__ = ["draw_lanes", "monotone_lanes", "segment_masks", "shared_tables", "si
 @numba.njit(cache=True, nogil=True)
 def step_codes(x, y, vbeg, vend):  # pragma: no cover - compiled
     """Per segment of every lane ``c`` (vertices ``vbeg[c] .. vend[c] - 1``), stored at its first vertex's index:
-    step code ``(dx + 8) * 17 + (dy + 8)``; per lane: whether all steps are small (and none is zero); per code:
+    step code ``(dx + OFF) * GRID + (dy + OFF)``; per lane: whether all steps are small (and none is zero); per code:
     whether a small lane has it (the steps the tables need)."""
     n_l = len(vbeg)
     codes = np.zeros(len(x), np.int64)
     ok = np.ones(n_l, np.bool_)
-    present = np.zeros(289, np.bool_)
+    present = np.zeros(NCODES, np.bool_)
     for c in range(n_l):
         for i in range(vbeg[c], vend[c] - 1):
             dx = x[i + 1] - x[i]
             dy = y[i + 1] - y[i]
-            if dx < -7 or dx > 7 or dy < -7 or dy > 7 or (dx == 0 and dy == 0):
+            if dx < -STEP or dx > STEP or dy < -STEP or dy > STEP or (dx == 0 and dy == 0):
                 ok[c] = False
             else:
-                codes[i] = (dx + 8) * 17 + (dy + 8)
+                codes[i] = (dx + OFF) * GRID + (dy + OFF)
         if ok[c]:
             for i in range(vbeg[c], vend[c] - 1):
                 present[codes[i]] = True
@@ -64,7 +71,7 @@ def segment_masks(x, y, vbeg, vend, codes, quad_off, w, h, r, full_ext, gtab):  
     ``code * 16 + mask`` that ``draw_lanes`` will read and ``gtab`` lacks (sorted, unique)."""
     mask = np.full(len(x), 15, np.int64)
     cross = np.zeros(len(x), np.int64)
-    m = r + 2 + 8
+    m = r + 2 + OFF  # a quadrilateral reaches at most the step plus the radius (and rounding) from its start
     right = (w << XY_SHIFT) - 1
     bottom = (h << XY_SHIFT) - 1
     code = np.empty(4, np.int64)
@@ -89,7 +96,7 @@ def segment_masks(x, y, vbeg, vend, codes, quad_off, w, h, r, full_ext, gtab):  
                         cr |= 1 << e
                 mask[i] = mk
                 cross[i] = cr
-    seen = np.zeros(289 * 16, np.bool_)
+    seen = np.zeros(NCODES * 16, np.bool_)
     for c in range(len(vbeg)):
         for i in range(vbeg[c], vend[c] - 1):
             if mask[i] != 15 or full_ext[codes[i]]:
@@ -723,11 +730,11 @@ class Tables:
 
     def __init__(self, ras) -> None:
         self.ras = ras
-        self.quad = np.zeros((289, 4, 2), np.int64)
-        self.known = np.zeros(289, np.bool_)
-        self.full_ok = np.ones(289, np.bool_)
-        self.full_ext = np.zeros(289, np.bool_)
-        self.gtab = np.full(289 * 16, -1, np.int64)
+        self.quad = np.zeros((NCODES, 4, 2), np.int64)
+        self.known = np.zeros(NCODES, np.bool_)
+        self.full_ok = np.ones(NCODES, np.bool_)
+        self.full_ext = np.zeros(NCODES, np.bool_)
+        self.gtab = np.full(NCODES * 16, -1, np.int64)
         self._rows: list[np.ndarray] = []
         self._lo: list[np.ndarray] = []
         self._hi: list[np.ndarray] = []
@@ -737,10 +744,10 @@ class Tables:
 
     @staticmethod
     def key(code: int) -> tuple[int, int]:
-        return code // 17 - 8, code % 17 - 8
+        return code // GRID - OFF, code % GRID - OFF
 
     def steps(self, present: np.ndarray) -> None:
-        """Fill the tables of the step codes flagged in ``present`` (bool (289,), from :func:`step_codes`)."""
+        """Fill the tables of the step codes flagged in ``present`` (bool (NCODES,), from :func:`step_codes`)."""
         if not (present & ~self.known).any():
             return
         with self._lock:
@@ -803,7 +810,7 @@ def monotone_lanes(ras, tables: Tables, x: np.ndarray, y: np.ndarray, vbeg: np.n
     ``y``) drawn by the kernels.
 
     Returns ``(lanes, status, top, lo, hi, first, last, area)``: the kernels' results for the lanes ``lanes``
-    (indices into ``vbeg``; those with a step over 7 px or a zero step are left out, for numpy).
+    (indices into ``vbeg``; those with a step over STEP px or a zero step are left out, for numpy).
     """
     codes, small, present = step_codes(x, y, vbeg, vend)
     lanes = np.arange(len(vbeg))

@@ -59,6 +59,59 @@ def test_kernels_equal_numpy_path_on_interpolated_lanes(thickness):
     assert bad == []
 
 
+@pytest.mark.parametrize("thickness", [30, 7, 2, 31])
+def test_kernels_equal_the_reference_on_steps_up_to_15_px(thickness):
+    """Monotone lanes whose steps are 8-15 px (a LLAMAS lane's 50 spline samples), inside the image, across its
+    border and along it: the kernels (tables for steps up to STEP = 15) give the numpy path's and the step-by-step
+    emulation's pixels, and most of them are drawn by the monotone kernel itself."""
+    from lanebench.evaluators import culane_raster_jit
+
+    rng = np.random.default_rng(90 + thickness)
+    lanes = []
+    for k in range(120):
+        n = int(rng.integers(3, 40))
+        dy = rng.integers(1, 16, n - 1) * (1 if k % 2 else -1)
+        dx = rng.integers(-15, 16, n - 1)
+        start = rng.integers([-40, -40], [SIZE[1] + 40, SIZE[0] + 40]) if k % 3 else rng.integers([0, 0], [40, 40])
+        v = np.concatenate([[start], start + np.cumsum(np.stack([dx, dy], 1), axis=0)])
+        lanes.append(v.astype(np.int64))
+    r = (thickness + 1) // 2
+    h, w = SIZE
+    for k in range(80):
+        # steps of 12-15 px from r + 11 or r + 12 px off a border to r - 3 .. r - 1 px off it: the quadrilateral
+        # crosses the border although its start is farther from it than a 7 px step could reach
+        n = int(rng.integers(4, 30))
+        far_ = r + 11 + rng.integers(0, 2, n)
+        near_ = r - 1 - rng.integers(0, 3, n)
+        dist = np.where(np.arange(n) % 2, near_, far_)
+        along = int(rng.integers(0, 200)) + np.concatenate([[0], np.cumsum(rng.integers(1, 16, n - 1))])
+        if k % 4 == 0:
+            v = np.stack([w - 1 - dist, along], 1)
+        elif k % 4 == 1:
+            v = np.stack([dist, along], 1)
+        else:  # to the bottom (top) border: along it first, then one step onto it
+            d = np.concatenate([np.full(n - 1, far_[0]), [near_[0]]])
+            x = int(rng.integers(100, 1400)) + np.cumsum(rng.integers(-15, 16, n))
+            v = np.stack([x, h - 1 - d if k % 4 == 2 else d], 1)
+        lanes.append(np.asarray(v, np.int64))
+    verts = np.concatenate(lanes)
+    offs = np.cumsum([0] + [len(v) for v in lanes])
+    ras = Rasteriser(SIZE, thickness, jit=True)
+    got = ras.draw_batch(verts, offs, deduplicated=True)
+    ref = Rasteriser(SIZE, thickness, jit=False).draw_batch(verts, offs, deduplicated=True)
+    assert [i for i, (a, b) in enumerate(zip(ref, got, strict=True)) if not _same(a, b)] == []
+    for i in range(0, len(lanes), 12):
+        slow = draw_polyline_reference(lanes[i], SIZE, thickness)
+        assert np.array_equal(got[i].to_bitmap(SIZE), slow)
+    x, y = np.ascontiguousarray(verts[:, 0]), np.ascontiguousarray(verts[:, 1])
+    done, status, *_ = culane_raster_jit.monotone_lanes(ras, culane_raster_jit.Tables(ras), x, y,
+                                                        offs[:-1].astype(np.int64), offs[1:].astype(np.int64))
+    big = np.array([np.abs(np.diff(v, axis=0)).max() > 7 for v in lanes])
+    # lanes with a step over 7 px that the monotone kernel finished at the LLAMAS width (it hands back nearly
+    # horizontal steps, and thin lines' long steps, whose capsule is not one interval per row on its discs' rows)
+    assert thickness != 30 or ((status != 1) & big[done]).sum() >= 15
+
+
 def test_kernels_draw_the_lanes_themselves():
     """Most lanes that start in the image are finished by the kernels (status 0 or 2), not handed back to numpy
     (on the 2,000-image CULane timing set: 26 of 9,709 lanes handed back)."""
