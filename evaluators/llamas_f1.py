@@ -370,7 +370,9 @@ def _raster_ious_many(images: Sequence[tuple[Sequence[np.ndarray], Sequence[np.n
         return out
     for a in range(0, len(images), batch):
         part = images[a : a + batch]
-        lanes = [_int32_points(lane) for pred, gt in part for lane in (*pred, *gt)]
+        flat = [np.asarray(lane, dtype=np.float64).reshape(-1, 2) for pred, gt in part for lane in (*pred, *gt)]
+        ends = np.cumsum([len(a) for a in flat])[:-1]
+        lanes = np.split(_int32_points(np.concatenate(flat)), ends) if flat else []  # one cast for the batch
         table, row = mask_table(lanes, ras)
         blocks, k = [], 0
         for pred, gt in part:

@@ -102,13 +102,20 @@ def _same(mod, table: RasterTable, q: int, r: LaneRaster) -> bool:
         table.kind, table.y0, table.nrows, table.off, table.lo, table.hi, table.row_start, q, r.bitmap, r.y0, r.x0)))
 
 
-def _border_pieces(v: np.ndarray, w: int, h: int) -> list[tuple[int, int]]:
-    """The vertex ranges ``[a, b)`` of the maximal runs of segments of polyline ``v`` (>= 2 vertices) with an end
-    point outside the ``w`` x ``h`` image."""
-    ins = (v[:, 0] >= 0) & (v[:, 0] < w) & (v[:, 1] >= 0) & (v[:, 1] < h)
-    seg = ~(ins[:-1] & ins[1:])
+def _border_pieces(v: np.ndarray, offsets: np.ndarray, lanes: np.ndarray, w: int, h: int
+                   ) -> tuple[list[np.ndarray], np.ndarray]:
+    """The maximal runs of segments with an end point outside the ``w`` x ``h`` image of the polylines
+    ``lanes`` (polyline ``i`` is ``v[offsets[i] : offsets[i + 1]]``, >= 2 vertices each): their vertices, and the
+    polyline each run belongs to."""
+    n = offsets[lanes + 1] - offsets[lanes]
+    idx = np.repeat(offsets[lanes] - np.cumsum(n) + n, n) + np.arange(int(n.sum()))
+    owner = np.repeat(lanes, n)
+    p = v[idx]
+    ins = (p[:, 0] >= 0) & (p[:, 0] < w) & (p[:, 1] >= 0) & (p[:, 1] < h)
+    seg = ~(ins[:-1] & ins[1:]) & (owner[1:] == owner[:-1])  # segment k joins vertices k and k + 1
     edges = np.flatnonzero(np.diff(np.concatenate([[False], seg, [False]]).astype(np.int8)))
-    return [(a, b + 1) for a, b in zip(edges[0::2].tolist(), edges[1::2].tolist(), strict=True)]
+    starts, stops = edges[0::2], edges[1::2] + 1  # vertex ranges [a, b) of the runs
+    return [p[a:b] for a, b in zip(starts.tolist(), stops.tolist(), strict=True)], owner[starts]
 
 
 def mask_table(lanes: Sequence[np.ndarray], ras: Rasteriser) -> tuple[RasterTable, np.ndarray]:
@@ -150,17 +157,11 @@ def mask_table(lanes: Sequence[np.ndarray], ras: Rasteriser) -> tuple[RasterTabl
     # the border runs of the lanes to check, drawn as extra polylines after the lanes
     where = np.full(n, -1, np.int64)
     where[emulated] = np.arange(len(emulated))
-    pieces: list[np.ndarray] = []
-    piece_lane: list[int] = []
-    whole: list[int] = []  # lanes cv2 draws whole without a check by pieces
-    for i in np.flatnonzero(emulate & outside).tolist():
-        v = p[offsets[where[i]] : offsets[where[i] + 1]]
-        if len(v) < 2:
-            whole.append(i)
-            continue
-        for a, b in _border_pieces(v, w, h):
-            pieces.append(v[a:b])
-            piece_lane.append(i)
+    check = np.flatnonzero(emulate & outside)
+    one = np.diff(offsets)[where[check]] < 2
+    whole = check[one].tolist()  # one repeated point: cv2 draws it whole, without a check by pieces
+    pieces, piece_row = _border_pieces(p, offsets, where[check[~one]], w, h)
+    piece_lane = emulated[piece_row].tolist()
     if pieces:
         extra = np.cumsum([len(v) for v in pieces]) + offsets[-1]
         table = ras.draw_table(np.concatenate([p, *pieces]), np.concatenate([offsets, extra]))
