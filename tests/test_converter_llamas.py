@@ -518,3 +518,53 @@ def test_gap_filling_kernel_gives_the_python_loops_bits():
         assert a.tobytes() == b.tobytes()
         filled += int((a != values).sum())
     assert filled > 10_000
+
+
+def test_fast_marker_parser_gives_the_checking_parsers_numbers_or_defers_to_it():
+    """llamas._fast_markers (the itemgetter path every well-formed label takes) either returns the numbers and
+    compact markers _checked_markers gives for the same markers, or None (then the checking parser decides), on
+    well-formed markers and on markers with one thing changed: a value's type (int, float, bool, None, a list), a
+    point with a key missing or added, a marker with a key missing or added.  (Not covered: a marker whose
+    lane_marker_id is renamed, which the fast path accepts for the evaluators, raw=False, as it always did.)"""
+    rng = np.random.default_rng(3)
+
+    def marker(k: int) -> dict:
+        def xy() -> dict:
+            return {"x": str(int(rng.integers(-50, 1300))), "y": str(int(rng.integers(0, 716)))}
+
+        def xyz() -> dict:
+            return {c: f"{rng.normal(0, 20):.6f}" for c in "xyz"}
+
+        return {"lane_marker_id": f"l0_{k}", "world_start": xyz(), "world_end": xyz(), "pixel_start": xy(),
+                "pixel_end": xy()}
+
+    changes = [
+        lambda m: m["pixel_start"].update(x=int(m["pixel_start"]["x"])),
+        lambda m: m["pixel_end"].update(y=float(m["pixel_end"]["y"])),
+        lambda m: m["pixel_start"].update(x=True),
+        lambda m: m["world_start"].update(z=1.5),
+        lambda m: m["world_end"].update(x=None),
+        lambda m: m["world_end"].update(y="nan"),
+        lambda m: m["pixel_start"].update(y="12.5"),
+        lambda m: m["pixel_start"].update(x=str(2**31)),
+        lambda m: m["pixel_end"].pop("x"),
+        lambda m: m["world_start"].update(w="1"),
+        lambda m: m.pop("world_end"),
+        lambda m: m.update(extra=1),
+        lambda m: m.update(pixel_start=[1, 2]),
+    ]
+    where = llamas._Where("<test>", None)
+    fast_count = 0
+    for trial in range(400):
+        markers = [marker(k) for k in range(int(rng.integers(1, 8)))]
+        if trial % 3:
+            changes[int(rng.integers(len(changes)))](markers[int(rng.integers(len(markers)))])
+        for raw in (False, True):
+            fast = llamas._fast_markers(markers, raw)
+            if fast is None:
+                continue
+            fast_count += 1
+            compact, nums = llamas._checked_markers(markers, "l0", where)
+            assert np.array_equal(fast[1], nums)
+            assert not raw or fast[0] == compact
+    assert fast_count > 300
