@@ -12,14 +12,16 @@ full-image drawing on random lanes, far outside the image and beyond the int32 r
 Two alternatives were measured and dropped: drawing each segment's stadium from cached templates and taking per-row
 interval unions (exact, but slower than OpenCV in numpy), and full-image boolean masks (the original's way).
 
-:func:`mask_table` draws many lanes at once for the batched scorer: a lane whose every vertex lies in the image by
-the numba emulation of ``cv::line`` that scores CULane (:class:`~lanebench.evaluators.culane_raster.Rasteriser`,
-written after OpenCV 4.6; about 15 times faster than ``cv2.polylines`` for a 417-point ground-truth lane), any other
-lane by the installed ``cv2`` as above.  The split is where OpenCV's versions part: for segments with an end point
-outside the image OpenCV 5.1's clipping of the outline sets single border pixels that 4.6's does not (seen here:
-19 of 820 random such segments), while segments inside the image draw the same pixels in both; the original draws
-with whatever ``cv2`` is installed, and so does lanebench for those lanes.  ``tests/test_evaluator_llamas.py``
-compares the table's masks with the installed ``cv2`` on random lanes inside, across and far outside the image.
+:func:`mask_table` draws many lanes at once for the batched scorer, with the numba emulation of ``cv::line`` that
+scores CULane (:class:`~lanebench.evaluators.culane_raster.Rasteriser`, written after OpenCV 4.6; ~6 times faster
+than ``cv2.polylines`` for 417-point ground-truth lanes: 45-56 vs 280-290 us a lane, 1,000 at once, measured here).
+OpenCV's versions part for segments with an end point outside the image: there OpenCV 5.1's clipping of the
+outline sets single border pixels that 4.6's does not (seen here: 19 of 820 random such segments), while segments
+inside the image draw the same pixels in both.  The original draws with whatever ``cv2`` is installed, so a lane
+that leaves the image is also drawn by the installed ``cv2``, its border runs only, and keeps the emulated mask
+only where the two agree (else ``cv2``'s whole lane); lanes far outside are ``cv2``'s alone.
+``tests/test_evaluator_llamas.py`` compares the table's masks with the installed ``cv2`` on random lanes inside,
+across and far outside the image.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ from collections.abc import Sequence
 import cv2
 import numpy as np
 
-from lanebench.evaluators.culane_raster import LaneRaster, Rasteriser, RasterTable, far_vertices
+from lanebench.evaluators.culane_raster import LaneRaster, Rasteriser, RasterTable, lane_flags
 from lanebench.jit import kernels
 
 __all__ = ["BitmapMask", "intersection_area", "mask_table"]
@@ -140,20 +142,21 @@ def mask_table(lanes: Sequence[np.ndarray], ras: Rasteriser) -> tuple[RasterTabl
     n = len(lanes)
     arrays = [np.asarray(lane).reshape(-1, 2) for lane in lanes]
     counts = np.fromiter((len(a) for a in arrays), np.int64, n)
-    pts = np.concatenate(arrays).astype(np.int64) if n else np.zeros((0, 2), np.int64)
-    lane_of = np.repeat(np.arange(n), counts)
-    outside = np.bincount(lane_of[(pts[:, 0] < 0) | (pts[:, 0] >= w) | (pts[:, 1] < 0) | (pts[:, 1] >= h)],
-                          minlength=n) > 0
-    far = np.bincount(lane_of[far_vertices(pts, (h, w))], minlength=n) > 0
+    pts = np.concatenate(arrays) if n else np.zeros((0, 2), np.int32)
+    start = np.zeros(n + 1, np.int64)
+    np.cumsum(counts, out=start[1:])
+    # consecutive duplicates dropped and the per-lane flags draw_table needs, in one kernel pass (a lane's far
+    # flag, the same before and after, also picks the lanes cv2 draws)
+    xy, d_off, far, up, down, outside = mod.prepare_lanes(np.ascontiguousarray(pts[:, 0]),
+                                                          np.ascontiguousarray(pts[:, 1]), start, w, h)
+    p = xy.T
     emulate = (counts >= 2) & ~far
-    sel = emulate[lane_of]
-    p, owner = pts[sel], lane_of[sel]
-    keep = np.ones(len(p), bool)
-    keep[1:] = (p[1:] != p[:-1]).any(axis=1) | (owner[1:] != owner[:-1])
-    p, owner = p[keep], owner[keep]
     emulated = np.flatnonzero(emulate)
+    if len(emulated) < n:
+        p = p[np.repeat(emulate, np.diff(d_off))]
     offsets = np.zeros(len(emulated) + 1, np.int64)
-    np.cumsum(np.bincount(owner, minlength=n)[emulated], out=offsets[1:])
+    np.cumsum(np.diff(d_off)[emulated], out=offsets[1:])
+    flags = (far[emulated], up[emulated], down[emulated])
     # the border runs of the lanes to check, drawn as extra polylines after the lanes
     where = np.full(n, -1, np.int64)
     where[emulated] = np.arange(len(emulated))
@@ -164,9 +167,11 @@ def mask_table(lanes: Sequence[np.ndarray], ras: Rasteriser) -> tuple[RasterTabl
     piece_lane = emulated[piece_row].tolist()
     if pieces:
         extra = np.cumsum([len(v) for v in pieces]) + offsets[-1]
-        table = ras.draw_table(np.concatenate([p, *pieces]), np.concatenate([offsets, extra]))
+        pf = lane_flags(np.concatenate(pieces), np.concatenate([[0], extra - offsets[-1]]), (h, w))
+        table = ras.draw_table(np.concatenate([p, *pieces]), np.concatenate([offsets, extra]),
+                               tuple(np.concatenate([f, g]) for f, g in zip(flags, pf, strict=True)))
     else:
-        table = ras.draw_table(p, offsets)
+        table = ras.draw_table(p, offsets, flags)
     row = np.full(n, -1, np.int64)
     row[emulated] = np.arange(len(emulated))
     size = (h, w)
