@@ -19,6 +19,21 @@ the tools in one run, on the 2-core development machine shared with other jobs (
 process with one worker (issue 12's table): SCNN's C++ ``lane_evaluation`` built with g++ 12 and Debian 12's OpenCV
 4.6.0; LaneATT's ``utils/culane_metric.py``; unsupervised_llamas ``culane_metric/evaluate.py --sequential``;
 TuSimple's ``evaluate/lane.py``; LaneAF's ``generateAFs`` / ``decodeAFs`` (sel118/LaneAF 8cf6dd6) per frame.
+
+Measured 2026-12-22 09:57-10:01 (load 1.1-1.3, this 2-core machine), ``--repeat 3``, the code at 488205b and at
+0097d5c alternating twice in one run (each tree's own copy of this script), ms per item (ratio):
+
+    row          488205b                  0097d5c                  goal
+    culane_10t   0.476 / 0.591 (78x, 63x)  0.250 / 0.242 (149x, 154x)  <= 0.3 ms, 124x: ok
+    culane_cli   1.062 / 1.197 (35x, 31x)  0.809 / 0.839 (46x, 44x)    <= 0.5 ms, 75x: missed (numba start-up)
+    culane_laneatt          (132x, 117x)              (246x, 257x)     100x: ok
+    llamas_f1    3.171 / 3.020 (8.8x, 9.2x)  1.195 / 1.175 (23.3x, 23.8x)  30x: missed
+    tusimple     0.053 / 0.054 (109x)       0.053 / 0.055 (111x, 105x)    60x: ok
+    decode_stack 0.112 / 0.076              0.068 / 0.087               564x: ok
+
+What changed the CULane rows: the spline kernel's vertices no longer copied (the copy's page faults, ~58,000 per
+evaluation, were ~20 % of it); the LLAMAS row: its masks by the CULane cv::line emulation in one table per batch,
+the labels' lanes derived in batches, the monotone kernel's step tables up to 15 px.
 """
 
 from __future__ import annotations
