@@ -354,9 +354,10 @@ def _raster_ious_many(images: Sequence[tuple[Sequence[np.ndarray], Sequence[np.n
     """:func:`raster_ious` of many ``(pred, gt)`` images (NaN for 0/0, not raised): their lanes drawn into one
     mask table per ``batch`` images and counted in one kernel call (:func:`.llamas_raster.mask_table`), or mask
     by mask with ``cv2`` where the numba kernels are off (``LANEBENCH_JIT=0``); the same values."""
-    ras = Rasteriser((IMAGE_HEIGHT, IMAGE_WIDTH), width)
+    # (the emulation draws thick lines only: a 1 px lane is cv2's, mask by mask, as without numba)
+    ras = Rasteriser((IMAGE_HEIGHT, IMAGE_WIDTH), width) if width >= 2 else None
     out: list[np.ndarray] = []
-    if not ras.compiled:
+    if ras is None or not ras.compiled:
         for pred, gt in images:
             pm = [BitmapMask(_int32_points(p), width) for p in pred]
             gm = [BitmapMask(_int32_points(g), width) for g in gt]
@@ -452,22 +453,23 @@ def _prepare(pred: Sequence[np.ndarray], impl: str, path: str) -> tuple[list[np.
 
 def _score_items(items: Sequence[tuple[str, list[np.ndarray], list[str], list[np.ndarray], str]],
                  thresholds: tuple[float, ...], width: int, impl: str
-                 ) -> tuple[list[FrameScore], tuple[int, LaneFormatError] | None]:
+                 ) -> tuple[list[FrameScore], tuple[int, Exception] | None]:
     """Score ``(key, gt, gt_ids, pred, path)`` items in order; stop at the first image the original cannot score:
-    the scores before it and ``(its index, the error)``.  The IoUs of all images are counted together
+    the scores before it and ``(its index, the error)`` (a :class:`LaneFormatError`; any other error an image
+    raises is raised, after the images before it are scored).  The IoUs of all images are counted together
     (:func:`_raster_ious_many`), the errors still come image by image as the original's loop meets them."""
     if impl not in IMPLS:
         raise ValueError(f"impl must be one of {', '.join(IMPLS)}, not {impl!r}")
     prepared: list[tuple[list[np.ndarray], int, int]] = []
-    err: tuple[int, LaneFormatError] | None = None
+    err: tuple[int, Exception] | None = None
     for i, (_, gt, _, pred, path) in enumerate(items):
-        n_pred = sum(1 for p in pred if len(np.asarray(p).reshape(-1, 2)) >= 2)
-        if n_pred == 0 or not gt:  # culane_metric returns before the spline
-            prepared.append(([], len(pred) - n_pred, 0))
-            continue
         try:
+            n_pred = sum(1 for p in pred if len(np.asarray(p).reshape(-1, 2)) >= 2)
+            if n_pred == 0 or not gt:  # culane_metric returns before the spline
+                prepared.append(([], len(pred) - n_pred, 0))
+                continue
             prepared.append(_prepare(pred, impl, path))
-        except LaneFormatError as exc:
+        except Exception as exc:  # (any error: an earlier image's 0/0 IoU still comes first, as in the original)
             err = (i, exc)
             break
     scored = [i for i, (interp, _, _) in enumerate(prepared) if interp]
@@ -484,6 +486,8 @@ def _score_items(items: Sequence[tuple[str, list[np.ndarray], list[str], list[np
         for i in scored:  # the first 0/0 in image order (it comes before a later image's spline error)
             if np.isnan(ious[i]).any():
                 return _finish(items, prepared[:i], ious, thresholds), (i, _nan_error(ious[i], items[i][4]))
+    if err is not None and not isinstance(err[1], LaneFormatError):
+        raise err[1]  # not an input the original rejects: raised as it is, after the images before it
     return _finish(items, prepared, ious, thresholds), err
 
 
@@ -600,6 +604,8 @@ def _file_chunk(labels: list[str], pred_dir: str, thresholds: tuple[float, ...],
         except LaneFormatError as exc:
             return [], (0, i, exc)
     if err is not None:
+        if not isinstance(err[1], (LaneFormatError, FileNotFoundError)):
+            raise err[1]  # an error the original does not meet either (e.g. a symlink loop): raised as it is
         return [], (0, *err)
     preds = []
     pred_paths = [prediction_path(pred_dir, path) for path in labels]

@@ -242,23 +242,28 @@ def _derivation_error(path: Path, label: Any, kept: list[int], exc: DerivationEr
     return OfficialToolError(str(path), None, reason, original=exc.original)
 
 
-def labels_lane_values(paths: Sequence[str | os.PathLike[str]], *, batch: int = 256
-                       ) -> tuple[list[np.ndarray], tuple[int, LaneFormatError | OSError] | None]:
+_BATCH = 256  # label files derived together (their lanes in one vectorised call)
+
+
+def labels_lane_values(paths: Sequence[str | os.PathLike[str]], *, batch: int = _BATCH
+                       ) -> tuple[list[np.ndarray], tuple[int, Exception] | None]:
     """:func:`label_lane_values` of many label files, in order, until the first one that fails: the values of
     the files before it and ``(its index, its error)`` (``None`` when all succeed).
 
     The lanes of up to ``batch`` files are derived in one vectorised call; when that call fails, the files of
     the batch are derived one by one, so the error is the first file's in order, as the original, which derives
-    each label as it reads it, reports it.  A file gone missing gives its ``FileNotFoundError``.
+    each label as it reads it, reports it.  The error is whatever reading the file raised (a missing file's
+    ``FileNotFoundError``, an ``OSError``...), returned, not raised, so that the caller meets it after the files
+    before it.
     """
     out: list[np.ndarray] = []
     for a in range(0, len(paths), batch):
         parsed = []
-        err: tuple[int, LaneFormatError | OSError] | None = None
+        err: tuple[int, Exception] | None = None
         for i in range(a, min(a + batch, len(paths))):
             try:
                 parsed.append(_label_lanes(Path(paths[i])))
-            except (LaneFormatError, FileNotFoundError) as exc:
+            except Exception as exc:  # (any error: the files before it are derived first, as in the original)
                 err = (i, exc)
                 break
         markers = [label.lanes[k].parsed for label, kept, _ in parsed for k in kept]
@@ -289,6 +294,13 @@ def evaluate_regression_files(label_dir: str | os.PathLike[str],
     """
     data = read_regression_json(submission)
     images = []
-    for path in walk_labels(label_dir, sort=False):
-        images.append(_score(label_key(path), label_lane_values(path), data, str(submission)))
+    paths = walk_labels(label_dir, sort=False)
+    for a in range(0, len(paths), _BATCH):
+        part = paths[a : a + _BATCH]
+        # derived together, scored in order: the first failing label (derivation or scoring) is the original's
+        values, err = labels_lane_values(part, batch=_BATCH)
+        for path, v in zip(part, values, strict=False):
+            images.append(_score(label_key(path), v, data, str(submission)))
+        if err is not None:
+            raise err[1]
     return RegressionResult(images, {"cutoff": CUTOFF})

@@ -311,6 +311,63 @@ def test_labels_lane_values_derive_in_batches_as_file_by_file(shared_fixtures, t
         assert err[1].original == one.value.original == "ValueError"
 
 
+def test_a_one_pixel_lane_width_is_drawn_by_cv2():
+    """--width 1 (the CLI accepts it, as the original's cv2.line does): the emulation draws thick lines only, so
+    1 px lanes are cv2's, mask by mask; the IoU is the original drawing's."""
+    rng = np.random.default_rng(31)
+    gt = [g for g in (_random_gt(rng) for _ in range(3)) if len(g) >= 2]
+    pred = [f1.interpolate_lane(g[::7] + [1.0, 0.0]) for g in gt]
+
+    def mask(lane: np.ndarray) -> np.ndarray:
+        img = np.zeros((717, 1276), np.uint8)
+        pts = lane.astype(np.int32)
+        for p1, p2 in zip(pts[:-1], pts[1:], strict=True):
+            cv2.line(img, (int(p1[0]), int(p1[1])), (int(p2[0]), int(p2[1])), color=(1,), thickness=1)
+        return img > 0
+
+    expected = np.array([[(mask(a) & mask(b)).sum() / (mask(a) | mask(b)).sum() for b in gt] for a in pred])
+    assert f1.raster_ious(pred, gt, width=1).tolist() == expected.tolist()
+    assert f1.score_image(gt, [g[::7] for g in gt], width=1).n_gt == len(gt)
+
+
+def _upper_only_label(shared: Path, out: Path) -> Path:
+    """A fixture label whose last lane lies above row 300 only (markers near the camera with z < 0: no
+    extension to the bottom): the official add_ys asserts on it."""
+    record = json.loads(sorted(_labels(shared).rglob("*.json"))[0].read_text())
+    for k, m in enumerate(record["lanes"][-1]["markers"]):
+        m["pixel_start"] = {"x": str(500 + 3 * k), "y": str(250 - 12 * k)}
+        m["pixel_end"] = {"x": str(505 + 3 * k), "y": str(240 - 12 * k)}
+        m["world_start"]["z"], m["world_end"]["z"] = "-1.0", "-0.5"
+    out.write_text(json.dumps(record))
+    return out
+
+
+def test_an_earlier_labels_official_error_comes_before_a_later_files_os_error(shared_fixtures, tmp_path):
+    """The labels are read in order, as the original reads them: an upper-only label (AssertionError in the
+    original) before a file that cannot be read at all (a symlink loop: OSError) is the error reported; the loop
+    alone raises its OSError as it is."""
+    upper = _upper_only_label(shared_fixtures, tmp_path / "upper.json")
+    loop = tmp_path / "loop.json"
+    loop.symlink_to(loop)
+    pred = tmp_path / "pred"
+    parts, err = f1._file_chunk([str(upper), str(loop)], str(pred), (0.5,), 30, "official")
+    assert parts == [] and err[:2] == (0, 0) and err[2].original == "AssertionError"
+    with pytest.raises(OSError):
+        f1._file_chunk([str(loop), str(upper)], str(pred), (0.5,), 30, "official")
+
+
+def test_an_earlier_images_zero_by_zero_iou_comes_before_a_later_images_bad_lanes():
+    """Images are scored in order: a 0/0 IoU (both lanes off the image: ValueError in linear_sum_assignment) in
+    image 0 is reported although image 1's prediction is not even an array of points; image 1 alone raises."""
+    far = np.array([[-5000.0, -5000.0], [-4000.0, -4900.0]])
+    ragged = [[[1.0, 2.0], [3.0]]]
+    items = [("a", [far], [], [far], "a.lines.txt"), ("b", [far], [], ragged, "b.lines.txt")]
+    scores, err = f1._score_items(items, (0.5,), 30, "official")
+    assert scores == [] and err[0] == 0 and err[1].original == "ValueError"
+    with pytest.raises(ValueError):
+        f1._score_items(items[1:], (0.5,), 30, "official")
+
+
 def test_spline_is_scipy_splprep_with_50_samples_in_total():
     pts = np.array([[10.0, 700.0], [40.0, 600.0], [55.0, 500.0], [60.0, 400.0], [62.0, 350.0]])
     tck, _ = splprep([pts[:, 0].tolist(), pts[:, 1].tolist()], s=0, t=50, k=3)
