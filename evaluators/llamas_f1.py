@@ -61,8 +61,8 @@ from lanebench.errors import LaneFormatError, OfficialToolError
 from lanebench.evaluation import summary_frame
 from lanebench.evaluators.culane_raster import Rasteriser, block_iou_values
 from lanebench.evaluators.laneatt_metric import BitmapMask, F1Counts, interpolate_lane, intersection_area
-from lanebench.evaluators.llamas_raster import mask_table
-from lanebench.evaluators.llamas_regression import label_lane_values, labels_lane_values
+from lanebench.evaluators.llamas_raster import points_table
+from lanebench.evaluators.llamas_regression import labels_lane_values
 from lanebench.frame import Frame
 from lanebench.parallel import map_chunks, run_chunked
 
@@ -372,9 +372,9 @@ def _raster_ious_many(images: Sequence[tuple[Sequence[np.ndarray], Sequence[np.n
     for a in range(0, len(images), batch):
         part = images[a : a + batch]
         flat = [np.asarray(lane, dtype=np.float64).reshape(-1, 2) for pred, gt in part for lane in (*pred, *gt)]
-        ends = np.cumsum([len(a) for a in flat])[:-1]
-        lanes = np.split(_int32_points(np.concatenate(flat)), ends) if flat else []  # one cast for the batch
-        table, row = mask_table(lanes, ras)
+        counts = np.fromiter((len(a) for a in flat), np.int64, len(flat))
+        pts = _int32_points(np.concatenate(flat)) if flat else np.zeros((0, 2), np.int32)  # one cast a batch
+        table, row = points_table(pts, counts, ras)
         blocks, k = [], 0
         for pred, gt in part:
             blocks.append((row[k : k + len(pred)], row[k + len(pred) : k + len(pred) + len(gt)]))
@@ -579,11 +579,6 @@ def evaluate(
 
 # ---------------------------------------------------------------------------------------------------------------
 # the file-level runner: a label folder and a prediction folder, as the original reads them
-
-
-def _gt_of_label(path: Path) -> tuple[list[np.ndarray], list[str]]:
-    """Ground-truth polylines of a label file, straight from the official derivation (no Frame is built)."""
-    return gt_polylines_from_values(label_lane_values(path), path=str(path))
 
 
 def prediction_path(pred_dir: str | os.PathLike[str], label_path: str | os.PathLike[str]) -> Path:

@@ -34,7 +34,7 @@ import numpy as np
 from lanebench.evaluators.culane_raster import LaneRaster, Rasteriser, RasterTable, lane_flags
 from lanebench.jit import kernels
 
-__all__ = ["BitmapMask", "intersection_area", "mask_table"]
+__all__ = ["BitmapMask", "intersection_area", "mask_table", "points_table"]
 
 IMAGE_HEIGHT, IMAGE_WIDTH = 717, 1276
 _FAR = 1 << 24
@@ -137,12 +137,18 @@ def mask_table(lanes: Sequence[np.ndarray], ras: Rasteriser) -> tuple[RasterTabl
     lane.  Needs the numba kernels (``ras.compiled``): the table is what
     :func:`~lanebench.evaluators.culane_raster.block_iou_values` scores.
     """
+    arrays = [np.asarray(lane).reshape(-1, 2) for lane in lanes]
+    counts = np.fromiter((len(a) for a in arrays), np.int64, len(arrays))
+    return points_table(np.concatenate(arrays) if arrays else np.zeros((0, 2), np.int32), counts, ras)
+
+
+def points_table(pts: np.ndarray, counts: np.ndarray, ras: Rasteriser) -> tuple[RasterTable, np.ndarray]:
+    """:func:`mask_table` of lanes given as one int32 ``(K, 2)`` array of all their points, lane after lane, and
+    each lane's number of points (what the batched scorer has at hand: no list of arrays to join again)."""
     mod = kernels("lanebench.evaluators.llamas_raster_jit", True)
     h, w = ras.size
-    n = len(lanes)
-    arrays = [np.asarray(lane).reshape(-1, 2) for lane in lanes]
-    counts = np.fromiter((len(a) for a in arrays), np.int64, n)
-    pts = np.concatenate(arrays) if n else np.zeros((0, 2), np.int32)
+    n = len(counts)
+    counts = np.asarray(counts, np.int64)
     start = np.zeros(n + 1, np.int64)
     np.cumsum(counts, out=start[1:])
     # consecutive duplicates dropped and the per-lane flags draw_table needs, in one kernel pass (a lane's far
@@ -183,5 +189,5 @@ def mask_table(lanes: Sequence[np.ndarray], ras: Rasteriser) -> tuple[RasterTabl
     row[cv2_lanes] = len(table) + np.arange(len(cv2_lanes))
     if cv2_lanes:
         table = RasterTable.concat([table, RasterTable.from_rasters(
-            [_cv2_raster(arrays[i], ras.thickness, size) for i in cv2_lanes])])
+            [_cv2_raster(pts[start[i] : start[i + 1]], ras.thickness, size) for i in cv2_lanes])])
     return table, row

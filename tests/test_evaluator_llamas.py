@@ -18,6 +18,7 @@ from lanebench.converters import llamas as conv
 from lanebench.errors import OfficialToolError
 from lanebench.evaluators import llamas as ev
 from lanebench.evaluators import llamas_f1 as f1
+from lanebench.evaluators.llamas_regression import label_lane_values
 from lanebench.frame import Frame
 
 TOL = 1e-12
@@ -288,7 +289,7 @@ def test_labels_lane_values_derive_in_batches_as_file_by_file(shared_fixtures, t
     file's label_lane_values, and where a file cannot be derived, stops at the first such file with its error, as
     the file-by-file derivation does -- also when the failing lane comes late in a batch and a later file is bad
     too."""
-    from lanebench.evaluators.llamas_regression import label_lane_values, labels_lane_values
+    from lanebench.evaluators.llamas_regression import labels_lane_values
 
     labels = sorted(_labels(shared_fixtures).rglob("*.json"))
     paths = [str(p) for p in labels] * 3
@@ -389,7 +390,7 @@ def test_spline_is_scipy_splprep_with_50_samples_in_total():
 
 def _one(shared: Path, case: str, index: int = 0) -> tuple[list[np.ndarray], list[np.ndarray]]:
     labels = sorted(_labels(shared).rglob("*.json"))
-    gt, _ = f1._gt_of_label(labels[index])
+    gt, _ = f1.gt_polylines_from_values(label_lane_values(labels[index]), path=str(labels[index]))
     pred = conv.read_lines_txt(f1.prediction_path(shared / "official" / "cases" / "llamas" / "pred" / case,
                                                   labels[index]))
     return gt, pred

@@ -365,6 +365,12 @@ def test_cli_names_every_option_the_metric_does_not_use(tmp_path, capsys):
 def test_lane_f1_and_regression_read_their_ground_truth_through_one_derivation(shared_fixtures):
     from lanebench.evaluators import llamas_f1 as f1
 
+    def f1_gt(path):  # the lane F1 file runner's derivation: labels_lane_values, then gt_polylines_from_values
+        values, err = reg.labels_lane_values([path])
+        if err is not None:
+            raise err[1]
+        return f1.gt_polylines_from_values(values[0], path=str(path))
+
     root = shared_fixtures.joinpath(*LLAMAS)
     paths = sorted((root / "labels").rglob("*.json")) + sorted((root / "labels_special").rglob("*.json"))
     derived = 0
@@ -373,7 +379,7 @@ def test_lane_f1_and_regression_read_their_ground_truth_through_one_derivation(s
             values = reg.label_lane_values(path)
         except OfficialToolError as exc:  # empty_marker_list, vertical_markers: the original crashes on them
             with pytest.raises(OfficialToolError, match=re.escape(exc.reason)):
-                f1._gt_of_label(path)
+                f1_gt(path)
             continue
         frame = conv.read_label(path)
         assert values.shape == (4, 717) and np.array_equal(values, reg._frame_values(frame)), path
@@ -382,8 +388,8 @@ def test_lane_f1_and_regression_read_their_ground_truth_through_one_derivation(s
             want_lanes, want_ids = f1.gt_polylines(frame)
         except OfficialToolError as exc:  # upper_only_lane: lane F1's add_ys fails where the regression has values
             with pytest.raises(OfficialToolError, match=re.escape(exc.reason)):
-                f1._gt_of_label(path)
+                f1_gt(path)
             continue
-        lanes, ids = f1._gt_of_label(path)
+        lanes, ids = f1_gt(path)
         assert ids == want_ids and all(np.array_equal(a, b) for a, b in zip(lanes, want_lanes, strict=True)), path
     assert derived == len(paths) - 2 > 0
