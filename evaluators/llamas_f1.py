@@ -74,6 +74,7 @@ __all__ = [
 
 IMPLS = ("official", "laneatt", "continuous")
 GT_FIRST_ROW = 300  # add_ys: xs[300:]
+_LABEL_BATCH = 256  # label files derived at once by the file runner
 DEFAULT_WIDTH = 30
 
 
@@ -591,17 +592,18 @@ def _file_chunk(labels: list[str], pred_dir: str, thresholds: tuple[float, ...],
                 impl: str) -> tuple[list[FrameScore], tuple[int, int, BaseException] | None]:
     """Score a chunk of label files; stop at the first error, tagged with its phase as the original orders them
     (0: reading labels, 1: reading predictions, 2: scoring) and its position in the chunk."""
-    values, err = labels_lane_values(labels)
     gts = []
-    for i, (path, v) in enumerate(zip(labels, values, strict=False)):
-        try:
-            gts.append(gt_polylines_from_values(v, path=str(path)))
-        except LaneFormatError as exc:
-            return [], (0, i, exc)
-    if err is not None:
-        if not isinstance(err[1], (LaneFormatError, FileNotFoundError)):
-            raise err[1]  # an error the original does not meet either (e.g. a symlink loop): raised as it is
-        return [], (0, *err)
+    for a in range(0, len(labels), _LABEL_BATCH):  # (the 717-row values of a batch only, not of the chunk)
+        values, err = labels_lane_values(labels[a : a + _LABEL_BATCH], batch=_LABEL_BATCH)
+        for i, v in enumerate(values, start=a):
+            try:
+                gts.append(gt_polylines_from_values(v, path=str(labels[i])))
+            except LaneFormatError as exc:
+                return [], (0, i, exc)
+        if err is not None:
+            if not isinstance(err[1], (LaneFormatError, FileNotFoundError)):
+                raise err[1]  # an error the original does not meet either (e.g. a symlink loop): raised as it is
+            return [], (0, a + err[0], err[1])
     preds = []
     pred_paths = [prediction_path(pred_dir, path) for path in labels]
     fast = read_lines_txts(pred_paths)

@@ -129,7 +129,7 @@ def test_kernels_draw_the_lanes_themselves():
     lanes, status, *_ = culane_raster_jit.monotone_lanes(
         ras, culane_raster_jit.Tables(ras), np.ascontiguousarray(verts[idx, 0]), np.ascontiguousarray(verts[idx, 1]),
         vstart[:-1].copy(), vstart[1:].copy())
-    assert len(sel) >= 40 and len(lanes) >= 0.6 * len(sel)  # the others have a step over 7 px
+    assert len(sel) >= 40 and len(lanes) >= 0.6 * len(sel)  # the others: a step over STEP = 15 px, or handed back
     # (handed back: segments outside the image whose clipped outline is not one interval per row, drawn exactly
     # by the numpy path's per-segment handling)
     assert np.mean(status != 1) >= 0.6

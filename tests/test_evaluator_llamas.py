@@ -357,6 +357,29 @@ def test_an_earlier_labels_official_error_comes_before_a_later_files_os_error(sh
         f1._file_chunk([str(loop), str(upper)], str(pred), (0.5,), 30, "official")
 
 
+def test_label_errors_past_the_first_batch_of_256_keep_their_index(shared_fixtures, tmp_path):
+    """The file runner derives 256 labels at a time: a bad label in a later batch is reported at its own index
+    in the chunk (an upper-only lane's AssertionError, a broken JSON file's LaneFormatError)."""
+    from lanebench.evaluators.llamas_regression import labels_lane_values
+
+    good = []
+    for p in sorted(_labels(shared_fixtures).rglob("*.json")):  # (some fixture labels are the error cases)
+        values, err = labels_lane_values([str(p)])
+        try:
+            if err is None and f1.gt_polylines_from_values(values[0]) is not None:
+                good.append(str(p))
+        except OfficialToolError:
+            pass
+    labels = good * (320 // len(good) + 1)
+    upper = str(_upper_only_label(shared_fixtures, tmp_path / "upper.json"))
+    broken = tmp_path / "broken.json"
+    broken.write_text("{")
+    for bad, where in ((upper, 280), (str(broken), 300), (upper, 256)):
+        chunk = labels[:where] + [bad] + labels[:3]
+        _, err = f1._file_chunk(chunk, str(tmp_path / "pred"), (0.5,), 30, "official")
+        assert err[:2] == (0, where) and str(err[2]).startswith(bad)
+
+
 def test_an_earlier_images_zero_by_zero_iou_comes_before_a_later_images_bad_lanes():
     """Images are scored in order: a 0/0 IoU (both lanes off the image: ValueError in linear_sum_assignment) in
     image 0 is reported although image 1's prediction is not even an array of points; image 1 alone raises."""
