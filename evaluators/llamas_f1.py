@@ -61,7 +61,7 @@ from lanebench.errors import LaneFormatError, OfficialToolError
 from lanebench.evaluation import summary_frame
 from lanebench.evaluators.culane_raster import Rasteriser, block_iou_values
 from lanebench.evaluators.laneatt_metric import BitmapMask, F1Counts, interpolate_lane, intersection_area
-from lanebench.evaluators.llamas_raster import points_table
+from lanebench.evaluators.llamas_raster import mask_table
 from lanebench.evaluators.llamas_regression import labels_lane_values
 from lanebench.frame import Frame
 from lanebench.parallel import map_chunks, run_chunked
@@ -375,7 +375,7 @@ def _raster_ious_many(images: Sequence[tuple[Sequence[np.ndarray], Sequence[np.n
         flat = [np.asarray(lane, dtype=np.float64).reshape(-1, 2) for pred, gt in part for lane in (*pred, *gt)]
         counts = np.fromiter((len(a) for a in flat), np.int64, len(flat))
         pts = _int32_points(np.concatenate(flat)) if flat else np.zeros((0, 2), np.int32)  # one cast a batch
-        table, row = points_table(pts, counts, ras)
+        table, row = mask_table(pts, counts, ras)
         blocks, k = [], 0
         for pred, gt in part:
             blocks.append((row[k : k + len(pred)], row[k + len(pred) : k + len(pred) + len(gt)]))

@@ -26,15 +26,13 @@ across and far outside the image.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import cv2
 import numpy as np
 
 from lanebench.evaluators.culane_raster import LaneRaster, Rasteriser, RasterTable, lane_flags
 from lanebench.jit import kernels
 
-__all__ = ["BitmapMask", "intersection_area", "mask_table", "points_table"]
+__all__ = ["BitmapMask", "intersection_area", "mask_table"]
 
 IMAGE_HEIGHT, IMAGE_WIDTH = 717, 1276
 _FAR = 1 << 24
@@ -120,9 +118,10 @@ def _border_pieces(v: np.ndarray, offsets: np.ndarray, lanes: np.ndarray, w: int
     return [p[a:b] for a, b in zip(starts.tolist(), stops.tolist(), strict=True)], owner[starts]
 
 
-def mask_table(lanes: Sequence[np.ndarray], ras: Rasteriser) -> tuple[RasterTable, np.ndarray]:
-    """The masks ``draw_lane`` draws for int32 ``lanes`` (``(n, 2)`` arrays of ``(x, y)``, already truncated) with
-    ``ras``'s thickness on its image size, as one :class:`RasterTable`, and each lane's row in it.
+def mask_table(pts: np.ndarray, counts: np.ndarray, ras: Rasteriser) -> tuple[RasterTable, np.ndarray]:
+    """The masks ``draw_lane`` draws for int32 lanes with ``ras``'s thickness on its image size, as one
+    :class:`RasterTable`, and each lane's row in it.  ``pts``: every lane's ``(x, y)`` points (already
+    truncated), lane after lane, as one ``(K, 2)`` array; ``counts``: each lane's number of points.
 
     A lane of fewer than 2 points draws nothing (area 0).  Every other lane is drawn by ``ras.draw_table`` (the
     numba emulation; consecutive duplicate vertices removed first: a zero-length segment draws only the disc its
@@ -137,14 +136,6 @@ def mask_table(lanes: Sequence[np.ndarray], ras: Rasteriser) -> tuple[RasterTabl
     lane.  Needs the numba kernels (``ras.compiled``): the table is what
     :func:`~lanebench.evaluators.culane_raster.block_iou_values` scores.
     """
-    arrays = [np.asarray(lane).reshape(-1, 2) for lane in lanes]
-    counts = np.fromiter((len(a) for a in arrays), np.int64, len(arrays))
-    return points_table(np.concatenate(arrays) if arrays else np.zeros((0, 2), np.int32), counts, ras)
-
-
-def points_table(pts: np.ndarray, counts: np.ndarray, ras: Rasteriser) -> tuple[RasterTable, np.ndarray]:
-    """:func:`mask_table` of lanes given as one int32 ``(K, 2)`` array of all their points, lane after lane, and
-    each lane's number of points (what the batched scorer has at hand: no list of arrays to join again)."""
     mod = kernels("lanebench.evaluators.llamas_raster_jit", True)
     h, w = ras.size
     n = len(counts)

@@ -243,7 +243,7 @@ def test_mask_table_draws_the_installed_cv2s_pixels():
             continue
         lanes.append(np.stack([xs, ys], axis=1))
     ints = [f1._int32_points(lane) for lane in lanes]
-    table, row = mask_table(ints, Rasteriser((717, 1276), 30))
+    table, row = mask_table(np.concatenate(ints), np.array([len(a) for a in ints]), Rasteriser((717, 1276), 30))
     for lane, q in zip(lanes, row.tolist(), strict=True):
         expected = _original_mask(lane) if len(lane) >= 2 else np.zeros((717, 1276), bool)
         assert table.area[q] == expected.sum()
