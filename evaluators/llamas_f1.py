@@ -62,7 +62,7 @@ from lanebench.evaluation import summary_frame
 from lanebench.evaluators.culane_raster import Rasteriser, block_iou_values
 from lanebench.evaluators.laneatt_metric import BitmapMask, F1Counts, interpolate_lane, intersection_area
 from lanebench.evaluators.llamas_raster import mask_table
-from lanebench.evaluators.llamas_regression import labels_lane_values
+from lanebench.evaluators.llamas_regression import LABEL_BATCH, labels_lane_values
 from lanebench.frame import Frame
 from lanebench.parallel import map_chunks, run_chunked
 
@@ -74,7 +74,6 @@ __all__ = [
 
 IMPLS = ("official", "laneatt", "continuous")
 GT_FIRST_ROW = 300  # add_ys: xs[300:]
-_LABEL_BATCH = 256  # label files derived at once by the file runner
 DEFAULT_WIDTH = 30
 
 
@@ -593,8 +592,8 @@ def _file_chunk(labels: list[str], pred_dir: str, thresholds: tuple[float, ...],
     """Score a chunk of label files; stop at the first error, tagged with its phase as the original orders them
     (0: reading labels, 1: reading predictions, 2: scoring) and its position in the chunk."""
     gts = []
-    for a in range(0, len(labels), _LABEL_BATCH):  # (the 717-row values of a batch only, not of the chunk)
-        values, err = labels_lane_values(labels[a : a + _LABEL_BATCH], batch=_LABEL_BATCH)
+    for a in range(0, len(labels), LABEL_BATCH):  # (the 717-row values of a batch only, not of the chunk)
+        values, err = labels_lane_values(labels[a : a + LABEL_BATCH])
         for i, v in enumerate(values, start=a):
             try:
                 gts.append(gt_polylines_from_values(v, path=str(labels[i])))

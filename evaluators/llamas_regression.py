@@ -219,12 +219,10 @@ def label_lane_values(path: str | os.PathLike[str]) -> np.ndarray:
     (:func:`lanebench.evaluators.llamas_f1.gt_polylines_from_values`).  No :class:`~lanebench.frame.Frame` is
     built.  Where the original crashes, :class:`OfficialToolError`; malformed input, :class:`LaneFormatError`.
     """
-    label, kept, ids = _label_lanes(Path(path))
-    try:
-        values = lanes_row_values([label.lanes[i].parsed for i in kept])
-    except DerivationError as exc:
-        raise _derivation_error(Path(path), label, kept, exc) from None
-    return four_lane_values(ids, values)
+    values, err = labels_lane_values([path])
+    if err is not None:
+        raise err[1]
+    return values[0]
 
 
 def _label_lanes(path: Path) -> tuple[Any, list[int], list[str]]:
@@ -242,47 +240,44 @@ def _derivation_error(path: Path, label: Any, kept: list[int], exc: DerivationEr
     return OfficialToolError(str(path), None, reason, original=exc.original)
 
 
-_BATCH = 256  # label files derived together (their lanes in one vectorised call)
+LABEL_BATCH = 256  # label files the runners derive together (their lanes in one vectorised call)
 
 
-def labels_lane_values(paths: Sequence[str | os.PathLike[str]], *, batch: int = _BATCH
+def labels_lane_values(paths: Sequence[str | os.PathLike[str]]
                        ) -> tuple[list[np.ndarray], tuple[int, Exception] | None]:
-    """:func:`label_lane_values` of many label files, in order, until the first one that fails: the values of
+    """:func:`label_lane_values` of several label files, in order, until the first one that fails: the values of
     the files before it and ``(its index, its error)`` (``None`` when all succeed).
 
-    The lanes of up to ``batch`` files are derived in one vectorised call; when that call fails, the files of
-    the batch are derived one by one, so the error is the first file's in order, as the original, which derives
-    each label as it reads it, reports it.  The error is whatever reading the file raised (a missing file's
-    ``FileNotFoundError``, an ``OSError``...), returned, not raised, so that the caller meets it after the files
-    before it.
+    The lanes of all the files are derived in one vectorised call (the runners pass :data:`LABEL_BATCH` files at a
+    time); when that call fails, the files are derived one by one, so the error is the first file's in order, as
+    the original, which derives each label as it reads it, reports it.  The error is whatever reading the file
+    raised (a missing file's ``FileNotFoundError``, an ``OSError``...), returned, not raised, so that the caller
+    meets it after the files before it.
     """
-    out: list[np.ndarray] = []
-    for a in range(0, len(paths), batch):
-        parsed = []
-        err: tuple[int, Exception] | None = None
-        for i in range(a, min(a + batch, len(paths))):
-            try:
-                parsed.append(_label_lanes(Path(paths[i])))
-            except Exception as exc:  # (any error: the files before it are derived first, as in the original)
-                err = (i, exc)
-                break
-        markers = [label.lanes[k].parsed for label, kept, _ in parsed for k in kept]
+    parsed = []
+    err: tuple[int, Exception] | None = None
+    for i, path in enumerate(paths):
         try:
-            values = lanes_row_values(markers)
-        except DerivationError:
-            for i, (label, kept, ids) in enumerate(parsed, start=a):
-                try:
-                    out.append(four_lane_values(ids, lanes_row_values([label.lanes[k].parsed for k in kept])))
-                except DerivationError as exc:
-                    return out, (i, _derivation_error(Path(paths[i]), label, kept, exc))
-            raise AssertionError("the batch failed, but no file of it alone") from None  # pragma: no cover
-        k = 0
-        for _, kept, ids in parsed:
-            out.append(four_lane_values(ids, values[k : k + len(kept)]))
-            k += len(kept)
-        if err is not None:
-            return out, err
-    return out, None
+            parsed.append(_label_lanes(Path(path)))
+        except Exception as exc:  # (any error: the files before it are derived first, as in the original)
+            err = (i, exc)
+            break
+    try:
+        values = lanes_row_values([label.lanes[k].parsed for label, kept, _ in parsed for k in kept])
+    except DerivationError:
+        out = []
+        for i, (label, kept, ids) in enumerate(parsed):
+            try:
+                out.append(four_lane_values(ids, lanes_row_values([label.lanes[k].parsed for k in kept])))
+            except DerivationError as exc:
+                return out, (i, _derivation_error(Path(paths[i]), label, kept, exc))
+        raise AssertionError("the files failed together, but none alone") from None  # pragma: no cover
+    out = []
+    k = 0
+    for _, kept, ids in parsed:
+        out.append(four_lane_values(ids, values[k : k + len(kept)]))
+        k += len(kept)
+    return out, err
 
 
 def evaluate_regression_files(label_dir: str | os.PathLike[str],
@@ -295,10 +290,10 @@ def evaluate_regression_files(label_dir: str | os.PathLike[str],
     data = read_regression_json(submission)
     images = []
     paths = walk_labels(label_dir, sort=False)
-    for a in range(0, len(paths), _BATCH):
-        part = paths[a : a + _BATCH]
+    for a in range(0, len(paths), LABEL_BATCH):
+        part = paths[a : a + LABEL_BATCH]
         # derived together, scored in order: the first failing label (derivation or scoring) is the original's
-        values, err = labels_lane_values(part, batch=_BATCH)
+        values, err = labels_lane_values(part)
         for path, v in zip(part, values, strict=False):
             images.append(_score(label_key(path), v, data, str(submission)))
         if err is not None:

@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 from scipy.interpolate import splev, splprep
 
 from lanebench.converters import llamas as conv
-from lanebench.errors import OfficialToolError
+from lanebench.errors import LaneFormatError, OfficialToolError
 from lanebench.evaluators import llamas as ev
 from lanebench.evaluators import llamas_f1 as f1
 from lanebench.evaluators.llamas_regression import label_lane_values
@@ -284,16 +284,16 @@ def test_batched_scoring_equals_the_per_image_cv2_path(monkeypatch):
     assert errs[0] == errs[1] == (7, 7, "ValueError", "im7.lines.txt")
 
 
-def test_labels_lane_values_derive_in_batches_as_file_by_file(shared_fixtures, tmp_path):
+def test_labels_lane_values_derive_together_as_file_by_file(shared_fixtures, tmp_path):
     """llamas_regression.labels_lane_values (the lanes of many labels derived in one vectorised call) gives each
-    file's label_lane_values, and where a file cannot be derived, stops at the first such file with its error, as
-    the file-by-file derivation does -- also when the failing lane comes late in a batch and a later file is bad
-    too."""
+    file's label_lane_values (the same derivation of that file alone), and where a file cannot be derived, stops
+    at the first such file with its error, as the file-by-file derivation does -- also when the failing lane comes
+    late among the files and a later file is bad too.  (The runners' batches of 256: the file-runner test below.)"""
     from lanebench.evaluators.llamas_regression import labels_lane_values
 
     labels = sorted(_labels(shared_fixtures).rglob("*.json"))
     paths = [str(p) for p in labels] * 3
-    values, err = labels_lane_values(paths, batch=16)
+    values, err = labels_lane_values(paths)
     assert err is None and len(values) == len(paths)
     assert all(np.array_equal(v, label_lane_values(p)) for v, p in zip(values, paths, strict=True))
     record = json.loads(labels[0].read_text())
@@ -306,10 +306,11 @@ def test_labels_lane_values_derive_in_batches_as_file_by_file(shared_fixtures, t
     mixed = paths[:21] + [str(bad)] + paths[:5] + [str(broken)]
     with pytest.raises(OfficialToolError) as one:
         label_lane_values(bad)
-    for batch in (4, 16, 256):
-        values, err = labels_lane_values(mixed, batch=batch)
-        assert len(values) == 21 and err[0] == 21 and str(err[1]) == str(one.value)
-        assert err[1].original == one.value.original == "ValueError"
+    values, err = labels_lane_values(mixed)
+    assert len(values) == 21 and err[0] == 21 and str(err[1]) == str(one.value)
+    assert err[1].original == one.value.original == "ValueError"
+    values, err = labels_lane_values(mixed[:21] + mixed[22:])  # the broken file alone: its parse error
+    assert len(values) == 26 and err[0] == 26 and isinstance(err[1], LaneFormatError)
 
 
 def test_a_one_pixel_lane_width_is_drawn_by_cv2():
