@@ -589,18 +589,13 @@ def _score_many(items: Sequence[tuple[Sequence[np.ndarray], Sequence[np.ndarray]
         # one kernel call
         table, row = raster_table(lanes, ras)
         values, shapes = block_iou_values(table, [(row[a:b], row[b:c]) for a, b, c in present])
-        ious = iter(zip(iou_tuples(values, shapes), km_matches(values, shapes), strict=True))
-        return [_with_match(*next(ious)) if sp is not None else _match((), len(g), len(p))
+        ious = iter(zip(iou_tuples(values, shapes), map(tuple, km_matches(values, shapes)), strict=True))
+        return [next(ious) if sp is not None else _match((), len(g), len(p))
                 for (g, p), sp in zip(items, spans, strict=True)]
     rasters = _rasters(lanes, ras)
     ious = iter(iou_matrices([(rasters[a:b], rasters[b:c]) for a, b, c in present]))
     return [_match(next(ious) if sp is not None else (), len(g), len(p))
             for (g, p), sp in zip(items, spans, strict=True)]
-
-
-def _with_match(iou: tuple[tuple[float, ...], ...], match: list[int]
-                ) -> tuple[tuple[tuple[float, ...], ...], tuple[int, ...]]:
-    return iou, tuple(match)
 
 
 def _score_batch(items: Sequence[tuple[Sequence[np.ndarray], Sequence[np.ndarray]]], width: int,
