@@ -62,16 +62,48 @@ def network_input(image: np.ndarray, geometry: str | Geometry, *, bgr: bool = Tr
     # The original scales to [0, 1] before resizing; resizing first and scaling after is the same linear map
     # (differences ~1e-7, far below the uint8 step), and the BGR -> RGB swap commutes with per-channel resizing,
     # so both are done on the small image.
-    img = image[g.crop_top:].astype(np.float32)
+    crop = image[g.crop_top:]
+    if not _rows_are_independent(g):
+        return _rgb(_resized(crop, g, g.scaled_size[0]), bgr)
+    out = np.empty(g.input_size + (3,), np.uint8)
+    for start in range(0, crop.shape[0], _STRIP):
+        strip = crop[start:start + _STRIP]
+        out[start // 2:(start + len(strip)) // 2] = _rgb(_resized(strip, g, len(strip)), bgr)
+    return out
+
+
+#: Rows of the crop resized at a time where the rows are independent (:func:`_rows_are_independent`): the float
+#: temporaries of a strip (~2.5 MB for CULane) stay in the cache and in the heap, where the whole crop's (11 MB
+#: each) came from fresh pages at every frame (~570 page faults, 2-3 ms of a 6 ms frame after a ``cv2.imread``).
+_STRIP = 128
+
+
+def _rows_are_independent(g: Geometry) -> bool:
+    """True where each pair of crop rows makes one input row on its own: the resize keeps the crop's height (its
+    vertical weights are 1 and 0) and the x0.5 scale averages rows 2i and 2i+1 (``cv2.resize`` takes its
+    INTER_AREA path for exactly 2x2 down), so resizing even-aligned strips gives the whole crop's result bit for
+    bit (tested on every preset); every preset geometry is such, other geometries take the crop at once."""
+    height = g.cropped_size[0]
+    return g.input_scale == 0.5 and height % 2 == 0 and (g.resize_to is None or g.resize_to[0] == height)
+
+
+def _resized(crop: np.ndarray, g: Geometry, height: int) -> np.ndarray:
+    """``crop`` as float, resized to ``height`` x ``resize_to``'s width (where the geometry resizes), then
+    x``input_scale``, rounded to uint8; channels as given."""
+    img = crop.astype(np.float32)
     if g.resize_to is not None:
-        img = cv2.resize(img, (g.resize_to[1], g.resize_to[0]), interpolation=cv2.INTER_LINEAR)
+        img = cv2.resize(img, (g.resize_to[1], height), interpolation=cv2.INTER_LINEAR)
     s = g.input_scale
     img = cv2.resize(img, None, fx=s, fy=s, interpolation=cv2.INTER_LINEAR)
     # np.clip(np.rint(img), 0, 255).astype(np.uint8) in one OpenCV pass: saturate_cast rounds half to even as
-    # np.rint does, and the abs is the identity on the bilinear resize of uint8 data (weights >= 0); the channel
-    # swap as cvtColor (equal to a copy of out[..., ::-1], 50x faster: 0.05 ms against 2.6 ms per CULane frame).
-    out = cv2.convertScaleAbs(img)
-    return cv2.cvtColor(out, cv2.COLOR_BGR2RGB) if bgr else out
+    # np.rint does, and the abs is the identity on the bilinear resize of uint8 data (weights >= 0).
+    return cv2.convertScaleAbs(img)
+
+
+def _rgb(img: np.ndarray, bgr: bool) -> np.ndarray:
+    """RGB of a BGR ``img`` as cvtColor (equal to a copy of ``img[..., ::-1]``, 50x faster: 0.05 ms against
+    2.6 ms per CULane frame); ``img`` itself where it is RGB already."""
+    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB) if bgr else img
 
 
 def laneaf_sample(frame: Frame, image: np.ndarray, geometry: str | Geometry) -> dict[str, np.ndarray]:
