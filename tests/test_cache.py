@@ -136,6 +136,34 @@ def test_manifest_holds_config_frames_and_sha256_of_every_shard_file(dataset, ba
     assert not list(baseline.rglob(".*")), "no temporary or lock file is left behind"
 
 
+def strided_sample(frame: Frame, image: np.ndarray) -> dict[str, np.ndarray]:
+    """toy_sample with a non-contiguous image view and a big-endian float map."""
+    s = toy_sample(frame, image)
+    return {"image": image[::4, ::4, ::-1], "haf": s["haf"].astype(">f4"), "instance": s["instance"]}
+
+
+@pytest.mark.parametrize("sample_fn", [toy_sample, strided_sample])
+def test_shard_files_are_np_save_of_the_stacked_samples(dataset, tmp_path, sample_fn):
+    """The shard writer writes each frame's data after one header instead of stacking the shard: the files are
+    byte for byte what np.save writes for the stack (caches of earlier versions stay valid and resumable)."""
+    import io
+
+    from lanebench.cache import load_image
+
+    out = tmp_path / "cache"
+    build(dataset, out, workers=1, sample_fn=sample_fn)
+    frames = list(iter_index(dataset))
+    for shard in read_manifest(out).shards:
+        samples = [sample_fn(f, load_image(dataset.parent, f)) for f in frames[shard.start:shard.stop]]
+        for name, rec in shard.files.items():
+            stack = np.empty((len(samples), *samples[0][name].shape), samples[0][name].dtype)  # np.stack: native
+            for j, sample in enumerate(samples):
+                stack[j] = sample[name]
+            want = io.BytesIO()
+            np.save(want, stack, allow_pickle=False)
+            assert (out / shard.dirname / rec.file).read_bytes() == want.getvalue(), (shard.dirname, name)
+
+
 def test_float16_stores_floating_arrays_as_half_and_keeps_integer_arrays(dataset, baseline, tmp_path):
     out = tmp_path / "f16"
     build(dataset, out, float16=True)

@@ -178,8 +178,8 @@ def _build_shard(task: _ShardTask) -> ShardRecord:
         import cv2
 
         cv2.setNumThreads(task.cv2_threads)
-    arrays: dict[str, np.ndarray] = {}
-    first = ""
+    samples: list[dict[str, np.ndarray]] = []
+    want: dict[str, ArraySpec] = {}
     for j, rec in enumerate(task.records):
         frame = frame_from_record(rec, path=task.index_path)
         where = f"frame {task.start + j} of {task.index_path}"
@@ -191,19 +191,15 @@ def _build_shard(task: _ShardTask) -> ShardRecord:
                 exc.add_note(f"while making the sample of {frame.image_path!r} ({where})")
             raise
         sample = _check_sample(sample, frame, task.float16)
+        got = {k: ArraySpec.of(a) for k, a in sample.items()}
         if j == 0:
-            first = frame.image_path
-            arrays = {k: np.empty((len(task.records), *a.shape), a.dtype) for k, a in sample.items()}
-        else:
-            got = {k: ArraySpec.of(a) for k, a in sample.items()}
-            want = {k: ArraySpec.of(a, per_frame=True) for k, a in arrays.items()}
-            if got != want:
-                raise ValueError(f"sample function returned {_specs(got)} for {frame.image_path!r} but "
-                                 f"{_specs(want)} for {first!r}: every frame must give the same names, dtypes "
-                                 "and shapes")
-        for k, a in sample.items():
-            arrays[k][j] = a
-    return write_shard(Path(task.out_dir), task.index, task.start, arrays, config_sha256=task.config_sha256,
+            first, want = frame.image_path, got
+        elif got != want:
+            raise ValueError(f"sample function returned {_specs(got)} for {frame.image_path!r} but "
+                             f"{_specs(want)} for {first!r}: every frame must give the same names, dtypes "
+                             "and shapes")
+        samples.append(sample)
+    return write_shard(Path(task.out_dir), task.index, task.start, samples, config_sha256=task.config_sha256,
                        fsync=task.fsync)
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import IO, Any
 
@@ -115,34 +115,51 @@ def _die_hard() -> None:
     os.kill(os.getpid(), signal.SIGKILL)
 
 
-def write_shard(cache_dir: Path, index: int, start: int, arrays: Mapping[str, np.ndarray], *,
+def write_shard(cache_dir: Path, index: int, start: int, frames: Sequence[Mapping[str, np.ndarray]], *,
                 config_sha256: str, fsync: bool = True) -> ShardRecord:
-    """Write the arrays of shard ``index`` (frames ``start ...``), then its record; return the record.
+    """Write the samples of shard ``index`` (frames ``start ...``, each a dict of arrays with the same names,
+    dtypes and shapes), then its record; return the record.
 
-    Each array is written as ``DIR/shards/NNNNN/<name>.npy`` (``np.save``, no pickles) through a temporary file;
-    the record ``shard.json`` is written last, so a shard without a record is unfinished.
+    Each name's arrays are written as ``DIR/shards/NNNNN/<name>.npy`` through a temporary file: the bytes
+    ``np.save`` writes for the frames stacked along a first axis (no pickles), the header then each frame's data,
+    so the shard is never stacked in memory (an extra copy of ~14 MB per 16 CULane frames, on fresh pages).
+    The record ``shard.json`` is written last, so a shard without a record is unfinished.
     """
     folder = shard_folder(cache_dir, index)
-    lengths = {len(a) for a in arrays.values()}
-    if len(lengths) != 1:
-        raise ValueError(f"shard {index}: arrays have different frame counts {sorted(lengths)}")
-    (count,) = lengths
+    if not frames:
+        raise ValueError(f"shard {index}: no frames")
+    specs = {k: ArraySpec.of(a) for k, a in frames[0].items()}
+    for j, sample in enumerate(frames):
+        if {k: ArraySpec.of(a) for k, a in sample.items()} != specs:
+            raise ValueError(f"shard {index}: frame {j} has other arrays than frame 0")
+    count = len(frames)
     files: dict[str, FileRecord] = {}
     kill = _kill_hook_armed(index)
-    for j, name in enumerate(sorted(arrays)):
-        arr = np.ascontiguousarray(arrays[name])
+    for j, name in enumerate(sorted(specs)):
+        parts = [sample[name] for sample in frames]
         target = folder / f"{name}.npy"
-        if kill and j == min(1, len(arrays) - 1):
+        if kill and j == min(1, len(specs) - 1):
             tmp = target.with_name(f".{target.name}.killed{TMP_SUFFIX}")
             with open(tmp, "wb") as fh:
-                np.save(fh, arr[: max(1, count // 2)], allow_pickle=False)
+                _write_npy(fh, parts[: max(1, count // 2)])
             _die_hard()
-        nbytes, digest = atomic_write(target, lambda fh, a=arr: np.save(fh, a, allow_pickle=False), fsync=fsync)
+        nbytes, digest = atomic_write(target, lambda fh, p=parts: _write_npy(fh, p), fsync=fsync)
         files[name] = FileRecord(target.name, nbytes, digest)
-    record = ShardRecord(index, start, start + count, config_sha256, files,
-                         {k: ArraySpec.of(v, per_frame=True) for k, v in arrays.items()})
+    record = ShardRecord(index, start, start + count, config_sha256, files, specs)
     atomic_write_bytes(folder / SHARD_RECORD_NAME, _record_bytes(record), fsync=fsync)
     return record
+
+
+def _write_npy(fh: IO[bytes], parts: Sequence[np.ndarray]) -> None:
+    """``np.save(fh, np.stack(parts), allow_pickle=False)``'s bytes without the stack: the format 1.0 header
+    (which ``np.save`` picks whenever the header fits in it, as a shard's always does) of the stacked shape, then
+    each part's C-order data as it lies in memory."""
+    first = np.asarray(parts[0])
+    header = {"descr": np.lib.format.dtype_to_descr(first.dtype), "fortran_order": False,
+              "shape": (len(parts), *first.shape)}
+    np.lib.format.write_array_header_1_0(fh, header)
+    for part in parts:
+        fh.write(memoryview(np.ascontiguousarray(part)).cast("B"))
 
 
 def shard_folder(cache_dir: Path, index: int) -> Path:
