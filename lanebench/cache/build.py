@@ -117,18 +117,22 @@ class BuildReport:
 
 
 def load_image(root: str | os.PathLike[str], frame: Frame, *, where: str = "") -> np.ndarray:
-    """Read ``root / frame.image_path`` with ``cv2.imread`` (uint8 H x W x 3, BGR) and check its size.
+    """Read ``root / frame.image_path`` as ``cv2.imread`` does (uint8 H x W x 3, BGR; JPEG files through a faster
+    decoder where it gives the same pixels, :func:`lanebench.images.read_color`) and check its size.
 
-    A missing or undecodable image, or one whose size differs from ``frame.image_size``, raises
+    A missing, unreadable or undecodable image, or one whose size differs from ``frame.image_size``, raises
     :class:`LaneFormatError` naming the image file (``where`` says which index entry needs it).
     """
-    import cv2
+    from lanebench.images import read_color
 
     path = Path(root) / frame.image_path
     suffix = f" (needed by {where})" if where else ""
-    if not path.is_file():  # checked first: cv2.imread would print its own WARN line to stderr
+    if not path.is_file():  # checked first: a clearer message than open()'s
         raise LaneFormatError(str(path), None, "image file not found" + suffix)
-    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    try:
+        img = read_color(path)
+    except OSError as exc:
+        raise LaneFormatError(str(path), None, f"cannot read the image: {exc.strerror or exc}{suffix}") from None
     if img is None:
         raise LaneFormatError(str(path), None, "cv2 cannot decode this image" + suffix)
     if img.shape[:2] != tuple(frame.image_size):
