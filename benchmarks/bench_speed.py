@@ -11,8 +11,9 @@ load average is printed at the start and at the end: on a shared machine CPU sec
 The inputs are the official timing sets of ``../shared/fixtures/official/make_cases.py`` where they can be made
 (CULane ``mixed``: ``--big --only culane --culane-images 2000``; TuSimple: ``--big --only tusimple``, 2,782 frames),
 the fixture-like LLAMAS set of ``bench_llamas.py`` (2,000 labels from the 24 fixture labels, ``mixed``
-predictions) and the 60 LaneAF golden cases of ``../shared/fixtures/laneaf`` (the 30 CULane-size cases x 3
-variants, 72 x 208, decoded as one stack).
+predictions), the 60 LaneAF golden cases of ``../shared/fixtures/laneaf`` (the 30 CULane-size cases x 3
+variants, 72 x 208, decoded as one stack) and, for the cache rows (goals in ms, :data:`ABSOLUTE`), 96 synthetic
+CULane frames written as JPEG files by ``bench_cache.make_index``.
 
 The originals' times (:data:`ORIGINAL`) were measured side by side with lanebench on the same inputs, alternating
 the tools in one run, on the 2-core development machine shared with other jobs (load 2-6), CPU seconds of the whole
@@ -69,6 +70,14 @@ ORIGINAL: dict[str, tuple[str, float, str, float | None]] = {
     "generate_afs": ("frame", 31.3, "LaneAF generateAFs per frame", None),
     "decode_stack": ("frame", 141.0, "LaneAF decodeAFs per frame (lanebench: one stack of 90 72x208 frames)", 564.0),
     "decode_single": ("frame", 141.0, "LaneAF decodeAFs per frame (lanebench: frame by frame)", None),
+}
+
+# rows whose goal is a time, not a ratio (issue 12, item 5): item, goal in ms per item, what is measured
+ABSOLUTE: dict[str, tuple[str, float, str]] = {
+    "cache_frame": ("frame", 1000 / 150, "one-worker LaneAF cache build, CULane geometry, 96 synthetic 1640x590 "
+                    "JPEG frames, cv2 on one thread, fsync on (goal 150 frames/s per core)"),
+    "laneaf_sample": ("frame", 5.0, "laneaf_sample of a frame just read (input image + mask + HAF/VAF), cv2 on one "
+                      "thread"),
 }
 
 
@@ -162,7 +171,52 @@ def laneaf_rows(tmp: Path, repeat: int) -> dict[str, tuple[int, float]]:
     return out
 
 
-SECTIONS = {"culane": culane_rows, "llamas": llamas_rows, "tusimple": tusimple_rows, "laneaf": laneaf_rows}
+def cache_rows(tmp: Path, repeat: int) -> dict[str, tuple[int, float]]:
+    import shutil
+
+    import bench_cache
+    import cv2
+
+    from lanebench.cache import build_cache, load_image
+    from lanebench.cache.laneaf import LaneAFSample, laneaf_sample_config
+    from lanebench.geometry import get_geometry
+    from lanebench.index import iter_index
+
+    g = get_geometry("laneaf-culane")
+    root = tmp / "cache-data"
+    index = bench_cache.make_index("culane", root, 96)
+    frames = list(iter_index(index))
+    sample = LaneAFSample(g)
+
+    def build() -> None:
+        shutil.rmtree(tmp / "cache", ignore_errors=True)
+        build_cache(index, tmp / "cache", sample, sample_config=laneaf_sample_config(g), workers=1, shard_size=16,
+                    progress=False)
+
+    def samples() -> None:
+        for f in frames:
+            image = load_image(root, f)
+            t0 = time.process_time()
+            sample(f, image)
+            spent[0] += time.process_time() - t0
+
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        out = {"cache_frame": (len(frames), _cpu(build, repeat))}
+        best = float("inf")
+        for _ in range(repeat):
+            spent = [0.0]
+            samples()
+            best = min(best, spent[0])
+        out["laneaf_sample"] = (len(frames), best)
+    finally:
+        cv2.setNumThreads(threads)
+    return out
+
+
+SECTIONS = {"culane": culane_rows, "llamas": llamas_rows, "tusimple": tusimple_rows, "laneaf": laneaf_rows,
+            "cache": cache_rows}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -187,6 +241,13 @@ def main(argv: list[str] | None = None) -> int:
         mark = "" if goal is None else (" ok" if ratio >= goal else " MISSED")
         print(f"{key:<15} {n:>6} {cpu:>7.3f} {ms:>8.3f} {orig_ms:>8.2f} {ratio:>6.1f}x {g:>6}{mark}  "
               f"per {item}: {what}")
+    for key, (item, goal_ms, what) in ABSOLUTE.items():
+        if key not in got:
+            continue
+        n, cpu = got[key]
+        ms = 1000 * cpu / n
+        print(f"{key:<15} {n:>6} {cpu:>7.3f} {ms:>8.3f} {'-':>8} {'-':>7} {goal_ms:>4.2f}ms"
+              f"{' ok' if ms <= goal_ms else ' MISSED'}  per {item}: {what}")
     print(f"end: {_uptime()}")
     return 0
 
