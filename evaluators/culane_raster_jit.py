@@ -830,42 +830,35 @@ def monotone_lanes(ras, tables: Tables, x: np.ndarray, y: np.ndarray, vbeg: np.n
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _add_span(k, a, b, lo, hi, base, ov, n_ov):  # pragma: no cover - compiled
-    """Union the span ``a .. b`` into row ``k``'s interval; a span that neither overlaps nor touches it goes to
-    the overflow list ``ov`` (rows ``k``, merged at the end).  Returns ``(ov, n_ov)``."""
-    j = base + k
-    if lo[j] > hi[j]:
-        lo[j] = a
-        hi[j] = b
-    elif a <= hi[j] + 1 and b >= lo[j] - 1:
-        if a < lo[j]:
-            lo[j] = a
-        if b > hi[j]:
-            hi[j] = b
-    else:
-        if n_ov == len(ov):
-            grown = np.empty((2 * n_ov, 3), np.int64)
-            grown[:n_ov] = ov[:n_ov]
-            ov = grown
-        ov[n_ov, 0] = k
-        ov[n_ov, 1] = a
-        ov[n_ov, 2] = b
-        n_ov += 1
-    return ov, n_ov
+def _keep_aside(k, a, b, ov, n_ov):  # pragma: no cover - compiled
+    """Append the span ``(k, a, b)`` to the overflow list ``ov`` (rows merged at the end).  Returns ``(ov,
+    n_ov)``."""
+    if n_ov == len(ov):
+        grown = np.empty((2 * n_ov, 3), np.int64)
+        grown[:n_ov] = ov[:n_ov]
+        ov = grown
+    ov[n_ov, 0] = k
+    ov[n_ov, 1] = a
+    ov[n_ov, 2] = b
+    return ov, n_ov + 1
 
 
 @numba.njit(cache=True, nogil=True)
-def _disc(cx, cy, hw, r, w, h, t0, lo, hi, base, ov, n_ov):  # pragma: no cover - compiled
-    """The filled ``Circle`` of a cap (half-widths ``hw`` per row offset) clipped to the image, into the rows."""
+def _disc_spans(cx, cy, hw, r, w, h, raw, n_raw):  # pragma: no cover - compiled
+    """Append the filled ``Circle`` of a cap (half-widths ``hw`` per row offset), clipped to the image, to
+    ``raw`` as row spans ``(row, lo, hi)``.  Returns the new count."""
     for o in range(-r, r + 1):
         row = cy + o
         if row < 0 or row >= h:
             continue
-        a_ = max(cx - hw[o + r], 0)
-        b_ = min(cx + hw[o + r], w - 1)
-        if a_ <= b_:
-            ov, n_ov = _add_span(row - t0, a_, b_, lo, hi, base, ov, n_ov)
-    return ov, n_ov
+        a = max(cx - hw[o + r], 0)
+        b = min(cx + hw[o + r], w - 1)
+        if a <= b:
+            raw[n_raw, 0] = row
+            raw[n_raw, 1] = a
+            raw[n_raw, 2] = b
+            n_raw += 1
+    return n_raw
 
 
 _TD = 32  # steps of at most this many pixels per axis get a template in capsule_lanes
@@ -971,7 +964,7 @@ def capsule_lanes(x, y, vstart, thickness, hw, r, w, h):  # pragma: no cover - c
     vx = np.empty(4, np.int64)
     vy = np.empty(4, np.int64)
     scratch = np.empty((5, 2), np.int64)
-    raw = np.empty((h + 8 + len(edge), 3), np.int64)
+    raw = np.empty((h + 8 + len(edge) + 2 * r + 1, 3), np.int64)  # a segment's spans and its start disc
     m = r + 3  # a vertex this far inside: its segment's shapes are not clipped
     t_first = np.full((2 * _TD + 1) ** 2, -1, np.int64)
     t_last = np.full((2 * _TD + 1) ** 2, -1, np.int64)
@@ -993,14 +986,17 @@ def capsule_lanes(x, y, vstart, thickness, hw, r, w, h):  # pragma: no cover - c
             hi[base + k] = 0
         n_ov = 0
         bad = False
-        for i in range(a0, a0 + nv - 1):
+        for i in range(a0, a0 + nv):
+            # segment i -> i + 1 with its start disc; at the last vertex, its disc alone
             sx = x[i]
             sy = y[i]
-            dx = x[i + 1] - sx
-            dy = y[i + 1] - sy
-            if (-_TD <= dx <= _TD and -_TD <= dy <= _TD and m <= sx <= w - 1 - m and m <= sy <= h - 1 - m
-                    and m <= sx + dx <= w - 1 - m and m <= sy + dy <= h - 1 - m):
-                # wholly inside: the segment's fill and outline are its step's template moved by (sx, sy)
+            last_vertex = i == a0 + nv - 1
+            dx = 0 if last_vertex else x[i + 1] - sx
+            dy = 0 if last_vertex else y[i + 1] - sy
+            if (not last_vertex and -_TD <= dx <= _TD and -_TD <= dy <= _TD and m <= sx <= w - 1 - m
+                    and m <= sy <= h - 1 - m and m <= sx + dx <= w - 1 - m and m <= sy + dy <= h - 1 - m):
+                # wholly inside: the segment's fill, outline and start disc are its step's template moved by
+                # (sx, sy)
                 key = (dx + _TD) * (2 * _TD + 1) + dy + _TD
                 if t_first[key] < 0:
                     tpl, n_tpl = _template(dx, dy, thickness, hw, r, fr, fl, fh, edge, scratch, vx, vy, raw, tpl,
@@ -1008,29 +1004,40 @@ def capsule_lanes(x, y, vstart, thickness, hw, r, w, h):  # pragma: no cover - c
                     t_first[key] = n_tpl_prev[0]
                     t_last[key] = n_tpl
                     n_tpl_prev[0] = n_tpl
-                for q in range(t_first[key], t_last[key]):
-                    k = sy + tpl[q, 0] - t0
-                    if k < 0 or k >= n:
-                        bad = True
-                        break
-                    ov, n_ov = _add_span(k, sx + tpl[q, 1], sx + tpl[q, 2], lo, hi, base, ov, n_ov)
+                src, q0, q1, ox, oy = tpl, t_first[key], t_last[key], sx, sy - t0
             else:
-                ov, n_ov = _disc(sx, sy, hw, r, w, h, t0, lo, hi, base, ov, n_ov)
-                n_raw = _segment_raw(sx, sy, sx + dx, sy + dy, thickness, w, h, fr, fl, fh, edge, scratch, vx,
-                                     vy, raw)
-                for q in range(n_raw):
-                    k = raw[q, 0] - t0
-                    if k < 0 or k >= n:
-                        bad = True
-                        break
-                    ov, n_ov = _add_span(k, raw[q, 1], raw[q, 2], lo, hi, base, ov, n_ov)
+                n_raw = 0 if last_vertex else _segment_raw(sx, sy, sx + dx, sy + dy, thickness, w, h, fr, fl, fh,
+                                                           edge, scratch, vx, vy, raw)
+                n_raw = _disc_spans(sx, sy, hw, r, w, h, raw, n_raw)
+                src, q0, q1, ox, oy = raw, 0, n_raw, 0, -t0
+            # each span into its row's interval, or aside where it neither overlaps nor touches it.  Written out
+            # here, not called: with the row arrays passed to a helper at every span (even one numba inlines)
+            # this loop ran at 1/2 to 1/3 of the speed (the arrays' reference counting)
+            for q in range(q0, q1):
+                k = oy + src[q, 0]
+                if k < 0 or k >= n:
+                    bad = True
+                    break
+                a = ox + src[q, 1]
+                b = ox + src[q, 2]
+                j = base + k
+                cl = lo[j]
+                ch = hi[j]
+                if cl > ch:
+                    lo[j] = a
+                    hi[j] = b
+                elif a <= ch + 1 and b >= cl - 1:
+                    if a < cl:
+                        lo[j] = a
+                    if b > ch:
+                        hi[j] = b
+                else:
+                    ov, n_ov = _keep_aside(k, a, b, ov, n_ov)
             if bad:
                 break
         if bad:
             status[c] = 1
             continue
-        # the last vertex's disc (every other vertex's disc came with its segment)
-        ov, n_ov = _disc(x[a0 + nv - 1], y[a0 + nv - 1], hw, r, w, h, t0, lo, hi, base, ov, n_ov)
         if n_ov:
             # the kept-aside spans: merged with their rows' intervals; rows left with one interval stay in lo/hi
             keys = np.empty(n_ov, np.int64)
