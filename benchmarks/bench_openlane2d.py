@@ -1,12 +1,15 @@
 """OpenLane 2D evaluator speed against the official C++ (``eval/LANE_evaluation/lane2d/evaluate``).
 
-Run: ``.venv/bin/python benchmarks/bench_openlane2d.py [--repeat R] [--cpp PATH_TO_evaluate]``
+Run: ``.venv/bin/python benchmarks/bench_openlane2d.py [--repeat R] [--cpp PATH_TO_evaluate [--image JPEG]]``
 
 The data: the shared fixtures' 113 frames (``../shared/fixtures/openlane2d/cases``, 431 GT lanes) against the
 ``noise_15`` and ``mixed`` predictions, width 30, IoU 0.3 (the official default) and also 0.3/0.5/0.75 in one pass.
 lanebench is timed in-process (best of R: wall and CPU seconds).  With ``--cpp`` the official binary is run on the
-same files (8x8 black JPEGs as the images its visualisation needs, written to a scratch folder) and timed the same
-way; otherwise the recorded C++ time below is used.
+same files and timed the same way (the images its visualisation needs, written to a scratch folder: 8x8 black
+JPEGs, or with ``--image`` that JPEG for every frame, e.g. one of the official example's real 1920x1280 frames,
+``eval/LANE_evaluation/lane2d/example/images/*/152268801497018700.jpg``, as users run it: the C++ reads every
+frame's image and writes its visualisation, and cannot be run without them); otherwise the recorded C++ time below
+is used.
 
 Recorded C++ (2026-12-21, the binary built unmodified from OpenDriveLab/OpenLane@8a0ce6b with g++ 12 and Debian
 12's OpenCV 4.6.0, this 2-core machine shared with other jobs, load average about 11): noise_15 took 10.8-14.8 s
@@ -37,6 +40,20 @@ What is left now (cProfile, noise_15): reading the 226 JSON files (~0.09-0.16 s,
 capsule kernel for the zig-zag predictions (~0.1 s: ~33 row updates per vertex); a cold process also pays the
 step tables (~0.1 s) and numba's start-up.  Below 50x.
 
+Measured 2026-12-22 11:22 and 11:30 (load 0.6-1.0), best of 3, the C++ rebuilt unmodified (Debian 12's OpenCV
+4.6.0, its Makefile with OPENCV_INCLUDE/OPENCV_LIB_PATH set: -O0, OpenMP on 2 cores) and measured in the same runs,
+before (01a5174) and after the capsule kernel's merge loop was written out (ec3f7d5):
+
+    C++ with 8x8 images:       noise_15 2.16 s wall / 3.71 s CPU, mixed 1.75 / 2.96 (01a5174 run)
+    C++ with the real frame:   noise_15 4.05-4.12 s wall / 7.97-8.20 s CPU, mixed 3.79-4.11 / 7.47-8.05
+    lanebench 01a5174:         noise_15 0.185-0.191 s CPU (8x8: 19-20x; real: 44-46x), mixed 0.103-0.106 s
+    lanebench ec3f7d5:         noise_15 0.139 s CPU (real: 57-58x), mixed 0.085-0.086 s (real: 87-90x)
+
+By CPU against the C++ as users run it (real frames) both variants are above 50x; against 8x8 images noise_15 is
+27x (3.7 s / 0.139 s).  By wall the C++ uses both cores (OpenMP) and lanebench one worker: 29x / 44x.  In-process
+(warm): a whole ``lanebench evaluate openlane2d`` process adds ~1 s of start-up (imports, numba's cache loading),
+which 113 frames do not amortise (a real split of thousands of frames does).
+
 Before that (the first measurement of the day), what was left (cProfile, noise_15): the monotone kernels'
 per-step tables, built once per
 evaluation from the numpy templates (~0.12 s, a fixed cost that 113 frames do not amortise), reading the 226 JSON
@@ -63,13 +80,14 @@ RECORDED_CPP = {"wall_s": 14.08, "cpu_s": 4.27, "note": "noise_15, 2 shared core
 TARGET = 50.0
 
 
-def _cpp_time(binary: str, variant: str, repeat: int) -> tuple[float, float]:
+def _cpp_time(binary: str, variant: str, repeat: int, image: str | None = None) -> tuple[float, float]:
     entries = [e for e in (CASES / "test_list.txt").read_text().split("\n") if e]
     with tempfile.TemporaryDirectory() as tmp:
         import cv2
         import numpy as np
 
-        img = cv2.imencode(".jpg", np.zeros((8, 8, 3), np.uint8))[1].tobytes()
+        img = (Path(image).read_bytes() if image else
+               cv2.imencode(".jpg", np.zeros((8, 8, 3), np.uint8))[1].tobytes())
         for e in entries:
             p = Path(tmp, "img", e)
             p.parent.mkdir(parents=True, exist_ok=True)
@@ -90,6 +108,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--cpp", help="path of the official lane2d 'evaluate' binary (default: the recorded time)")
     ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--image", help="with --cpp: a JPEG given to the C++ as every frame's image (default: 8x8 black "
+                    "JPEGs; the official example's real 1920x1280 frames are what users give it)")
     args = ap.parse_args(argv)
     if not CASES.is_dir():
         print(f"needs the shared fixtures at {CASES}", file=sys.stderr)
@@ -106,8 +126,8 @@ def main(argv: list[str] | None = None) -> int:
             c = run().get("total", 0.3)
             wall, cpu = best_of(run, args.repeat)
             if args.cpp:
-                cpp_wall, cpp_cpu = _cpp_time(args.cpp, variant, args.repeat)
-                src = "measured now"
+                cpp_wall, cpp_cpu = _cpp_time(args.cpp, variant, args.repeat, args.image)
+                src = "measured now, " + ("images " + Path(args.image).name if args.image else "8x8 images")
             else:
                 cpp_wall, cpp_cpu = RECORDED_CPP["wall_s"], RECORDED_CPP["cpu_s"]
                 src = "recorded"
