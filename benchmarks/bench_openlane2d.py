@@ -11,10 +11,13 @@ JPEGs, or with ``--image`` that JPEG for every frame, e.g. one of the official e
 frame's image and writes its visualisation, and cannot be run without them); otherwise the recorded C++ time below
 is used.
 
-Recorded C++ (2026-12-21, the binary built unmodified from OpenDriveLab/OpenLane@8a0ce6b with g++ 12 and Debian
-12's OpenCV 4.6.0, this 2-core machine shared with other jobs, load average about 11): noise_15 took 10.8-14.8 s
-wall, 4.0-4.9 s CPU (user 2.0 s + sys 2.2 s: it allocates and sums two 1920x1280 images per lane pair, and writes a
-visualisation per frame).  The issue measured 15-25 s wall on this machine.  Target: >= 50x the C++.
+Recorded C++ (:data:`RECORDED_CPP`, used without ``--cpp``): 2026-12-22, the binary built unmodified (as below) and
+run with the official example's real 1920x1280 frame as every image, load about 1: noise_15 4.11 s wall, 8.10 s
+CPU.  Before that, recorded 2026-12-21 with 8x8 images (the binary built unmodified from
+OpenDriveLab/OpenLane@8a0ce6b with g++ 12 and Debian 12's OpenCV 4.6.0, this 2-core machine shared with other
+jobs, load average about 11): noise_15 took 10.8-14.8 s wall, 4.0-4.9 s CPU (user 2.0 s + sys 2.2 s: it allocates
+and sums two 1920x1280 images per lane pair, and writes a visualisation per frame).  The issue measured 15-25 s
+wall on this machine.  Target: >= 50x the C++.
 
 Measured 2026-12-21 (load ~9), ``--cpp``, best of 3, with lanes inside the canvas drawn by cv2.polylines and
 lanes leaving it in pieces: lanebench noise_15 0.96-1.01 s CPU (4.2-4.3x the C++ by CPU), mixed 0.48-0.49 s CPU
@@ -76,7 +79,8 @@ from _timing import best_of, cpu_seconds, load_average
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = ROOT.parent / "shared" / "fixtures" / "openlane2d" / "cases"
-RECORDED_CPP = {"wall_s": 14.08, "cpu_s": 4.27, "note": "noise_15, 2 shared cores, load ~11"}
+RECORDED_CPP = {"wall_s": 4.11, "cpu_s": 8.10, "note": "noise_15, the example's real 1920x1280 frame as every "
+                "image, 2 cores, load ~1 (2026-12-22)"}
 TARGET = 50.0
 
 
