@@ -39,8 +39,8 @@ import numpy as np
 from lanebench.errors import LaneFormatError
 
 __all__ = ["INVALID", "MISSING", "NO_LANE_LINES", "OK", "UNKNOWN_CATEGORY", "LaneFile", "cjson_number",
-           "cpp_category", "cpp_sort_order", "lanes_from_points", "list_entries", "json_name", "parse_lane_text",
-           "read_lane_file"]
+           "cpp_category", "cpp_sort_order", "cpp_sort_runs", "lanes_from_points", "list_entries", "json_name",
+           "parse_lane_text", "read_lane_file"]
 
 OK = "ok"
 MISSING = "missing"  # the file could not be opened
@@ -296,6 +296,27 @@ def cpp_sort_order(y: np.ndarray) -> np.ndarray:
     return np.asarray(_introsort(y.tolist()), dtype=np.int64)
 
 
+def cpp_sort_runs(y: np.ndarray, counts: Sequence[int]) -> np.ndarray:
+    """:func:`cpp_sort_order` of each run of ``counts`` consecutive values of ``y`` (a lane each), as one
+    permutation of ``y`` that keeps every run in its place: one stable sort of all of them by (run, y), the
+    introsort replayed only for a run of more than 16 points with equal values.
+
+    >>> cpp_sort_runs(np.array([3.0, 1.0, 2.0, 5.0, 4.0]), [3, 2]).tolist()
+    [1, 2, 0, 4, 3]
+    """
+    y = np.asarray(y)
+    run = np.repeat(np.arange(len(counts)), counts)
+    perm = np.lexsort((y, run))  # stable: within a run, numpy's stable argsort of its y
+    s = y[perm]
+    tied = np.unique(run[1:][(s[1:] == s[:-1]) & (run[1:] == run[:-1])])
+    starts = np.cumsum([0, *counts])
+    for i in tied.tolist():
+        a, b = starts[i], starts[i + 1]
+        if b - a > 16:
+            perm[a:b] = a + cpp_sort_order(y[a:b])
+    return perm
+
+
 def lanes_from_points(lanes: Sequence[np.ndarray]) -> tuple[list[np.ndarray], list[int]]:
     """The C++'s lane list from point arrays in file order: lanes of fewer than 2 points dropped, the rest as
     float32 sorted by v.  Returns ``(lanes, kept indices)``."""
@@ -337,7 +358,10 @@ def _get(obj: Any, key: str) -> Any:
     return None
 
 
-_EXPONENT = re.compile(r"[0-9][eE][-+0-9]")
+# a number with an exponent: a digit, e or E, then a sign or a digit.  Searched as e/E + sign-or-digit, then the
+# character before each match: the same matches, 3x faster than a pattern starting with [0-9] (which the engine
+# tries at every digit, and a lane file is mostly digits)
+_EXPONENT_TAIL = re.compile(r"[eE][-+0-9]")
 _BOUND = 2.0**-44  # relative: well above cJSON's rounding error (a few ulps of double)
 
 
@@ -366,7 +390,7 @@ def _unsure(values: np.ndarray) -> np.ndarray:
 
 def parse_lane_text(text: str, *, path: str = "<lanes>") -> LaneFile:
     """A lane file's text as the C++ ``read_lane_file`` reads it (see the module docstring)."""
-    exact = bool(_EXPONENT.search(text))
+    exact = any(m.start() and "0" <= text[m.start() - 1] <= "9" for m in _EXPONENT_TAIL.finditer(text))
     return _parse(text, path, exact)
 
 
@@ -430,7 +454,7 @@ def _from_dict(doc: Mapping[str, Any], text: str, path: str) -> LaneFile:
     ll = doc.get("lane_lines")
     if not isinstance(ll, list):
         return _EMPTY_STATUS[NO_LANE_LINES]
-    lanes: list[np.ndarray] = []
+    values: list[np.ndarray] = []
     cats: list[int] = []
     skipped = 0
     for j, lane in enumerate(ll):
@@ -441,22 +465,30 @@ def _from_dict(doc: Mapping[str, Any], text: str, path: str) -> LaneFile:
             continue
         v = uv[1] if len(uv) > 1 else None
         if not isinstance(v, list) or len(v) < len(u):
+            # (the slow path, which a lane before this one may still send the file to, raises the same error here)
             raise LaneFormatError(path, None, f"lane {j}: uv[1] is missing or shorter than uv[0]; the official "
                                   "tool reads uninitialised memory there", kind="uv[1] shorter than uv[0]")
         v = v[: len(u)]
         # only JSON numbers (not true/false, which are ints to Python, nor "100", which numpy would convert):
         # anything else is decided by the slow path, as cJSON reads it
-        if not {type(x) for x in u}.union(map(type, v)) <= _NUMBER_TYPES:
+        if not set(map(type, u)).union(map(type, v)) <= _NUMBER_TYPES:
             return _parse_slow(text, path)
         try:
-            arr = np.array([u, v], dtype=np.float64)
+            values.append(np.array([u, v], dtype=np.float64))
         except OverflowError:  # an integer too large for a double: the slow path reads it as cJSON does
             return _parse_slow(text, path)
-        if _unsure(arr).any():
-            return _parse_slow(text, path)
-        pts = arr.T.astype(np.float32)
-        lanes.append(np.ascontiguousarray(pts[cpp_sort_order(pts[:, 1])]))
         cats.append(cpp_category(lane.get("category")))
+    if not values:
+        return LaneFile((), (), skipped, OK)
+    # every lane's numbers at once: a float32 that could depend on cJSON's rounding sends the file to the slow
+    # path (which reads every lane as the C++ does, so deciding after the loop changes nothing)
+    uv_all = np.concatenate(values, axis=1)
+    if _unsure(uv_all).any():
+        return _parse_slow(text, path)
+    pts = uv_all.T.astype(np.float32)
+    counts = [a.shape[1] for a in values]
+    # each lane a contiguous view of the file's sorted points
+    lanes = np.split(pts[cpp_sort_runs(pts[:, 1], counts)], np.cumsum(counts)[:-1])
     return LaneFile(tuple(lanes), tuple(cats), skipped, OK)
 
 
