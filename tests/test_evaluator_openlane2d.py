@@ -239,6 +239,23 @@ def test_quirk_std_sort_order_of_equal_v_as_libstdcxx():
     assert io.cpp_sort_order(np.full(16, 900.0, np.float32)).tolist() == list(range(16))  # insertion sort
 
 
+def test_the_file_wide_sort_is_each_lanes_std_sort():
+    """cpp_sort_runs (one sort for a file's lanes) equals cpp_sort_order lane by lane: lanes with and without
+    ties, at most and over 16 points, the libstdc++ orders of the test above among them."""
+    rng = np.random.default_rng(3)
+    runs = [np.array(y, np.float32) for y in ([2, 2, 0, 2, 1, 1, 1, 0, 2, 0, 0, 1, 1, 1, 0, 0, 0, 0, 0, 2, 0, 1, 2, 0,
+                                                 0, 1, 0, 2, 0, 2, 2, 2, 0, 1, 1, 1, 1, 2, 1, 0], [900.0] * 24)]
+    runs += [rng.integers(0, k, n).astype(np.float32) for n, k in [(2, 9), (16, 3), (17, 3), (40, 1000), (300, 50)]]
+    runs += [rng.permutation(50).astype(np.float32)]
+    order = rng.permutation(len(runs))
+    runs = [runs[i] for i in order]
+    want, start = [], 0
+    for y in runs:
+        want += (start + io.cpp_sort_order(y)).tolist()
+        start += len(y)
+    assert io.cpp_sort_runs(np.concatenate(runs), [len(y) for y in runs]).tolist() == want
+
+
 def test_quirk_duplicate_consecutive_points_never_match():
     # spline.cpp: a zero chord divides by zero, the spline is NaN but for the last point (cvRound -> INT_MIN):
     # the lane is drawn as OpenCV draws that, and never reaches the threshold (fixture dup_consecutive_points)
