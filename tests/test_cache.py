@@ -164,6 +164,23 @@ def test_shard_files_are_np_save_of_the_stacked_samples(dataset, tmp_path, sampl
             assert (out / shard.dirname / rec.file).read_bytes() == want.getvalue(), (shard.dirname, name)
 
 
+@pytest.mark.parametrize("part", [np.float32(3.5) * np.ones((), np.float32), np.zeros((0, 4), np.uint8),
+                                  np.arange(6, dtype=">i4").reshape(2, 3), np.arange(12.0).reshape(3, 4)[:, ::2]],
+                         ids=["0-d", "empty", "big-endian", "strided"])
+def test_shard_arrays_of_any_shape_are_np_save_of_their_stack(part):
+    import io
+
+    from lanebench.cache.shards import _write_npy
+
+    parts = [part, (part + 1).astype(part.dtype), part]
+    stack = np.empty((3, *part.shape), part.dtype)
+    stack[:] = parts
+    got, want = io.BytesIO(), io.BytesIO()
+    _write_npy(got, parts)
+    np.save(want, stack, allow_pickle=False)
+    assert got.getvalue() == want.getvalue()
+
+
 def test_float16_stores_floating_arrays_as_half_and_keeps_integer_arrays(dataset, baseline, tmp_path):
     out = tmp_path / "f16"
     build(dataset, out, float16=True)

@@ -151,15 +151,16 @@ def write_shard(cache_dir: Path, index: int, start: int, frames: Sequence[Mappin
 
 
 def _write_npy(fh: IO[bytes], parts: Sequence[np.ndarray]) -> None:
-    """``np.save(fh, np.stack(parts), allow_pickle=False)``'s bytes without the stack: the format 1.0 header
-    (which ``np.save`` picks whenever the header fits in it, as a shard's always does) of the stacked shape, then
-    each part's C-order data as it lies in memory."""
+    """The bytes ``np.save(fh, stack, allow_pickle=False)`` writes for ``stack``, the parts (of one dtype and
+    shape) stacked along a new first axis in an array of their dtype, without making it: the format 1.0 header
+    (which ``np.save`` picks whenever the header fits in it, as a shard's always does), then each part's C-order
+    bytes."""
     first = np.asarray(parts[0])
     header = {"descr": np.lib.format.dtype_to_descr(first.dtype), "fortran_order": False,
               "shape": (len(parts), *first.shape)}
     np.lib.format.write_array_header_1_0(fh, header)
     for part in parts:
-        fh.write(memoryview(np.ascontiguousarray(part)).cast("B"))
+        fh.write(np.ascontiguousarray(part).reshape(-1).view(np.uint8))  # 0-d and empty parts included
 
 
 def shard_folder(cache_dir: Path, index: int) -> Path:
