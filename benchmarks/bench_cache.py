@@ -48,8 +48,12 @@ def make_index(dataset: str, root: Path, frames: int) -> Path:
 
 def per_frame_ms(index: Path, root: Path, geometry: str, n: int = 20, cv2_threads: int | None = None
                  ) -> tuple[float, float, float]:
-    """Median wall ms of ``cv2.imread`` and of the LaneAF sample (image + mask + HAF/VAF), one process, and the
-    sample's mean CPU ms; ``cv2_threads``: OpenCV's thread count meanwhile (``None``: its default, all cores)."""
+    """Median wall ms of the build's image read (:func:`lanebench.cache.load_image`: ``cv2.imread``'s pixels,
+    JPEGs through simplejpeg where it agrees) and of the LaneAF sample (image + mask + HAF/VAF), one process, and
+    the sample's mean CPU ms; ``cv2_threads``: OpenCV's thread count meanwhile (``None``: its default, all
+    cores)."""
+    from lanebench.cache import load_image
+
     sample = LaneAFSample(get_geometry(geometry))
     before = cv2.getNumThreads()
     if cv2_threads is not None:
@@ -60,7 +64,7 @@ def per_frame_ms(index: Path, root: Path, geometry: str, n: int = 20, cv2_thread
             if i == n:
                 break
             t0 = time.perf_counter()
-            img = cv2.imread(str(root / frame.image_path), cv2.IMREAD_COLOR)
+            img = load_image(root, frame)
             t1, c1 = time.perf_counter(), time.process_time()
             sample(frame, img)
             t2, c2 = time.perf_counter(), time.process_time()
@@ -122,7 +126,7 @@ def cache_build_table(datasets: list[str], frames: int, shard_size: int) -> list
                 read_ms, sample_ms, sample_cpu = per_frame_ms(index, work / "data", GEOMETRY[dataset],
                                                               cv2_threads=threads)
                 notes.append(f"{dataset}: per frame, one process, cv2 threads "
-                             f"{'default' if threads is None else threads}: cv2.imread {read_ms:.1f} ms, "
+                             f"{'default' if threads is None else threads}: image read {read_ms:.1f} ms, "
                              f"laneaf_sample (input image + mask + HAF/VAF) {sample_ms:.1f} ms wall, "
                              f"{sample_cpu:.1f} ms CPU (target 5 ms)")
             for r in build_rows(index, GEOMETRY[dataset], work, shard_size=shard_size):
