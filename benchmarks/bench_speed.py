@@ -32,6 +32,24 @@ Measured 2026-12-22 09:57-10:01 (load 1.1-1.3, this 2-core machine), ``--repeat 
     tusimple     0.053 / 0.054 (109x)       0.053 / 0.055 (111x, 105x)    60x: ok
     decode_stack 0.112 / 0.076              0.068 / 0.087               564x: ok
 
+Measured 2026-12-22 11:39-11:41 (load 0.5-1.4), ``--repeat 2``, 01a5174 and HEAD (affaf91, then d8e8318)
+alternating twice in one run, this script for both trees (``PYTHONPATH`` set to each), ms per item (ratio):
+
+    row            01a5174                    HEAD                       goal
+    culane_10t     0.265 / 0.256 (141x, 146x)  0.245 / 0.247 (152x, 151x)  <= 0.3 ms: ok
+    culane_cli     0.761 / 0.873 (49x, 43x)    0.853 / 0.821 (44x, 45x)    <= 0.5 ms: missed (numba start-up)
+    llamas_f1      1.175 / 1.206 (23.7x, 23.1x)  1.171 / 1.141 (23.8x, 24.5x)  30x: missed
+    tusimple       0.053 / 0.058 (110x, 100x)  0.055 / 0.055 (106x, 105x)  60x: ok
+    decode_stack   0.078 / 0.090               0.082 / 0.085               ok
+    cache_frame    9.356 / 10.260              8.272 / 9.045               <= 6.67 ms: missed
+    laneaf_sample  4.136 / 4.606               3.063 / 3.165               <= 5 ms: ok (old: ok here, see below)
+
+The cache rows depend on what the process did before (glibc hands the old code's big temporaries fresh pages or
+not): alone (``--only cache``, a fresh process as ``lanebench cache build`` is), alternating twice, 11:42, load
+0.7-0.8: cache_frame 15.447 / 14.239 ms (old) against 8.372 / 7.964 ms (HEAD), laneaf_sample 7.613 / 6.688 ms
+against 3.085 / 2.732 ms.  What is left of a frame: the JPEG decode (~3.2 ms, libjpeg-turbo), the exact float
+resize (~2 ms), hashing, writing and fsync (~1.5 ms).
+
 What changed the CULane rows: the spline kernel's vertices no longer copied (the copy's page faults, ~58,000 per
 evaluation, were ~20 % of it); the LLAMAS row: its masks by the CULane cv::line emulation in one table per batch,
 the labels' lanes derived in batches, the monotone kernel's step tables up to 15 px.
