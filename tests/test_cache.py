@@ -164,6 +164,31 @@ def test_shard_files_are_np_save_of_the_stacked_samples(dataset, tmp_path, sampl
             assert (out / shard.dirname / rec.file).read_bytes() == want.getvalue(), (shard.dirname, name)
 
 
+class ReusingSample:
+    """A sample function that hands back the same buffer at every call (its values change with the frame)."""
+
+    def __init__(self) -> None:
+        self.buf = np.zeros(3, np.int64)
+
+    def __call__(self, frame: Frame, image: np.ndarray) -> dict[str, np.ndarray]:
+        self.buf[:] = [int(image[0, 0, 0]), len(frame.lanes), int(image[-1, -1, 2])]
+        return {"x": self.buf}
+
+
+def test_a_sample_function_that_reuses_its_buffer_gives_each_frames_values(dataset, tmp_path):
+    """The shard is written when its frames are all made: each frame's arrays are copied when made, so a buffer
+    the sample function reuses does not leave the last frame's values in every row."""
+    from lanebench.cache import load_image
+
+    out = tmp_path / "cache"
+    build(dataset, out, workers=1, sample_fn=ReusingSample())
+    want = [ReusingSample()(f, load_image(dataset.parent, f))["x"].copy() for f in iter_index(dataset)]
+    reader = CacheReader(out)
+    got = [np.asarray(reader[i]["x"]) for i in range(len(reader))]
+    assert len({tuple(w) for w in want}) > 1  # the frames do differ
+    np.testing.assert_array_equal(np.stack(got), np.stack(want))
+
+
 @pytest.mark.parametrize("part", [np.float32(3.5) * np.ones((), np.float32), np.zeros((0, 4), np.uint8),
                                   np.arange(6, dtype=">i4").reshape(2, 3), np.arange(12.0).reshape(3, 4)[:, ::2]],
                          ids=["0-d", "empty", "big-endian", "strided"])

@@ -54,6 +54,7 @@ from lanebench.cache.shards import (
     read_shard_record,
     remove_stale_temps,
     shard_kept_problems,
+    specs_text,
     write_shard,
 )
 from lanebench.errors import LaneFormatError
@@ -158,6 +159,10 @@ def _check_sample(sample: Any, frame: Frame, float16: bool) -> dict[str, np.ndar
             if not np.isfinite(half).all() and np.isfinite(arr).all():
                 raise ValueError(f"sample array {name!r} for {frame.image_path!r} overflows float16")
             arr = half
+        else:
+            # a copy of its own: the shard is written when all its frames are made, and a sample function may
+            # hand back the same buffer at every call (or a view that would keep its whole image alive)
+            arr = arr.copy()
         out[name] = arr
     return out
 
@@ -199,16 +204,12 @@ def _build_shard(task: _ShardTask) -> ShardRecord:
         if j == 0:
             first, want = frame.image_path, got
         elif got != want:
-            raise ValueError(f"sample function returned {_specs(got)} for {frame.image_path!r} but "
-                             f"{_specs(want)} for {first!r}: every frame must give the same names, dtypes "
+            raise ValueError(f"sample function returned {specs_text(got)} for {frame.image_path!r} but "
+                             f"{specs_text(want)} for {first!r}: every frame must give the same names, dtypes "
                              "and shapes")
         samples.append(sample)
     return write_shard(Path(task.out_dir), task.index, task.start, samples, config_sha256=task.config_sha256,
                        fsync=task.fsync)
-
-
-def _specs(specs: Mapping[str, ArraySpec]) -> str:
-    return "{" + ", ".join(f"{k}: {s.dtype}{list(s.shape)}" for k, s in sorted(specs.items())) + "}"
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -479,8 +480,8 @@ def build_cache(
         for rec in ordered[1:]:
             if dict(rec.arrays) != arrays:
                 raise CacheError(str(out / shard_dirname(rec.index)), None,
-                                 f"shard holds {_specs(rec.arrays)} but shard 0 holds {_specs(arrays)}: the sample "
-                                 "function must give the same names, dtypes and shapes for every frame")
+                                 f"shard holds {specs_text(rec.arrays)} but shard 0 holds {specs_text(arrays)}: "
+                                 "the sample function must give the same names, dtypes and shapes for every frame")
         final = Manifest(config, frames, int(shard_size), True, ordered, arrays)
         atomic_write_bytes(out / MANIFEST_NAME, final.to_bytes(), fsync=fsync)
     built = len(ranges) - reused

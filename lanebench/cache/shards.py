@@ -22,7 +22,7 @@ from lanebench.outputs import open_output
 
 __all__ = ["TMP_SUFFIX", "atomic_write", "atomic_write_bytes", "hash_file", "open_shard_arrays", "read_shard_record",
            "remove_stale_temps", "shard_files_present", "shard_folder", "shard_kept_problems", "shard_links",
-           "shard_record_ok", "write_shard"]
+           "shard_record_ok", "specs_text", "write_shard"]
 
 #: Temporary files end with this; a build removes leftovers of an interrupted run before it starts.
 TMP_SUFFIX = _OUTPUT_TMP_SUFFIX
@@ -130,8 +130,9 @@ def write_shard(cache_dir: Path, index: int, start: int, frames: Sequence[Mappin
         raise ValueError(f"shard {index}: no frames")
     specs = {k: ArraySpec.of(a) for k, a in frames[0].items()}
     for j, sample in enumerate(frames):
-        if {k: ArraySpec.of(a) for k, a in sample.items()} != specs:
-            raise ValueError(f"shard {index}: frame {j} has other arrays than frame 0")
+        got = {k: ArraySpec.of(a) for k, a in sample.items()}
+        if got != specs:
+            raise ValueError(f"shard {index}: frame {j} has arrays {specs_text(got)}, frame 0 {specs_text(specs)}")
     count = len(frames)
     files: dict[str, FileRecord] = {}
     kill = _kill_hook_armed(index)
@@ -148,6 +149,11 @@ def write_shard(cache_dir: Path, index: int, start: int, frames: Sequence[Mappin
     record = ShardRecord(index, start, start + count, config_sha256, files, specs)
     atomic_write_bytes(folder / SHARD_RECORD_NAME, _record_bytes(record), fsync=fsync)
     return record
+
+
+def specs_text(specs: Mapping[str, ArraySpec]) -> str:
+    """Array specs for a message: ``{name: dtype[shape], ...}``."""
+    return "{" + ", ".join(f"{k}: {s.dtype}{list(s.shape)}" for k, s in sorted(specs.items())) + "}"
 
 
 def _write_npy(fh: IO[bytes], parts: Sequence[np.ndarray]) -> None:
