@@ -13,6 +13,8 @@ It is taken only where it gives cv2's pixels:
 * the file is an 8-bit baseline, extended or progressive Huffman JPEG with one or three components (no CMYK,
   no 12-bit, no arithmetic coding or lossless) whose EXIF orientation, if it has one, is 1: ``cv2.imread``
   turns images whose orientation is 2-8, simplejpeg does not;
+* the image is within cv2's size limits (``OPENCV_IO_MAX_IMAGE_WIDTH`` / ``_HEIGHT`` / ``_PIXELS``): cv2.imread
+  refuses a larger one, simplejpeg would decode it;
 * simplejpeg raises nothing (a corrupt or truncated file, which libjpeg reports as a warning, goes to cv2,
   which decodes what it can).
 
@@ -52,11 +54,10 @@ def read_color(path: str | os.PathLike[str]) -> np.ndarray | None:
         data = fh.read(2)
         if data == _SOI:
             data += fh.read()
-    if _plain_jpeg(data) and _decoders_agree():
-        import simplejpeg
-
+    size = _plain_jpeg(data)
+    if size is not None and _cv2_allows(*size) and _decoders_agree():
         try:
-            return simplejpeg.decode_jpeg(data, colorspace="BGR", fastdct=False, fastupsample=False, strict=True)
+            return _decode(data)
         except ValueError:
             pass  # corrupt or truncated: cv2.imread decodes what it can
     # cv2.imread itself, not cv2.imdecode of the bytes: the two differ on a truncated JPEG (imread returns the
@@ -64,15 +65,35 @@ def read_color(path: str | os.PathLike[str]) -> np.ndarray | None:
     return cv2.imread(os.fspath(path), cv2.IMREAD_COLOR)
 
 
-def _plain_jpeg(data: bytes) -> bool:
-    """True for an 8-bit Huffman-coded JPEG with 1 or 3 components and no EXIF orientation other than 1, read
-    from its markers up to the first scan; anything unexpected in them gives False (the file goes to cv2)."""
+def _decode(data: bytes) -> np.ndarray:
+    """simplejpeg's BGR decode with libjpeg's default settings, cv2's: accurate integer IDCT, smooth upsampling;
+    ValueError for anything libjpeg warns about."""
+    import simplejpeg
+
+    return simplejpeg.decode_jpeg(data, colorspace="BGR", fastdct=False, fastupsample=False, strict=True)
+
+
+def _cv2_allows(height: int, width: int) -> bool:
+    """Whether cv2 decodes an image of this size at all: cv2.imread refuses one over its limits (1 << 20 rows or
+    columns, 1 << 30 pixels, or the OPENCV_IO_MAX_IMAGE_* variables), which simplejpeg would decode."""
+    try:
+        limits = [int(os.environ.get(f"OPENCV_IO_MAX_IMAGE_{k}", d)) for k, d in
+                  (("WIDTH", 1 << 20), ("HEIGHT", 1 << 20), ("PIXELS", 1 << 30))]
+    except ValueError:
+        return False  # a setting cv2 would read its own way: cv2 decides
+    return width <= limits[0] and height <= limits[1] and width * height <= limits[2]
+
+
+def _plain_jpeg(data: bytes) -> tuple[int, int] | None:
+    """``(height, width)`` of an 8-bit Huffman-coded JPEG with 1 or 3 components, a size in its frame header and
+    no EXIF orientation other than 1, read from its markers up to the first scan; ``None`` for anything else or
+    anything unexpected in them (the file goes to cv2)."""
     if not data.startswith(_SOI):
-        return False
-    pos, n, sof = 2, len(data), None
+        return None
+    pos, n, size = 2, len(data), None
     while pos + 4 <= n:
         if data[pos] != 0xFF:
-            return False
+            return None
         marker = data[pos + 1]
         if marker == 0xFF:  # fill byte
             pos += 1
@@ -83,19 +104,21 @@ def _plain_jpeg(data: bytes) -> bool:
         length = int.from_bytes(data[pos + 2:pos + 4], "big")
         body = data[pos + 4:pos + 2 + length]
         if length < 2 or len(body) != length - 2:
-            return False
-        if marker in _OTHER_SOF or (marker in _FAST_SOF and sof is not None):
-            return False
+            return None
+        if marker in _OTHER_SOF or (marker in _FAST_SOF and size is not None):
+            return None
         if marker in _FAST_SOF:
             if len(body) < 6 or body[0] != 8 or body[5] not in (1, 3):
-                return False
-            sof = marker
+                return None
+            size = (int.from_bytes(body[1:3], "big"), int.from_bytes(body[3:5], "big"))
+            if not size[0] or not size[1]:  # a height set later by a DNL marker
+                return None
         elif marker == 0xE1 and body.startswith(b"Exif\x00\x00") and _orientation(body[6:]) != 1:
-            return False
+            return None
         elif marker == 0xDA:  # start of scan: the header is complete
-            return sof is not None
+            return size
         pos += 2 + length
-    return False
+    return None
 
 
 def _orientation(tiff: bytes) -> int | None:
@@ -124,7 +147,7 @@ def _decoders_agree() -> bool:
     both must decode probe images (5 chroma subsamplings x baseline/progressive x colour/grey, odd sizes, cv2's
     encoder) alike.  Once per process, ~2 ms."""
     try:
-        import simplejpeg
+        import simplejpeg  # noqa: F401
     except ImportError:
         return False
     jpeg = [line for line in cv2.getBuildInformation().splitlines() if line.strip().startswith("JPEG:")]
@@ -143,10 +166,10 @@ def _decoders_agree() -> bool:
                                                      progressive, cv2.IMWRITE_JPEG_SAMPLING_FACTOR, sampling])
                 if not ok:
                     return False
-                want = cv2.imdecode(buf, cv2.IMREAD_COLOR)
                 try:
-                    got = simplejpeg.decode_jpeg(buf.tobytes(), colorspace="BGR", strict=True)
-                except ValueError:
+                    want = cv2.imdecode(buf, cv2.IMREAD_COLOR)
+                    got = _decode(buf.tobytes())
+                except (cv2.error, ValueError):  # e.g. OPENCV_IO_MAX_IMAGE_PIXELS below the probe's size
                     return False
                 if got.shape != want.shape or not np.array_equal(got, want):
                     return False

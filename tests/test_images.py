@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import os
 import struct
 
 import cv2
 import numpy as np
 import pytest
 
+from lanebench import images
 from lanebench.images import _decoders_agree, _plain_jpeg, read_color
 
 SAMPLINGS = ["411", "420", "422", "440", "444"]
@@ -35,35 +37,82 @@ def _with_exif(data: bytes, orientation: int, order: str = "II") -> bytes:
     return data[:2] + b"\xff\xe1" + struct.pack(">H", len(body) + 2) + body + data[2:]
 
 
-def test_the_fast_decoder_is_taken_here():
-    """The cases below exercise simplejpeg, not only the fallback: cv2 and simplejpeg agree on this machine."""
-    assert _decoders_agree()
+@pytest.fixture
+def decoded(monkeypatch):
+    """Counts the files read_color gives simplejpeg; skips where the two decoders do not agree here (a cv2 without
+    libjpeg-turbo: every file is cv2's, which the tests below would not exercise)."""
+    if not _decoders_agree():
+        pytest.skip("cv2 and simplejpeg do not decode alike here: read_color takes cv2.imread for every file")
+    calls = []
+    decode = images._decode
+
+    def spy(data):
+        calls.append(len(data))
+        return decode(data)
+
+    monkeypatch.setattr(images, "_decode", spy)
+    return calls
 
 
 @pytest.mark.parametrize("shape", [(590, 1640, 3), (37, 53, 3), (9, 17, 3), (1, 1, 3), (37, 53)])
 @pytest.mark.parametrize("sampling", SAMPLINGS)
 @pytest.mark.parametrize("quality, progressive, restart", [(95, 0, 0), (50, 1, 0), (100, 0, 3), (75, 1, 2)])
-def test_jpeg_pixels_are_cv2_imreads(tmp_path, shape, sampling, quality, progressive, restart):
+def test_jpeg_pixels_are_cv2_imreads(tmp_path, decoded, shape, sampling, quality, progressive, restart):
     data = _jpeg(_image(shape), quality, sampling, progressive, restart)
     path = tmp_path / "a.jpg"
     path.write_bytes(data)
-    assert _plain_jpeg(data)
+    assert _plain_jpeg(data) == shape[:2]
     got, want = read_color(path), cv2.imread(str(path), cv2.IMREAD_COLOR)
+    assert decoded == [len(data)]  # simplejpeg decoded it
     assert got.dtype == np.uint8 and got.shape == want.shape
     np.testing.assert_array_equal(got, want)
 
 
 @pytest.mark.parametrize("order", ["II", "MM"])
 @pytest.mark.parametrize("orientation", [1, 3, 6, 8])
-def test_exif_orientation_is_applied_as_cv2_imread_does(tmp_path, orientation, order):
+def test_exif_orientation_is_applied_as_cv2_imread_does(tmp_path, decoded, orientation, order):
     """cv2.imread turns an image whose EXIF orientation is 2-8; such files go to cv2, orientation 1 stays fast."""
     data = _with_exif(_jpeg(_image((20, 30, 3))), orientation, order)
     path = tmp_path / "e.jpg"
     path.write_bytes(data)
-    assert _plain_jpeg(data) is (orientation == 1)
     want = cv2.imread(str(path), cv2.IMREAD_COLOR)
     assert want.shape[:2] == ((30, 20) if orientation in (6, 8) else (20, 30))
     np.testing.assert_array_equal(read_color(path), want)
+    assert len(decoded) == (orientation == 1)
+
+
+def test_without_agreeing_decoders_every_file_is_cv2s(tmp_path, decoded, monkeypatch):
+    monkeypatch.setattr(images, "_decoders_agree", lambda: False)
+    path = tmp_path / "a.jpg"
+    path.write_bytes(_jpeg(_image((37, 53, 3))))
+    np.testing.assert_array_equal(read_color(path), cv2.imread(str(path), cv2.IMREAD_COLOR))
+    assert decoded == []
+
+
+def test_cv2s_size_limits_send_the_file_to_cv2(tmp_path):
+    """cv2.imread refuses an image over OPENCV_IO_MAX_IMAGE_PIXELS (read when cv2 starts): so does read_color,
+    where simplejpeg would decode it.  In a fresh process with the limit set."""
+    import subprocess
+    import sys
+    import textwrap
+
+    path = tmp_path / "a.jpg"
+    path.write_bytes(_jpeg(_image((60, 80, 3))))
+    code = textwrap.dedent(f"""
+        import cv2
+        from lanebench.images import read_color
+        def outcome(f):
+            try:
+                r = f()
+            except Exception as exc:
+                return type(exc).__name__
+            return None if r is None else r.shape
+        print(outcome(lambda: cv2.imread({str(path)!r}, cv2.IMREAD_COLOR)), outcome(lambda: read_color({str(path)!r})))
+        """)
+    env = {**os.environ, "OPENCV_IO_MAX_IMAGE_PIXELS": "2500"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True).stdout
+    assert out.split()[-2:] == ["error", "error"], out  # cv2.imread raises cv2.error, and so does read_color
+    assert images._cv2_allows(60, 80) and not images._cv2_allows(1 << 16, 1 << 15)
 
 
 @pytest.mark.parametrize("case", ["truncated", "png", "grey-png", "16-bit-png", "empty", "garbage", "bad-marker"])
