@@ -82,7 +82,9 @@ def _rows_are_independent(g: Geometry) -> bool:
     """True where each pair of crop rows makes one input row on its own: the resize keeps the crop's height (its
     vertical weights are 1 and 0) and the x0.5 scale averages rows 2i and 2i+1 (``cv2.resize`` takes its
     INTER_AREA path for exactly 2x2 down), so resizing even-aligned strips gives the whole crop's result bit for
-    bit (tested on every preset); every preset geometry is such, other geometries take the crop at once."""
+    bit (tested on the fixed presets and on a frame of a geometry for any size); the fixed presets (TuSimple,
+    CULane, LLAMAS, OpenLane-2D) are such, and so is a frame of CurveLanes' any-size geometry whose crop keeps its
+    height; other geometries take the crop at once."""
     height = g.cropped_size[0]
     return g.input_scale == 0.5 and height % 2 == 0 and (g.resize_to is None or g.resize_to[0] == height)
 

@@ -144,19 +144,24 @@ def test_network_input_is_the_originals_float_path_quantised(name):
     assert np.abs(got / 255.0 - ref).max() <= 0.5 / 255 + 1e-6
 
 
-# Geometries whose crop rows are not independent (odd crop height, a resize that changes the height, a x0.25
-# scale): network_input resizes their crop at once instead of in strips.
-_WHOLE_CROP = {"odd-crop": Geometry("odd-crop", (590, 1640), 15, (575, 1664)),
+# Geometries besides the fixed presets: three whose crop rows are not independent (odd crop height, a resize that
+# changes the height, a x0.25 scale: network_input resizes their crop at once instead of in strips) ...
+_GEOMETRIES = {"odd-crop": Geometry("odd-crop", (590, 1640), 15, (575, 1664)),
                "new-height": Geometry("new-height", (590, 1640), 14, (300, 1664)),
                "quarter": derive_geometry("laneaf-culane", {"input_scale": 0.25})}
 
 
-@pytest.mark.parametrize("name", ["laneaf-culane", "laneaf-tusimple", "laneaf-llamas", *_WHOLE_CROP])
+# ... and a frame of the any-size CurveLanes geometry, resized from its own size (in strips: the height is kept)
+_GEOMETRIES["curvelanes-640x1001"] = get_geometry("laneaf-curvelanes").at_size((640, 1001))
+
+
+@pytest.mark.parametrize("name", ["laneaf-culane", "laneaf-tusimple", "laneaf-llamas", "laneaf-openlane2d",
+                                  *_GEOMETRIES])
 def test_network_input_rounds_half_to_even_and_swaps_channels_exactly(name):
     """The OpenCV quantisation (convertScaleAbs, cvtColor) equals np.clip(np.rint(x), 0, 255) and x[..., ::-1]
     of the same float resize of the whole crop, bit for bit (the cache's images did not change when it replaced
     them, nor when the presets' crops were resized in strips of rows)."""
-    g = _WHOLE_CROP.get(name) or get_geometry(name)
+    g = _GEOMETRIES.get(name) or get_geometry(name)
     rng = np.random.default_rng(7)
     img = rng.integers(0, 256, g.image_size + (3,), dtype=np.uint8)
     img[::3, ::2] = 255  # saturated and half-way values after the resize
