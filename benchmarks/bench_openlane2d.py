@@ -115,6 +115,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--image", help="with --cpp: a JPEG given to the C++ as every frame's image (default: 8x8 black "
                     "JPEGs; the official example's real 1920x1280 frames are what users give it)")
     args = ap.parse_args(argv)
+    if args.image and not args.cpp:
+        ap.error("--image is the image given to the C++: it needs --cpp")
     if not CASES.is_dir():
         print(f"needs the shared fixtures at {CASES}", file=sys.stderr)
         return 1
@@ -134,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
                 src = "measured now, " + ("images " + Path(args.image).name if args.image else "8x8 images")
             else:
                 cpp_wall, cpp_cpu = RECORDED_CPP["wall_s"], RECORDED_CPP["cpu_s"]
-                src = "recorded"
+                src = f"recorded: {RECORDED_CPP['note']}"
             ratio = cpp_cpu / cpu  # CPU seconds: fair under a shared machine's load
             mark = "ok" if ratio >= TARGET else f"below the {TARGET:.0f}x target"
             print(f"{variant:9s} IoU {','.join(map(str, thresholds)):13s} tp {c.tp} fp {c.fp} fn {c.fn}: lanebench "

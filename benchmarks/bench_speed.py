@@ -190,8 +190,6 @@ def laneaf_rows(tmp: Path, repeat: int) -> dict[str, tuple[int, float]]:
 
 
 def cache_rows(tmp: Path, repeat: int) -> dict[str, tuple[int, float]]:
-    import shutil
-
     import bench_cache
     import cv2
 
@@ -206,10 +204,11 @@ def cache_rows(tmp: Path, repeat: int) -> dict[str, tuple[int, float]]:
     frames = list(iter_index(index))
     sample = LaneAFSample(g)
 
-    def build() -> None:
-        shutil.rmtree(tmp / "cache", ignore_errors=True)
-        build_cache(index, tmp / "cache", sample, sample_config=laneaf_sample_config(g), workers=1, shard_size=16,
-                    progress=False)
+    builds = iter(range(1 << 30))
+
+    def build() -> None:  # into a new folder each time: no removal of the last build inside the clock
+        build_cache(index, tmp / f"cache-{next(builds)}", sample, sample_config=laneaf_sample_config(g), workers=1,
+                    shard_size=16, progress=False)
 
     def samples() -> None:
         for f in frames:
@@ -261,6 +260,7 @@ def main(argv: list[str] | None = None) -> int:
               f"per {item}: {what}")
     for key, (item, goal_ms, what) in ABSOLUTE.items():
         if key not in got:
+            print(f"{key:<15} {'-':>6}  (not run)")
             continue
         n, cpu = got[key]
         ms = 1000 * cpu / n
