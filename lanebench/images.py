@@ -145,7 +145,7 @@ def _orientation(tiff: bytes) -> int | None:
 def _decoders_agree() -> bool:
     """Whether simplejpeg is installed and gives cv2's pixels here: cv2's JPEG codec must be libjpeg-turbo, and
     both must decode probe images (5 chroma subsamplings x baseline/progressive x colour/grey, odd sizes, cv2's
-    encoder) alike.  Once per process, ~2 ms."""
+    encoder) alike.  Once per process, ~4 ms."""
     try:
         import simplejpeg  # noqa: F401
     except ImportError:
@@ -153,8 +153,10 @@ def _decoders_agree() -> bool:
     jpeg = [line for line in cv2.getBuildInformation().splitlines() if line.strip().startswith("JPEG:")]
     if not jpeg or "libjpeg-turbo" not in jpeg[0]:
         return False
-    rng = np.random.default_rng(0)
-    colour = cv2.GaussianBlur(rng.integers(0, 256, (37, 53, 3), dtype=np.uint8), (0, 0), 2)
+    # a textured colour image of an odd size (no numpy.random: importing it would double the probe's time)
+    yy, xx = np.mgrid[0:37, 0:53]
+    colour = np.dstack([(7 * xx + 3 * yy) % 256, (2 * xx + 11 * yy + 60) % 256, (9 * (xx ^ yy)) % 256])
+    colour = np.ascontiguousarray(colour, dtype=np.uint8)
     names = [f"IMWRITE_JPEG_SAMPLING_FACTOR_{s}" for s in ("411", "420", "422", "440", "444")]
     if not all(hasattr(cv2, name) for name in names):
         return False
@@ -171,6 +173,6 @@ def _decoders_agree() -> bool:
                     got = _decode(buf.tobytes())
                 except (cv2.error, ValueError):  # e.g. OPENCV_IO_MAX_IMAGE_PIXELS below the probe's size
                     return False
-                if got.shape != want.shape or not np.array_equal(got, want):
+                if want is None or got.shape != want.shape or not np.array_equal(got, want):
                     return False
     return True

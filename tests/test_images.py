@@ -140,3 +140,13 @@ def test_other_files_are_cv2s_to_decode(tmp_path, case):
 def test_a_missing_file_raises_oserror(tmp_path):
     with pytest.raises(FileNotFoundError):
         read_color(tmp_path / "none.jpg")
+
+
+@pytest.mark.parametrize("setting", ["fastdct", "fastupsample"])
+def test_the_probe_tells_a_decoder_that_differs(monkeypatch, setting):
+    """The probe images have the detail to show libjpeg's fast IDCT or fast upsampling (what another decoder
+    build could differ by): with either, the decoders do not agree and every file is cv2's."""
+    simplejpeg = pytest.importorskip("simplejpeg")
+    monkeypatch.setattr(images, "_decode", lambda data: simplejpeg.decode_jpeg(data, colorspace="BGR", strict=True,
+                                                                                **{setting: True}))
+    assert images._decoders_agree.__wrapped__() is False
