@@ -57,6 +57,15 @@ By CPU against the C++ as users run it (real frames) both variants are above 50x
 (warm): a whole ``lanebench evaluate openlane2d`` process adds ~1 s of start-up (imports, numba's cache loading),
 which 113 frames do not amortise (a real split of thousands of frames does).
 
+At d11df82 (12:02, load 0.3-1.2), the same runs for both trees: 01a5174 noise_15 0.179-0.208 s CPU (38-45x the
+real-frame C++, 7.98-8.07 s), HEAD 0.128-0.133 s (60-64x; 26x against the 8x8-image C++, 3.47 s), mixed 0.081-0.084
+s (95x; 36x).  Whole processes, the 113 frames copied 20 times under new names (2,260 frames, noise_15, every image
+the real frame; ``/usr/bin/time``): the C++ 147.7 s user + 25.1 s sys, 87.7 s wall (two OpenMP threads; 1.2 GB of
+visualisations written); ``lanebench evaluate openlane2d`` 3.45-3.87 s user + 0.35 s sys, 3.8-4.2 s wall: 41-45x
+by CPU, 21-23x by wall (``--workers 2``: 3.78 s wall, the workers' start-up eats the gain).  The fixed ~1.2 s of a
+process (imports, numba's cached kernels) is what keeps a whole process below the in-process ratio; on the 113
+frames alone a process takes 1.5-1.8 s CPU.
+
 Before that (the first measurement of the day), what was left (cProfile, noise_15): the monotone kernels'
 per-step tables, built once per
 evaluation from the numpy templates (~0.12 s, a fixed cost that 113 frames do not amortise), reading the 226 JSON
