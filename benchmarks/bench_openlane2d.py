@@ -13,7 +13,7 @@ is used.
 
 Recorded C++ (:data:`RECORDED_CPP`, used without ``--cpp``): 2026-12-22, the binary built unmodified (as below) and
 run with the official example's real 1920x1280 frame as every image, load about 1: noise_15 4.11 s wall, 8.10 s
-CPU.  Before that, recorded 2026-12-21 with 8x8 images (the binary built unmodified from
+CPU, mixed 3.94 s wall, 7.70 s CPU.  Before that, recorded 2026-12-21 with 8x8 images (the binary built unmodified from
 OpenDriveLab/OpenLane@8a0ce6b with g++ 12 and Debian 12's OpenCV 4.6.0, this 2-core machine shared with other
 jobs, load average about 11): noise_15 took 10.8-14.8 s wall, 4.0-4.9 s CPU (user 2.0 s + sys 2.2 s: it allocates
 and sums two 1920x1280 images per lane pair, and writes a visualisation per frame).  The issue measured 15-25 s
@@ -88,8 +88,10 @@ from _timing import best_of, cpu_seconds, load_average
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = ROOT.parent / "shared" / "fixtures" / "openlane2d" / "cases"
-RECORDED_CPP = {"wall_s": 4.11, "cpu_s": 8.10, "note": "noise_15, the example's real 1920x1280 frame as every "
-                "image, 2 cores, load ~1 (2026-12-22)"}
+#: The C++ per prediction variant (wall s, CPU s) with the example's real 1920x1280 frame as every image, 2 cores,
+#: load ~1: the middle of its 8 runs each on 2026-12-22 (11:22-12:02, the measurements below).
+RECORDED_CPP = {"noise_15": (4.11, 8.10), "mixed": (3.94, 7.70)}
+RECORDED_NOTE = "the example's real 1920x1280 frame as every image, 2 cores, load ~1, 2026-12-22"
 TARGET = 50.0
 
 
@@ -144,8 +146,8 @@ def main(argv: list[str] | None = None) -> int:
                 cpp_wall, cpp_cpu = _cpp_time(args.cpp, variant, args.repeat, args.image)
                 src = "measured now, " + ("images " + Path(args.image).name if args.image else "8x8 images")
             else:
-                cpp_wall, cpp_cpu = RECORDED_CPP["wall_s"], RECORDED_CPP["cpu_s"]
-                src = f"recorded: {RECORDED_CPP['note']}"
+                cpp_wall, cpp_cpu = RECORDED_CPP[variant]
+                src = f"recorded: {RECORDED_NOTE}"
             ratio = cpp_cpu / cpu  # CPU seconds: fair under a shared machine's load
             mark = "ok" if ratio >= TARGET else f"below the {TARGET:.0f}x target"
             print(f"{variant:9s} IoU {','.join(map(str, thresholds)):13s} tp {c.tp} fp {c.fp} fn {c.fn}: lanebench "
