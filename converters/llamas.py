@@ -263,44 +263,62 @@ def _point(marker: Mapping[str, Any], key: str, keys: tuple[str, ...], where: _W
     return [point[k] for k in keys]
 
 
-def _fast_markers(markers: list, raw: bool) -> tuple[list[list], np.ndarray] | None:
-    """Parse well-formed markers quickly; ``None`` sends the lane to the checking parser for a precise error.
+_MARKER_KEYSET = frozenset(_MARKER_KEYS)
 
-    Accepts exactly what :func:`_checked_markers` accepts with plain values (five keys, points of two or three
-    keys, pixel values ``str`` or ``int``, world values ``str``, ``int`` or ``float``) and gives its numbers, in one
-    loop over the markers (a list comprehension per key took ~13 % longer: 37 vs 33 us for the ~7 markers of a
-    lane here)."""
+
+def _fast_lanes(lanes: list, raw: bool) -> list[LabelLane] | None:
+    """Parse a label's lanes quickly when all are well formed; ``None`` sends the label to the checking parser
+    (:func:`_parse_lane`), which names the first bad value.
+
+    Accepts a subset of what the checking parser accepts: lanes of exactly ``lane_id`` (a string) and
+    ``markers`` (a list), markers of exactly the five keys, points of two or three keys, pixel values ``str`` or
+    ``int``, world values ``str``, ``int`` or ``float``; and gives the same numbers.  The values of all the lanes
+    are converted in one pass (per lane, numpy's fixed cost was ~40 % of parsing a LLAMAS label)."""
+    pix: list = []
+    world: list = []
+    sizes: list[int] = []
+    compacts: list[list[list]] = []
     try:
-        if any(len(m) != 5 for m in markers):
-            return None
-        pix: list = []
-        world: list = []
-        compact: list[list] = []
-        for m in markers:
-            a, b, c, d = m["pixel_start"], m["pixel_end"], m["world_start"], m["world_end"]
-            if len(a) != 2 or len(b) != 2 or len(c) != 3 or len(d) != 3:
+        for lane in lanes:
+            if type(lane) is not dict or len(lane) != 2:
                 return None
-            pix += (a["x"], a["y"], b["x"], b["y"])
-            world += (c["x"], c["y"], c["z"], d["x"], d["y"], d["z"])
-            if raw:
-                compact.append([m["lane_marker_id"], [a["x"], a["y"]], [b["x"], b["y"]], [c["x"], c["y"], c["z"]],
-                                [d["x"], d["y"], d["z"]]])
+            lane_id, markers = lane["lane_id"], lane["markers"]
+            if type(lane_id) is not str or type(markers) is not list:
+                return None
+            compact: list[list] = []
+            for m in markers:
+                if type(m) is not dict or m.keys() != _MARKER_KEYSET:
+                    return None
+                a, b, c, d = m["pixel_start"], m["pixel_end"], m["world_start"], m["world_end"]
+                if len(a) != 2 or len(b) != 2 or len(c) != 3 or len(d) != 3:
+                    return None
+                pix += (a["x"], a["y"], b["x"], b["y"])
+                world += (c["x"], c["y"], c["z"], d["x"], d["y"], d["z"])
+                if raw:
+                    compact.append([m["lane_marker_id"], [a["x"], a["y"]], [b["x"], b["y"]],
+                                    [c["x"], c["y"], c["z"]], [d["x"], d["y"], d["z"]]])
+            sizes.append(len(markers))
+            compacts.append(compact)
         if not set(map(type, pix)) <= {str, int} or not set(map(type, world)) <= {str, int, float}:
             return None
-        ints = np.array(list(map(int, pix)), dtype=np.int64)  # int("12.5") fails, as in the original
-        floats = np.array(list(map(float, world)), dtype=np.float64)
+        ints = np.array(list(map(int, pix)), dtype=np.int64).reshape(-1, 2)  # int("12.5") fails, as the original's
+        floats = np.array(list(map(float, world)), dtype=np.float64).reshape(-1, 3)
     except (KeyError, TypeError, ValueError, OverflowError):
         return None
     if (np.abs(ints) >= _PIXEL_LIMIT).any() or not np.isfinite(floats).all():
         return None
-    n = len(markers)
-    nums = np.empty((n, 10))
-    nums[:, :4] = ints.reshape(n, 4)  # start x, start y, end x, end y
-    nums[:, 4:] = floats.reshape(n, 6)  # world start x, y, z, world end x, y, z
-    return compact, nums
+    out = []
+    o = 0
+    for lane, n, compact in zip(lanes, sizes, compacts, strict=True):
+        # rows 2k / 2k+1 of ints (floats) are marker k's pixel (world) start / end
+        parsed = LaneMarkers(ints[2 * o : 2 * (o + n) : 2], ints[2 * o + 1 : 2 * (o + n) : 2],
+                             floats[2 * o : 2 * (o + n) : 2], floats[2 * o + 1 : 2 * (o + n) : 2])
+        out.append(LabelLane(lane["lane_id"], compact, parsed, {}))
+        o += n
+    return out
 
 
-def _parse_lane(lane: Any, index: int, where: _Where, raw: bool = True) -> LabelLane:
+def _parse_lane(lane: Any, index: int, where: _Where) -> LabelLane:
     if not isinstance(lane, dict):
         raise where.error(f"lane {index}: expected an object, got {type(lane).__name__}")
     for key in _LANE_KEYS:
@@ -311,8 +329,7 @@ def _parse_lane(lane: Any, index: int, where: _Where, raw: bool = True) -> Label
         raise where.error(f"lane {index}: lane_id must be a string, got {json.dumps(lane_id)}")
     if not isinstance(markers, list):
         raise where.error(f"lane {lane_id!r}: 'markers' must be a list", lane_id)
-    fast = _fast_markers(markers, raw)
-    compact, nums = fast if fast is not None else _checked_markers(markers, lane_id, where)
+    compact, nums = _checked_markers(markers, lane_id, where)
     parsed = LaneMarkers(nums[:, 0:2].astype(np.int64), nums[:, 2:4].astype(np.int64), nums[:, 4:7], nums[:, 7:10])
     return LabelLane(lane_id, compact, parsed, {k: v for k, v in lane.items() if k not in _LANE_KEYS})
 
@@ -371,7 +388,9 @@ def parse_label(record: Any, *, path: str = "<label>", text: str | None = None, 
     if not isinstance(record["lanes"], list):
         raise where.error("'lanes' must be a list", "lanes")
     matrix = _projection(record["projection_matrix"], where)
-    lanes = [_parse_lane(lane, i, where, raw) for i, lane in enumerate(record["lanes"])]
+    lanes = _fast_lanes(record["lanes"], raw)
+    if lanes is None:
+        lanes = [_parse_lane(lane, i, where) for i, lane in enumerate(record["lanes"])]
     extra = {k: v for k, v in record.items() if k not in _TOP_KEYS}
     return ParsedLabel(record.get("image_name"), matrix, lanes, extra)
 

@@ -520,12 +520,12 @@ def test_gap_filling_kernel_gives_the_python_loops_bits():
     assert filled > 10_000
 
 
-def test_fast_marker_parser_gives_the_checking_parsers_numbers_or_defers_to_it():
-    """llamas._fast_markers (the itemgetter path every well-formed label takes) either returns the numbers and
-    compact markers _checked_markers gives for the same markers, or None (then the checking parser decides), on
-    well-formed markers and on markers with one thing changed: a value's type (int, float, bool, None, a list), a
-    point with a key missing or added, a marker with a key missing or added.  (Not covered: a marker whose
-    lane_marker_id is renamed, which the fast path accepts for the evaluators, raw=False, as it always did.)"""
+def test_fast_lane_parser_gives_the_checking_parsers_lanes_or_defers_to_it():
+    """llamas._fast_lanes (the one-pass path every well-formed label takes) either returns the lanes the checking
+    parser (_parse_lane per lane) gives for the same label, or None (then the checking parser decides; it must
+    then be the one to raise where a label is bad), on well-formed labels and on labels with one thing changed: a
+    value's type (int, float, bool, None, a list), a point with a key missing or added, a marker with a key
+    missing, added or renamed, a lane with a key added or a value of the wrong type."""
     rng = np.random.default_rng(3)
 
     def marker(k: int) -> dict:
@@ -538,7 +538,7 @@ def test_fast_marker_parser_gives_the_checking_parsers_numbers_or_defers_to_it()
         return {"lane_marker_id": f"l0_{k}", "world_start": xyz(), "world_end": xyz(), "pixel_start": xy(),
                 "pixel_end": xy()}
 
-    changes = [
+    marker_changes = [
         lambda m: m["pixel_start"].update(x=int(m["pixel_start"]["x"])),
         lambda m: m["pixel_end"].update(y=float(m["pixel_end"]["y"])),
         lambda m: m["pixel_start"].update(x=True),
@@ -552,19 +552,37 @@ def test_fast_marker_parser_gives_the_checking_parsers_numbers_or_defers_to_it()
         lambda m: m.pop("world_end"),
         lambda m: m.update(extra=1),
         lambda m: m.update(pixel_start=[1, 2]),
+        lambda m: m.update(marker_id=m.pop("lane_marker_id")),
+    ]
+    lane_changes = [
+        lambda lane: lane.update(extra="x"),
+        lambda lane: lane.update(lane_id=3),
+        lambda lane: lane.update(markers={}),
+        lambda lane: lane.update(markers=[]),
+        lambda lane: lane.pop("lane_id"),
     ]
     where = llamas._Where("<test>", None)
     fast_count = 0
     for trial in range(400):
-        markers = [marker(k) for k in range(int(rng.integers(1, 8)))]
-        if trial % 3:
-            changes[int(rng.integers(len(changes)))](markers[int(rng.integers(len(markers)))])
+        lanes = [{"lane_id": f"l{j}", "markers": [marker(k) for k in range(int(rng.integers(1, 8)))]}
+                 for j in range(int(rng.integers(1, 5)))]
+        lane = lanes[int(rng.integers(len(lanes)))]
+        if trial % 3 == 1:
+            marker_changes[int(rng.integers(len(marker_changes)))](lane["markers"][int(rng.integers(len(
+                lane["markers"])))])
+        elif trial % 3 == 2 and trial % 2:
+            lane_changes[int(rng.integers(len(lane_changes)))](lane)
         for raw in (False, True):
-            fast = llamas._fast_markers(markers, raw)
+            fast = llamas._fast_lanes(lanes, raw)
             if fast is None:
                 continue
             fast_count += 1
-            compact, nums = llamas._checked_markers(markers, "l0", where)
-            assert np.array_equal(fast[1], nums)
-            assert not raw or fast[0] == compact
+            slow = [llamas._parse_lane(lane, i, where) for i, lane in enumerate(lanes)]
+            assert len(fast) == len(slow)
+            for f, g in zip(fast, slow, strict=True):
+                assert (f.lane_id, f.extra) == (g.lane_id, g.extra)
+                assert not raw or f.markers == g.markers
+                for name in ("pixel_start", "pixel_end", "world_start", "world_end"):
+                    a, b = getattr(f.parsed, name), getattr(g.parsed, name)
+                    assert a.dtype == b.dtype and np.array_equal(a, b)
     assert fast_count > 300
