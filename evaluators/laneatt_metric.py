@@ -24,7 +24,8 @@ from scipy.interpolate import splev, splprep
 from lanebench.errors import OfficialToolError
 from lanebench.evaluators.llamas_raster import BitmapMask, intersection_area
 
-__all__ = ["SPLINE_POINTS", "BitmapMask", "F1Counts", "intersection_area", "interpolate_lane"]
+__all__ = ["SPLINE_POINTS", "BitmapMask", "F1Counts", "intersection_area", "interpolate_lane",
+           "interpolate_lane_quiet"]
 
 SPLINE_POINTS = 50  # interpolate_lane(n=50)
 
@@ -120,14 +121,21 @@ def interpolate_lane(points: np.ndarray, *, n: int = SPLINE_POINTS, path: str = 
     ``points`` are used as given (remove duplicates first, as the official version does).  Returns an array of
     shape ``(n, 2)``.  Where ``splprep`` fails the original fails too: :class:`OfficialToolError`.
     """
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # FITPACK warnings do not stop the original either
+        return interpolate_lane_quiet(points, n=n, path=path, line=line)
+
+
+def interpolate_lane_quiet(points: np.ndarray, *, n: int = SPLINE_POINTS, path: str = "<prediction>",
+                           line: int | None = None) -> np.ndarray:
+    """:func:`interpolate_lane` for a caller that already ignores warnings around many lanes (entering
+    ``warnings.catch_warnings`` for each lane was ~10 % of fitting a LLAMAS prediction)."""
     pts = np.asarray(points, dtype=np.float64)
     k = min(3, len(pts) - 1)
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # FITPACK warnings do not stop the original either
-            if _FITPACK is not None:
-                return _splprep_splev(pts, k, n)
-            tck, _ = splprep([pts[:, 0], pts[:, 1]], s=0, t=n, k=k)
+        if _FITPACK is not None:
+            return _splprep_splev(pts, k, n)
+        tck, _ = splprep([pts[:, 0], pts[:, 1]], s=0, t=n, k=k)
     except (ValueError, TypeError) as exc:
         raise OfficialToolError(path, line, f"splprep cannot fit this lane ({len(pts)} points): {exc}",
                                 original=type(exc).__name__) from None

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -60,7 +61,13 @@ from lanebench.converters.llamas_lanes import (
 from lanebench.errors import LaneFormatError, OfficialToolError
 from lanebench.evaluation import summary_frame
 from lanebench.evaluators.culane_raster import Rasteriser, block_iou_values
-from lanebench.evaluators.laneatt_metric import BitmapMask, F1Counts, interpolate_lane, intersection_area
+from lanebench.evaluators.laneatt_metric import (
+    BitmapMask,
+    F1Counts,
+    interpolate_lane,
+    interpolate_lane_quiet,
+    intersection_area,
+)
 from lanebench.evaluators.llamas_raster import mask_table
 from lanebench.evaluators.llamas_regression import LABEL_BATCH, labels_lane_values
 from lanebench.frame import Frame
@@ -293,20 +300,47 @@ def gt_polylines_from_values(values: np.ndarray, *, path: str = "<label>") -> tu
     >>> ids, lanes[0].tolist()
     (['l0'], [[6.0, 300.0], [7.0, 301.0]])
     """
-    out, ids = [], []
-    valid = values >= 0
-    counts = valid.sum(axis=1)
-    for k, lane_id in enumerate(FOUR_LANES):
-        if counts[k] <= 1:  # "lanes annotated with a single point are ignored"
-            continue
-        rows = np.flatnonzero(valid[k, GT_FIRST_ROW:]) + GT_FIRST_ROW
-        if rows.size <= 1:
-            raise OfficialToolError(path, None, f"lane {lane_id!r} has {rows.size} valid row(s) in rows 300..716 "
-                                    "although it has more above: the official add_ys asserts len(xs) > 1",
-                                    original="AssertionError")
-        out.append(np.stack([values[k, rows], rows.astype(np.float64)], axis=1))
-        ids.append(lane_id)
-    return out, ids
+    out, err = _gt_polylines_many([values], [path])
+    if err is not None:
+        raise err[1]
+    return out[0]
+
+
+def _gt_polylines_many(values: Sequence[np.ndarray], paths: Sequence[str]
+                       ) -> tuple[list[tuple[list[np.ndarray], list[str]]], tuple[int, OfficialToolError] | None]:
+    """:func:`gt_polylines_from_values` of several labels' row values, in order, until the first that fails: the
+    polylines of the labels before it and ``(its index, its error)`` (``None`` when all succeed).  The valid rows
+    of all the labels are found in one pass (per label, numpy's fixed cost was most of the work); each lane is a
+    view of one array of the batch's points."""
+    if not len(values):
+        return [], None
+    v = np.stack(values)  # (labels, 4, 717)
+    valid = v >= 0
+    counts = valid.sum(axis=2).tolist()
+    tail = valid[:, :, GT_FIRST_ROW:]
+    sizes = tail.sum(axis=2)
+    b, k, r = np.nonzero(tail)  # (label, lane, row) in that order, rows ascending
+    rows = r + GT_FIRST_ROW
+    pts = np.stack([v[b, k, rows], rows.astype(np.float64)], axis=1)
+    start = np.zeros(sizes.size + 1, np.int64)
+    np.cumsum(sizes.ravel(), out=start[1:])
+    start, sizes = start.tolist(), sizes.tolist()
+    out = []
+    for i in range(len(values)):
+        lanes, ids = [], []
+        for j, lane_id in enumerate(FOUR_LANES):
+            if counts[i][j] <= 1:  # "lanes annotated with a single point are ignored"
+                continue
+            m = sizes[i][j]
+            if m <= 1:
+                return out, (i, OfficialToolError(
+                    paths[i], None, f"lane {lane_id!r} has {m} valid row(s) in rows 300..716 although it has more "
+                    "above: the official add_ys asserts len(xs) > 1", original="AssertionError"))
+            a = start[i * len(FOUR_LANES) + j]
+            lanes.append(pts[a : a + m])
+            ids.append(lane_id)
+        out.append((lanes, ids))
+    return out, None
 
 
 def remove_consecutive_duplicates(points: np.ndarray) -> tuple[np.ndarray, int]:
@@ -316,12 +350,14 @@ def remove_consecutive_duplicates(points: np.ndarray) -> tuple[np.ndarray, int]:
     >>> pts.tolist(), n
     ([[0.0, 1.0], [2.0, 3.0], [0.0, 1.0]], 1)
     """
-    keep = np.ones(len(points), dtype=bool)
-    if len(points) > 1:
-        np.not_equal(points[1:, 0], points[:-1, 0], out=keep[1:])
-        keep[1:] |= points[1:, 1] != points[:-1, 1]
-    removed = len(points) - int(np.count_nonzero(keep))
-    return (points[keep] if removed else points), removed
+    if len(points) < 2:
+        return points, 0
+    differ = points[1:] != points[:-1]
+    moved = differ[:, 0] | differ[:, 1]  # point k + 1 differs from point k
+    if moved.all():  # (most lanes: no copy)
+        return points, 0
+    keep = np.concatenate(([True], moved))
+    return points[keep], len(points) - int(np.count_nonzero(keep))
 
 
 def _int32_points(lane: np.ndarray) -> np.ndarray:
@@ -435,20 +471,20 @@ def score_image(
     return scores[0]
 
 
-def _prepare(pred: Sequence[np.ndarray], impl: str, path: str) -> tuple[list[np.ndarray], int, int]:
-    """The scored prediction lanes of an image (splines of the lanes of >= 2 points, after the duplicate removal
-    but for ``laneatt``), how many lanes were too short, and how many duplicate points went."""
-    lanes = [np.asarray(p, dtype=np.float64).reshape(-1, 2) for p in pred]
-    lines = [i + 1 for i, p in enumerate(lanes) if len(p) >= 2]  # .lines.txt line of each scored lane
+def _prepare(lanes: Sequence[np.ndarray], impl: str, path: str) -> tuple[list[np.ndarray], int, int]:
+    """The scored prediction lanes of an image (splines of the ``(N, 2)`` float lanes of >= 2 points, after the
+    duplicate removal but for ``laneatt``), how many lanes were too short, and how many duplicate points went.
+    Called where warnings are ignored (FITPACK's do not stop the original)."""
     dups = 0
     interp = []
-    for line in lines:
-        lane = lanes[line - 1]
+    for i, lane in enumerate(lanes):
+        if len(lane) < 2:
+            continue
         if impl != "laneatt":  # the official 2022 fix; LaneATT's copy has no such step
             lane, removed = remove_consecutive_duplicates(lane)
             dups += removed
-        interp.append(interpolate_lane(lane, path=path, line=line))
-    return interp, len(lanes) - len(lines), dups
+        interp.append(interpolate_lane_quiet(lane, path=path, line=i + 1))  # i + 1: the lane's .lines.txt line
+    return interp, len(lanes) - len(interp), dups
 
 
 def _score_items(items: Sequence[tuple[str, list[np.ndarray], list[str], list[np.ndarray], str]],
@@ -462,16 +498,19 @@ def _score_items(items: Sequence[tuple[str, list[np.ndarray], list[str], list[np
         raise ValueError(f"impl must be one of {', '.join(IMPLS)}, not {impl!r}")
     prepared: list[tuple[list[np.ndarray], int, int]] = []
     err: tuple[int, Exception] | None = None
-    for i, (_, gt, _, pred, path) in enumerate(items):
-        try:
-            n_pred = sum(1 for p in pred if len(np.asarray(p).reshape(-1, 2)) >= 2)
-            if n_pred == 0 or not gt:  # culane_metric returns before the spline
-                prepared.append(([], len(pred) - n_pred, 0))
-                continue
-            prepared.append(_prepare(pred, impl, path))
-        except Exception as exc:  # (any error: an earlier image's 0/0 IoU still comes first, as in the original)
-            err = (i, exc)
-            break
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # FITPACK warnings do not stop the original either
+        for i, (_, gt, _, pred, path) in enumerate(items):
+            try:
+                lanes = [np.asarray(p, dtype=np.float64).reshape(-1, 2) for p in pred]
+                n_pred = sum(1 for p in lanes if len(p) >= 2)
+                if n_pred == 0 or not gt:  # culane_metric returns before the spline
+                    prepared.append(([], len(pred) - n_pred, 0))
+                    continue
+                prepared.append(_prepare(lanes, impl, path))
+            except Exception as exc:  # (any error: an earlier image's 0/0 IoU still comes first, as the original's)
+                err = (i, exc)
+                break
     scored = [i for i, (interp, _, _) in enumerate(prepared) if interp]
     ious: dict[int, np.ndarray] = {}
     if impl == "continuous":
@@ -594,11 +633,10 @@ def _file_chunk(labels: list[str], pred_dir: str, thresholds: tuple[float, ...],
     gts = []
     for a in range(0, len(labels), LABEL_BATCH):  # (the 717-row values of a batch only, not of the chunk)
         values, err = labels_lane_values(labels[a : a + LABEL_BATCH])
-        for i, v in enumerate(values, start=a):
-            try:
-                gts.append(gt_polylines_from_values(v, path=str(labels[i])))
-            except LaneFormatError as exc:
-                return [], (0, i, exc)
+        polylines, bad = _gt_polylines_many(values, [str(p) for p in labels[a : a + len(values)]])
+        gts += polylines
+        if bad is not None:
+            return [], (0, a + bad[0], bad[1])
         if err is not None:
             if not isinstance(err[1], (LaneFormatError, FileNotFoundError)):
                 raise err[1]  # an error the original does not meet either (e.g. a symlink loop): raised as it is
