@@ -225,11 +225,12 @@ def label_lane_values(path: str | os.PathLike[str]) -> np.ndarray:
     return values[0]
 
 
-def _label_lanes(path: Path) -> tuple[Any, list[int], list[str]]:
+def _label_lanes(path: str | os.PathLike[str]) -> tuple[Any, list[int], list[str]]:
     """A label file parsed (no raw values kept), the indices of the lanes ``read_json`` keeps and their ids."""
     record, text = load_label(path)
-    label = parse_label(record, path=str(path), text=text, raw=False)
-    kept, ids, _ = kept_lanes(label, path=str(path), text=text)
+    name = os.fspath(path)
+    label = parse_label(record, path=name, text=text, raw=False)
+    kept, ids, _ = kept_lanes(label, path=name, text=text)
     return label, kept, ids
 
 
@@ -258,7 +259,7 @@ def labels_lane_values(paths: Sequence[str | os.PathLike[str]]
     err: tuple[int, Exception] | None = None
     for i, path in enumerate(paths):
         try:
-            parsed.append(_label_lanes(Path(path)))
+            parsed.append(_label_lanes(path))
         except Exception as exc:  # (any error: the files before it are derived first, as in the original)
             err = (i, exc)
             break
