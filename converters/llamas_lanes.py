@@ -119,12 +119,12 @@ def drop_reason(pixel_start_y: np.ndarray) -> str | None:
     >>> drop_reason(np.array([400, 430])), drop_reason(np.array([400, 410])), drop_reason(np.array([500]))
     (None, 'lane under 20 px tall (official read_json)', 'lane under 20 px tall (official read_json)')
     """
-    ys = np.asarray(pixel_start_y)
-    if ys.size == 0:
+    ys = np.asarray(pixel_start_y).tolist()  # (a lane has a few markers: Python's max and min are faster)
+    if not ys:
         raise DerivationError("the lane has an empty marker list", original="ValueError")
-    if int(ys.max()) - int(ys.min()) < MIN_LANE_HEIGHT:
+    if int(max(ys)) - int(min(ys)) < MIN_LANE_HEIGHT:
         return REASON_SHORT
-    if ys.size < MIN_MARKERS:  # unreachable after the height rule, kept to mirror the original's two filters
+    if len(ys) < MIN_MARKERS:  # unreachable after the height rule, kept to mirror the original's two filters
         return REASON_FEW_MARKERS
     return None
 
