@@ -20,6 +20,9 @@ from lanebench.errors import LaneFormatError
 # converter.  A spin of 2**4 cycles keeps BLAS threaded.  Set here, before numpy loads (`import lanebench` does not
 # import it); a value the user exported wins.
 os.environ.setdefault("OPENBLAS_THREAD_TIMEOUT", "4")
+# numba's array maths probes scipy's BLAS when it loads (~0.1-0.15 s CPU per command); lanebench's kernels need no
+# BLAS (lanebench.jit._skip_blas_probe).  A value the user exported wins.
+os.environ.setdefault("LANEBENCH_NUMBA_BLAS_PROBE", "0")
 
 #: Subcommands in the order ``--help`` lists them (module names in :mod:`lanebench.commands`).
 COMMANDS: tuple[str, ...] = (
