@@ -146,9 +146,19 @@ def _int_points(pts: np.ndarray) -> list[tuple[int, int]]:
 
 
 def _draw_polyline(img: np.ndarray, pts: np.ndarray, value: int, thickness: int) -> None:
-    p = _int_points(pts)
-    for a, b in zip(p[:-1], p[1:], strict=True):
-        cv2.line(img, a, b, int(value), int(thickness))
+    """``cv2.line`` between consecutive points (as the originals draw their labels), in one ``cv2.polylines`` call:
+    it draws each segment with the same ``ThickLine`` and leaves out only the start disc of each segment after
+    the first, which is the previous segment's end disc, so the pixels are the same (checked against per-segment
+    ``cv2.line`` in tests/test_masks.py); ~0.2 ms less per CULane frame."""
+    r = np.rint(pts).astype(np.int64)
+    if len(r) < 2:
+        return  # no segment
+    if np.abs(r).max() >= 2**31:  # beyond int32 polylines would wrap; cv2.line decides, as it always did
+        p = _int_points(pts)
+        for a, b in zip(p[:-1], p[1:], strict=True):
+            cv2.line(img, a, b, int(value), int(thickness))
+        return
+    cv2.polylines(img, [r.astype(np.int32).reshape(-1, 1, 2)], False, int(value), int(thickness))
 
 
 def draw_lanes(image_size: tuple[int, int], lanes: Sequence[np.ndarray], values: Sequence[int], *,

@@ -188,3 +188,29 @@ def test_laneaf_sample_keys_and_types():
         laneaf_sample(f, np.zeros((720, 1280, 3), np.uint8), "laneaf-culane")
     with pytest.raises(ValueError, match="uint8"):
         laneaf_sample(f, np.zeros((590, 1640, 3), np.float32), "laneaf-culane")
+
+
+def test_draw_lanes_equals_cv2_line_segment_by_segment():
+    """masks._draw_polyline draws a lane in one cv2.polylines call: the pixels of cv2.line between each pair of
+    consecutive points (rounded half to even), as the original label scripts draw them, for thin and thick lines,
+    points outside the image, zero-length segments and a point too far for int32 (then drawn by cv2.line)."""
+    from lanebench.masks import draw_lanes
+
+    rng = np.random.default_rng(5)
+    for trial in range(300):
+        h, w = 96, 160
+        n = int(rng.integers(1, 9))
+        pts = np.stack([rng.uniform(-60, w + 60, n), rng.uniform(-30, h + 30, n)], axis=1)
+        if trial % 4 == 0 and n > 1:
+            pts[1] = pts[0]
+        if trial % 9 == 0:
+            pts = np.round(pts) + 0.5  # halves: rounded to even
+        thickness = int(rng.choice([1, 2, 5, 16]))
+        want = np.zeros((h, w), np.uint8)
+        r = np.rint(pts).astype(np.int64)
+        for a, b in zip(r[:-1].tolist(), r[1:].tolist(), strict=True):
+            cv2.line(want, tuple(a), tuple(b), 7, thickness)
+        assert np.array_equal(draw_lanes((h, w), [pts], [7], thickness=thickness), want)
+    far = np.array([[10.0, 10.0], [3e9, 50.0]])
+    with pytest.raises(cv2.error, match="pt2"):  # as cv2.line itself refuses it (not wrapped to int32)
+        draw_lanes((96, 160), [far], [7])
