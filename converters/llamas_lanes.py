@@ -79,6 +79,10 @@ class DerivationError(ValueError):
         super().__init__(reason)
 
 
+_MARKER_ARRAYS = (("pixel_start", 2, np.dtype(np.int64)), ("pixel_end", 2, np.dtype(np.int64)),
+                  ("world_start", 3, np.dtype(np.float64)), ("world_end", 3, np.dtype(np.float64)))
+
+
 @dataclass(frozen=True, eq=False)
 class LaneMarkers:
     """The markers of one lane as arrays (values already parsed as the original parses them).
@@ -98,10 +102,12 @@ class LaneMarkers:
     world_end: np.ndarray
 
     def __post_init__(self) -> None:
-        for name, cols, dtype in (("pixel_start", 2, np.int64), ("pixel_end", 2, np.int64),
-                                  ("world_start", 3, np.float64), ("world_end", 3, np.float64)):
-            arr = np.asarray(getattr(self, name), dtype=dtype).reshape(-1, cols)
-            object.__setattr__(self, name, arr)
+        for name, cols, dtype in _MARKER_ARRAYS:
+            arr = getattr(self, name)
+            # (arrays already of the dtype and shape, as the label parser makes them, are kept as they are: the
+            # conversion was ~40 % of making a lane's markers)
+            if not (type(arr) is np.ndarray and arr.dtype == dtype and arr.ndim == 2 and arr.shape[1] == cols):
+                object.__setattr__(self, name, np.asarray(arr, dtype=dtype).reshape(-1, cols))
         if not (len(self.pixel_start) == len(self.pixel_end) == len(self.world_start) == len(self.world_end)):
             raise ValueError("LaneMarkers: all four arrays need one row per marker")
 
