@@ -3,8 +3,10 @@
 Run: ``.venv/bin/python benchmarks/bench_speed.py [--repeat R] [--only NAME ...]`` (``make bench``; about 2-4 min on
 a quiet 2-core machine, more under load).
 
-Every row is timed in CPU seconds of this process (best of ``--repeat`` runs, one worker) except ``culane_cli``,
-which times a whole ``lanebench evaluate culane`` child process (start-up included) by its own CPU seconds.  The
+Every row is timed in CPU seconds of this process (best of ``--repeat`` runs, one worker) except ``culane_cli`` and
+``llamas_cli``, which time a whole ``lanebench evaluate culane`` / ``llamas`` child process (start-up included) by
+its own CPU seconds, as the originals' times are whole processes (issue 12 sets the LLAMAS goal on the whole
+process: ``llamas_cli``; ``llamas_f1`` is the same work in-process, without the start-up).  The
 load average is printed at the start and at the end: on a shared machine CPU seconds are inflated by contention
 (hyper-threads, caches), so compare ratios measured in one run.
 
@@ -83,7 +85,10 @@ ORIGINAL: dict[str, tuple[str, float, str, float | None]] = {
                    "9 lists + total)", 74.6),
     "culane_laneatt": ("image", 62.2, "LaneATT culane_metric.py --official, IoU 0.5 (124.3 s / 2,000); lanebench "
                        "official scorer, IoU 0.5", 100.0),
-    "llamas_f1": ("label", 27.9, "culane_metric/evaluate.py --sequential (55.8 s / 2,000 labels)", 30.0),
+    "llamas_f1": ("label", 27.9, "culane_metric/evaluate.py --sequential (55.8 s / 2,000 labels; lanebench "
+                  "in-process)", None),
+    "llamas_cli": ("label", 27.9, "culane_metric/evaluate.py --sequential (lanebench: the whole CLI process, as "
+                   "the original's time is)", 30.0),
     "tusimple": ("frame", 5.82, "lane.py (16.2 s / 2,782 frames)", 60.0),
     "generate_afs": ("frame", 31.3, "LaneAF generateAFs per frame", None),
     "decode_stack": ("frame", 141.0, "LaneAF decodeAFs per frame (lanebench: one stack of 90 72x208 frames)", 564.0),
@@ -128,18 +133,23 @@ def culane_rows(tmp: Path, repeat: int) -> dict[str, tuple[int, float]]:
     out = {"culane_1t": (n, _cpu(lambda: culane.evaluate_files(data, pred, lst), repeat)),
            "culane_10t": (n, _cpu(lambda: culane.evaluate_splits(data, pred, split, iou_thresholds=t10), repeat))}
     out["culane_laneatt"] = out["culane_1t"]
+    out["culane_cli"] = (n, _cli_cpu(["culane", "--gt", data, "--pred", pred, "--split-dir", split, "--iou", t10],
+                                     repeat))
+    return out
+
+
+def _cli_cpu(args: list[str], repeat: int) -> float:
+    """CPU seconds (user + system, best of ``repeat``) of a whole ``lanebench evaluate ARGS`` child process."""
     best = float("inf")
     for _ in range(repeat):
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
-        cmd = [sys.executable, "-m", "lanebench", "evaluate", "culane", "--gt", data, "--pred", pred,
-               "--split-dir", split, "--iou", t10]
+        cmd = [sys.executable, "-m", "lanebench", "evaluate", *args]
         if subprocess.run([*cmd, "--no-progress"], capture_output=True).returncode:
             before = resource.getrusage(resource.RUSAGE_CHILDREN)  # an older CLI without --no-progress
             subprocess.run(cmd, check=True, capture_output=True)
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
         best = min(best, after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime)
-    out["culane_cli"] = (n, best)
-    return out
+    return best
 
 
 def llamas_rows(tmp: Path, repeat: int) -> dict[str, tuple[int, float]]:
@@ -151,7 +161,8 @@ def llamas_rows(tmp: Path, repeat: int) -> dict[str, tuple[int, float]]:
     if not bench_llamas.fixture_like(root, 2000, "mixed"):
         return {}
     labels, pred = root / "labels" / "valid", root / "pred"
-    return {"llamas_f1": (2000, _cpu(lambda: llamas_f1.evaluate_files(labels, pred), repeat))}
+    return {"llamas_f1": (2000, _cpu(lambda: llamas_f1.evaluate_files(labels, pred), repeat)),
+            "llamas_cli": (2000, _cli_cpu(["llamas", "--gt", str(labels), "--pred", str(pred)], repeat))}
 
 
 def tusimple_rows(tmp: Path, repeat: int) -> dict[str, tuple[int, float]]:
