@@ -55,6 +55,28 @@ resize (~2 ms), hashing, writing and fsync (~1.5 ms).
 What changed the CULane rows: the spline kernel's vertices no longer copied (the copy's page faults, ~58,000 per
 evaluation, were ~20 % of it); the LLAMAS row: its masks by the CULane cv::line emulation in one table per batch,
 the labels' lanes derived in batches, the monotone kernel's step tables up to 15 px.
+
+Measured 2026-12-22 13:23-13:25 (load 0.5-1.1), ``--repeat 2``, b3eb41c and HEAD alternating twice in one run, this
+script for both trees (so b3eb41c has a ``llamas_cli`` row too), ms per item (ratio):
+
+    row            b3eb41c                     HEAD                        goal
+    culane_10t     0.242 / 0.258 (154x, 145x)  0.236 / 0.239 (158x, 156x)  <= 0.3 ms: ok
+    culane_cli     0.792 / 0.778 (47x, 48x)    0.663 / 0.640 (56x, 58x)    <= 0.5 ms: missed (numba start-up)
+    llamas_f1      1.078 / 1.156 (26x, 24x)    0.905 / 0.898 (31x, 31x)    (in-process: 30x reached)
+    llamas_cli     1.895 / 1.978 (15x, 14x)    1.584 / 1.562 (18x, 18x)    30x: missed (start-up, see below)
+    tusimple       0.060 / 0.061 (98x, 96x)    0.062 / 0.053 (94x, 110x)   60x: ok
+    decode_stack   0.082 / 0.094               0.084 / 0.078               ok
+    cache_frame    8.379 / 8.106               7.989 / 7.776               <= 6.67 ms: missed
+    laneaf_sample  3.320 / 3.235               2.749 / 2.439               <= 5 ms: ok
+
+What changed: the LLAMAS label parser converts a label's markers in one pass, the ground-truth polylines of a
+batch are found in one pass, the prediction splines are fitted in one ``warnings`` context per batch, and
+``LaneMarkers`` no longer converts arrays that are already right; the CLI skips numba's import-time scipy BLAS
+probe (``lanebench.jit``); label masks are drawn by one ``cv2.polylines`` per lane.  What is left of
+``llamas_cli`` beyond ``llamas_f1``: importing ``scipy.optimize`` / ``scipy.interpolate`` (~0.45 s, for
+``linear_sum_assignment`` and FITPACK, both needed for exactness), numba and its first kernel loads (~0.5 s), the
+first pass's cold caches; of ``culane_cli`` beyond ``culane_10t``: numba (~0.25 s), kernel loads (~0.2 s) and the
+first pass's fresh pages (~0.2 s).
 """
 
 from __future__ import annotations
