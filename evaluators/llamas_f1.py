@@ -633,7 +633,7 @@ def _file_chunk(labels: list[str], pred_dir: str, thresholds: tuple[float, ...],
     gts = []
     for a in range(0, len(labels), LABEL_BATCH):  # (the 717-row values of a batch only, not of the chunk)
         values, err = labels_lane_values(labels[a : a + LABEL_BATCH])
-        polylines, bad = _gt_polylines_many(values, [str(p) for p in labels[a : a + len(values)]])
+        polylines, bad = _gt_polylines_many(values, labels[a : a + len(values)])
         gts += polylines
         if bad is not None:
             return [], (0, a + bad[0], bad[1])
