@@ -162,3 +162,16 @@ def test_inputs_given_as_file_lists_or_known_digests(tmp_path):
     assert listed["files"] == 2 and len(listed["sha256"]) == 64
     assert evaluate._describe_input("gt", str(tmp_path / "x.txt"), {"gt": "abc"})["sha256"] == "abc"
     assert evaluate._describe_input("gt", str(tmp_path / "x.txt"), {})["sha256"] == hashlib.sha256(b"1").hexdigest()
+
+
+@pytest.mark.parametrize(("before", "after"), [
+    ((700, 10, 10), (700, 10, 1000)),  # Python's defaults: full passes deferred
+    ((500, 5, 5), (500, 5, 5)),  # the user's own setting: left alone
+])
+def test_the_command_defers_full_garbage_collections(before, after):
+    """lanebench.cli.main raises the collector's third threshold where it is Python's default (a full pass walks
+    every module numba/scipy/torch loaded, for nothing), and keeps a threshold the user set."""
+    code = (f"import gc\nfrom lanebench import cli\ngc.set_threshold(*{before!r})\n"
+            "try:\n    cli.main(['info', '--help'])\nexcept SystemExit:\n    pass\nprint(gc.get_threshold())")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip().splitlines()[-1] == str(after)
