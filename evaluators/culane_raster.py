@@ -1042,6 +1042,46 @@ class _Runs:
         np.cumsum(np.bincount(rows, minlength=n), out=row_start[1:])
         return _Runs(y0, n, area, row_start, r_lo, r_hi, rows)
 
+    @staticmethod
+    def many(top: np.ndarray, first: np.ndarray, last: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+             spans: np.ndarray, span_first: np.ndarray, span_last: np.ndarray, area: np.ndarray) -> list[_Runs]:
+        """:meth:`of` of several lanes at once (per lane, numpy's fixed cost was most of it: ~40 us a lane):
+        lane ``k`` has rows ``top[k] ..``, one interval per row ``lo/hi[first[k]:last[k]]`` and further spans
+        ``spans[span_first[k]:span_last[k]]`` (``(row, lo, hi)``, absolute rows).  The same runs as :meth:`of`
+        (the lanes' runs sorted in one pass; each lane's arrays are views of the batch's)."""
+        m = len(top)
+        if not m:
+            return []
+        n = (last - first).astype(np.int64)
+        ne = (span_last - span_first).astype(np.int64)
+
+        def ranges(a: np.ndarray, count: np.ndarray) -> np.ndarray:  # a[k] .. a[k] + count[k] - 1, lane by lane
+            return np.repeat(a - np.cumsum(count) + count, count) + np.arange(int(count.sum()))
+
+        p_idx = ranges(first, n)
+        p_lane = np.repeat(np.arange(m), n)
+        keep = lo[p_idx] <= hi[p_idx]
+        p_idx, p_lane = p_idx[keep], p_lane[keep]
+        e_idx = ranges(span_first, ne)
+        e_lane = np.repeat(np.arange(m), ne)
+        lane = np.concatenate([p_lane, e_lane])  # a lane's intervals before its spans, as in of()
+        rows = np.concatenate([p_idx - first[p_lane], spans[e_idx, 0] - top[e_lane]]).astype(np.int64)
+        r_lo = np.concatenate([lo[p_idx], spans[e_idx, 1]]).astype(np.int64)
+        r_hi = np.concatenate([hi[p_idx], spans[e_idx, 2]]).astype(np.int64)
+        order = np.lexsort((r_lo, rows, lane))
+        lane, rows, r_lo, r_hi = lane[order], rows[order], r_lo[order], r_hi[order]
+        row_off = np.zeros(m + 1, np.int64)
+        np.cumsum(n, out=row_off[1:])
+        counts = np.zeros(int(row_off[-1]) + 1, np.int64)
+        np.cumsum(np.bincount(row_off[lane] + rows, minlength=int(row_off[-1])), out=counts[1:])
+        out = []
+        for t, a, b, ar in zip(top.tolist(), row_off[:-1].tolist(), row_off[1:].tolist(), area.tolist(),
+                               strict=True):
+            c = counts[a : b + 1]
+            r0, r1 = int(c[0]), int(c[-1])
+            out.append(_Runs(t, b - a, ar, c - r0, r_lo[r0:r1], r_hi[r0:r1], rows[r0:r1]))
+        return out
+
     def raster(self) -> LaneRaster:
         """The bitmap raster (carrying these runs)."""
         x0 = int(self.lo.min())
@@ -1721,10 +1761,10 @@ class Rasteriser:
         multi = status == 3
         drawn.put_spans(lanes[~multi], lo, hi, status[~multi], top[~multi], first[~multi], last[~multi],
                         area[~multi])
-        for k in np.flatnonzero(multi).tolist():
-            a_, b_ = int(first[k]), int(last[k])
-            drawn.put(int(lanes[k]), _Runs.of(int(top[k]), lo[a_:b_], hi[a_:b_],
-                                               spans[span_start[k] : span_start[k + 1]], int(area[k])))
+        ks = np.flatnonzero(multi)
+        for k, runs in zip(ks.tolist(), _Runs.many(top[ks], first[ks], last[ks], lo, hi, spans, span_start[ks],
+                                                   span_start[ks + 1], area[ks]), strict=True):
+            drawn.put(int(lanes[k]), runs)
 
     def _union(self, rasters: list[LaneRaster]) -> LaneRaster:
         """The union of lane rasters: one interval per row where the pieces' intervals touch, else a bitmap."""

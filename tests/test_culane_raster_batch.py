@@ -110,3 +110,39 @@ def test_memory_does_not_grow_with_the_number_of_lanes_drawn():
     finally:
         tracemalloc.stop()
     assert late - early < 10e6, f"{(late - early) / 1e6:.1f} MB more after 600 more lanes"
+
+
+def test_runs_of_many_lanes_at_once_equal_lane_by_lane():
+    """culane_raster._Runs.many (the capsule kernel's lanes of several spans on a row, batched) gives each lane
+    the runs _Runs.of gives it alone: same rows, area, row starts, spans and span rows, same dtypes; lanes
+    with empty rows, without further spans, with no rows, and batches of no lane included."""
+    from lanebench.evaluators.culane_raster import _Runs
+
+    rng = np.random.default_rng(1)
+    checked = 0
+    for _ in range(400):
+        m = int(rng.integers(0, 6))
+        n = rng.integers(0, 12, m)
+        tops = rng.integers(-5, 100, m)
+        total = int(n.sum()) + 3
+        lo = rng.integers(0, 50, total)
+        hi = lo + rng.integers(-3, 10, total)  # lo > hi: an empty row
+        first = 1 + np.concatenate([[0], np.cumsum(n)[:-1]]).astype(np.int64) if m else np.zeros(0, np.int64)
+        ne = rng.integers(0, 5, m) * (n > 0)
+        span_first = np.concatenate([[0], np.cumsum(ne)[:-1]]).astype(np.int64) if m else np.zeros(0, np.int64)
+        owner = np.repeat(np.arange(m), ne)
+        s = len(owner)
+        spans = np.stack([tops[owner] + (rng.random(s) * n[owner]).astype(np.int64), rng.integers(60, 90, s),
+                          rng.integers(90, 99, s)], axis=1).astype(np.int64).reshape(-1, 3)
+        area = rng.integers(1, 100, m)
+        got = _Runs.many(tops, first, first + n, lo, hi, spans, span_first, span_first + ne, area)
+        assert len(got) == m
+        for k in range(m):
+            want = _Runs.of(int(tops[k]), lo[first[k] : first[k] + n[k]], hi[first[k] : first[k] + n[k]],
+                            spans[span_first[k] : span_first[k] + ne[k]], int(area[k]))
+            assert (got[k].y0, got[k].rows, got[k].area) == (want.y0, want.rows, want.area)
+            for name in ("row_start", "lo", "hi", "run_row"):
+                a, b = getattr(got[k], name), getattr(want, name)
+                assert a.dtype == b.dtype and np.array_equal(a, b), name
+            checked += 1
+    assert checked > 500
