@@ -40,13 +40,13 @@ from functools import cached_property
 from typing import Any
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from lanebench.errors import LaneFormatError, OfficialToolError
 from lanebench.evaluation import summary_frame
 from lanebench.evaluators.laneatt_metric import BitmapMask, F1Counts, interpolate_lane
 from lanebench.frame import frames_by_path
 from lanebench.parallel import run_chunked
+from lanebench.scipy_compiled import linear_sum_assignment
 
 __all__ = [
     "CATEGORIES",

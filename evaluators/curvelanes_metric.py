@@ -204,7 +204,7 @@ def iou_matrices(blocks: Sequence[tuple[Sequence[LaneRaster | None], Sequence[La
 
 def assign(iou: np.ndarray) -> tuple[tuple[int, int], ...]:
     """``linear_sum_assignment(1 - iou)``: the (gt, pred) pairs, ``min(G, P)`` of them, before any threshold."""
-    from scipy.optimize import linear_sum_assignment
+    from lanebench.scipy_compiled import linear_sum_assignment
 
     rows, cols = linear_sum_assignment(1 - np.asarray(iou))
     return tuple((int(r), int(c)) for r, c in zip(rows, cols, strict=True))

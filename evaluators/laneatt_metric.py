@@ -19,10 +19,10 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import splev, splprep
 
 from lanebench.errors import OfficialToolError
 from lanebench.evaluators.llamas_raster import BitmapMask, intersection_area
+from lanebench.scipy_compiled import scipy_extension
 
 __all__ = ["SPLINE_POINTS", "BitmapMask", "F1Counts", "intersection_area", "interpolate_lane",
            "interpolate_lane_quiet"]
@@ -68,12 +68,12 @@ class F1Counts:
 
 
 
-try:  # FITPACK's parcur and splev without scipy's Python wrappers (same routines, same arguments; ~2x faster)
-    from scipy.interpolate import _dfitpack as _DFITPACK
-    from scipy.interpolate import _fitpack as _FITPACK
-    from scipy.interpolate._fitpack_impl import _iermess as _IERMESS
-    from scipy.interpolate._fitpack_impl import dfitpack_int as _DFITPACK_INT
-except ImportError:  # pragma: no cover - another scipy layout: the public functions below
+try:  # FITPACK's parcur and splev without scipy's Python wrappers (same routines, same arguments; ~2x faster),
+    # loaded without scipy.interpolate's __init__ (lanebench.scipy_compiled)
+    _DFITPACK = scipy_extension("scipy.interpolate._dfitpack")
+    _FITPACK = scipy_extension("scipy.interpolate._fitpack")
+    _DFITPACK_INT = _DFITPACK.types.intvar.dtype  # scipy.interpolate._fitpack_impl.dfitpack_int
+except (ImportError, AttributeError):  # pragma: no cover - another scipy layout: the public functions below
     _FITPACK = None
 
 
@@ -101,7 +101,9 @@ def _splprep_splev(pts: np.ndarray, k: int, n: int) -> np.ndarray:
                                np.array([], _DFITPACK_INT), 0)
     ier = o["ier"]
     if ier > 0 and ier not in (1, 2, 3):  # 1..3 only warn in splprep
-        message, error = _IERMESS.get(ier, _IERMESS["unknown"])
+        from scipy.interpolate._fitpack_impl import _iermess  # (splprep's messages; imports scipy.interpolate)
+
+        message, error = _iermess.get(ier, _iermess["unknown"])
         raise error(message)
     c = c.reshape((2, len(t) - k - 1))
     u = _uniform(n)
@@ -135,6 +137,8 @@ def interpolate_lane_quiet(points: np.ndarray, *, n: int = SPLINE_POINTS, path: 
     try:
         if _FITPACK is not None:
             return _splprep_splev(pts, k, n)
+        from scipy.interpolate import splev, splprep
+
         tck, _ = splprep([pts[:, 0], pts[:, 1]], s=0, t=n, k=k)
     except (ValueError, TypeError) as exc:
         raise OfficialToolError(path, line, f"splprep cannot fit this lane ({len(pts)} points): {exc}",

@@ -40,7 +40,6 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from lanebench.converters.llamas import (
     frame_key,
@@ -71,6 +70,7 @@ from lanebench.evaluators.llamas_raster import mask_table
 from lanebench.evaluators.llamas_regression import LABEL_BATCH, labels_lane_values
 from lanebench.frame import Frame
 from lanebench.parallel import map_chunks, run_chunked
+from lanebench.scipy_compiled import linear_sum_assignment
 
 __all__ = [
     "IMPLS", "F1Counts", "F1Result", "FrameScore", "continuous_ious", "evaluate", "evaluate_files", "gt_polylines",
