@@ -56,8 +56,9 @@ What changed the CULane rows: the spline kernel's vertices no longer copied (the
 evaluation, were ~20 % of it); the LLAMAS row: its masks by the CULane cv::line emulation in one table per batch,
 the labels' lanes derived in batches, the monotone kernel's step tables up to 15 px.
 
-Measured 2026-12-22 13:23-13:25 (load 0.5-1.1), ``--repeat 2``, b3eb41c and HEAD alternating twice in one run, this
-script for both trees (so b3eb41c has a ``llamas_cli`` row too), ms per item (ratio):
+Measured 2026-12-22 13:23-13:25 (load 0.5-1.1), ``--repeat 2``, b3eb41c and HEAD (then d5558ac: before the
+GC, ``_Runs.many`` and scipy changes) alternating twice in one run, this script for both trees (so b3eb41c has a
+``llamas_cli`` row too), ms per item (ratio):
 
     row            b3eb41c                     HEAD                        goal
     culane_10t     0.242 / 0.258 (154x, 145x)  0.236 / 0.239 (158x, 156x)  <= 0.3 ms: ok
@@ -68,6 +69,19 @@ script for both trees (so b3eb41c has a ``llamas_cli`` row too), ms per item (ra
     decode_stack   0.082 / 0.094               0.084 / 0.078               ok
     cache_frame    8.379 / 8.106               7.989 / 7.776               <= 6.67 ms: missed
     laneaf_sample  3.320 / 3.235               2.749 / 2.439               <= 5 ms: ok
+
+The same at the stop's final HEAD, 13:50-13:53, the machine busier (load 0.9-1.1; b3eb41c's own rows ~5-10 %
+slower than at 13:23), ms per item (ratio):
+
+    row            b3eb41c                     HEAD                        goal
+    culane_10t     0.250 / 0.276 (149x, 135x)  0.252 / 0.262 (148x, 143x)  <= 0.3 ms: ok
+    culane_cli     0.818 / 0.849 (46x, 44x)    0.703 / 0.767 (53x, 49x)    <= 0.5 ms: missed
+    llamas_f1      1.202 / 1.147 (23x, 24x)    1.025 / 0.973 (27x, 29x)    (in-process; 30x at 13:23, not here)
+    llamas_cli     1.964 / 1.914 (14x, 15x)    1.538 / 1.482 (18x, 19x)    30x: missed
+    tusimple       0.063 / 0.058 (93x, 101x)   0.071 / 0.067 (82x, 87x)    60x: ok
+    cache_frame    8.791 / 7.887               9.105 / 10.342              <= 6.67 ms: missed (noise: alone,
+                                                                           three alternations 8.2-10.2 vs 8.8-9.4)
+    laneaf_sample  3.638 / 2.990               3.378 / 3.702               <= 5 ms: ok
 
 What changed: the LLAMAS label parser converts a label's markers in one pass, the ground-truth polylines of a
 batch are found in one pass, the prediction splines are fitted in one ``warnings`` context per batch, and

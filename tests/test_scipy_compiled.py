@@ -23,7 +23,8 @@ import scipy.optimize, scipy.interpolate
 from scipy.interpolate import splev, splprep
 from scipy.interpolate._fitpack_impl import dfitpack_int
 # the packages, imported after, use the modules already loaded (one copy of each)
-assert lm._FITPACK is sys.modules["scipy.interpolate._fitpack"] and lm._DFITPACK is sys.modules["scipy.interpolate._dfitpack"]
+assert lm._FITPACK is sys.modules["scipy.interpolate._fitpack"]
+assert lm._DFITPACK is sys.modules["scipy.interpolate._dfitpack"]
 assert scipy.optimize.linear_sum_assignment is sys.modules["scipy.optimize._lsap"].linear_sum_assignment
 assert lm._DFITPACK_INT == dfitpack_int
 for c, (r, k) in zip(costs, mine):
