@@ -1,7 +1,7 @@
 """scipy's compiled modules without their packages: FITPACK and ``linear_sum_assignment`` for the LLAMAS, CULane
 (LaneATT) and CurveLanes scorers, without the ~0.45 s of CPU that importing ``scipy.interpolate`` or
-``scipy.optimize`` costs (their ``__init__`` imports scipy.linalg, scipy.sparse, scipy.special and their array-API
-layer; here ~3 s of work per 2,000 LLAMAS labels).
+``scipy.optimize`` costs per process (their ``__init__`` imports scipy.linalg, scipy.sparse, scipy.special and
+their array-API layer), against ~2 s for scoring 2,000 LLAMAS labels.
 
 :func:`scipy_extension` loads one extension module file (``scipy/optimize/_lsap*.so``, ...) under its own name,
 as the package would (the package's ``__init__``, imported later, finds it in ``sys.modules`` and exports the same
@@ -21,6 +21,7 @@ import os
 import sys
 import threading
 from types import ModuleType
+from typing import Any
 
 __all__ = ["linear_sum_assignment", "scipy_extension"]
 
@@ -58,7 +59,7 @@ def scipy_extension(name: str) -> ModuleType:
     return module
 
 
-def linear_sum_assignment(cost, maximize: bool = False):  # noqa: ANN001, ANN201 - scipy's own signature
+def linear_sum_assignment(cost: Any, maximize: bool = False) -> tuple[Any, Any]:
     """``scipy.optimize.linear_sum_assignment`` (the function ``scipy.optimize`` exports from its compiled
     ``_lsap``), loaded without importing ``scipy.optimize``."""
     return scipy_extension("scipy.optimize._lsap").linear_sum_assignment(cost, maximize=maximize)
