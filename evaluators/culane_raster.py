@@ -62,6 +62,7 @@ __all__ = [
     "iou_tuples",
     "LaneRaster",
     "Rasteriser",
+    "concat_ranges",
     "cv_round",
     "draw_polyline_reference",
     "intersection_matrices",
@@ -853,6 +854,15 @@ def _row_hull(xs: np.ndarray, ys: np.ndarray) -> tuple[np.ndarray, np.ndarray, n
     return ys_s[start], xs_s[start], xs_s[end]
 
 
+def concat_ranges(starts: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """The indices ``starts[k] .. starts[k] + counts[k] - 1`` of every ``k``, one range after the other.
+
+    >>> concat_ranges(np.array([5, 0, 9]), np.array([2, 0, 3])).tolist()
+    [5, 6, 9, 10, 11]
+    """
+    return np.repeat(starts - np.cumsum(counts) + counts, counts) + np.arange(int(counts.sum()))
+
+
 def _monotone_pieces(pts: np.ndarray, offs: np.ndarray, lanes: np.ndarray
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Split polylines into runs of segments monotone in y (a horizontal step joins either side).
@@ -862,7 +872,7 @@ def _monotone_pieces(pts: np.ndarray, offs: np.ndarray, lanes: np.ndarray
     """
     a = offs[lanes]
     n = offs[lanes + 1] - a
-    vidx = np.repeat(a - np.cumsum(n) + n, n) + np.arange(int(n.sum()))
+    vidx = concat_ranges(a, n)
     lane_v = np.repeat(lanes, n)
     y = pts[vidx, 1]
     s = np.sign(y[1:] - y[:-1])
@@ -880,7 +890,7 @@ def _monotone_pieces(pts: np.ndarray, offs: np.ndarray, lanes: np.ndarray
     starts = np.sort(np.concatenate([lane_first, cut_v]))
     ends = np.sort(np.concatenate([cut_v, lane_last]))
     length = ends - starts + 1
-    sel = np.repeat(starts - np.cumsum(length) + length, length) + np.arange(int(length.sum()))
+    sel = concat_ranges(starts, length)
     return pts[vidx[sel]], np.concatenate([[0], np.cumsum(length)]), lane_v[starts]
 
 
@@ -1055,14 +1065,11 @@ class _Runs:
         n = (last - first).astype(np.int64)
         ne = (span_last - span_first).astype(np.int64)
 
-        def ranges(a: np.ndarray, count: np.ndarray) -> np.ndarray:  # a[k] .. a[k] + count[k] - 1, lane by lane
-            return np.repeat(a - np.cumsum(count) + count, count) + np.arange(int(count.sum()))
-
-        p_idx = ranges(first, n)
+        p_idx = concat_ranges(first, n)
         p_lane = np.repeat(np.arange(m), n)
         keep = lo[p_idx] <= hi[p_idx]
         p_idx, p_lane = p_idx[keep], p_lane[keep]
-        e_idx = ranges(span_first, ne)
+        e_idx = concat_ranges(span_first, ne)
         e_lane = np.repeat(np.arange(m), ne)
         lane = np.concatenate([p_lane, e_lane])  # a lane's intervals before its spans, as in of()
         rows = np.concatenate([p_idx - first[p_lane], spans[e_idx, 0] - top[e_lane]]).astype(np.int64)
@@ -1754,7 +1761,7 @@ class Rasteriser:
         status 1, stays undone, for :meth:`draw`)."""
         h, w = self.size
         n = offs[lanes + 1] - offs[lanes]
-        idx = np.repeat(offs[lanes] - np.cumsum(n) + n, n) + np.arange(int(n.sum()))
+        idx = concat_ranges(offs[lanes], n)
         lo, hi, status, top, first, last, area, spans, span_start = mod.capsule_lanes(
             np.ascontiguousarray(pts[idx, 0], np.int64), np.ascontiguousarray(pts[idx, 1], np.int64),
             np.concatenate([[0], np.cumsum(n)]).astype(np.int64), self.thickness, self._hw, self.radius, w, h)

@@ -29,7 +29,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from lanebench.evaluators.culane_raster import LaneRaster, Rasteriser, RasterTable, lane_flags
+from lanebench.evaluators.culane_raster import LaneRaster, Rasteriser, RasterTable, concat_ranges, lane_flags
 from lanebench.jit import kernels
 
 __all__ = ["BitmapMask", "intersection_area", "mask_table"]
@@ -108,7 +108,7 @@ def _border_pieces(v: np.ndarray, offsets: np.ndarray, lanes: np.ndarray, w: int
     ``lanes`` (polyline ``i`` is ``v[offsets[i] : offsets[i + 1]]``, >= 2 vertices each): their vertices, and the
     polyline each run belongs to."""
     n = offsets[lanes + 1] - offsets[lanes]
-    idx = np.repeat(offsets[lanes] - np.cumsum(n) + n, n) + np.arange(int(n.sum()))
+    idx = concat_ranges(offsets[lanes], n)
     owner = np.repeat(lanes, n)
     p = v[idx]
     ins = (p[:, 0] >= 0) & (p[:, 0] < w) & (p[:, 1] >= 0) & (p[:, 1] < h)
