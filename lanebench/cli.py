@@ -15,6 +15,7 @@ import sys
 from collections.abc import Sequence
 
 from lanebench.errors import LaneFormatError
+from lanebench.heap import keep_freed_memory
 
 # OpenBLAS (numpy's, and scipy's, which numba imports when it starts) starts a thread per core that spins for
 # 2**28 cycles waiting for work: ~0.13 s of CPU per extra core on every command, for nothing in a scorer or a
@@ -80,6 +81,7 @@ def _defer_full_gc() -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI and return the exit code (0 on success, 1 on bad input, 2 on bad usage)."""
     _defer_full_gc()
+    keep_freed_memory()
     parser = build_parser()
     args = parser.parse_args(argv)
     name = getattr(args, "command_path", f"lanebench {args.command}")

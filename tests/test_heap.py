@@ -1,0 +1,70 @@
+"""lanebench.heap: the CLI keeps freed memory for reuse (glibc), so a fresh process stops refaulting its pages."""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from lanebench import heap
+
+try:
+    ctypes.CDLL(None).gnu_get_libc_version  # noqa: B018
+    GLIBC = True
+except (OSError, AttributeError, TypeError):
+    GLIBC = False
+
+_CLEAN_ENV = {k: v for k, v in os.environ.items() if not k.startswith("MALLOC_") and k != "GLIBC_TUNABLES"}
+
+# A fresh process: CULane network_input ten times (its float strips of ~2.5 MB are the temporaries glibc's dynamic
+# threshold trims and refills), then the page faults per call and the variables its children would inherit.
+_FAULTS = """
+import json, os, resource, sys
+import numpy as np
+from lanebench import heap
+from lanebench.targets import network_input
+done = heap.keep_freed_memory() if sys.argv[1] == "keep" else None
+img = np.random.default_rng(0).integers(0, 256, (590, 1640, 3), dtype=np.uint8)
+network_input(img, "laneaf-culane")
+before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+for _ in range(10):
+    network_input(img, "laneaf-culane")
+faults = (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before) / 10
+print(json.dumps({"done": done, "faults": faults, "env": {k: v for k, v in os.environ.items() if "MALLOC" in k}}))
+"""
+
+
+def _run(mode: str, env: dict[str, str]) -> dict:
+    out = subprocess.run([sys.executable, "-c", _FAULTS, mode], capture_output=True, text=True, check=True, env=env)
+    return json.loads(out.stdout.splitlines()[-1])
+
+
+@pytest.mark.skipif(not GLIBC, reason="the thresholds are glibc's (mallopt); other C libraries are left alone")
+def test_kept_memory_removes_the_refaults_of_a_fresh_process():
+    kept = _run("keep", _CLEAN_ENV)
+    assert kept["done"] is True
+    assert kept["env"] == {"MALLOC_MMAP_THRESHOLD_": str(heap.MMAP_THRESHOLD),
+                           "MALLOC_TRIM_THRESHOLD_": str(heap.TRIM_THRESHOLD)}
+    assert kept["faults"] < 50, kept
+    default = _run("default", _CLEAN_ENV)  # what the call removes (glibc 2.36: ~4,800 per call)
+    assert default["env"] == {} and default["faults"] > 10 * max(kept["faults"], 1), (default, kept)
+
+
+@pytest.mark.parametrize("variable", ["MALLOC_TRIM_THRESHOLD_", "MALLOC_ARENA_MAX", "GLIBC_TUNABLES"])
+def test_a_malloc_setting_of_the_user_is_left_alone(variable):
+    value = "glibc.malloc.trim_threshold=1000000" if variable == "GLIBC_TUNABLES" else "1000000"
+    got = _run("keep", {**_CLEAN_ENV, variable: value})
+    assert got["done"] is False
+    assert got["env"] == ({} if variable == "GLIBC_TUNABLES" else {variable: value})
+
+
+@pytest.mark.skipif(not GLIBC, reason="the thresholds are glibc's (mallopt); other C libraries are left alone")
+def test_the_command_keeps_freed_memory():
+    code = ("import os\nfrom lanebench import cli\ntry:\n    cli.main(['info', '--help'])\nexcept SystemExit:\n"
+            "    pass\nprint(os.environ.get('MALLOC_MMAP_THRESHOLD_'), os.environ.get('MALLOC_TRIM_THRESHOLD_'))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=_CLEAN_ENV)
+    assert out.stdout.split()[-2:] == [str(heap.MMAP_THRESHOLD), str(heap.TRIM_THRESHOLD)]
