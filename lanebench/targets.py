@@ -65,17 +65,44 @@ def network_input(image: np.ndarray, geometry: str | Geometry, *, bgr: bool = Tr
     crop = image[g.crop_top:]
     if not _rows_are_independent(g):
         return _rgb(_resized(crop, g, g.scaled_size[0]), bgr)
+    return _resized_strips(crop, g, bgr)
+
+
+#: Rows of the crop resized at a time where the rows are independent (:func:`_rows_are_independent`).
+_STRIP = 64
+
+
+def _resized_strips(crop: np.ndarray, g: Geometry, bgr: bool) -> np.ndarray:
+    """:func:`_resized` and :func:`_rgb` of ``crop``, :data:`_STRIP` rows at a time (a geometry whose rows are
+    independent: the same bits as the whole crop at once), into the network input image.
+
+    All float temporaries of all strips are views of one buffer (~2.6 MB for CULane), allocated once.  The whole
+    crop's temporaries (11 MB each) came from fresh pages at every frame; so did strips with temporaries of their
+    own, in a fresh process (a DataLoader worker, a cache worker): glibc's dynamic trim threshold (twice the
+    largest block freed so far) gave their pages back between strips, 4,800 page faults and ~15 ms per CULane
+    frame instead of 0 and ~2 ms.  One block is at least half of what a strip frees, so its pages stay.
+    """
+    height, width = crop.shape[:2]
+    wide = width if g.resize_to is None else g.resize_to[1]
+    rows = min(_STRIP, height)
+    n_float, n_wide = rows * width * 3, (0 if g.resize_to is None else rows * wide * 3)
+    scratch = np.empty(n_float + n_wide + rows * wide * 3 // 4 + 6, np.float32)
     out = np.empty(g.input_size + (3,), np.uint8)
-    for start in range(0, crop.shape[0], _STRIP):
-        strip = crop[start:start + _STRIP]
-        out[start // 2:(start + len(strip)) // 2] = _rgb(_resized(strip, g, len(strip)), bgr)
+    for start in range(0, height, _STRIP):
+        n = min(_STRIP, height - start)
+        img = scratch[:n * width * 3].reshape(n, width, 3)
+        np.copyto(img, crop[start:start + n])  # uint8 -> float32: exact
+        if g.resize_to is not None:
+            img = cv2.resize(img, (wide, n), dst=scratch[n_float:n_float + n * wide * 3].reshape(n, wide, 3),
+                             interpolation=cv2.INTER_LINEAR)
+        # x0.5 as fx / fy (not as a size: cv2 derives its scale from how it is asked); the buffer is the size cv2
+        # computes (round half to even), and where it is not, cv2 allocates its own and the result is the same
+        half_h, half_w = round(n * 0.5), round(wide * 0.5)
+        half = scratch[n_float + n_wide:n_float + n_wide + half_h * half_w * 3].reshape(half_h, half_w, 3)
+        img = cv2.resize(img, None, dst=half, fx=0.5, fy=0.5, interpolation=cv2.INTER_LINEAR)
+        # np.clip(np.rint(img), 0, 255).astype(np.uint8) in one OpenCV pass, as in _resized
+        _rgb(cv2.convertScaleAbs(img), bgr, out[start // 2:(start + n) // 2])
     return out
-
-
-#: Rows of the crop resized at a time where the rows are independent (:func:`_rows_are_independent`): the float
-#: temporaries of a strip (~2.5 MB for CULane) stay in the cache and in the heap, where the whole crop's (11 MB
-#: each) came from fresh pages at every frame (~570 page faults, 2-3 ms of a 6 ms frame after a ``cv2.imread``).
-_STRIP = 128
 
 
 def _rows_are_independent(g: Geometry) -> bool:
@@ -102,10 +129,17 @@ def _resized(crop: np.ndarray, g: Geometry, height: int) -> np.ndarray:
     return cv2.convertScaleAbs(img)
 
 
-def _rgb(img: np.ndarray, bgr: bool) -> np.ndarray:
+def _rgb(img: np.ndarray, bgr: bool, out: np.ndarray | None = None) -> np.ndarray:
     """RGB of a BGR ``img`` as cvtColor (equal to a copy of ``img[..., ::-1]``, 50x faster: 0.05 ms against
-    2.6 ms per CULane frame); ``img`` itself where it is RGB already."""
-    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB) if bgr else img
+    2.6 ms per CULane frame); ``img`` itself where it is RGB already.  ``out``: a C-contiguous array of
+    ``img``'s shape and type to write the result into (and return)."""
+    if out is None:
+        return cv2.cvtColor(img, cv2.COLOR_BGR2RGB) if bgr else img
+    if not bgr:
+        np.copyto(out, img)
+    elif cv2.cvtColor(img, cv2.COLOR_BGR2RGB, dst=out) is not out:  # pragma: no cover - a cv2 that reallocates
+        out[...] = cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+    return out
 
 
 def laneaf_sample(frame: Frame, image: np.ndarray, geometry: str | Geometry) -> dict[str, np.ndarray]:

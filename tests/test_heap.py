@@ -20,19 +20,21 @@ except (OSError, AttributeError, TypeError):
 
 _CLEAN_ENV = {k: v for k, v in os.environ.items() if not k.startswith("MALLOC_") and k != "GLIBC_TUNABLES"}
 
-# A fresh process: CULane network_input ten times (its float strips of ~2.5 MB are the temporaries glibc's dynamic
-# threshold trims and refills), then the page faults per call and the variables its children would inherit.
+# A fresh process: ten "frames" of the allocation pattern glibc's dynamic threshold handles badly (a decoded image,
+# float buffers, a sample: freed together, more than twice the largest block), then the page faults per frame and
+# the variables its children would inherit.
 _FAULTS = """
 import json, os, resource, sys
 import numpy as np
 from lanebench import heap
-from lanebench.targets import network_input
 done = heap.keep_freed_memory() if sys.argv[1] == "keep" else None
-img = np.random.default_rng(0).integers(0, 256, (590, 1640, 3), dtype=np.uint8)
-network_input(img, "laneaf-culane")
+def frame():
+    a, b, c = np.ones(3 << 20, np.uint8), np.ones(2600 << 10, np.uint8), np.ones(1500 << 10, np.uint8)
+    return int(a[-1]) + int(b[-1]) + int(c[-1])
+frame()
 before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
 for _ in range(10):
-    network_input(img, "laneaf-culane")
+    frame()
 faults = (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before) / 10
 print(json.dumps({"done": done, "faults": faults, "env": {k: v for k, v in os.environ.items() if "MALLOC" in k}}))
 """
@@ -50,7 +52,7 @@ def test_kept_memory_removes_the_refaults_of_a_fresh_process():
     assert kept["env"] == {"MALLOC_MMAP_THRESHOLD_": str(heap.MMAP_THRESHOLD),
                            "MALLOC_TRIM_THRESHOLD_": str(heap.TRIM_THRESHOLD)}
     assert kept["faults"] < 50, kept
-    default = _run("default", _CLEAN_ENV)  # what the call removes (glibc 2.36: ~4,800 per call)
+    default = _run("default", _CLEAN_ENV)  # what the call removes (glibc 2.36: ~1,760 per frame)
     assert default["env"] == {} and default["faults"] > 10 * max(kept["faults"], 1), (default, kept)
 
 

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import cv2
@@ -174,6 +177,29 @@ def test_network_input_rounds_half_to_even_and_swaps_channels_exactly(name):
     assert (x - np.floor(x) == 0.5).any()  # exact halves occur: the rounding rule is exercised
     np.testing.assert_array_equal(network_input(img, g), want[..., ::-1])
     np.testing.assert_array_equal(network_input(img[..., ::-1].copy(), g, bgr=False), want[..., ::-1])
+
+
+# A fresh process with glibc's default malloc settings (as a DataLoader or cache worker of a Python caller):
+# network_input of a CULane frame ten times, then the page faults per call.
+_FRESH = """
+import resource
+import numpy as np
+from lanebench.targets import network_input
+img = np.random.default_rng(0).integers(0, 256, (590, 1640, 3), dtype=np.uint8)
+network_input(img, "laneaf-culane")
+before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+for _ in range(10):
+    network_input(img, "laneaf-culane")
+print((resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before) / 10)
+"""
+
+
+def test_network_input_reuses_its_pages_in_a_fresh_process():
+    """The strips' float temporaries are views of one buffer: glibc keeps its pages between strips and frames
+    (strips with temporaries of their own: ~4,800 page faults per CULane frame here, ~15 ms instead of ~2)."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith("MALLOC_") and k != "GLIBC_TUNABLES"}
+    out = subprocess.run([sys.executable, "-c", _FRESH], capture_output=True, text=True, check=True, env=env)
+    assert float(out.stdout.split()[-1]) < 500
 
 
 def test_laneaf_sample_keys_and_types():
