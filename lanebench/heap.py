@@ -2,17 +2,18 @@
 kernel at every free.
 
 glibc's default is a dynamic threshold: blocks above it are mmap-ed, and the heap's free top is given back
-(``trim``) once it exceeds twice that threshold.  With lanebench's temporaries of a few MB (a frame's float strips,
-a batch's raster tables) this means that in a fresh process the heap is trimmed and refilled over and over, and
-every refill is fresh pages: 4,800 page faults and ~25 ms per CULane :func:`lanebench.targets.network_input`
-instead of 0 and 3-4 ms; 17,000 of the 40,000 page faults of a ``lanebench evaluate culane`` run; 30,000 of a
-LLAMAS run's 80,000; 50,000 of a two-worker ``lanebench cache build``'s 123,000 (measured here, glibc 2.36).
+(``trim``) once it exceeds twice that threshold.  Where a unit of work frees more than twice its largest block (a
+frame: its decoded image, float buffers and sample; a batch's raster tables) the heap is trimmed and refilled at
+every unit in a fresh process, and every refill is fresh pages: ~1,700 page faults per CULane frame read and
+turned into a LaneAF sample (10.8 ms instead of 6.1 ms, one cv2 thread); 17,000 of the 40,000 page faults of a
+``lanebench evaluate culane`` run; 30,000 of a LLAMAS run's 80,000; 50,000 of a two-worker ``lanebench cache
+build``'s 123,000 (measured here, glibc 2.36).
 Fixed thresholds remove that: blocks up to :data:`MMAP_THRESHOLD` come from the heap, and its free top is kept up
 to :data:`TRIM_THRESHOLD`.  Peak memory is unchanged (the same blocks are live); what a command frees stays in
 the process instead of going back to the system, up to :data:`TRIM_THRESHOLD`.
 
-:func:`keep_freed_memory` is what :func:`lanebench.cli.main` calls; a library caller's process is left alone.
-Standard library only.
+:func:`keep_freed_memory` is what :func:`lanebench.cli.main` calls; a library caller's process is left alone (a
+training script may call it itself, before it starts its DataLoader workers).  Standard library only.
 """
 
 from __future__ import annotations
