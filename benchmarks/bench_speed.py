@@ -137,6 +137,8 @@ ABSOLUTE: dict[str, tuple[str, float, str]] = {
                     "JPEG frames, cv2 on one thread, fsync on (goal 150 frames/s per core)"),
     "laneaf_sample": ("frame", 5.0, "laneaf_sample of a frame just read (input image + mask + HAF/VAF), cv2 on one "
                       "thread"),
+    "sample_fresh": ("frame", 5.0, "the same in a fresh process with glibc's default malloc settings (a "
+                            "DataLoader worker of a Python script; the row above runs after the other rows)"),
 }
 
 
@@ -276,7 +278,34 @@ def cache_rows(tmp: Path, repeat: int) -> dict[str, tuple[int, float]]:
         out["laneaf_sample"] = (len(frames), best)
     finally:
         cv2.setNumThreads(threads)
+    env = {k: v for k, v in os.environ.items() if not k.startswith("MALLOC_") and k != "GLIBC_TUNABLES"}
+    fresh = [float(subprocess.run([sys.executable, "-c", _FRESH_SAMPLES, str(index), str(root)], check=True, env=env,
+                                  capture_output=True, text=True).stdout.split()[-1]) for _ in range(repeat)]
+    out["sample_fresh"] = (len(frames), min(fresh))
     return out
+
+
+# sample_fresh's child: the frames of the index read first, then laneaf_sample of each, CPU seconds summed
+_FRESH_SAMPLES = """
+import sys, time
+from pathlib import Path
+import cv2
+from lanebench.cache import load_image
+from lanebench.cache.laneaf import LaneAFSample
+from lanebench.geometry import get_geometry
+from lanebench.index import iter_index
+cv2.setNumThreads(1)
+index, root = Path(sys.argv[1]), Path(sys.argv[2])
+frames = list(iter_index(index))
+sample = LaneAFSample(get_geometry("laneaf-culane"))
+spent = 0.0
+for f in frames:
+    image = load_image(root, f)
+    t0 = time.process_time()
+    sample(f, image)
+    spent += time.process_time() - t0
+print(spent)
+"""
 
 
 SECTIONS = {"culane": culane_rows, "llamas": llamas_rows, "tusimple": tusimple_rows, "laneaf": laneaf_rows,
