@@ -91,6 +91,28 @@ probe (``lanebench.jit``); label masks are drawn by one ``cv2.polylines`` per la
 ``linear_sum_assignment`` and FITPACK, both needed for exactness), numba and its first kernel loads (~0.5 s), the
 first pass's cold caches; of ``culane_cli`` beyond ``culane_10t``: numba (~0.25 s), kernel loads (~0.2 s) and the
 first pass's fresh pages (~0.2 s).
+
+Measured 2026-12-22 15:04-15:07 (load 0.6-0.9), ``--repeat 2``, cd3ae41 and HEAD (83ff7f5) alternating twice in
+one run, this script for both trees, ms per item (ratio):
+
+    row            cd3ae41                     HEAD                        goal
+    culane_10t     0.250 / 0.249 (149x, 150x)  0.236 / 0.270 (158x, 138x)  <= 0.3 ms: ok
+    culane_cli     0.763 / 0.711 (49x, 52x)    0.633 / 0.653 (59x, 57x)    <= 0.5 ms: missed
+    llamas_f1      0.940 / 0.903 (30x, 31x)    0.903 / 0.912 (31x, 31x)    (in-process)
+    llamas_cli     1.438 / 1.421 (19x, 20x)    1.390 / 1.388 (20x, 20x)    30x: missed
+    tusimple       0.053 / 0.060 (111x, 97x)   0.066 / 0.054 (88x, 108x)   60x: ok
+    decode_stack   0.081 / 0.075               0.078 / 0.080               ok
+    cache_frame    7.654 / 8.033               7.597 / 8.576               <= 6.67 ms: missed
+    laneaf_sample  2.822 / 2.798               2.501 / 2.874               <= 5 ms: ok
+    sample_fresh   6.617 / 6.723               3.225 / 3.507               <= 5 ms: ok (cd3ae41: missed)
+
+What changed: the CLI fixes glibc's mmap / trim thresholds (``lanebench.heap``: page faults of ``evaluate culane``
+37.6k -> 23.4k, of ``evaluate llamas`` 78k -> 50k), and ``network_input`` resizes its strips through one shared
+buffer (``sample_fresh``: a fresh process no longer refaults the strips' pages).  What the whole-process rows pay
+before the first image: ``lanebench evaluate culane`` on 18 images takes 0.85-0.92 s CPU against 1.40-1.49 s on the
+2,000 (``evaluate llamas``: 0.89-0.95 s on 10 labels, 2.45-2.86 s on 2,000), so ~0.44 ms of ``culane_cli``'s
+per-image figure and ~0.45 ms of ``llamas_cli``'s are that fixed start-up (Python, numpy, numba, numba's
+registries and the cached kernels' loads), against budgets of 0.5 and 0.93 ms.
 """
 
 from __future__ import annotations
