@@ -67,7 +67,7 @@ from lanebench.evaluators.laneatt_metric import (
     intersection_area,
 )
 from lanebench.evaluators.llamas_raster import mask_table
-from lanebench.evaluators.llamas_regression import LABEL_BATCH, labels_lane_values
+from lanebench.evaluators.llamas_regression import batched_lane_values
 from lanebench.frame import Frame
 from lanebench.parallel import map_chunks, run_chunked
 from lanebench.scipy_compiled import linear_sum_assignment
@@ -631,8 +631,7 @@ def _file_chunk(labels: list[str], pred_dir: str, thresholds: tuple[float, ...],
     """Score a chunk of label files; stop at the first error, tagged with its phase as the original orders them
     (0: reading labels, 1: reading predictions, 2: scoring) and its position in the chunk."""
     gts = []
-    for a in range(0, len(labels), LABEL_BATCH):  # (the 717-row values of a batch only, not of the chunk)
-        values, err = labels_lane_values(labels[a : a + LABEL_BATCH])
+    for a, values, err in batched_lane_values(labels):
         polylines, bad = _gt_polylines_many(values, labels[a : a + len(values)])
         gts += polylines
         if bad is not None:

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -281,6 +281,18 @@ def labels_lane_values(paths: Sequence[str | os.PathLike[str]]
     return out, err
 
 
+def batched_lane_values(paths: Sequence[str | os.PathLike[str]]
+                        ) -> Iterator[tuple[int, list[np.ndarray], tuple[int, Exception] | None]]:
+    """:func:`labels_lane_values` of ``paths``, :data:`LABEL_BATCH` files at a time (only one batch's 717-row
+    values are held): ``(offset of the batch, its values, its error)``, the error's index within the batch; the
+    batch that fails is the last one."""
+    for a in range(0, len(paths), LABEL_BATCH):
+        values, err = labels_lane_values(paths[a : a + LABEL_BATCH])
+        yield a, values, err
+        if err is not None:
+            return
+
+
 def evaluate_regression_files(label_dir: str | os.PathLike[str],
                               submission: str | os.PathLike[str]) -> RegressionResult:
     """The official lane regression of a submission JSON over every label below ``label_dir``.
@@ -291,11 +303,9 @@ def evaluate_regression_files(label_dir: str | os.PathLike[str],
     data = read_regression_json(submission)
     images = []
     paths = walk_labels(label_dir, sort=False)
-    for a in range(0, len(paths), LABEL_BATCH):
-        part = paths[a : a + LABEL_BATCH]
+    for a, values, err in batched_lane_values(paths):
         # derived together, scored in order: the first failing label (derivation or scoring) is the original's
-        values, err = labels_lane_values(part)
-        for path, v in zip(part, values, strict=False):
+        for path, v in zip(paths[a : a + len(values)], values, strict=True):
             images.append(_score(label_key(path), v, data, str(submission)))
         if err is not None:
             raise err[1]

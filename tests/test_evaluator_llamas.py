@@ -313,6 +313,26 @@ def test_labels_lane_values_derive_together_as_file_by_file(shared_fixtures, tmp
     assert len(values) == 26 and err[0] == 26 and isinstance(err[1], LaneFormatError)
 
 
+def test_batched_lane_values_are_the_files_values_in_batches_up_to_the_first_error(shared_fixtures, tmp_path,
+                                                                                   monkeypatch):
+    """llamas_regression.batched_lane_values (both LLAMAS file runners' loop): LABEL_BATCH files at a time, their
+    offsets, the same values as one call over all the files, and no batch after the one that fails."""
+    from lanebench.evaluators import llamas_regression as reg
+
+    monkeypatch.setattr(reg, "LABEL_BATCH", 10)
+    paths = [str(p) for p in sorted(_labels(shared_fixtures).rglob("*.json"))] * 2
+    batches = list(reg.batched_lane_values(paths))
+    assert [a for a, _, _ in batches] == list(range(0, len(paths), 10)) and all(e is None for *_, e in batches)
+    whole, _ = reg.labels_lane_values(paths)
+    got = [v for _, values, _ in batches for v in values]
+    assert len(got) == len(whole) and all(np.array_equal(a, b) for a, b in zip(got, whole, strict=True))
+    broken = tmp_path / "broken.json"
+    broken.write_text("{")
+    batches = list(reg.batched_lane_values(paths[:13] + [str(broken)] + paths))
+    assert [(a, len(v), e and e[0]) for a, v, e in batches] == [(0, 10, None), (10, 3, 3)]
+    assert isinstance(batches[-1][2][1], LaneFormatError)
+
+
 def test_a_one_pixel_lane_width_is_drawn_by_cv2():
     """--width 1 (the CLI accepts it, as the original's cv2.line does): the emulation draws thick lines only, so
     1 px lanes are cv2's, mask by mask; the IoU is the original drawing's."""
