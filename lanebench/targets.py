@@ -84,9 +84,12 @@ def _resized_strips(crop: np.ndarray, g: Geometry, bgr: bool) -> np.ndarray:
     """
     height, width = crop.shape[:2]
     wide = width if g.resize_to is None else g.resize_to[1]
+    # x0.5 is asked as fx / fy, not as a size (cv2 derives its scale from how it is asked); its output has cv2's
+    # size, width * 0.5 rounded half to even (1003 -> 502), which the last buffer holds
+    half_w = round(wide * 0.5)
     rows = min(_STRIP, height)
     n_float, n_wide = rows * width * 3, (0 if g.resize_to is None else rows * wide * 3)
-    scratch = np.empty(n_float + n_wide + rows * wide * 3 // 4 + 6, np.float32)
+    scratch = np.empty(n_float + n_wide + (rows // 2 + 1) * half_w * 3, np.float32)
     out = np.empty(g.input_size + (3,), np.uint8)
     for start in range(0, height, _STRIP):
         n = min(_STRIP, height - start)
@@ -95,9 +98,8 @@ def _resized_strips(crop: np.ndarray, g: Geometry, bgr: bool) -> np.ndarray:
         if g.resize_to is not None:
             img = cv2.resize(img, (wide, n), dst=scratch[n_float:n_float + n * wide * 3].reshape(n, wide, 3),
                              interpolation=cv2.INTER_LINEAR)
-        # x0.5 as fx / fy (not as a size: cv2 derives its scale from how it is asked); the buffer is the size cv2
-        # computes (round half to even), and where it is not, cv2 allocates its own and the result is the same
-        half_h, half_w = round(n * 0.5), round(wide * 0.5)
+        # (where the buffer is not cv2's size after all, cv2 allocates its own: the same result)
+        half_h = round(n * 0.5)
         half = scratch[n_float + n_wide:n_float + n_wide + half_h * half_w * 3].reshape(half_h, half_w, 3)
         img = cv2.resize(img, None, dst=half, fx=0.5, fy=0.5, interpolation=cv2.INTER_LINEAR)
         # np.clip(np.rint(img), 0, 255).astype(np.uint8) in one OpenCV pass, as in _resized

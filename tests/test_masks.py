@@ -154,8 +154,11 @@ _GEOMETRIES = {"odd-crop": Geometry("odd-crop", (590, 1640), 15, (575, 1664)),
                "quarter": derive_geometry("laneaf-culane", {"input_scale": 0.25})}
 
 
-# ... and a frame of the any-size CurveLanes geometry, resized from its own size (in strips: the height is kept)
+# ... and a frame of the any-size CurveLanes geometry, resized from its own size (in strips: the height is kept),
+# and two in strips whose x0.5 width rounds up (1003 -> 502: cv2 rounds half to even)
 _GEOMETRIES["curvelanes-640x1001"] = get_geometry("laneaf-curvelanes").at_size((640, 1001))
+_GEOMETRIES["odd-width"] = Geometry("odd-width", (590, 1003), 14, None)
+_GEOMETRIES["odd-resize"] = Geometry("odd-resize", (590, 1640), 14, (576, 1003))
 
 
 @pytest.mark.parametrize("name", ["laneaf-culane", "laneaf-tusimple", "laneaf-llamas", "laneaf-openlane2d",
