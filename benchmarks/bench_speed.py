@@ -109,7 +109,7 @@ one run, this script for both trees, ms per item (ratio):
 What changed: the CLI fixes glibc's mmap / trim thresholds (``lanebench.heap``: page faults of ``evaluate culane``
 37.6k -> 23.4k, of ``evaluate llamas`` 78k -> 50k), and ``network_input`` resizes its strips through one shared
 buffer (``sample_fresh``: a fresh process no longer refaults the strips' pages).  What the whole-process rows pay
-before the first image (14:58-15:00, three runs each, user + system CPU): ``lanebench evaluate culane`` takes
+before the first image (three runs each between 14:52 and 15:00, user + system CPU): ``lanebench evaluate culane`` takes
 0.89-0.92 s on 18 images against 1.40-1.52 s on the 2,000, ``evaluate llamas`` 0.91-0.95 s on 10 labels against
 2.73-2.86 s on the 2,000; so ~0.45 ms of ``culane_cli``'s per-image figure and ~0.46 ms of ``llamas_cli``'s are
 that fixed start-up (Python, numpy, numba, numba's registries and the cached kernels' loads), against budgets of
