@@ -50,6 +50,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lanebench.jit import kernels
+from lanebench.ranges import concat_ranges
 
 __all__ = [
     "INT_MIN",
@@ -62,7 +63,6 @@ __all__ = [
     "iou_tuples",
     "LaneRaster",
     "Rasteriser",
-    "concat_ranges",
     "cv_round",
     "draw_polyline_reference",
     "intersection_matrices",
@@ -852,15 +852,6 @@ def _row_hull(xs: np.ndarray, ys: np.ndarray) -> tuple[np.ndarray, np.ndarray, n
     start = np.concatenate([[0], np.flatnonzero(np.diff(ys_s)) + 1])
     end = np.concatenate([start[1:], [len(ys_s)]]) - 1
     return ys_s[start], xs_s[start], xs_s[end]
-
-
-def concat_ranges(starts: np.ndarray, counts: np.ndarray) -> np.ndarray:
-    """The indices ``starts[k] .. starts[k] + counts[k] - 1`` of every ``k``, one range after the other.
-
-    >>> concat_ranges(np.array([5, 0, 9]), np.array([2, 0, 3])).tolist()
-    [5, 6, 9, 10, 11]
-    """
-    return np.repeat(starts - np.cumsum(counts) + counts, counts) + np.arange(int(counts.sum()))
 
 
 def _monotone_pieces(pts: np.ndarray, offs: np.ndarray, lanes: np.ndarray

@@ -29,8 +29,9 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from lanebench.evaluators.culane_raster import LaneRaster, Rasteriser, RasterTable, concat_ranges, lane_flags
+from lanebench.evaluators.culane_raster import LaneRaster, Rasteriser, RasterTable, lane_flags
 from lanebench.jit import kernels
+from lanebench.ranges import concat_ranges
 
 __all__ = ["BitmapMask", "intersection_area", "mask_table"]
 

@@ -47,6 +47,7 @@ from lanebench.evaluators.tusimple_rules import (
     prediction_lanes,
     run_time_value,
 )
+from lanebench.ranges import concat_ranges
 from lanebench.textio import iter_lines
 
 __all__ = ["CHUNK", "GroundTruth", "Submission", "iter_submission", "load_ground_truth", "load_predictions",
@@ -283,8 +284,7 @@ class Submission:
 def _gt_rows_for(gt: GroundTruth, recs_gt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The flat GT lanes (and per-frame counts) of the GT records ``recs_gt``, one per predicted frame."""
     n = gt.n[recs_gt]
-    starts = np.repeat(gt.off[recs_gt] - (np.cumsum(n) - n), n) + np.arange(int(n.sum()))
-    return gt.x[starts], n
+    return gt.x[concat_ranges(gt.off[recs_gt], n)], n
 
 
 def _fast_submission(recs: list[Any], gt: GroundTruth) -> Submission | None:
