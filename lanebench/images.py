@@ -52,10 +52,10 @@ def read_color(path: str | os.PathLike[str]) -> np.ndarray | None:
     """
     with open(path, "rb") as fh:
         data = fh.read(2)
-        if data == _SOI:
+        if data == _SOI and _decoders_agree():  # (where they do not, cv2 reads every file: not read twice)
             data += fh.read()
     size = _plain_jpeg(data)
-    if size is not None and _cv2_allows(*size) and _decoders_agree():
+    if size is not None and _cv2_allows(*size):
         try:
             return _decode(data)
         except ValueError:
