@@ -64,7 +64,7 @@ def network_input(image: np.ndarray, geometry: str | Geometry, *, bgr: bool = Tr
     # so both are done on the small image.
     crop = image[g.crop_top:]
     if not _rows_are_independent(g):
-        return _rgb(_resized(crop, g, g.scaled_size[0]), bgr)
+        return _rgb(_resized(crop, g), bgr)
     return _resized_strips(crop, g, bgr)
 
 
@@ -118,12 +118,12 @@ def _rows_are_independent(g: Geometry) -> bool:
     return g.input_scale == 0.5 and height % 2 == 0 and (g.resize_to is None or g.resize_to[0] == height)
 
 
-def _resized(crop: np.ndarray, g: Geometry, height: int) -> np.ndarray:
-    """``crop`` as float, resized to ``height`` x ``resize_to``'s width (where the geometry resizes), then
+def _resized(crop: np.ndarray, g: Geometry) -> np.ndarray:
+    """``crop`` (the whole crop) as float, resized to ``resize_to`` (where the geometry resizes), then
     x``input_scale``, rounded to uint8; channels as given."""
     img = crop.astype(np.float32)
     if g.resize_to is not None:
-        img = cv2.resize(img, (g.resize_to[1], height), interpolation=cv2.INTER_LINEAR)
+        img = cv2.resize(img, (g.resize_to[1], g.resize_to[0]), interpolation=cv2.INTER_LINEAR)
     s = g.input_scale
     img = cv2.resize(img, None, fx=s, fy=s, interpolation=cv2.INTER_LINEAR)
     # np.clip(np.rint(img), 0, 255).astype(np.uint8) in one OpenCV pass: saturate_cast rounds half to even as
