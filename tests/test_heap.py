@@ -46,14 +46,22 @@ def _run(mode: str, env: dict[str, str]) -> dict:
 
 
 @pytest.mark.skipif(not GLIBC, reason="the thresholds are glibc's (mallopt); other C libraries are left alone")
-def test_kept_memory_removes_the_refaults_of_a_fresh_process():
+def test_kept_memory_is_set_here_and_for_the_workers():
     kept = _run("keep", _CLEAN_ENV)
     assert kept["done"] is True
     assert kept["env"] == {"MALLOC_MMAP_THRESHOLD_": str(heap.MMAP_THRESHOLD),
                            "MALLOC_TRIM_THRESHOLD_": str(heap.TRIM_THRESHOLD)}
-    assert kept["faults"] < 50, kept
-    default = _run("default", _CLEAN_ENV)  # what the call removes (glibc 2.36: ~1,760 per frame)
-    assert default["env"] == {} and default["faults"] > 10 * max(kept["faults"], 1), (default, kept)
+
+
+@pytest.mark.skipif(not GLIBC, reason="the thresholds are glibc's (mallopt); other C libraries are left alone")
+def test_kept_memory_removes_the_refaults_of_a_fresh_process():
+    default = _run("default", _CLEAN_ENV)  # what the call removes (glibc 2.36, THP on madvise: ~1,760 per frame)
+    assert default["env"] == {}
+    if default["faults"] < 200:
+        pytest.skip(f"this system does not refault the pattern ({default['faults']} page faults per frame; "
+                    "e.g. transparent huge pages always on): nothing for the thresholds to remove")
+    kept = _run("keep", _CLEAN_ENV)
+    assert kept["faults"] < 50, (default, kept)
 
 
 @pytest.mark.parametrize("variable", ["MALLOC_TRIM_THRESHOLD_", "MALLOC_ARENA_MAX", "GLIBC_TUNABLES"])
