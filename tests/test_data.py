@@ -287,3 +287,41 @@ def test_a_cache_of_another_geometry_is_refused(cache):
         CacheDataset(cache, SMALL)
     same = dataclasses.replace(CULANE, name="my-culane")  # another name, the same geometry: accepted
     assert len(CacheDataset(cache, same)) == 8
+
+
+# A process of its own with glibc's default malloc settings (a Python script's): what a DataLoader worker started
+# with worker_init and the script's own process have of lanebench.heap's setting.
+_WORKER_ENV = """
+import json, os
+from torch.utils.data import DataLoader, Dataset
+from lanebench.baselines.laneaf.data import worker_init
+class Env(Dataset):
+    def __len__(self):
+        return 1
+    def __getitem__(self, i):
+        return json.dumps({k: v for k, v in os.environ.items() if k.startswith("MALLOC_")})
+worker = next(iter(DataLoader(Env(), batch_size=None, num_workers=1, worker_init_fn=worker_init)))
+print(json.dumps({"worker": json.loads(worker), "script": [k for k in os.environ if k.startswith("MALLOC_")]}))
+"""
+
+
+def test_worker_init_keeps_freed_memory_in_the_worker_only():
+    """The trainer's and the predictor's DataLoader workers keep freed memory for reuse (lanebench.heap); the
+    script that starts them is left alone."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    from lanebench import heap
+
+    env = {k: v for k, v in os.environ.items() if not k.startswith("MALLOC_") and k != "GLIBC_TUNABLES"}
+    out = subprocess.run([sys.executable, "-c", _WORKER_ENV], capture_output=True, text=True, check=True, env=env)
+    got = json.loads(out.stdout.splitlines()[-1])
+    try:
+        glibc = "glibc" in (os.confstr("CS_GNU_LIBC_VERSION") or "").lower()
+    except (ValueError, OSError, AttributeError):  # another C library: nothing is set
+        glibc = False
+    assert got["script"] == []
+    assert got["worker"] == ({"MALLOC_MMAP_THRESHOLD_": str(heap.MMAP_THRESHOLD),
+                              "MALLOC_TRIM_THRESHOLD_": str(heap.TRIM_THRESHOLD)} if glibc else {})

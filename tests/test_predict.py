@@ -242,3 +242,23 @@ def test_predict_threads_follow_the_load(culane, checkpoint, tmp_path, monkeypat
         assert torch.get_num_threads() == 1 and "chosen with --threads" in capsys.readouterr().err
     finally:
         torch.set_num_threads(before)
+
+
+def test_predict_starts_its_workers_with_worker_init(monkeypatch):
+    """predict's DataLoader passes data.worker_init (freed memory kept for reuse in each worker)."""
+    import types
+
+    import torch.utils.data
+
+    from lanebench.baselines.laneaf.data import worker_init
+
+    class Built(Exception):
+        pass
+
+    def recording(*args, **kwargs):
+        raise Built(kwargs.get("worker_init_fn"))
+
+    monkeypatch.setattr(torch.utils.data, "DataLoader", recording)
+    with pytest.raises(Built) as built:
+        predict(types.SimpleNamespace(device=torch.device("cpu")), [], [], None, workers=2, progress=False)
+    assert built.value.args[0] is worker_init

@@ -335,3 +335,23 @@ def test_pos_weight_is_the_papers_by_default_and_reaches_the_loss(synth, tmp_pat
     assert losses[20.0][0] > losses[9.6][0]  # same weights and batch: a heavier foreground term, a larger loss
     with pytest.raises(ValueError, match="optim.pos_weight must be > 0"):
         apply_overrides(TrainConfig(), ["pos_weight=0"])
+
+
+def test_the_trainers_loaders_start_their_workers_with_worker_init(synth, tmp_path, monkeypatch):
+    """Both DataLoaders of a run (training, validation) pass data.worker_init, which keeps freed memory for reuse
+    in each worker (tests/test_data.py)."""
+    from torch.utils.data import DataLoader
+
+    from lanebench.baselines.laneaf import trainer as trainer_module
+    from lanebench.baselines.laneaf.data import worker_init
+
+    seen = []
+
+    class Recording(DataLoader):
+        def __init__(self, *args, **kwargs):
+            seen.append(kwargs.get("worker_init_fn"))
+            super().__init__(*args, **kwargs)
+
+    monkeypatch.setattr(trainer_module, "DataLoader", Recording)
+    train(_tiny(synth, tmp_path / "w", "--epochs", "1", "--max_steps_per_epoch", "1"))
+    assert len(seen) == 2 and all(f is worker_init for f in seen), seen

@@ -55,14 +55,25 @@ from torch.utils.data import Dataset
 from lanebench.affinity import affinity_fields
 from lanebench.frame import Frame
 from lanebench.geometry import Geometry, get_geometry
+from lanebench.heap import keep_freed_memory
 from lanebench.masks import IGNORE, label_image
 
 __all__ = ["IMAGENET_MEAN", "IMAGENET_STD", "AugmentParams", "Augmentation", "CacheDataset", "FrameDataset",
-           "LaneAFDataset", "augment_arrays", "foreground_ratio", "normalize_image", "sample_rng", "to_sample"]
+           "LaneAFDataset", "augment_arrays", "foreground_ratio", "normalize_image", "sample_rng", "to_sample",
+           "worker_init"]
 
 #: ImageNet mean / std of every LaneAF dataset class (``GroupNormalize``), RGB, images in [0, 1].
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
+
+
+def worker_init(worker_id: int) -> None:
+    """The ``worker_init_fn`` of the DataLoaders the trainer and the predictor make: the worker keeps the memory it
+    frees for reuse (:func:`lanebench.heap.keep_freed_memory`).  A worker started by a Python script otherwise
+    refaults its frames' pages under glibc's default thresholds: 865 against 257 page faults, 9.6-14.2 against
+    8.1-8.6 ms of worker CPU per :class:`FrameDataset`-like CULane frame here.  The script's own process is left
+    alone; under ``lanebench train`` / ``predict`` the workers have the setting already (then nothing changes)."""
+    keep_freed_memory()
 
 
 # ------------------------------------------------------------------------------------------------ augmentation

@@ -298,10 +298,12 @@ def predict(predictor: Predictor, dataset: Any, frames: Sequence[Frame], out: st
     from torch.utils.data import DataLoader
     from tqdm import tqdm
 
+    from .data import worker_init
+
     if len(dataset) != len(frames):
         raise ValueError(f"dataset has {len(dataset)} frames but {len(frames)} frames were given")
     loader = DataLoader(dataset, batch_size=batch_size, shuffle=False, num_workers=workers,
-                        pin_memory=predictor.device.type == "cuda")
+                        pin_memory=predictor.device.type == "cuda", worker_init_fn=worker_init)
     timer = StageTimer(predictor.device)
     preds: list[Frame] = []
     forward_ms: list[float] = []

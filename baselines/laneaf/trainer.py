@@ -52,7 +52,7 @@ from torch import nn
 from torch.utils.data import DataLoader, DistributedSampler, Subset
 
 from .config import TrainConfig, resolve_geometry
-from .data import Augmentation, CacheDataset, FrameDataset, LaneAFDataset
+from .data import Augmentation, CacheDataset, FrameDataset, LaneAFDataset, worker_init
 from .losses import laneaf_loss
 from .registry import CHECKPOINT_FORMAT, build_model, load_pretrained
 
@@ -513,7 +513,7 @@ class Trainer:
                                           shuffle=True, seed=r.seed, drop_last=False)
         self.train_loader = DataLoader(self.train_ds, batch_size=o.batch_size, sampler=self.sampler,
                                        num_workers=cfg.data.workers, pin_memory=self.device.type == "cuda",
-                                       drop_last=False)
+                                       drop_last=False, worker_init_fn=worker_init)
         self.epoch = 0  # epochs completed
         self.step = 0  # optimiser steps completed
         self.best_value: float | None = None
@@ -737,7 +737,8 @@ class Trainer:
             n = min(n, cfg.eval.val_max_frames)
         mine = list(range(self.ctx.rank, n, self.ctx.world_size))
         loader = DataLoader(Subset(self.val_ds, mine), batch_size=cfg.optim.batch_size, shuffle=False,
-                            num_workers=cfg.data.workers, pin_memory=self.device.type == "cuda")
+                            num_workers=cfg.data.workers, pin_memory=self.device.type == "cuda",
+                            worker_init_fn=worker_init)
         predictor = Predictor(_unwrap(self.model), self.geometry, dataset=cfg.data.dataset, device=self.device,
                               amp=self.use_amp, fg_thresh=cfg.eval.fg_thresh, err_thresh=cfg.eval.err_thresh,
                               min_rows=cfg.eval.min_rows or None)
