@@ -12,8 +12,9 @@ Fixed thresholds remove that: blocks up to :data:`MMAP_THRESHOLD` come from the 
 to :data:`TRIM_THRESHOLD`.  Peak memory is unchanged (the same blocks are live); what a command frees stays in
 the process instead of going back to the system, up to :data:`TRIM_THRESHOLD`.
 
-:func:`keep_freed_memory` is what :func:`lanebench.cli.main` calls; a library caller's process is left alone (a
-training script may call it itself, before it starts its DataLoader workers).  Standard library only.
+:func:`keep_freed_memory` is what :func:`lanebench.cli.main` calls, and the LaneAF trainer's and predictor's
+DataLoader workers (``lanebench.baselines.laneaf.data.worker_init``); a library caller's own process is left alone
+(a script may call it itself).  Standard library only.
 """
 
 from __future__ import annotations
