@@ -139,22 +139,17 @@ def _lane_ids(frame: Frame, g: Geometry) -> list[int]:
     return order_ids(frame) if module is None else list(module.laneaf_lane_ids(frame))
 
 
-def _int_points(pts: np.ndarray) -> list[tuple[int, int]]:
-    # cv2.line wants integer pixels; TuSimple/CULane label points are integral, other values round half to even
-    r = np.rint(pts).astype(np.int64)
-    return [(int(x), int(y)) for x, y in r]
-
-
 def _draw_polyline(img: np.ndarray, pts: np.ndarray, value: int, thickness: int) -> None:
     """``cv2.line`` between consecutive points (as the originals draw their labels), in one ``cv2.polylines`` call:
     it draws each segment with the same ``ThickLine`` and leaves out only the start disc of each segment after
     the first, which is the previous segment's end disc, so the pixels are the same (checked against per-segment
     ``cv2.line`` in tests/test_masks.py); ~0.2 ms less per CULane frame."""
+    # cv2 wants integer pixels; TuSimple/CULane label points are integral, other values round half to even
     r = np.rint(pts).astype(np.int64)
     if len(r) < 2:
         return  # no segment
     if np.abs(r).max() >= 2**31:  # beyond int32 polylines would wrap; cv2.line decides, as it always did
-        p = _int_points(pts)
+        p = [tuple(q) for q in r.tolist()]
         for a, b in zip(p[:-1], p[1:], strict=True):
             cv2.line(img, a, b, int(value), int(thickness))
         return
