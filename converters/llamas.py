@@ -318,7 +318,7 @@ def _fast_lanes(lanes: list, raw: bool) -> list[LabelLane] | None:
     return out
 
 
-def _parse_lane(lane: Any, index: int, where: _Where) -> LabelLane:
+def _parse_lane(lane: Any, index: int, where: _Where, raw: bool) -> LabelLane:
     if not isinstance(lane, dict):
         raise where.error(f"lane {index}: expected an object, got {type(lane).__name__}")
     for key in _LANE_KEYS:
@@ -329,13 +329,14 @@ def _parse_lane(lane: Any, index: int, where: _Where) -> LabelLane:
         raise where.error(f"lane {index}: lane_id must be a string, got {json.dumps(lane_id)}")
     if not isinstance(markers, list):
         raise where.error(f"lane {lane_id!r}: 'markers' must be a list", lane_id)
-    compact, nums = _checked_markers(markers, lane_id, where)
+    compact, nums = _checked_markers(markers, lane_id, where, raw)
     parsed = LaneMarkers(nums[:, 0:2].astype(np.int64), nums[:, 2:4].astype(np.int64), nums[:, 4:7], nums[:, 7:10])
     return LabelLane(lane_id, compact, parsed, {k: v for k, v in lane.items() if k not in _LANE_KEYS})
 
 
-def _checked_markers(markers: list, lane_id: str, where: _Where) -> tuple[list[list], np.ndarray]:
-    """The slow, checking marker parser: raises :class:`LaneFormatError` naming the bad marker and value."""
+def _checked_markers(markers: list, lane_id: str, where: _Where, raw: bool) -> tuple[list[list], np.ndarray]:
+    """The slow, checking marker parser: raises :class:`LaneFormatError` naming the bad marker and value; the
+    markers' original values only where ``raw`` (as :func:`_fast_lanes`)."""
     compact: list[list] = []
     nums = np.empty((len(markers), 10))
     for m, marker in enumerate(markers):
@@ -355,11 +356,12 @@ def _checked_markers(markers: list, lane_id: str, where: _Where) -> tuple[list[l
             nums[m, 7:10] = [_as_float(v) for v in we]
         except ValueError as exc:
             raise where.error(f"lane {lane_id!r} marker {mid!r}: {exc}", mid) from None
-        item: list = [mid, ps, pe, ws, we]
-        extra = {k: v for k, v in marker.items() if k not in _MARKER_KEYS}
-        if extra:
-            item.append(extra)
-        compact.append(item)
+        if raw:
+            item: list = [mid, ps, pe, ws, we]
+            extra = {k: v for k, v in marker.items() if k not in _MARKER_KEYS}
+            if extra:
+                item.append(extra)
+            compact.append(item)
     return compact, nums
 
 
@@ -390,7 +392,7 @@ def parse_label(record: Any, *, path: str = "<label>", text: str | None = None, 
     matrix = _projection(record["projection_matrix"], where)
     lanes = _fast_lanes(record["lanes"], raw)
     if lanes is None:
-        lanes = [_parse_lane(lane, i, where) for i, lane in enumerate(record["lanes"])]
+        lanes = [_parse_lane(lane, i, where, raw) for i, lane in enumerate(record["lanes"])]
     extra = {k: v for k, v in record.items() if k not in _TOP_KEYS}
     return ParsedLabel(record.get("image_name"), matrix, lanes, extra)
 

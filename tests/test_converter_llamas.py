@@ -577,12 +577,26 @@ def test_fast_lane_parser_gives_the_checking_parsers_lanes_or_defers_to_it():
             if fast is None:
                 continue
             fast_count += 1
-            slow = [llamas._parse_lane(lane, i, where) for i, lane in enumerate(lanes)]
+            slow = [llamas._parse_lane(lane, i, where, raw) for i, lane in enumerate(lanes)]
             assert len(fast) == len(slow)
             for f, g in zip(fast, slow, strict=True):
                 assert (f.lane_id, f.extra) == (g.lane_id, g.extra)
-                assert not raw or f.markers == g.markers
+                assert f.markers == g.markers and (raw or f.markers == [])  # raw=False: no original values
                 for name in ("pixel_start", "pixel_end", "world_start", "world_end"):
                     a, b = getattr(f.parsed, name), getattr(g.parsed, name)
                     assert a.dtype == b.dtype and np.array_equal(a, b)
     assert fast_count > 300
+
+
+def test_raw_false_keeps_no_original_marker_values_on_either_parser():
+    """parse_label(raw=False) leaves LabelLane.markers empty, also for a label the fast parser defers (a marker
+    with an extra key: the checking parser); the parsed arrays are the same as with raw=True."""
+    record = _label(_good_lane("l0"), _good_lane("l1", 600))
+    record["lanes"][1]["markers"][0]["note"] = "extra"  # off the fast path
+    assert llamas._fast_lanes(record["lanes"], False) is None
+    quiet, full = llamas.parse_label(record, raw=False), llamas.parse_label(record, raw=True)
+    assert [lane.markers for lane in quiet.lanes] == [[], []]
+    assert [len(lane.markers) for lane in full.lanes] == [2, 2] and full.lanes[1].markers[0][-1] == {"note": "extra"}
+    for q, f in zip(quiet.lanes, full.lanes, strict=True):
+        assert np.array_equal(q.parsed.pixel_start, f.parsed.pixel_start)
+        assert np.array_equal(q.parsed.world_end, f.parsed.world_end)
